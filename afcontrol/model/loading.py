@@ -1,0 +1,134 @@
+"""Load a robot from a URDF file, a URDF string or an example-robot-data name."""
+
+from __future__ import annotations
+
+import difflib
+import os
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from afcontrol.errors import ModelError, UnknownNameError
+from afcontrol.model.robot import RobotModel
+from afcontrol.model.robots import ARMS, robot_files
+from afcontrol.model.urdf_source import UrdfSource, parse_urdf, read_urdf_file
+
+
+def load_robot(source: str | os.PathLike, *, joints=None, locked=None, pose=None, package_dirs=(),
+               missing_meshes: str = "error", base_dir=None) -> RobotModel:
+    """Build the nominal model of an arm.
+
+    Args:
+        source: A URDF file path, a URDF XML string (starting with ``<``), or
+            an example-robot-data name (``"panda"``, ``"ur5"``, ...; see
+            :data:`afcontrol.model.robots.ARMS`).
+        joints: Names of the joints to control; every other movable joint is
+            locked. Default: all movable joints except the robot's default
+            locked ones (panda's fingers, ...).
+        locked: Names of joints to lock (alternative to ``joints``).
+        pose: ``{joint name: value}`` overriding the reference pose (rad or m)
+            at which locked joints are held and runs start by default.
+        package_dirs: Extra folders searched for ``package://`` meshes.
+        missing_meshes: ``"error"`` (default) or ``"skip"`` (drop missing
+            meshes and list them in ``RobotModel.missing_meshes``; viewers use
+            this and draw simple geometry instead).
+        base_dir: Folder for relative mesh paths of an XML string.
+
+    Raises:
+        ModelFileNotFoundError, MeshNotFoundError, ModelError,
+        UnknownRobotError, UnknownNameError: with a message naming the problem.
+    """
+    text = os.fspath(source) if isinstance(source, os.PathLike) else source
+    if not isinstance(text, str):
+        raise TypeError(f"source must be a path, a URDF string or a robot name, got {type(source).__name__}")
+    srdf, posture, default_locked = "", "", ()
+    if text.lstrip().startswith("<"):
+        src = parse_urdf(text, origin="<string>", base_dir=base_dir, package_dirs=package_dirs,
+                         missing_meshes=missing_meshes)
+        name = src.name or "robot"
+    elif _looks_like_path(text):
+        src = read_urdf_file(text, package_dirs=package_dirs, missing_meshes=missing_meshes)
+        name = src.name or Path(text).stem
+    else:
+        files = robot_files(text)
+        src = read_urdf_file(files.urdf, package_dirs=(files.package_dir, *package_dirs),
+                             missing_meshes=missing_meshes)
+        src = UrdfSource(**{**src.__dict__, "origin": f"example-robot-data:{text} ({files.urdf})"})
+        name, srdf, posture = text, files.srdf, files.posture
+        default_locked = ARMS[text].locked if text in ARMS else ()
+    return build_robot(src, name=name, joints=joints, locked=locked, pose=pose, srdf=srdf, posture=posture,
+                       default_locked=default_locked)
+
+
+def _looks_like_path(text: str) -> bool:
+    return os.path.exists(text) or text.endswith((".urdf", ".xml")) or os.sep in text or "/" in text
+
+
+def build_robot(src: UrdfSource, *, name: str, joints=None, locked=None, pose=None, srdf: str = "",
+                posture: str = "", default_locked=()) -> RobotModel:
+    """Build a :class:`RobotModel` from a checked :class:`UrdfSource` (see :func:`load_robot`)."""
+    try:
+        full = pin.buildModelFromXML(src.xml)
+    except (RuntimeError, ValueError) as exc:
+        raise ModelError(f"Pinocchio cannot build {src.origin}: {str(exc).strip().splitlines()[0]}") from None
+    if full.nv == 0:
+        raise ModelError(f"{src.origin} has no movable joint (every joint is fixed); afcontrol needs at least one")
+    visual = pin.buildGeomFromUrdfString(full, src.xml, pin.GeometryType.VISUAL, package_dirs=list(src.package_dirs))
+    q_ref = pin.neutral(full)
+    if srdf and posture:
+        pin.loadReferenceConfigurations(full, srdf, False)
+        if posture in full.referenceConfigurations:
+            q_ref = np.array(full.referenceConfigurations[posture])
+    movable = [full.names[j] for j in range(1, full.njoints)]
+    if joints is not None and locked is not None:
+        raise ModelError("give either joints (the ones to control) or locked (the ones to hold), not both")
+    if joints is not None:
+        _check_names(joints, movable, "joint")
+        if len(joints) == 0:
+            raise ModelError("joints is empty: name at least one joint to control")
+        to_lock = [n for n in movable if n not in set(joints)]
+    elif locked is not None:
+        _check_names(locked, movable, "joint")
+        to_lock = list(locked)
+    else:
+        to_lock = [n for n in default_locked if n in movable]
+    if pose:
+        _check_names(list(pose), movable, "joint")
+        for jname, value in pose.items():
+            jid = full.getJointId(jname)
+            jm = full.joints[jid]
+            value = float(value)
+            if not np.isfinite(value):
+                raise ModelError(f"pose of joint {jname!r} must be finite, got {value}")
+            if jm.nq == 2:
+                q_ref[jm.idx_q:jm.idx_q + 2] = (np.cos(value), np.sin(value))
+            else:
+                q_ref[jm.idx_q] = value
+    if len(to_lock) == len(movable):
+        raise ModelError(f"every movable joint of {src.origin} would be locked; control at least one")
+    lock_ids = [full.getJointId(n) for n in to_lock]
+    locked_values = {}
+    for n in to_lock:
+        jm = full.joints[full.getJointId(n)]
+        locked_values[n] = float(q_ref[jm.idx_q]) if jm.nq == 1 else float(np.arctan2(q_ref[jm.idx_q + 1], q_ref[jm.idx_q]))
+    if lock_ids:
+        model, visual = pin.buildReducedModel(full, visual, lock_ids, q_ref)
+        keep = [full.getJointId(n) for n in movable if n not in set(to_lock)]
+        q_red = np.concatenate([q_ref[full.joints[j].idx_q: full.joints[j].idx_q + full.joints[j].nq] for j in keep])
+    else:
+        model, q_red = full, q_ref
+    model.name = name
+    return RobotModel(model, visual, name=name, origin=src.origin, urdf_xml=src.xml, q_ref=q_red,
+                      locked=locked_values, missing_meshes=src.missing_meshes,
+                      has_visual_meshes=src.has_visual_meshes, package_dirs=src.package_dirs)
+
+
+def _check_names(names, allowed, what: str) -> None:
+    if isinstance(names, str):
+        raise ModelError(f"{what} names must be a list of names, got the string {names!r}")
+    for n in names:
+        if n not in allowed:
+            close = difflib.get_close_matches(str(n), allowed, n=3, cutoff=0.5)
+            hint = f" (did you mean {', '.join(repr(c) for c in close)}?)" if close else ""
+            raise UnknownNameError(f"unknown {what} {n!r}{hint}; the model's movable joints are: {', '.join(allowed)}")
