@@ -43,6 +43,8 @@ def load_robot(source: str | os.PathLike, *, joints=None, locked=None, pose=None
     if not isinstance(text, str):
         raise TypeError(f"source must be a path, a URDF string or a robot name, got {type(source).__name__}")
     srdf, posture, default_locked = "", "", ()
+    if isinstance(package_dirs, (str, os.PathLike)):  # one folder, not a sequence of characters
+        package_dirs = (package_dirs,)
     if text.lstrip().startswith("<"):
         src = parse_urdf(text, origin="<string>", base_dir=base_dir, package_dirs=package_dirs,
                          missing_meshes=missing_meshes)

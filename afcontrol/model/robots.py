@@ -81,8 +81,9 @@ def robot_files(name: str) -> RobotFiles:
 
     loader = erd.ROBOTS.get(name)
     if loader is None or not loader.urdf_filename or loader.free_flyer:
-        names = sorted(ARMS)
-        close = difflib.get_close_matches(name, sorted(set(names) | set(erd.ROBOTS)), n=4, cutoff=0.5)
+        # Suggest only names that would load (arms and other fixed-base URDF robots), never the name itself.
+        usable = {n for n, ld in erd.ROBOTS.items() if ld.urdf_filename and not ld.free_flyer} | set(ARMS)
+        close = difflib.get_close_matches(name, sorted(usable - {name}), n=4, cutoff=0.5)
         hint = f"; close matches: {', '.join(close)}" if close else ""
         why = "is not a fixed-base URDF robot" if loader is not None else "is not an example-robot-data robot"
         raise UnknownRobotError(f"unknown robot {name!r}: it {why} nor an existing file{hint} "

@@ -96,6 +96,8 @@ def parse_urdf(text: str, origin: str = "<string>", base_dir=None, package_dirs=
     for link in root.findall("link"):
         _check_inertial(link, origin)
     base = Path(base_dir) if base_dir is not None else Path.cwd()
+    if isinstance(package_dirs, (str, os.PathLike)):  # one folder, not a sequence of characters
+        package_dirs = (package_dirs,)
     pkgs = tuple(str(Path(d)) for d in package_dirs)
     found, missing, has_visual_meshes = [], [], False
     for kind in ("visual", "collision"):

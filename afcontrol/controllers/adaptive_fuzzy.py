@@ -1,0 +1,268 @@
+"""The adaptive fuzzy sliding-mode controller of the paper (section 3).
+
+    τ = h0(q, q̇) + M0(q) u                                    (4)
+    u = u_al + u_sl                                            (15)
+    u_al = −f̂ + q̈_d − α ė − β e                                (13)
+    f̂ = θ1ᵀ F1(q, q̇) + θ2ᵀ F2(q, q̈)                            (20)–(21)
+    u_sl = −k_sl sgn(δ),  k_sl = σ1 + σ2 + d0                   (31), (33)
+    δ = [P21 P22] S,  S = [e; ė],  P A + Aᵀ P = −Q              (31)–(32), (12)
+    θ̇1 = η1 F1 δᵀ,  θ̇2 = η2 F2 δᵀ                              (37)
+
+Reading choices (see the README): the paper prints F2(q, q̇) in eqs. (36)–(37)
+where F2(q, q̈) is meant; q̈ is not measured, so F2's second input is q̈_d
+(``qdd_source="reference"``, the default) or the backward difference of the
+measured velocity (``"backward_difference"``: the previous step's
+acceleration, zero at the first step). The adaptation law is integrated by
+explicit Euler over the control period: the torque at t_k uses θ(t_k), then
+θ(t_{k+1}) = θ(t_k) + η Δt F δᵀ.
+
+The whole step except the RNEA call is one numba kernel over a packed
+workspace (see :mod:`afcontrol.controllers.workspace`).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import pinocchio as pin
+
+from afcontrol.controllers.base import Controller
+from afcontrol.controllers.gains import error_gains, positive_scalar
+from afcontrol.controllers.kernels import filtered_error, pd_acceleration
+from afcontrol.controllers.workspace import Workspace, f1, f2, f3, i1, i2
+from afcontrol.errors import GainError
+from afcontrol.fuzzy import GaussianSets, RuleBase
+from afcontrol.fuzzy.kernels import adapt_into, basis_into, estimate_into
+
+SWITCHING = {"sign": 0, "sat": 1, "tanh": 2}
+QDD_SOURCES = {"reference": 0, "backward_difference": 1}
+
+# float slots
+_ALPHA, _BETA, _P21, _P22, _KSL, _MU, _VPREV, _SCAL = range(8)
+_C1, _IW1, _C2, _IW2, _X1, _X2, _MU1, _MU2, _F1, _F2, _TH1, _TH2 = range(8, 20)
+_NF = 20
+# int slots (after the float slots)
+_NL1, _GI1, _GO1, _NL2, _GI2, _GO2, _FLAGS = range(_NF, _NF + 7)
+
+
+@numba.njit(cache=True)
+def afc_step(qc, qdc, v, vd, ad, ws, iws, diag):
+    """One control step; writes diag = [e, ė, δ, f̂1, f̂2, f̂, u_al, u_sl, u, ‖θ1‖, ‖θ2‖]."""
+    n = qc.shape[0]
+    e = diag[0:n]
+    de = diag[n:2 * n]
+    delta = diag[2 * n:3 * n]
+    fh1 = diag[3 * n:4 * n]
+    fh2 = diag[4 * n:5 * n]
+    fh = diag[5 * n:6 * n]
+    ual = diag[6 * n:7 * n]
+    usl = diag[7 * n:8 * n]
+    u = diag[8 * n:9 * n]
+    alpha = f2(ws, iws, _ALPHA)
+    beta = f2(ws, iws, _BETA)
+    ksl = f1(ws, iws, _KSL)
+    mu = f1(ws, iws, _MU)
+    vprev = f1(ws, iws, _VPREV)
+    scal = f1(ws, iws, _SCAL)  # [gain1, gain2, dt]
+    flags = i1(iws, _FLAGS)  # [switching, qdd source, adapt, first step]
+    x1 = f1(ws, iws, _X1)
+    x2 = f1(ws, iws, _X2)
+    F1 = f2(ws, iws, _F1)
+    F2 = f2(ws, iws, _F2)
+    th1 = f3(ws, iws, _TH1)
+    th2 = f3(ws, iws, _TH2)
+    go1 = i2(iws, _GO1)
+    go2 = i2(iws, _GO2)
+
+    pd_acceleration(qc, qdc, v, vd, ad, alpha, beta, e, de, ual)
+    filtered_error(f2(ws, iws, _P21), f2(ws, iws, _P22), e, de, delta)
+    for i in range(n):
+        x1[i] = qc[i]
+        x1[n + i] = v[i]
+        x2[i] = qc[i]
+        if flags[1] == 0:
+            x2[n + i] = ad[i]
+        elif flags[3] == 1:
+            x2[n + i] = 0.0
+        else:
+            x2[n + i] = (v[i] - vprev[i]) / scal[2]
+        vprev[i] = v[i]
+    flags[3] = 0
+    basis_into(x1, f2(ws, iws, _C1), f2(ws, iws, _IW1), i1(iws, _NL1), i2(iws, _GI1), f2(ws, iws, _MU1), F1)
+    basis_into(x2, f2(ws, iws, _C2), f2(ws, iws, _IW2), i1(iws, _NL2), i2(iws, _GI2), f2(ws, iws, _MU2), F2)
+    estimate_into(th1, F1, go1, fh1)
+    estimate_into(th2, F2, go2, fh2)
+    sw = flags[0]
+    for i in range(n):
+        fh[i] = fh1[i] + fh2[i]
+        ual[i] -= fh[i]
+        d = delta[i]
+        if sw == 0:
+            s = 1.0 if d > 0.0 else (-1.0 if d < 0.0 else 0.0)
+        elif sw == 1:
+            s = d / mu[i]
+            if s > 1.0:
+                s = 1.0
+            elif s < -1.0:
+                s = -1.0
+        else:
+            s = np.tanh(d / mu[i])
+        usl[i] = -ksl[i] * s
+        u[i] = ual[i] + usl[i]
+    if flags[2] == 1:
+        adapt_into(th1, F1, go1, delta, scal[0])
+        adapt_into(th2, F2, go2, delta, scal[1])
+    s1 = 0.0
+    for x in th1.ravel():
+        s1 += x * x
+    s2 = 0.0
+    for x in th2.ravel():
+        s2 += x * x
+    diag[9 * n] = np.sqrt(s1)
+    diag[9 * n + 1] = np.sqrt(s2)
+
+
+def _sets(value, n: int, role: str, who: str) -> list[GaussianSets]:
+    """n GaussianSets for one half of an estimator's input from: None (paper), a GaussianSets, or a list."""
+    if value is None:
+        return [GaussianSets.paper()] * n
+    if isinstance(value, GaussianSets):
+        return [value] * n
+    value = list(value)
+    if len(value) != n or not all(isinstance(s, GaussianSets) for s in value):
+        raise GainError(f"{who}: {role} sets must be one GaussianSets or a list of {n}, got {len(value)} items")
+    return value
+
+
+class AdaptiveFuzzyController(Controller):
+    """Adaptive fuzzy sliding-mode control (paper section 3, Theorem 4).
+
+    Args:
+        robot: Nominal model (n = robot.nv joints).
+        dt: Control period Δt (s).
+        alpha, beta: Positive definite gains (scalar, (n,) or (n, n)); paper: 100.
+        Q: Positive definite (2n, 2n) weight of eq. (12) (scalar = s·I); paper: I.
+        sigma1, sigma2: Bounds of the approximation errors (eq. 23); paper: 1.
+        d0: Disturbance bound (eq. 7); paper: 0.5.
+        k_sl: Switching gain override, scalar or (n,); default σ1 + σ2 + d0 (eq. 33).
+        eta1, eta2: Adaptation rates of eq. (37); paper: 0.1.
+        layout: "full" (the paper's grid), "per_joint", or "auto" (full for n <= 2).
+        q_sets, qd_sets, qdd_sets: Membership sets of the q, q̇, q̈ inputs
+            (one GaussianSets for all joints or a list of n); default: the
+            paper's five sets, centres ±π/6, ±π/12, 0, width π/24 (eq. 47).
+        switching: "sign" (eq. 34), "sat" (eq. 48) or "tanh".
+        mu: Boundary layer of sat/tanh in units of δ, scalar or (n,).
+        qdd_source: "reference" (q̈_d) or "backward_difference".
+        adapt: False freezes θ (then the controller is computed torque plus the switching term).
+        max_rules: Largest full grid accepted.
+
+    Attributes:
+        theta1, theta2: Fuzzy weights, views of shape (G, R, m) into the
+            workspace; changed only by :meth:`compute` and :meth:`reset`.
+        P: Lyapunov solution (2n, 2n); P21, P22 its lower blocks.
+        rules1, rules2: The two :class:`~afcontrol.fuzzy.RuleBase` layouts.
+    """
+
+    name = "adaptive_fuzzy"
+
+    def __init__(self, robot, dt: float, alpha=100.0, beta=100.0, Q=1.0, sigma1=1.0, sigma2=1.0, d0=0.5,
+                 k_sl=None, eta1=0.1, eta2=0.1, layout="auto", q_sets=None, qd_sets=None, qdd_sets=None,
+                 switching="sign", mu=None, qdd_source="reference", adapt=True, max_rules=20_000):
+        super().__init__(robot, dt)
+        who = type(self).__name__
+        n = self.n
+        self.alpha, self.beta, self.A, self.P = error_gains(alpha, beta, Q, n, who=who)
+        self.Q = -(self.P @ self.A + self.A.T @ self.P)
+        self.sigma1 = positive_scalar(sigma1, "sigma1", who=who, allow_zero=True)
+        self.sigma2 = positive_scalar(sigma2, "sigma2", who=who, allow_zero=True)
+        self.d0 = positive_scalar(d0, "d0", who=who, allow_zero=True)
+        self.eta1 = positive_scalar(eta1, "eta1", who=who, allow_zero=True)
+        self.eta2 = positive_scalar(eta2, "eta2", who=who, allow_zero=True)
+        if k_sl is None:
+            ksl = np.full(n, self.sigma1 + self.sigma2 + self.d0)
+        else:
+            ksl = np.broadcast_to(np.asarray(k_sl, dtype=float), (n,)).copy() if np.ndim(k_sl) == 0 \
+                else np.asarray(k_sl, dtype=float)
+            if ksl.shape != (n,) or not np.all(np.isfinite(ksl)) or np.any(ksl < 0):
+                raise GainError(f"{who}: k_sl must be a finite number >= 0 or a list of {n} of them, got {k_sl!r}")
+        self.k_sl = ksl
+        if switching not in SWITCHING:
+            raise GainError(f"{who}: switching must be one of {', '.join(map(repr, SWITCHING))}, got {switching!r}")
+        self.switching = switching
+        if switching == "sign":
+            if mu is not None:
+                raise GainError(f"{who}: mu is the boundary layer of 'sat' and 'tanh'; switching='sign' takes none")
+            mu_v = np.ones(n)
+        else:
+            if mu is None:
+                raise GainError(f"{who}: switching={switching!r} needs mu, the boundary layer in units of delta")
+            mu_v = np.broadcast_to(np.asarray(mu, dtype=float), (n,)).copy() if np.ndim(mu) == 0 \
+                else np.asarray(mu, dtype=float)
+            if mu_v.shape != (n,) or not np.all(np.isfinite(mu_v)) or np.any(mu_v <= 0):
+                raise GainError(f"{who}: mu must be a positive finite number or a list of {n}, got {mu!r}")
+        self.mu = None if switching == "sign" else mu_v
+        if qdd_source not in QDD_SOURCES:
+            raise GainError(f"{who}: qdd_source must be one of {', '.join(map(repr, QDD_SOURCES))}, "
+                            f"got {qdd_source!r}")
+        self.qdd_source = qdd_source
+        self.adapt = bool(adapt)
+        if layout == "auto":
+            layout = "full" if n <= 2 else "per_joint"
+        qs = _sets(q_sets, n, "q", who)
+        self.rules1 = RuleBase(n, layout, qs + _sets(qd_sets, n, "qd", who), max_rules=max_rules)
+        self.rules2 = RuleBase(n, layout, qs + _sets(qdd_sets, n, "qdd", who), max_rules=max_rules)
+        self.layout = layout
+        self.P21 = self.P[n:, :n].copy()
+        self.P22 = self.P[n:, n:].copy()
+
+        w = Workspace()
+        for name, val in (("alpha", self.alpha), ("beta", self.beta), ("P21", self.P21), ("P22", self.P22),
+                          ("k_sl", self.k_sl), ("mu", mu_v), ("v_prev", np.zeros(n)),
+                          ("scal", [self.eta1 * self.dt, self.eta2 * self.dt, self.dt]),
+                          ("c1", self.rules1.centres), ("iw1", self.rules1.inv_widths),
+                          ("c2", self.rules2.centres), ("iw2", self.rules2.inv_widths),
+                          ("x1", np.zeros(2 * n)), ("x2", np.zeros(2 * n)),
+                          ("mu1", self.rules1.make_scratch()), ("mu2", self.rules2.make_scratch()),
+                          ("F1", self.rules1.zeros_basis()), ("F2", self.rules2.zeros_basis()),
+                          ("theta1", self.rules1.zeros_theta()), ("theta2", self.rules2.zeros_theta())):
+            w.add_float(name, val)
+        for name, val in (("nl1", self.rules1.nlev), ("gi1", self.rules1.group_inputs),
+                          ("go1", self.rules1.group_outputs), ("nl2", self.rules2.nlev),
+                          ("gi2", self.rules2.group_inputs), ("go2", self.rules2.group_outputs),
+                          ("flags", [SWITCHING[switching], QDD_SOURCES[qdd_source], int(self.adapt), 1])):
+            w.add_int(name, val)
+        self._w = w.build()
+        self.theta1 = w.view("theta1")
+        self.theta2 = w.view("theta2")
+        self.F1 = w.view("F1")
+        self.F2 = w.view("F2")
+        self._flags = w.view("flags")
+        self._set_layout({"e": (n,), "de": (n,), "delta": (n,), "fhat1": (n,), "fhat2": (n,), "fhat": (n,),
+                          "u_al": (n,), "u_sl": (n,), "u": (n,), "theta1_norm": (), "theta2_norm": ()})
+        self._u = self.diag[8 * n:9 * n]
+
+    def reset(self) -> None:
+        """θ(0) = 0 (the paper), no previous velocity."""
+        self.theta1[...] = 0.0
+        self.theta2[...] = 0.0
+        self._w.view("v_prev")[:] = 0.0
+        self._flags[3] = 1
+        self.diag[:] = 0.0
+
+    def compute(self, t, q, v, q_d, v_d, a_d):
+        qc, qdc = self._coords(q, q_d)
+        afc_step(qc, qdc, v, v_d, a_d, self._w.ws, self._w.iws, self.diag)
+        self.tau[:] = pin.rnea(self.robot.model, self._data, q, v, self._u)
+        return self.tau
+
+    def params(self) -> dict:
+        return {"alpha": self.alpha.tolist(), "beta": self.beta.tolist(), "Q": self.Q.tolist(),
+                "sigma1": self.sigma1, "sigma2": self.sigma2, "d0": self.d0, "k_sl": self.k_sl.tolist(),
+                "eta1": self.eta1, "eta2": self.eta2, "layout": self.layout, "switching": self.switching,
+                "mu": None if self.mu is None else self.mu.tolist(), "qdd_source": self.qdd_source,
+                "adapt": self.adapt, "rules": [self.rules1.n_active_rules, self.rules2.n_active_rules]}
+
+    def __repr__(self) -> str:
+        return (f"AdaptiveFuzzyController(n={self.n}, layout={self.layout!r}, rules={self.rules1.n_active_rules}"
+                f"+{self.rules2.n_active_rules}, switching={self.switching!r}, eta=({self.eta1:g}, {self.eta2:g}), "
+                f"k_sl={np.array2string(self.k_sl, precision=3)}, qdd_source={self.qdd_source!r})")

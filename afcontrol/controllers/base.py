@@ -1,0 +1,95 @@
+"""The controller interface every controller implements.
+
+A controller is built from the NOMINAL robot model only (it cannot reach the
+plant) and the control period dt. Each call ``compute(t, q, v, q_d, v_d, a_d)``
+returns the joint torque τ (nv,) in N·m. Its diagnostics are a flat float
+buffer ``diag`` refreshed by every call, with a layout ``diag_layout`` mapping
+names to (offset, shape), so a simulator can log all of them with one copy.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar
+
+import numpy as np
+
+from afcontrol.errors import GainError
+
+
+class Controller(ABC):
+    """Base class of all controllers.
+
+    Attributes:
+        name: Registry name (class attribute).
+        robot: The nominal :class:`~afcontrol.model.RobotModel`.
+        dt: Control period (s).
+        diag: Latest diagnostics, flat (D,) float array.
+        diag_layout: ``{name: (offset, shape)}`` into ``diag``.
+    """
+
+    name: ClassVar[str] = ""
+
+    def __init__(self, robot, dt: float):
+        if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
+            raise GainError(f"{type(self).__name__}: control period dt must be positive and finite (s), got {dt!r}")
+        self.robot = robot
+        self.dt = float(dt)
+        self.n = robot.nv
+        self._data = robot.model.createData()  # the controller's own scratch data
+        self.tau = np.zeros(self.n)
+        self.diag_layout: dict[str, tuple[int, tuple[int, ...]]] = {}
+        self.diag = np.zeros(0)
+        self._e = np.zeros(self.n)
+        self._qc = np.zeros(self.n)
+        self._qdc = np.zeros(self.n)
+
+    def _set_layout(self, entries: dict[str, tuple[int, ...]]) -> None:
+        off, layout = 0, {}
+        for key, shape in entries.items():
+            layout[key] = (off, shape)
+            off += int(np.prod(shape)) if shape else 1
+        self.diag_layout = layout
+        self.diag = np.zeros(off)
+
+    def diagnostic(self, key: str) -> np.ndarray:
+        """A view of one diagnostic in ``diag``."""
+        off, shape = self.diag_layout[key]
+        size = int(np.prod(shape)) if shape else 1
+        return self.diag[off:off + size].reshape(shape)
+
+    @property
+    def diagnostics(self) -> dict[str, np.ndarray]:
+        """Copies of the latest diagnostics by name."""
+        return {k: self.diagnostic(k).copy() for k in self.diag_layout}
+
+    def _coords(self, q, q_d):
+        """Joint coordinates of q and of q_d such that qc − qdc = e = q ⊖ q_d (both (nv,))."""
+        r = self.robot
+        if r.is_vector_space:
+            return q, q_d
+        import pinocchio as pin
+
+        self._e[:] = pin.difference(r.model, q_d, q)
+        self._qc[:] = r.coordinates(q)
+        np.subtract(self._qc, self._e, out=self._qdc)
+        return self._qc, self._qdc
+
+    @abstractmethod
+    def reset(self) -> None:
+        """Forget any internal state (adaptive weights, previous velocity)."""
+
+    @abstractmethod
+    def compute(self, t: float, q, v, q_d, v_d, a_d) -> np.ndarray:
+        """Torque τ (nv,), N·m, for measured q (nq,), v (nv,) and reference q_d (nq,), v_d, a_d (nv,).
+
+        Returns an internal buffer, overwritten by the next call: copy it to keep it.
+        """
+
+    @abstractmethod
+    def params(self) -> dict:
+        """Parameters as JSON-able data."""
+
+    def __repr__(self) -> str:
+        p = ", ".join(f"{k}={v!r}" for k, v in self.params().items() if not isinstance(v, list) or len(v) <= 4)
+        return f"{type(self).__name__}({p})"

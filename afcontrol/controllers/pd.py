@@ -1,0 +1,48 @@
+"""PD with gravity compensation: τ = g0(q) − Kp e − Kd ė."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from afcontrol.controllers.base import Controller
+from afcontrol.controllers.gains import as_matrix, check_positive_definite
+
+
+class PDGravity(Controller):
+    """The simplest model-based baseline.
+
+    Args:
+        robot, dt: Nominal model and control period (s).
+        kp: Stiffness (N·m/rad); default 100·diag M0(q_ref) (so about β = 100 per joint).
+        kd: Damping (N·m·s/rad); default 20·diag M0(q_ref).
+    """
+
+    name = "pd_gravity"
+
+    def __init__(self, robot, dt: float, kp=None, kd=None):
+        super().__init__(robot, dt)
+        who = type(self).__name__
+        m = np.diag(robot.mass_matrix(robot.q_ref))
+        self.kp = as_matrix(100.0 * m if kp is None else kp, self.n, "kp", who=who)
+        self.kd = as_matrix(20.0 * m if kd is None else kd, self.n, "kd", who=who)
+        check_positive_definite(self.kp, "kp", who=who)
+        check_positive_definite(self.kd, "kd", who=who)
+        n = self.n
+        self._set_layout({"e": (n,), "de": (n,)})
+        self._ev = self.diag[:n]
+        self._dev = self.diag[n:2 * n]
+
+    def reset(self) -> None:
+        self.diag[:] = 0.0
+
+    def compute(self, t, q, v, q_d, v_d, a_d):
+        qc, qdc = self._coords(q, q_d)
+        np.subtract(qc, qdc, out=self._ev)
+        np.subtract(v, v_d, out=self._dev)
+        g = pin.computeGeneralizedGravity(self.robot.model, self._data, q)
+        self.tau[:] = g - self.kp @ self._ev - self.kd @ self._dev
+        return self.tau
+
+    def params(self) -> dict:
+        return {"kp": self.kp.tolist(), "kd": self.kd.tolist()}

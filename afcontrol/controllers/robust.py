@@ -1,0 +1,46 @@
+"""The paper's robust controller (section 4, after its refs. [23, 30]).
+
+τ = h0 + M0 u + M0 (q̈_d − α ė − β e),  u = −Bᵀ P S ρ² / (‖Sᵀ P B‖ ρ + γ),
+with B = [0; I], so Bᵀ P S = [P21 P22] S = δ and the whole torque is one RNEA
+call: τ = rnea(q, q̇, q̈_d − α ė − β e + u).
+"""
+
+from __future__ import annotations
+
+import pinocchio as pin
+
+from afcontrol.controllers.base import Controller
+from afcontrol.controllers.gains import error_gains, positive_scalar
+from afcontrol.controllers.kernels import robust_step
+
+
+class RobustController(Controller):
+    """Args: robot, dt, alpha, beta, Q (2n×2n, default I), rho (bound of the uncertainty), gamma (> 0)."""
+
+    name = "robust"
+
+    def __init__(self, robot, dt: float, alpha=100.0, beta=100.0, Q=1.0, rho=10.0, gamma=0.001):
+        super().__init__(robot, dt)
+        who = type(self).__name__
+        self.alpha, self.beta, self.A, self.P = error_gains(alpha, beta, Q, self.n, who=who)
+        self.Q = -(self.P @ self.A + self.A.T @ self.P)
+        self.rho = positive_scalar(rho, "rho", who=who)
+        self.gamma = positive_scalar(gamma, "gamma", who=who)
+        n = self.n
+        self.P21 = self.P[n:, :n].copy()
+        self.P22 = self.P[n:, n:].copy()
+        self._set_layout({"e": (n,), "de": (n,), "delta": (n,), "u_r": (n,), "u": (n,)})
+        self._u = self.diag[4 * n:5 * n]
+
+    def reset(self) -> None:
+        self.diag[:] = 0.0
+
+    def compute(self, t, q, v, q_d, v_d, a_d):
+        qc, qdc = self._coords(q, q_d)
+        robust_step(qc, qdc, v, v_d, a_d, self.alpha, self.beta, self.P21, self.P22, self.rho, self.gamma, self.diag)
+        self.tau[:] = pin.rnea(self.robot.model, self._data, q, v, self._u)
+        return self.tau
+
+    def params(self) -> dict:
+        return {"alpha": self.alpha.tolist(), "beta": self.beta.tolist(), "Q": self.Q.tolist(),
+                "rho": self.rho, "gamma": self.gamma}

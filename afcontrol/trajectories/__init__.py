@@ -1,0 +1,36 @@
+"""Reference trajectories q_d(t), q̇_d(t), q̈_d(t) for n joints.
+
+Every kind implements :class:`Trajectory`: ``evaluate_into(t, qd, vd, ad)``
+(allocation-free, for the control loop), ``evaluate(t)``, ``sample(times)``
+(time on axis 0), ``to_dict()`` and a readable ``repr``. Units: rad, rad/s,
+rad/s² (revolute joints) and s.
+
+Kinds:
+    :class:`PaperTrajectory`: the paper's section 4 reference, [sin t, 2 sin t].
+    :class:`Sinusoid`: one sine per joint.
+    :class:`Quintic`: rest-to-rest quintic between two poses.
+    :class:`Spline`: rest-to-rest spline through timed waypoints.
+    :class:`CsvTrajectory`: a :class:`Spline` through the rows of a CSV file.
+
+:func:`check_limits` checks a reference against position and velocity limits.
+"""
+
+from afcontrol.trajectories.base import Trajectory, TrajectoryPoint, TrajectorySamples
+from afcontrol.trajectories.checks import check_limits
+from afcontrol.trajectories.csv_trajectory import CsvTrajectory
+from afcontrol.trajectories.paper import PaperTrajectory
+from afcontrol.trajectories.quintic import Quintic
+from afcontrol.trajectories.sinusoid import Sinusoid
+from afcontrol.trajectories.spline import Spline
+
+__all__ = [
+    "CsvTrajectory",
+    "PaperTrajectory",
+    "Quintic",
+    "Sinusoid",
+    "Spline",
+    "Trajectory",
+    "TrajectoryPoint",
+    "TrajectorySamples",
+    "check_limits",
+]

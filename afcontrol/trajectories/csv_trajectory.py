@@ -1,0 +1,183 @@
+"""Reference read from a CSV file of timed joint positions."""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from afcontrol.errors import TrajectoryError
+from afcontrol.trajectories._validation import as_joint_names
+from afcontrol.trajectories.spline import Spline
+
+
+class CsvTrajectory(Spline):
+    """Positions tabulated at strictly increasing times, interpolated smoothly.
+
+    The file layout is a header row ``t,<joint 1>,...,<joint n>`` followed by
+    one row per instant: time in s, then one position per joint in rad. The
+    header names become :attr:`joint_names`.
+
+    Velocities and accelerations come from the same clamped spline as
+    :class:`Spline` (``degree=3``: C², zero velocity at the first and last
+    row; the first and last rows are held outside the table). An
+    *interpolating* spline is used rather than a smoothing spline because a
+    CSV reference is planned data (exported from a planner or a script), not
+    a measurement: the tracked reference must pass exactly through the
+    tabulated poses, and a smoothing spline would need a noise level that a
+    reference file does not have. Filter noisy recorded data before writing it.
+    The clamped ends mean the table should start and end at rest.
+
+    Args:
+        times: Row times, shape (K,), K >= 2, strictly increasing, s.
+        positions: Joint positions, shape (K, n), rad.
+        joint_names: n distinct names, one per column.
+        path: The file the table was read from, if any (kept for metadata).
+
+    Attributes:
+        joint_names: The joint names, tuple of n str.
+        path: The source file, or ``None`` for a table built from arrays.
+
+    Raises:
+        DimensionError: If the shapes or the number of names do not match.
+        TrajectoryError: If a value is not finite or the times do not increase.
+        ConfigError: If a joint name is empty or repeated.
+    """
+
+    def __init__(
+        self,
+        times: ArrayLike,
+        positions: ArrayLike,
+        joint_names: Sequence[str],
+        *,
+        path: str | os.PathLike[str] | None = None,
+    ) -> None:
+        owner = type(self).__name__
+        self._setup(owner, times, positions, 3, points_name="positions")
+        self.joint_names = as_joint_names(joint_names, self.n, owner)
+        self.path = None if path is None else Path(path)
+
+    @property
+    def positions(self) -> np.ndarray:
+        """The tabulated positions, shape (K, n), rad (read-only)."""
+        return self._points
+
+    @classmethod
+    def from_file(cls, path: str | os.PathLike[str]) -> CsvTrajectory:
+        """Read a trajectory CSV (comma separated, UTF-8, header row first).
+
+        Blank lines are skipped. Row numbers in messages are line numbers in
+        the file, the header being row 1.
+
+        Args:
+            path: The CSV file.
+
+        Returns:
+            The interpolated trajectory, with ``path`` and ``joint_names`` set.
+
+        Raises:
+            TrajectoryError: If the file is missing or unreadable, the header
+                is missing (first row not starting with ``t``), a row has the
+                wrong number of cells, a cell is not a finite number, the times
+                do not strictly increase or there are fewer than 2 data rows.
+                The message names the file and, where it applies, the row and
+                column, e.g. ``"trajectory CSV 'ref.csv', row 3, column 'q2':
+                'abc' is not a number"``.
+        """
+        source = Path(path)
+        where = f"trajectory CSV '{source}'"
+        try:
+            with source.open(newline="", encoding="utf-8-sig") as handle:
+                rows = [(number, row) for number, row in enumerate(csv.reader(handle), start=1)]
+        except FileNotFoundError:
+            raise TrajectoryError(f"{where}: file not found") from None
+        except (OSError, UnicodeDecodeError, csv.Error) as error:
+            raise TrajectoryError(f"{where}: cannot be read ({error})") from None
+        rows = [(number, row) for number, row in rows if any(cell.strip() for cell in row)]
+        if not rows:
+            raise TrajectoryError(f"{where}: file is empty, expected a header row 't,<joint names>'")
+
+        header_number, header = rows[0]
+        header = [cell.strip() for cell in header]
+        if header[0] != "t":
+            raise TrajectoryError(
+                f"{where}, row {header_number}: expected a header row starting with 't' "
+                f"(e.g. 't,joint1,joint2'), got {','.join(header)!r}"
+            )
+        names = header[1:]
+        if not names:
+            raise TrajectoryError(f"{where}, row {header_number}: the header names no joint column after 't'")
+        for column, name in enumerate(names, start=2):
+            if not name:
+                raise TrajectoryError(f"{where}, row {header_number}: column {column} has an empty name")
+        for column, name in enumerate(names, start=2):
+            if names.index(name) + 2 != column:
+                raise TrajectoryError(
+                    f"{where}, row {header_number}: joint name {name!r} appears more than once"
+                )
+
+        data = rows[1:]
+        if len(data) < 2:
+            raise TrajectoryError(f"{where}: needs at least 2 data rows after the header, got {len(data)}")
+        table = np.empty((len(data), len(header)))
+        for k, (number, row) in enumerate(data):
+            if len(row) != len(header):
+                raise TrajectoryError(
+                    f"{where}, row {number}: expected {len(header)} cells (t and {len(names)} joints), "
+                    f"got {len(row)}"
+                )
+            for column, (label, cell) in enumerate(zip(header, row)):
+                try:
+                    value = float(cell)
+                except ValueError:
+                    raise TrajectoryError(
+                        f"{where}, row {number}, column {label!r}: {cell.strip()!r} is not a number"
+                    ) from None
+                if not math.isfinite(value):
+                    raise TrajectoryError(
+                        f"{where}, row {number}, column {label!r}: {cell.strip()!r} is not finite"
+                    )
+                table[k, column] = value
+            if k > 0 and table[k, 0] <= table[k - 1, 0]:
+                raise TrajectoryError(
+                    f"{where}, row {number}: time {float(table[k, 0])!r} s is not greater than "
+                    f"{float(table[k - 1, 0])!r} s on row {data[k - 1][0]}"
+                )
+        return cls(table[:, 0], table[:, 1:], names, path=source)
+
+    def to_file(self, path: str | os.PathLike[str]) -> None:
+        """Write the table in the layout :meth:`from_file` reads (exact float round trip).
+
+        Args:
+            path: Destination CSV file; overwritten.
+        """
+        with Path(path).open("w", newline="", encoding="utf-8") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(["t", *self.joint_names])
+            for t, row in zip(self.times, self._points):
+                writer.writerow([repr(float(t)), *(repr(float(q)) for q in row)])
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return ``{"kind": "csv", "path", "joint_names", "times", "positions", ...}``."""
+        return {
+            "kind": "csv",
+            "n": self.n,
+            "path": None if self.path is None else str(self.path),
+            "joint_names": list(self.joint_names),
+            "degree": self.degree,
+            "times": self.times.tolist(),
+            "positions": self._points.tolist(),
+        }
+
+    def __repr__(self) -> str:
+        source = "arrays" if self.path is None else repr(str(self.path))
+        return (
+            f"CsvTrajectory({source}, joints={list(self.joint_names)}, {self.times.shape[0]} rows, "
+            f"t in [{self.times[0]:g}, {self.times[-1]:g}] s)"
+        )
