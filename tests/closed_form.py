@@ -51,3 +51,33 @@ def coriolis(q, v, m2: float = 1.0, l1: float = 1.0, l2: float = 1.0) -> np.ndar
 def bias(q, v, m1: float = 1.0, m2: float = 1.0, l1: float = 1.0, l2: float = 1.0, g: float = G) -> np.ndarray:
     """h(q, q̇) = C(q, q̇) q̇ + g(q), shape (2,), N·m."""
     return coriolis(q, v, m2, l1, l2) + gravity(q, m1, m2, l1, l2, g)
+
+
+def planar_tips(q, lengths) -> np.ndarray:
+    """Tip positions of a planar chain with relative angles, shape (n, 2), m: row k is (x_k, z_k)."""
+    phi = np.cumsum(q)
+    return np.cumsum(np.asarray(lengths)[:, None] * np.stack([np.cos(phi), np.sin(phi)], axis=1), axis=0)
+
+
+def planar_tip_jacobians(q, lengths) -> np.ndarray:
+    """∂p_k/∂q_j of every tip, shape (n, 2, n): ∂p_k/∂q_j = Σ_{i=j..k} l_i (-sin φ_i, cos φ_i) for j <= k."""
+    n = len(q)
+    phi = np.cumsum(q)
+    d = np.asarray(lengths)[:, None] * np.stack([-np.sin(phi), np.cos(phi)], axis=1)  # (n, 2): link i's share
+    J = np.zeros((n, 2, n))
+    for k in range(n):
+        for j in range(k + 1):
+            J[k, :, j] = d[j:k + 1].sum(axis=0)
+    return J
+
+
+def planar_mass_matrix(q, lengths, masses) -> np.ndarray:
+    """M(q) = Σ_k m_k J_kᵀ J_k of a planar chain of tip point masses, shape (n, n), kg·m²."""
+    J = planar_tip_jacobians(q, lengths)
+    return np.einsum("k,kai,kaj->ij", np.asarray(masses, dtype=float), J, J)
+
+
+def planar_gravity(q, lengths, masses, g: float = G) -> np.ndarray:
+    """g(q) = Σ_k m_k g ∂z_k/∂q of a planar chain of tip point masses, shape (n,), N·m."""
+    J = planar_tip_jacobians(q, lengths)
+    return g * np.einsum("k,kj->j", np.asarray(masses, dtype=float), J[:, 1, :])

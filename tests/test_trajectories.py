@@ -47,15 +47,18 @@ SMOOTH_M4 = 0.4 * np.pi**4  # max |q''''| of smooth_table: 0.3 π⁴ and 0.4 π�
 
 
 def fd_errors(trajectory: Trajectory, times: np.ndarray, h: float):
-    """Largest |FD(q) − q̇| and |FD(q̇) − q̈| over ``times``, central differences of step h."""
+    """Largest |FD(q) − q̇|, |FD(q̇) − q̈| over ``times`` (step h), and rounding bounds."""
     now = trajectory.sample(times)
     ahead = trajectory.sample(times + h)
     behind = trajectory.sample(times - h)
     v_error = np.abs((ahead.qd - behind.qd) / (2 * h) - now.vd).max()
     a_error = np.abs((ahead.vd - behind.vd) / (2 * h) - now.ad).max()
-    scale_q = np.abs(now.qd).max() + 1.0
-    scale_v = np.abs(now.vd).max() + 1.0
-    return v_error, a_error, scale_q, scale_v
+    # Rounding: eps·|q| in each value and eps·|t| in each shifted instant, over 2h.
+    t_max = np.abs(times).max() + h
+    q, v, a = (np.abs(x).max() + 1.0 for x in now)
+    v_rounding = 8 * EPS * (q + t_max * v) / h
+    a_rounding = 8 * EPS * (v + t_max * a) / h
+    return v_error, a_error, v_rounding, a_rounding
 
 
 def away_from(times: np.ndarray, kinks, margin: float) -> np.ndarray:
@@ -111,9 +114,9 @@ def test_derivatives_match_central_differences(kind):
     trajectory, jerk, snap, kinks = CASES[kind]
     times = away_from(FD_TIMES, kinks, 2 * H)
     assert times.size > 200
-    v_error, a_error, scale_q, scale_v = fd_errors(trajectory, times, H)
-    v_tol = H**2 / 6 * jerk + 8 * EPS * scale_q / H
-    a_tol = H**2 / 6 * snap + 8 * EPS * scale_v / H
+    v_error, a_error, v_rounding, a_rounding = fd_errors(trajectory, times, H)
+    v_tol = H**2 / 6 * jerk + v_rounding
+    a_tol = H**2 / 6 * snap + a_rounding
     assert v_error <= v_tol, (v_error, v_tol)
     assert a_error <= a_tol, (a_error, a_tol)
 
@@ -153,7 +156,9 @@ def test_paper_trajectory_is_the_closed_form_and_the_equivalent_sinusoid():
 
 
 def test_sinusoid_formula_with_offset_phase_and_broadcast():
-    trajectory = Sinusoid(amplitude=0.5, frequency=[0.25, 2.0], phase=np.pi / 6, offset=[1.0, -1.0], n=2)
+    trajectory = Sinusoid(
+        amplitude=0.5, frequency=[0.25, 2.0], phase=np.pi / 6, offset=[1.0, -1.0], n=2
+    )
     t = 0.8
     omega = 2 * np.pi * np.array([0.25, 2.0])
     qd, vd, ad = trajectory.evaluate(t)
@@ -281,7 +286,10 @@ def test_csv_tolerates_spaces_blank_lines_and_a_bom(tmp_path):
         ("t,a,,b\n0,1,2,3\n1,1,2,3\n", "row 1: column 3 has an empty name"),
         ("t,a,a\n0,1,2\n1,1,2\n", "row 1: joint name 'a' appears more than once"),
         ("t,q1,q2\n0.0,0.1,0.2\n", "needs at least 2 data rows after the header, got 1"),
-        ("t,q1,q2\n0.0,0.1,0.2\n0.5,0.1,abc\n1.0,0,0\n", "row 3, column 'q2': 'abc' is not a number"),
+        (
+            "t,q1,q2\n0.0,0.1,0.2\n0.5,0.1,abc\n1.0,0,0\n",
+            "row 3, column 'q2': 'abc' is not a number",
+        ),
         ("t,q1,q2\n0.0,0.1,0.2\n0.5,nan,0.3\n", "row 3, column 'q1': 'nan' is not finite"),
         ("t,q1,q2\n0.0,0.1,0.2\n0.5,0.1\n", "row 3: expected 3 cells (t and 2 joints), got 2"),
         (
@@ -318,8 +326,8 @@ def test_evaluate_into_and_sample_agree_with_evaluate(kind):
     trajectory = CASES[kind][0]
     times = np.concatenate([FD_TIMES[::10], [-10.0, 0.0, 1.5, 100.0]])
     samples = trajectory.sample(times)
-    qd, vd, ad = np.full(trajectory.n, np.nan), np.full(trajectory.n, np.nan), np.full(trajectory.n, np.nan)
-    buffers = (qd, vd, ad)
+    buffers = tuple(np.full(trajectory.n, np.nan) for _ in range(3))
+    qd, vd, ad = buffers
     for k, t in enumerate(times):
         point = trajectory.evaluate(t)
         assert trajectory.evaluate_into(float(t), qd, vd, ad) is None
@@ -368,7 +376,9 @@ def test_reprs():
     assert repr(Quintic([0.0, 1.0], [1.0, 2.5], 2.0, t_start=0.5)) == (
         "Quintic(q_start=[0, 1], q_goal=[1, 2.5], duration=2, t_start=0.5)"
     )
-    assert repr(Spline(SPLINE_TIMES, SPLINE_POINTS)) == "Spline(n=3, 5 waypoints, t in [0, 3.1] s, degree=3)"
+    assert repr(Spline(SPLINE_TIMES, SPLINE_POINTS)) == (
+        "Spline(n=3, 5 waypoints, t in [0, 3.1] s, degree=3)"
+    )
     assert repr(CsvTrajectory([0.0, 2.0], [[0.0], [1.0]], ["j1"])) == (
         "CsvTrajectory(arrays, joints=['j1'], 2 rows, t in [0, 2] s)"
     )
@@ -389,7 +399,9 @@ def test_parameters_are_read_only():
 
 # ---------------------------------------------------------------- check_limits
 
-PAPER_LIMITS = dict(lower=[-1.5, -2.5], upper=[1.5, 2.5], velocity_limit=[1.5, 2.5], joint_names=["q1", "q2"])
+PAPER_LIMITS = dict(
+    lower=[-1.5, -2.5], upper=[1.5, 2.5], velocity_limit=[1.5, 2.5], joint_names=["q1", "q2"]
+)
 
 
 def test_check_limits_passes_inside():
@@ -447,7 +459,12 @@ def test_check_limits_ignores_infinite_limits():
         (  # Negative velocity: −π sin(π t) < −3 from t = 0.4047 s.
             Sinusoid([0.5, 1.0], [0.25, 0.5], phase=[0.0, np.pi / 2]),
             3.0,
-            dict(lower=[-1, -1], upper=[1, 1], velocity_limit=[10, 3.0], joint_names=["shoulder", "elbow"]),
+            dict(
+                lower=[-1, -1],
+                upper=[1, 1],
+                velocity_limit=[10, 3.0],
+                joint_names=["shoulder", "elbow"],
+            ),
             "reference leaves the velocity limits: joint 'elbow' reaches -3.003 rad/s "
             "at t = 0.405 s, limits [-3.000, 3.000]",
         ),
@@ -465,7 +482,8 @@ def test_check_limits_messages(trajectory, duration, limits, message):
         check_limits(trajectory, duration, **limits)
     assert str(info.value) == message
     # The reported value is the reference at the reported time.
-    t, value = re.search(r"t = ([-\d.]+) s", message).group(1), re.search(r"reaches ([-\d.]+)", message).group(1)
+    t = re.search(r"t = ([-\d.]+) s", message).group(1)
+    value = re.search(r"reaches ([-\d.]+)", message).group(1)
     point = trajectory.evaluate(float(t))
     field = point.qd if "position" in message else point.vd
     assert np.isclose(field, float(value), atol=10 ** -(len(value.split(".")[1]))).any()
@@ -486,8 +504,10 @@ def test_check_limits_sampling_includes_both_ends():
     ("change", "error", "message"),
     [
         ({"lower": [-1.0]}, DimensionError,
-         "check_limits: lower must have shape (2,) for a trajectory with n = 2 joints, got shape (1,)"),
-        ({"upper": [1.5, np.nan]}, TrajectoryError, "check_limits: upper[1] is nan; use ±inf for no limit"),
+         "check_limits: lower must have shape (2,) for a trajectory with n = 2 joints, got shape "
+         "(1,)"),
+        ({"upper": [1.5, np.nan]}, TrajectoryError,
+         "check_limits: upper[1] is nan; use ±inf for no limit"),
         ({"lower": [2.0, -2.5]}, TrajectoryError,
          "check_limits: joint 'q1' has lower limit 2.0 above upper limit 1.5"),
         ({"velocity_limit": [1.5, -1.0]}, TrajectoryError,
@@ -495,7 +515,8 @@ def test_check_limits_sampling_includes_both_ends():
         ({"joint_names": ["q1"]}, DimensionError,
          "check_limits: joint_names has 1 names but the trajectory has n = 2 joints"),
         ({"duration": 0.0}, ConfigError, "check_limits: duration must be positive, got 0.0"),
-        ({"samples_per_second": -5}, ConfigError, "check_limits: samples_per_second must be positive, got -5.0"),
+        ({"samples_per_second": -5}, ConfigError,
+         "check_limits: samples_per_second must be positive, got -5.0"),
     ],
 )
 def test_check_limits_bad_arguments(change, error, message):
@@ -526,33 +547,45 @@ def test_check_limits_bad_arguments(change, error, message):
          "Sinusoid: amplitude must have at least one joint, got shape (0,)"),
         (lambda: Sinusoid([1, np.inf], 1.0), TrajectoryError,
          "Sinusoid: amplitude must be finite, but amplitude[1] = inf"),
-        (lambda: Sinusoid([1, 2], np.nan), TrajectoryError, "Sinusoid: frequency must be finite, got nan"),
-        (lambda: Sinusoid("abc", 1.0), TrajectoryError, "Sinusoid: amplitude must be numeric, got 'abc'"),
-        (lambda: Sinusoid(1.0, 1.0, n=0), ConfigError, "Sinusoid: n must be a positive integer, got 0"),
-        (lambda: Sinusoid(1.0, 1.0, n=2.5), ConfigError, "Sinusoid: n must be a positive integer, got 2.5"),
-        (lambda: Quintic([0, 0], [1, 1], -1.0), TrajectoryError, "Quintic: duration must be positive, got -1.0"),
-        (lambda: Quintic([0, 0], [1, 1], np.inf), TrajectoryError, "Quintic: duration must be finite, got inf"),
+        (lambda: Sinusoid([1, 2], np.nan), TrajectoryError,
+         "Sinusoid: frequency must be finite, got nan"),
+        (lambda: Sinusoid("abc", 1.0), TrajectoryError,
+         "Sinusoid: amplitude must be numeric, got 'abc'"),
+        (lambda: Sinusoid(1.0, 1.0, n=0), ConfigError,
+         "Sinusoid: n must be a positive integer, got 0"),
+        (lambda: Sinusoid(1.0, 1.0, n=2.5), ConfigError,
+         "Sinusoid: n must be a positive integer, got 2.5"),
+        (lambda: Quintic([0, 0], [1, 1], -1.0), TrajectoryError,
+         "Quintic: duration must be positive, got -1.0"),
+        (lambda: Quintic([0, 0], [1, 1], np.inf), TrajectoryError,
+         "Quintic: duration must be finite, got inf"),
         (lambda: Quintic([0, 0], [1, 1, 1], 1.0), DimensionError,
          "Quintic: q_start has shape (2,) but q_goal has shape (3,)"),
-        (lambda: Quintic(0.0, 1.0, 1.0), DimensionError, "Quintic: q_start must have shape (n,), got shape ()"),
+        (lambda: Quintic(0.0, 1.0, 1.0), DimensionError,
+         "Quintic: q_start must have shape (n,), got shape ()"),
         (lambda: Quintic([0, 0], [1, np.nan], 1.0), TrajectoryError,
          "Quintic: q_goal must be finite, but q_goal[1] = nan"),
         (lambda: Quintic([0, 0], [1, 1], 1.0, t_start=[0.0]), DimensionError,
          "Quintic: t_start must be a scalar, got shape (1,)"),
         (lambda: Spline([0.0, 1.0, 1.0], np.zeros((3, 2))), TrajectoryError,
-         "Spline: times must be strictly increasing, but times[2] = 1.0 is not greater than times[1] = 1.0"),
-        (lambda: Spline([0.0], np.zeros((1, 2))), TrajectoryError, "Spline: times needs at least 2 entries, got 1"),
+         "Spline: times must be strictly increasing, but times[2] = 1.0 is not greater than "
+         "times[1] = 1.0"),
+        (lambda: Spline([0.0], np.zeros((1, 2))), TrajectoryError,
+         "Spline: times needs at least 2 entries, got 1"),
         (lambda: Spline([[0.0, 1.0]], np.zeros((2, 2))), DimensionError,
          "Spline: times must have shape (K,), got shape (1, 2)"),
         (lambda: Spline([0.0, 1.0, 2.0], np.zeros(3)), DimensionError,
-         "Spline: times has shape (3,) so waypoints must have shape (3, n) with n >= 1, got shape (3,)"),
+         "Spline: times has shape (3,) so waypoints must have shape (3, n) with n >= 1, got shape "
+         "(3,)"),
         (lambda: Spline([0.0, 1.0, 2.0], np.zeros((2, 2))), DimensionError,
-         "Spline: times has shape (3,) so waypoints must have shape (3, n) with n >= 1, got shape (2, 2)"),
+         "Spline: times has shape (3,) so waypoints must have shape (3, n) with n >= 1, got shape "
+         "(2, 2)"),
         (lambda: Spline([0.0, 1.0], [[0.0, 1.0], [np.nan, 0.0]]), TrajectoryError,
          "Spline: waypoints must be finite, but waypoints[1, 0] = nan"),
         (lambda: Spline([0.0, np.inf], np.zeros((2, 1))), TrajectoryError,
          "Spline: times must be finite, but times[1] = inf"),
-        (lambda: Spline([0.0, 1.0], np.zeros((2, 1)), degree=4), ConfigError, "Spline: degree must be 3 or 5, got 4"),
+        (lambda: Spline([0.0, 1.0], np.zeros((2, 1)), degree=4), ConfigError,
+         "Spline: degree must be 3 or 5, got 4"),
         (lambda: CsvTrajectory([0.0, 1.0], np.zeros((2, 2)), ["a"]), DimensionError,
          "CsvTrajectory: joint_names has 1 names but the trajectory has n = 2 joints"),
         (lambda: CsvTrajectory([0.0, 1.0], np.zeros((2, 2)), ["a", "a"]), ConfigError,
@@ -562,11 +595,15 @@ def test_check_limits_bad_arguments(change, error, message):
         (lambda: CsvTrajectory([0.0, 1.0], np.zeros((2, 1)), [0.5]), ConfigError,
          "CsvTrajectory: joint_names[0] must be a non-empty string, got 0.5"),
         (lambda: CsvTrajectory([1.0, 0.0], np.zeros((2, 1)), ["a"]), TrajectoryError,
-         "CsvTrajectory: times must be strictly increasing, but times[1] = 0.0 is not greater than times[0] = 1.0"),
+         "CsvTrajectory: times must be strictly increasing, but times[1] = 0.0 is not greater "
+         "than times[0] = 1.0"),
         (lambda: CsvTrajectory([0.0, 1.0], np.zeros(2), ["a"]), DimensionError,
-         "CsvTrajectory: times has shape (2,) so positions must have shape (2, n) with n >= 1, got shape (2,)"),
-        (lambda: PaperTrajectory().evaluate(math.nan), TrajectoryError, "evaluate: t must be finite, got nan"),
-        (lambda: PaperTrajectory().evaluate("0.5"), TrajectoryError, "evaluate: t must be a number, got '0.5'"),
+         "CsvTrajectory: times has shape (2,) so positions must have shape (2, n) with n >= 1, "
+         "got shape (2,)"),
+        (lambda: PaperTrajectory().evaluate(math.nan), TrajectoryError,
+         "evaluate: t must be finite, got nan"),
+        (lambda: PaperTrajectory().evaluate("0.5"), TrajectoryError,
+         "evaluate: t must be a number, got '0.5'"),
         (lambda: PaperTrajectory().sample([[0.0, 1.0]]), DimensionError,
          "sample: times must have shape (K,), got shape (1, 2)"),
         (lambda: PaperTrajectory().sample([0.0, np.inf]), TrajectoryError,

@@ -134,7 +134,9 @@ def as_joint_names(value: Sequence[str], n: int, owner: str) -> tuple[str, ...]:
         raise ConfigError(f"{owner}: joint_names must be a sequence of strings, got {value!r}")
     names = tuple(value)
     if len(names) != n:
-        raise DimensionError(f"{owner}: joint_names has {len(names)} names but the trajectory has n = {n} joints")
+        raise DimensionError(
+            f"{owner}: joint_names has {len(names)} names but the trajectory has n = {n} joints"
+        )
     for i, name in enumerate(names):
         if not isinstance(name, str) or not name.strip():
             raise ConfigError(f"{owner}: joint_names[{i}] must be a non-empty string, got {name!r}")

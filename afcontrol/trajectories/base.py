@@ -122,7 +122,9 @@ class Trajectory(ABC):
             raise DimensionError(f"sample: times must have shape (K,), got shape {ts.shape}")
         if not np.all(np.isfinite(ts)):
             k = int(np.argmax(~np.isfinite(ts)))
-            raise TrajectoryError(f"sample: times must be finite, but times[{k}] = {float(ts[k])!r}")
+            raise TrajectoryError(
+                f"sample: times must be finite, but times[{k}] = {float(ts[k])!r}"
+            )
         qd = np.empty((ts.shape[0], self.n))
         vd = np.empty_like(qd)
         ad = np.empty_like(qd)

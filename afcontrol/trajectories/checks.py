@@ -72,7 +72,8 @@ def check_limits(
     if np.any(low > high):
         j = int(np.argmax(low > high))
         raise TrajectoryError(
-            f"{_OWNER}: joint {names[j]!r} has lower limit {float(low[j])!r} above upper limit {float(high[j])!r}"
+            f"{_OWNER}: joint {names[j]!r} has lower limit {float(low[j])!r} "
+            f"above upper limit {float(high[j])!r}"
         )
     if np.any(vmax < 0.0):
         j = int(np.argmax(vmax < 0.0))

@@ -94,14 +94,17 @@ class CsvTrajectory(Spline):
         where = f"trajectory CSV '{source}'"
         try:
             with source.open(newline="", encoding="utf-8-sig") as handle:
-                rows = [(number, row) for number, row in enumerate(csv.reader(handle), start=1)]
+                reader = csv.reader(handle)
+                rows = [(reader.line_num, row) for row in reader]
         except FileNotFoundError:
             raise TrajectoryError(f"{where}: file not found") from None
         except (OSError, UnicodeDecodeError, csv.Error) as error:
             raise TrajectoryError(f"{where}: cannot be read ({error})") from None
         rows = [(number, row) for number, row in rows if any(cell.strip() for cell in row)]
         if not rows:
-            raise TrajectoryError(f"{where}: file is empty, expected a header row 't,<joint names>'")
+            raise TrajectoryError(
+                f"{where}: file is empty, expected a header row 't,<joint names>'"
+            )
 
         header_number, header = rows[0]
         header = [cell.strip() for cell in header]
@@ -112,10 +115,14 @@ class CsvTrajectory(Spline):
             )
         names = header[1:]
         if not names:
-            raise TrajectoryError(f"{where}, row {header_number}: the header names no joint column after 't'")
+            raise TrajectoryError(
+                f"{where}, row {header_number}: the header names no joint column after 't'"
+            )
         for column, name in enumerate(names, start=2):
             if not name:
-                raise TrajectoryError(f"{where}, row {header_number}: column {column} has an empty name")
+                raise TrajectoryError(
+                    f"{where}, row {header_number}: column {column} has an empty name"
+                )
         for column, name in enumerate(names, start=2):
             if names.index(name) + 2 != column:
                 raise TrajectoryError(
@@ -124,13 +131,15 @@ class CsvTrajectory(Spline):
 
         data = rows[1:]
         if len(data) < 2:
-            raise TrajectoryError(f"{where}: needs at least 2 data rows after the header, got {len(data)}")
+            raise TrajectoryError(
+                f"{where}: needs at least 2 data rows after the header, got {len(data)}"
+            )
         table = np.empty((len(data), len(header)))
         for k, (number, row) in enumerate(data):
             if len(row) != len(header):
                 raise TrajectoryError(
-                    f"{where}, row {number}: expected {len(header)} cells (t and {len(names)} joints), "
-                    f"got {len(row)}"
+                    f"{where}, row {number}: expected {len(header)} cells "
+                    f"(t and {len(names)} joints), got {len(row)}"
                 )
             for column, (label, cell) in enumerate(zip(header, row)):
                 try:

@@ -91,12 +91,15 @@ class Sinusoid(Trajectory):
                     "pass n= or an amplitude of shape (n,)"
                 )
             if amp.shape[0] == 0:
-                raise DimensionError(f"{owner}: amplitude must have at least one joint, got shape (0,)")
+                raise DimensionError(
+                    f"{owner}: amplitude must have at least one joint, got shape (0,)"
+                )
             n_joints = amp.shape[0]
             for name, array in raw.items():
                 if array.ndim == 1 and array.shape != amp.shape:
                     raise DimensionError(
-                        f"{owner}: amplitude has shape {amp.shape} but {name} has shape {array.shape}"
+                        f"{owner}: amplitude has shape {amp.shape} "
+                        f"but {name} has shape {array.shape}"
                     )
         else:
             n_joints = as_positive_int(n, "n", owner)

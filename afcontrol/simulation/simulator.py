@@ -1,0 +1,285 @@
+"""Fixed-step simulation of a controlled arm with an explicit zero-order hold.
+
+The plant is integrated at ``dt_sim`` (RK4 or semi-implicit Euler); the
+controller runs every ``dt_control`` (an integer multiple of ``dt_sim``) and
+its torque is held in between. The disturbance is evaluated at the
+integrator's stage times. The run returns a :class:`Result`; a non-finite or
+runaway state stops it with a message, keeping what was computed.
+"""
+
+from __future__ import annotations
+
+import platform
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from afcontrol.errors import SimulationError
+from afcontrol.simulation.kernels import axpy_into, euler_update, first_bad, rk4_combine, rk4_increment
+from afcontrol.simulation.result import Result
+
+INTEGRATORS = ("rk4", "euler")
+_CHUNK = 2048  # control steps per disturbance table
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Timing of a run.
+
+    Attributes:
+        duration: Simulated time T (s), > 0.
+        dt_sim: Integration step (s), > 0.
+        dt_control: Control period (s), an integer multiple of dt_sim.
+        log_every: Record every k-th control step (k >= 1).
+    """
+
+    duration: float
+    dt_sim: float
+    dt_control: float | None = None
+    log_every: int = 1
+
+    def __post_init__(self):
+        for name in ("duration", "dt_sim"):
+            x = getattr(self, name)
+            if not (isinstance(x, (int, float)) and np.isfinite(x) and x > 0):
+                raise SimulationError(f"{name} must be a positive number of seconds, got {x!r}")
+        dtc = self.dt_sim if self.dt_control is None else self.dt_control
+        if not (isinstance(dtc, (int, float)) and np.isfinite(dtc) and dtc > 0):
+            raise SimulationError(f"dt_control must be a positive number of seconds, got {dtc!r}")
+        ratio = dtc / self.dt_sim
+        if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+            raise SimulationError(f"dt_control = {dtc:g} s must be an integer multiple of dt_sim = {self.dt_sim:g} s "
+                                  f"(ratio {ratio:.6g})")
+        object.__setattr__(self, "dt_control", float(dtc))
+        if isinstance(self.log_every, bool) or not isinstance(self.log_every, (int, np.integer)) or self.log_every < 1:
+            raise SimulationError(f"log_every must be an integer >= 1, got {self.log_every!r}")
+        steps = self.duration / dtc
+        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+            raise SimulationError(f"duration = {self.duration:g} s must be a whole number of control periods "
+                                  f"dt_control = {dtc:g} s")
+
+    @property
+    def substeps(self) -> int:
+        """Integration steps per control period."""
+        return int(round(self.dt_control / self.dt_sim))
+
+    @property
+    def control_steps(self) -> int:
+        """Number of controller calls, duration / dt_control."""
+        return int(round(self.duration / self.dt_control))
+
+
+def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v0=None, integrator: str = "rk4",
+             runaway_velocity: float = 1e4, progress="auto", callback=None, callback_every: int = 0,
+             metadata: dict | None = None) -> Result:
+    """Run one tracking simulation.
+
+    Args:
+        robot: Nominal :class:`~afcontrol.model.RobotModel` (for the reference
+            configuration and the lumped uncertainty f; the controller has its own).
+        plant: :class:`~afcontrol.plant.Plant` (the truth).
+        controller: A :class:`~afcontrol.controllers.Controller` on ``robot``.
+        trajectory: A :class:`~afcontrol.trajectories.Trajectory` with n = robot.nv.
+        timing: :class:`Timing`.
+        q0: Initial joint coordinates (nv,), rad; default: the reference at t = 0.
+        v0: Initial velocity (nv,); default: zero.
+        integrator: "rk4" (default) or "euler" (semi-implicit).
+        runaway_velocity: |q̇| (rad/s) beyond which the run is declared diverged.
+        progress: True, False or "auto" (a tqdm bar when the run takes more than ~3 s).
+        callback: Optional ``callback(t, q_config, q_d_config)`` called every
+            ``callback_every`` control steps (for live viewers; it must not
+            change the arrays).
+        metadata: Extra JSON-able metadata stored in the result.
+
+    Returns:
+        A :class:`Result`; ``success`` is False if the run diverged.
+    """
+    if integrator not in INTEGRATORS:
+        raise SimulationError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+    n, nq = robot.nv, robot.nq
+    if trajectory.n != n:
+        raise SimulationError(f"trajectory has {trajectory.n} joints, the robot has {n}")
+    if controller.n != n or plant.nv != n:
+        raise SimulationError(f"controller ({controller.n}) and plant ({plant.nv}) joint counts must equal the "
+                              f"robot's ({n})")
+    vs = robot.is_vector_space
+    h = timing.dt_sim
+    dtc = timing.dt_control
+    n_sub = timing.substeps
+    N = timing.control_steps
+    K = (N + timing.log_every - 1) // timing.log_every
+    names = robot.joint_names
+
+    qd_c, vd, ad = np.zeros(n), np.zeros(n), np.zeros(n)
+    trajectory.evaluate_into(0.0, qd_c, vd, ad)
+    q_coords0 = qd_c.copy() if q0 is None else np.asarray(q0, dtype=float)
+    if q_coords0.shape != (n,) or not np.all(np.isfinite(q_coords0)):
+        raise SimulationError(f"q0 must be {n} finite joint coordinates, got {np.asarray(q0).tolist()}")
+    q = robot.configuration(q_coords0)
+    v = np.zeros(n) if v0 is None else np.array(v0, dtype=float)
+    if v.shape != (n,) or not np.all(np.isfinite(v)):
+        raise SimulationError(f"v0 must be {n} finite joint velocities, got {np.asarray(v0).tolist()}")
+
+    # logs
+    L = {name: np.zeros((K, n)) for name in ("q", "v", "a", "q_d", "v_d", "a_d", "tau", "tau_d", "f")}
+    t_log = np.zeros(K)
+    D = controller.diag.size
+    diag_log = np.zeros((K, D))
+    # scratch
+    a1, a2, a3, a4 = (np.zeros(n) for _ in range(4))
+    v2, v3, v4 = (np.zeros(n) for _ in range(3))
+    qs = np.zeros(nq)
+    dq = np.zeros(n)
+    tau_hold = np.zeros(n)
+    nominal = robot.model
+    ndata = nominal.createData()
+    events: list[str] = []
+
+    plant.reset()
+    controller.reset()
+    accel = plant.acceleration_into
+    message, success, k_done = "completed", True, 0
+    start = time.perf_counter()
+    bar, next_check = None, min(N, 200)
+    row = 0
+    table = None
+    for k in range(N):
+        t = k * dtc
+        if k % _CHUNK == 0:
+            table = _disturbance_table(plant, k * dtc, min(_CHUNK, N - k), n_sub, h)
+        if plant.next_event_time <= t + 1e-12:
+            events.extend(plant.apply_events(t + 1e-12))
+        trajectory.evaluate_into(t, qd_c, vd, ad)
+        qd = qd_c if vs else robot.configuration(qd_c)
+        tau = controller.compute(t, q, v, qd, vd, ad)
+        bad = first_bad(tau, np.inf)
+        if bad >= 0:
+            message = f"controller returned a non-finite torque at t = {t:.4f} s on joint {names[bad]!r}"
+            success = False
+            break
+        tau_hold[:] = tau
+        kk = k % _CHUNK
+        log_now = k % timing.log_every == 0
+        for s in range(n_sub):
+            ts = table[kk, s]
+            if integrator == "rk4":
+                accel(q, v, tau_hold, ts[0], a1)
+                if s == 0 and log_now:
+                    _log(L, row, q, v, a1, qd_c, vd, ad, tau_hold, ts[0], robot, plant, nominal, ndata, vs)
+                    t_log[row] = t
+                    diag_log[row] = controller.diag
+                    row += 1
+                axpy_into(v, 0.5 * h, a1, v2)
+                _stage(q, 0.5 * h, v, qs, nominal, vs)
+                accel(qs, v2, tau_hold, ts[1], a2)
+                axpy_into(v, 0.5 * h, a2, v3)
+                _stage(q, 0.5 * h, v2, qs, nominal, vs)
+                accel(qs, v3, tau_hold, ts[1], a3)
+                axpy_into(v, h, a3, v4)
+                _stage(q, h, v3, qs, nominal, vs)
+                accel(qs, v4, tau_hold, ts[2], a4)
+                if vs:
+                    rk4_combine(q, v, v2, v3, v4, a1, a2, a3, a4, h)
+                else:
+                    rk4_increment(v, v2, v3, v4, a1, a2, a3, a4, h, dq)
+                    q[:] = pin.integrate(nominal, q, dq)
+            else:
+                accel(q, v, tau_hold, ts[0], a1)
+                if s == 0 and log_now:
+                    _log(L, row, q, v, a1, qd_c, vd, ad, tau_hold, ts[0], robot, plant, nominal, ndata, vs)
+                    t_log[row] = t
+                    diag_log[row] = controller.diag
+                    row += 1
+                if vs:
+                    euler_update(q, v, a1, h)
+                else:
+                    axpy_into(v, h, a1, v)
+                    q[:] = pin.integrate(nominal, q, h * v)
+        k_done = k + 1
+        bad = first_bad(v, runaway_velocity)
+        if bad >= 0 or first_bad(q, 1e6) >= 0:
+            t_end = (k + 1) * dtc
+            if bad >= 0:
+                what = "is not finite" if not np.isfinite(v[bad]) else f"reached {v[bad]:.3g} rad/s"
+                message = (f"simulation diverged at t = {t_end:.4f} s: joint {names[bad]!r} velocity {what} "
+                           f"(runaway limit {runaway_velocity:g} rad/s)")
+            else:
+                j = first_bad(q, 1e6)
+                message = f"simulation diverged at t = {t_end:.4f} s: joint {names[j % n]!r} position is not finite"
+            success = False
+            break
+        if callback is not None and callback_every and k % callback_every == 0:
+            callback(t, q, qd)
+        if k + 1 == next_check and bar is None and progress:
+            elapsed = time.perf_counter() - start
+            if progress is True or elapsed / (k + 1) * N > 3.0:
+                from tqdm import tqdm
+
+                bar = tqdm(total=N, initial=k + 1, unit="step", desc="simulating", leave=False, mininterval=0.5)
+            next_check = -1
+        if bar is not None and k % 200 == 0:
+            bar.update(200 if k else 0)
+    if bar is not None:
+        bar.close()
+    wall = time.perf_counter() - start
+    meta = {
+        "robot": {"name": robot.name, "origin": robot.origin, "nq": nq, "nv": n, "locked": robot.locked},
+        "plant": plant.to_dict(),
+        "controller": {"name": controller.name, "params": controller.params(), "repr": repr(controller)},
+        "trajectory": trajectory.to_dict(),
+        "timing": {"duration": timing.duration, "dt_sim": h, "dt_control": dtc, "log_every": timing.log_every,
+                   "integrator": integrator, "control_steps_done": k_done},
+        "events": events,
+        "wall_time": wall,
+        "real_time_factor": (k_done * dtc) / wall if wall > 0 else float("inf"),
+        "versions": _versions(),
+        "diag_layout": {key: [off, list(shape)] for key, (off, shape) in controller.diag_layout.items()},
+    }
+    meta.update(metadata or {})
+    diagnostics = {}
+    for key, (off, shape) in controller.diag_layout.items():
+        size = int(np.prod(shape)) if shape else 1
+        diagnostics[key] = diag_log[:row, off:off + size].reshape((row, *shape))
+    return Result(t=t_log[:row].copy(), **{k2: arr[:row].copy() for k2, arr in L.items()}, diagnostics=diagnostics,
+                  joint_names=names, success=success, message=message, metadata=meta)
+
+
+def _stage(q, c, vel, out, model, vs):
+    if vs:
+        axpy_into(q, c, vel, out)
+    else:
+        out[:] = pin.integrate(model, q, c * vel)
+
+
+def _log(L, row, q, v, a, qd_c, vd, ad, tau, tau_d, robot, plant, nominal, ndata, vs):
+    L["q"][row] = q if vs else robot.coordinates(q)
+    L["v"][row] = v
+    L["a"][row] = a
+    L["q_d"][row] = qd_c
+    L["v_d"][row] = vd
+    L["a_d"][row] = ad
+    L["tau"][row] = tau
+    L["tau_d"][row] = tau_d
+    applied = plant.applied_torque(tau) if plant.has_torque_limit else tau
+    # f = q̈ − M0⁻¹(sat(τ) + τ_d − h0) = q̈ − ABA0(q, q̇, sat(τ) + τ_d)   (eq. 6)
+    L["f"][row] = a - pin.aba(nominal, ndata, q, v, applied + tau_d)
+
+
+def _disturbance_table(plant, t0, steps, n_sub, h):
+    """τ_d at every stage time of the next ``steps`` control periods: (steps, n_sub, 3, n)."""
+    base = t0 + h * np.arange(steps * n_sub)
+    times = np.stack([base, base + 0.5 * h, base + h], axis=1).ravel()
+    vals = plant.disturbance.sample(times)
+    return np.ascontiguousarray(vals.reshape(steps, n_sub, 3, plant.nv))
+
+
+def _versions() -> dict:
+    import numba
+    import scipy
+
+    import afcontrol
+
+    return {"afcontrol": afcontrol.__version__, "pinocchio": pin.__version__, "numpy": np.__version__,
+            "scipy": scipy.__version__, "numba": numba.__version__, "python": platform.python_version()}
