@@ -425,7 +425,10 @@ def test_wrong_shapes_are_refused():
     rb = RuleBase.paper(2, "full")
     cases = [
         (lambda: rb.basis(np.zeros(3)), "RuleBase.basis: expected x of shape (4,), got (3,)"),
-        (lambda: rb.basis(np.zeros((4, 1))), "RuleBase.basis: expected x of shape (4,), got (4, 1)"),
+        (
+            lambda: rb.basis(np.zeros((4, 1))),
+            "RuleBase.basis: expected x of shape (4,), got (4, 1)",
+        ),
         (
             lambda: rb.basis_into(np.zeros(4), np.zeros(625)),
             "RuleBase.basis_into: expected out of shape (1, 625), got (625,)",

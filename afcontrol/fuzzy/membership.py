@@ -147,7 +147,9 @@ class GaussianSets:
                 f"got {widths.shape}"
             )
         if not np.all(np.isfinite(widths) & (widths > 0.0)):
-            raise ConfigError(f"GaussianSets: widths must be positive and finite, got {_fmt(widths)}")
+            raise ConfigError(
+                f"GaussianSets: widths must be positive and finite, got {_fmt(widths)}"
+            )
         if np.any(widths < MIN_WIDTH):
             raise ConfigError(
                 f"GaussianSets: widths must be at least {MIN_WIDTH!r}, got {_fmt(widths)}"
@@ -217,7 +219,9 @@ class GaussianSets:
                 ``levels`` is not an integer >= 2.
         """
         if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 2:
-            raise ConfigError(f"GaussianSets.spread: levels must be an integer >= 2, got {levels!r}")
+            raise ConfigError(
+                f"GaussianSets.spread: levels must be an integer >= 2, got {levels!r}"
+            )
         lo_f, hi_f = float(lo), float(hi)
         if not (math.isfinite(lo_f) and math.isfinite(hi_f) and lo_f < hi_f):
             raise ConfigError(
@@ -283,8 +287,11 @@ class GaussianSets:
             sciw = c * siw
 
             def gap(j: int, m: NDArray[np.int64]) -> NDArray[np.float64]:
-                # d_j - d_m without cancellation: the x terms cancel exactly
-                # when both levels have the same side and width.
+                """d_j - d_m without cancellation.
+
+                The x terms cancel exactly when both levels lie on the same
+                side of x and have the same width.
+                """
                 siw_m = np.take_along_axis(siw, m[..., None], axis=-1)[..., 0]
                 sciw_m = np.take_along_axis(sciw, m[..., None], axis=-1)[..., 0]
                 return xs * (siw[..., j] - siw_m) - (sciw[..., j] - sciw_m)
@@ -320,7 +327,9 @@ class GaussianSets:
         return f"GaussianSets(centres={_fmt(self.centres)}, widths={_fmt(self.widths)}{labels})"
 
 
-def _check_point(x: ArrayLike, sets_list: Sequence[GaussianSets], where: str) -> NDArray[np.float64]:
+def _check_point(
+    x: ArrayLike, sets_list: Sequence[GaussianSets], where: str
+) -> NDArray[np.float64]:
     x = np.asarray(x, dtype=np.float64)
     k = len(sets_list)
     if k < 1:

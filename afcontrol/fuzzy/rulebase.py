@@ -143,7 +143,11 @@ class RuleBase:
     ) -> None:
         n = _check_n(n, "RuleBase")
         layout = _check_layout(layout)
-        if isinstance(max_rules, bool) or not isinstance(max_rules, (int, np.integer)) or max_rules < 1:
+        if (
+            isinstance(max_rules, bool)
+            or not isinstance(max_rules, (int, np.integer))
+            or max_rules < 1
+        ):
             raise ConfigError(f"RuleBase: max_rules must be a positive integer, got {max_rules!r}")
         sets = tuple(sets)
         n_in = 2 * n
@@ -301,7 +305,9 @@ class RuleBase:
             int64 array of length Π_{j in group g} L_j.
         """
         if not 0 <= g < self.n_groups:
-            raise DimensionError(f"RuleBase.active_rules: expected 0 <= g < {self.n_groups}, got {g}")
+            raise DimensionError(
+                f"RuleBase.active_rules: expected 0 <= g < {self.n_groups}, got {g}"
+            )
         idx = np.zeros(1, dtype=np.int64)
         for j in self.group_inputs[g]:
             idx = (idx[:, None] * self._lmax + np.arange(self.nlev[j])[None, :]).ravel()

@@ -1,0 +1,86 @@
+"""The ``afcontrol`` command: a thin dispatcher over the library.
+
+Every input error becomes one line ``afcontrol: error: ...`` on stderr and exit
+code 2; heavy imports happen inside each subcommand.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from afcontrol.errors import AfcontrolError
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="afcontrol", description="Adaptive fuzzy sliding-mode control of robot arms.")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    sub.add_parser("robots", help="list the example-robot-data arms")
+
+    s = sub.add_parser("inspect", help="describe a robot model (URDF file or example-robot-data name)")
+    s.add_argument("source")
+    s.add_argument("--joints", nargs="+", help="joints to control (the others are locked)")
+    s.add_argument("--locked", nargs="+", help="joints to lock")
+    s.add_argument("--package-dir", action="append", default=[], help="extra folder for package:// meshes")
+
+    def run_like(sp):
+        sp.add_argument("scenario", help="scenario TOML file")
+        sp.add_argument("--out", help="output folder (default: results/<scenario name>)")
+        sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a scenario key, e.g. --set plant.error.p=0.5 (VALUE is TOML)")
+        sp.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+
+    s = sub.add_parser("run", help="run a scenario: result, metrics and plots")
+    run_like(s)
+    s.add_argument("--controller", help="replace the scenario's controller (registry name)")
+    s.add_argument("--csv", action="store_true", help="also write result.csv")
+    s.add_argument("--view", action="store_true", help="stream the run live to a Meshcat page on 127.0.0.1")
+    s.add_argument("--html", metavar="FILE", help="export the animated run as one self-contained HTML file")
+    s.add_argument("--fps", type=float, default=30.0, help="frames per second of the viewer/HTML (default 30)")
+
+    s = sub.add_parser("compare", help="run one scenario under several controllers")
+    run_like(s)
+    s.add_argument("--controllers", nargs="+", required=True, help="registry names")
+
+    s = sub.add_parser("paper", help="reproduce the paper's section 4 (Figures 4 and 5)")
+    s.add_argument("--out", default="results/paper", help="output folder (default results/paper)")
+    s.add_argument("--html", metavar="FILE", help="also export the 20 %% adaptive run as HTML")
+    s.add_argument("--no-beyond", action="store_true", help="skip the 'beyond the paper' part")
+
+    s = sub.add_parser("view", help="replay a saved result in Meshcat (127.0.0.1) or export it as HTML")
+    s.add_argument("result", help="a result.npz written by run")
+    s.add_argument("--html", metavar="FILE", help="write a self-contained HTML file instead of serving")
+    s.add_argument("--fps", type=float, default=30.0)
+    s.add_argument("--port", type=int, default=7000, help="web port on 127.0.0.1 (default 7000)")
+
+    s = sub.add_parser("sweep", help="run a sweep file (grid / random draws) over a base scenario")
+    s.add_argument("sweep", help="sweep TOML file")
+    s.add_argument("--out", help="output folder (default: results/<sweep name>)")
+    s.add_argument("--workers", type=int, default=None, help="local worker processes (default: all cores)")
+    s.add_argument("--scheduler", help="Dask scheduler address (tcp://host:port) instead of local processes")
+    s.add_argument("--resume", action="store_true", help="skip runs already in the results table")
+    return p
+
+
+def main(argv=None) -> int:
+    """Entry point; returns the exit code."""
+    args = _parser().parse_args(argv)
+    try:
+        from afcontrol.cli import commands
+
+        return getattr(commands, "cmd_" + args.command)(args)
+    except AfcontrolError as exc:
+        print(f"afcontrol: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("afcontrol: interrupted", file=sys.stderr)
+        return 130
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

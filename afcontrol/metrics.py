@@ -1,0 +1,432 @@
+"""Performance metrics of a run: tracking error, torque effort, chattering, estimate quality.
+
+Metrics consume a :class:`~afcontrol.simulation.Result`; they never drive a
+simulation. This module needs numpy only (no matplotlib).
+
+Notation: the result logs K rows at times t_k (s) with the spacing
+dt_log = dt_control · log_every (``metadata['timing']``); e_k ∈ Rⁿ is the
+tracking error (``diagnostics['e']`` when the controller logged it, which is
+wrapped to (−π, π] on continuous joints, else q − q_d), τ_k ∈ Rⁿ the
+commanded torque. Every metric is per joint, an array (n,):
+
+    RMS(e)      = sqrt( (1/K) Σ_k e_k² )                     rad
+    max |e|     = max_k |e_k|                                rad
+    IAE         = Σ_k |e_k| dt_log   (rectangle rule)        rad·s
+    RMS(τ)      = sqrt( (1/K) Σ_k τ_k² ),  peak = max_k |τ_k| N·m
+    TV(τ)       = Σ_k |τ_{k+1} − τ_k|                        N·m
+    chattering  = TV(τ) / ((K − 1) · log_every)              N·m per control step
+    R²          = 1 − Σ(f − f̂)² / Σ(f − mean f)²             (window rows only)
+
+Units are those of revolute joints; prismatic joints use m and N instead of
+rad and N·m.
+
+The window metrics use the rows with t0 ≤ t_k ≤ t1; the default window is the
+second half of the run, [T/2, T], T the last logged time (precisely the upper
+half of [t_0, T], the same when the run starts at t = 0).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from afcontrol.errors import ConfigError, DimensionError
+
+#: Per-joint array fields of :class:`Metrics`, in display order.
+ARRAY_FIELDS = ("rms_error", "max_error", "rms_error_window", "max_error_window", "iae", "rms_torque",
+                "peak_torque", "chattering", "total_variation", "r2_window")
+
+#: Column header and number format of each field in :func:`metrics_table`.
+TABLE_COLUMNS = {
+    "rms_error": ("RMS e (rad)", ".3e"),
+    "max_error": ("max abs e (rad)", ".3e"),
+    "rms_error_window": ("RMS e, window (rad)", ".3e"),
+    "max_error_window": ("max abs e, window (rad)", ".3e"),
+    "iae": ("IAE (rad·s)", ".3e"),
+    "rms_torque": ("RMS τ (N·m)", ".4g"),
+    "peak_torque": ("peak abs τ (N·m)", ".4g"),
+    "chattering": ("chattering (N·m/step)", ".3g"),
+    "total_variation": ("TV τ (N·m)", ".4g"),
+    "r2_window": ("R² of f̂, window", ".4f"),
+}
+
+#: Fields shown by default in :func:`metrics_table`.
+DEFAULT_TABLE_FIELDS = ("rms_error_window", "max_error_window", "rms_torque", "chattering", "r2_window")
+
+_TIME_TOL = 1e-12  # s, same tolerance as Result.window
+
+
+@dataclass(frozen=True, eq=False)
+class Metrics:
+    """Metrics of one run. Every array is (n,), one value per joint, read-only.
+
+    Attributes:
+        joint_names: n joint names.
+        controller: Controller name (``metadata['controller']['name']``), or "unknown".
+        window: (t0, t1) in s, the window actually used.
+        dt_log: Logged row spacing dt_control · log_every, s (NaN if unknown).
+        rms_error: RMS tracking error over the whole run, rad.
+        max_error: max |e| over the whole run, rad.
+        rms_error_window: RMS tracking error over the window, rad.
+        max_error_window: max |e| over the window, rad.
+        iae: ∫|e| dt over the whole run by the rectangle rule, rad·s.
+        rms_torque: RMS of the commanded torque τ, N·m.
+        peak_torque: max |τ|, N·m.
+        chattering: Mean |Δτ| per control step, N·m. Computed from
+            consecutive logged rows divided by log_every, so with log
+            decimation (log_every > 1) it is approximate: switching faster
+            than the logging is under-counted. NaN for a single-row run.
+        total_variation: Σ|Δτ| over consecutive logged rows, N·m (a lower
+            bound of the true total variation when log_every > 1).
+        r2_window: R² of f̂ against the true f over the window (see
+            :func:`r2_score`), or None when the run has no ``diagnostics['fhat']``
+            (non-adaptive controllers).
+        wall_time: Wall-clock time of the run, s (NaN if not recorded).
+        real_time_factor: Simulated time / wall time (NaN if not recorded).
+        success: False if the run diverged.
+        message: The run's final message.
+    """
+
+    joint_names: tuple
+    controller: str
+    window: tuple
+    dt_log: float
+    rms_error: np.ndarray
+    max_error: np.ndarray
+    rms_error_window: np.ndarray
+    max_error_window: np.ndarray
+    iae: np.ndarray
+    rms_torque: np.ndarray
+    peak_torque: np.ndarray
+    chattering: np.ndarray
+    total_variation: np.ndarray
+    r2_window: np.ndarray | None
+    wall_time: float
+    real_time_factor: float
+    success: bool
+    message: str
+
+    def __post_init__(self):
+        for name in ARRAY_FIELDS:
+            value = getattr(self, name)
+            if value is not None:
+                arr = np.array(value, dtype=float)
+                arr.setflags(write=False)
+                object.__setattr__(self, name, arr)
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return len(self.joint_names)
+
+    def to_dict(self) -> dict:
+        """Plain JSON-able data: lists and floats, NaN and ±inf replaced by None.
+
+        Returns:
+            ``{"controller", "joint_names", "window", "dt_log", <array fields as
+            lists of n floats or None>, "wall_time", "real_time_factor",
+            "success", "message"}``; ``r2_window`` is None for non-adaptive runs.
+        """
+        out = {"controller": self.controller, "joint_names": list(self.joint_names),
+               "window": [_clean(x) for x in self.window], "dt_log": _clean(self.dt_log)}
+        for name in ARRAY_FIELDS:
+            value = getattr(self, name)
+            out[name] = None if value is None else [_clean(x) for x in value]
+        out.update(wall_time=_clean(self.wall_time), real_time_factor=_clean(self.real_time_factor),
+                   success=bool(self.success), message=str(self.message))
+        return out
+
+    def __repr__(self) -> str:
+        rms = ", ".join(f"{x:.3g}" for x in self.rms_error_window)
+        return (f"Metrics({self.controller}, n={self.n}, window=({self.window[0]:g}, {self.window[1]:g}) s, "
+                f"rms_error_window=[{rms}] rad, success={self.success})")
+
+
+# ------------------------------------------------------------------------------------ public API
+
+
+def tracking_error(result) -> np.ndarray:
+    """The tracking error of a run.
+
+    Args:
+        result: A :class:`~afcontrol.simulation.Result` with K >= 1 rows.
+
+    Returns:
+        e (K, n), rad: ``diagnostics['e']`` when the controller logged it
+        (wrapped to (−π, π] on continuous joints), else q − q_d.
+
+    Raises:
+        ConfigError: Empty result.
+        DimensionError: Arrays whose shapes do not match (K, n).
+    """
+    if "e" in result.diagnostics:
+        return _joint_array(result, "diagnostics['e']", result.diagnostics["e"])
+    q = _joint_array(result, "q", result.q)
+    return q - _joint_array(result, "q_d", result.q_d)
+
+
+def compute_metrics(result, window: tuple[float, float] | None = None) -> Metrics:
+    """Compute the metrics of a run.
+
+    Args:
+        result: A :class:`~afcontrol.simulation.Result` with K >= 1 rows.
+        window: (t0, t1) in s for the window metrics; default the second half
+            of the run, [T/2, T] with T the last logged time.
+
+    Returns:
+        A :class:`Metrics`.
+
+    Raises:
+        ConfigError: Empty result, or a window that is not a pair of finite
+            times, has t0 >= t1, lies outside the run or holds no logged row.
+        DimensionError: Arrays of the result with inconsistent shapes.
+    """
+    e = tracking_error(result)
+    mask, win = _window_mask(result, window)
+    tau = _joint_array(result, "tau", result.tau)
+    dt_log = _dt_log(result)
+    log_every = _log_every(result)
+
+    abs_e = np.abs(e)
+    ew = e[mask]
+    dtau = np.abs(np.diff(tau, axis=0))
+    tv = dtau.sum(axis=0)
+    if tau.shape[0] >= 2:
+        chattering = tv / ((tau.shape[0] - 1) * log_every)
+    else:
+        chattering = np.full(tau.shape[1], np.nan)
+
+    r2 = None
+    fhat = result.diagnostics.get("fhat")
+    if fhat is not None:
+        fhat = _joint_array(result, "diagnostics['fhat']", fhat)
+        f = _joint_array(result, "f", result.f)
+        r2 = r2_score(f[mask], fhat[mask])
+
+    meta = result.metadata or {}
+    controller = (meta.get("controller") or {}).get("name") or "unknown"
+    return Metrics(
+        joint_names=tuple(result.joint_names) or tuple(f"joint{j + 1}" for j in range(e.shape[1])),
+        controller=str(controller),
+        window=win,
+        dt_log=dt_log,
+        rms_error=_rms(e),
+        max_error=abs_e.max(axis=0),
+        rms_error_window=_rms(ew),
+        max_error_window=np.abs(ew).max(axis=0),
+        iae=abs_e.sum(axis=0) * dt_log,
+        rms_torque=_rms(tau),
+        peak_torque=np.abs(tau).max(axis=0),
+        chattering=chattering,
+        total_variation=tv,
+        r2_window=r2,
+        wall_time=_float(meta.get("wall_time")),
+        real_time_factor=_float(meta.get("real_time_factor")),
+        success=bool(result.success),
+        message=str(result.message),
+    )
+
+
+def window_rms(result, t0: float, t1: float) -> np.ndarray:
+    """RMS tracking error over [t0, t1].
+
+    Args:
+        result: A :class:`~afcontrol.simulation.Result`.
+        t0: Window start, s.
+        t1: Window end, s (> t0).
+
+    Returns:
+        sqrt(mean of e² over the rows with t0 <= t <= t1), (n,), rad.
+
+    Raises:
+        ConfigError: As :func:`compute_metrics` for a bad window.
+    """
+    e = tracking_error(result)
+    mask, _ = _window_mask(result, (t0, t1))
+    return _rms(e[mask])
+
+
+def r2_score(y_true, y_pred):
+    """Coefficient of determination R² = 1 − Σ(y − ŷ)² / Σ(y − ȳ)², per column.
+
+    Constant truth: when Σ(y − ȳ)² is zero (up to rounding: at most
+    m·(16 ε max|y|)²), R² is 1.0 if the prediction is exact and NaN otherwise
+    (serialized as None). Non-finite values anywhere in a column give NaN.
+
+    Args:
+        y_true: True values, (m,) or (m, n).
+        y_pred: Predictions, same shape.
+
+    Returns:
+        A float for (m,) inputs, an array (n,) for (m, n) inputs.
+
+    Raises:
+        DimensionError: Shapes differ, are not 1-D or 2-D, or m == 0.
+    """
+    y = np.asarray(y_true, dtype=float)
+    p = np.asarray(y_pred, dtype=float)
+    if y.shape != p.shape:
+        raise DimensionError(f"r2_score expects y_true and y_pred of the same shape, got {y.shape} and {p.shape}")
+    if y.ndim not in (1, 2):
+        raise DimensionError(f"r2_score expects arrays of shape (m,) or (m, n), got {y.shape}")
+    if y.shape[0] == 0:
+        raise DimensionError(f"r2_score needs at least one sample, got shape {y.shape}")
+    vector = y.ndim == 1
+    y2, p2 = (y[:, None], p[:, None]) if vector else (y, p)
+    m = y2.shape[0]
+    with np.errstate(invalid="ignore", over="ignore"):
+        ss_res = ((y2 - p2) ** 2).sum(axis=0)
+        ss_tot = ((y2 - y2.mean(axis=0)) ** 2).sum(axis=0)
+        scale = np.abs(y2).max(axis=0)
+        constant = ss_tot <= m * (16.0 * np.finfo(float).eps * scale) ** 2
+        r2 = np.where(constant, np.where(ss_res == 0.0, 1.0, np.nan), 1.0 - ss_res / np.where(constant, 1.0, ss_tot))
+    finite = np.isfinite(y2).all(axis=0) & np.isfinite(p2).all(axis=0)
+    r2 = np.where(finite, r2, np.nan)
+    return float(r2[0]) if vector else r2
+
+
+def metrics_table(rows: dict, fields=DEFAULT_TABLE_FIELDS) -> str:
+    """A Markdown table of several runs: one line per (run label, joint).
+
+    Args:
+        rows: ``{label: Metrics}``, in display order.
+        fields: Names from :data:`TABLE_COLUMNS` (per-joint array fields).
+
+    Returns:
+        The table, lines joined by "\\n", ending with a newline. Undefined
+        values (NaN, or R² of a non-adaptive run) show as "n/a".
+
+    Raises:
+        ConfigError: No rows, a value that is not a :class:`Metrics`, or an unknown field.
+    """
+    rows = _check_rows(rows)
+    fields = tuple(fields)
+    unknown = [f for f in fields if f not in TABLE_COLUMNS]
+    if unknown:
+        raise ConfigError(f"unknown metrics field(s) {', '.join(map(repr, unknown))}; "
+                          f"choose from {', '.join(TABLE_COLUMNS)}")
+    header = ["run", "joint"] + [TABLE_COLUMNS[f][0] for f in fields]
+    lines = ["| " + " | ".join(header) + " |",
+             "|" + "|".join([":---", ":---"] + ["---:"] * len(fields)) + "|"]
+    for label, m in rows.items():
+        for j, joint in enumerate(m.joint_names):
+            cells = [_md(str(label)), _md(str(joint))]
+            for f in fields:
+                arr = getattr(m, f)
+                cells.append(_fmt(None if arr is None else arr[j], TABLE_COLUMNS[f][1]))
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def metrics_json(rows: dict) -> dict:
+    """JSON-able ``{label: Metrics.to_dict()}`` (no NaN: undefined values are None).
+
+    Raises:
+        ConfigError: No rows, or a value that is not a :class:`Metrics`.
+    """
+    return {str(label): m.to_dict() for label, m in _check_rows(rows).items()}
+
+
+# ------------------------------------------------------------------------------------ helpers
+
+
+def _check_rows(rows) -> dict:
+    if not isinstance(rows, dict) or not rows:
+        raise ConfigError("expected a non-empty dict {label: Metrics}")
+    for label, m in rows.items():
+        if not isinstance(m, Metrics):
+            raise ConfigError(f"row {label!r} is a {type(m).__name__}, expected Metrics")
+    return rows
+
+
+def _rms(x: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.mean(x * x, axis=0))
+
+
+def _n_rows(result) -> tuple[int, int]:
+    t = np.asarray(result.t)
+    q = np.asarray(result.q)
+    if t.ndim != 1 or t.size == 0:
+        raise ConfigError("the result is empty (no logged rows)")
+    if q.ndim != 2 or q.shape[0] != t.size:
+        raise DimensionError(f"result.q must have shape ({t.size}, n) to match t, got {q.shape}")
+    return t.size, q.shape[1]
+
+
+def _joint_array(result, name: str, value) -> np.ndarray:
+    K, n = _n_rows(result)
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (K, n):
+        raise DimensionError(f"result.{name} must have shape ({K}, {n}), got {arr.shape}")
+    return arr
+
+
+def _timing(result) -> dict:
+    return (result.metadata or {}).get("timing") or {}
+
+
+def _log_every(result) -> int:
+    k = _timing(result).get("log_every", 1)
+    return int(k) if k else 1
+
+
+def _dt_log(result) -> float:
+    """dt_control · log_every from the metadata, else the median row spacing, else NaN."""
+    timing = _timing(result)
+    if timing.get("dt_control"):
+        return float(timing["dt_control"]) * _log_every(result)
+    t = np.asarray(result.t, dtype=float)
+    return float(np.median(np.diff(t))) if t.size >= 2 else math.nan
+
+
+def _window_mask(result, window) -> tuple[np.ndarray, tuple[float, float]]:
+    K, _ = _n_rows(result)
+    t = np.asarray(result.t, dtype=float)
+    start, end = float(t[0]), float(t[-1])
+    if window is None:
+        mid = 0.5 * (start + end)
+        return t >= mid - _TIME_TOL, (mid, end)
+    try:
+        t0, t1 = (float(x) for x in window)
+    except (TypeError, ValueError):
+        raise ConfigError(f"window must be a pair (t0, t1) of times in s, got {window!r}") from None
+    if not (math.isfinite(t0) and math.isfinite(t1)):
+        raise ConfigError(f"window must be a pair (t0, t1) of finite times in s, got ({t0:g}, {t1:g})")
+    if t0 >= t1:
+        raise ConfigError(f"window must have t0 < t1, got ({t0:g}, {t1:g}) s")
+    dt = _dt_log(result)
+    stop = end + (dt if math.isfinite(dt) else 0.0)  # the last row holds until t_K−1 + dt_log
+    if t0 < start - _TIME_TOL or t1 > stop + 1e-9 * max(1.0, abs(stop)):
+        raise ConfigError(f"window ({t0:g}, {t1:g}) s is not within the run, which covers [{start:g}, {stop:g}] s")
+    mask = (t >= t0 - _TIME_TOL) & (t <= t1 + _TIME_TOL)
+    if not mask.any():
+        raise ConfigError(f"window ({t0:g}, {t1:g}) s contains no logged row (rows every {dt:g} s)")
+    return mask, (t0, t1)
+
+
+def _float(x) -> float:
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _clean(x):
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _fmt(x, spec: str) -> str:
+    if x is None or not math.isfinite(float(x)):
+        return "n/a"
+    return format(float(x), spec)
+
+
+def _md(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+__all__ = ["ARRAY_FIELDS", "DEFAULT_TABLE_FIELDS", "TABLE_COLUMNS", "Metrics", "compute_metrics", "metrics_json",
+           "metrics_table", "r2_score", "tracking_error", "window_rms"]

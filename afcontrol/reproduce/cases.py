@@ -1,0 +1,41 @@
+"""The paper's section 4 cases as scenario data (also shipped as scripts/scenarios/paper_*.toml)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+#: Where the repository's two-link URDF is (the scenario files use a relative path).
+REPO_URDF = Path(__file__).resolve().parents[2] / "urdf" / "two_link.urdf"
+
+
+def paper_scenario(name: str, controller: str, p: float, gain: float, description: str) -> dict:
+    """One case: the 2-link arm, mass/inertia error (1 + p), τ_d = [0.5 cos t, 0.5 sin t], 10 s, RK4 at 1 kHz."""
+    return {
+        "name": name,
+        "description": description,
+        "seed": 0,
+        "robot": {"source": "../../urdf/two_link.urdf"},
+        "plant": {"error": {"kind": "scale", "p": p}, "disturbance": [{"kind": "paper"}]},
+        "controller": {"name": controller, "params": {"preset": "paper", "alpha": gain, "beta": gain}},
+        "trajectory": {"kind": "paper"},
+        "initial": {"q": [0.0, 0.0], "v": [0.0, 0.0]},
+        "timing": {"duration": 10.0, "dt_sim": 0.001, "dt_control": 0.001, "integrator": "rk4"},
+    }
+
+
+#: name -> (controller, p, alpha = beta, figure panel, description)
+PAPER_CASES = {
+    "paper_afc_20": ("adaptive_fuzzy", 0.2, 100.0, "Fig. 4(a,b)", "adaptive fuzzy, 20 % error, alpha = beta = 100"),
+    "paper_afc_50": ("adaptive_fuzzy", 0.5, 100.0, "Fig. 4(c,d)", "adaptive fuzzy, 50 % error, alpha = beta = 100"),
+    "paper_afc_50_a500": ("adaptive_fuzzy", 0.5, 500.0, "Fig. 4(e,f)", "adaptive fuzzy, 50 % error, alpha = beta = 500"),
+    "paper_robust_20": ("robust", 0.2, 100.0, "Fig. 5(a,b)", "robust, 20 % error, alpha = beta = 100"),
+    "paper_robust_50": ("robust", 0.5, 100.0, "Fig. 5(c,d)", "robust, 50 % error, alpha = beta = 100"),
+    "paper_robust_50_a200": ("robust", 0.5, 200.0, "Fig. 5(e,f)", "robust, 50 % error, alpha = beta = 200"),
+    "paper_ct_20": ("computed_torque", 0.2, 100.0, "reference", "computed torque, 20 % error, alpha = beta = 100"),
+    "paper_ct_50": ("computed_torque", 0.5, 100.0, "reference", "computed torque, 50 % error, alpha = beta = 100"),
+}
+
+
+def paper_scenarios() -> dict[str, dict]:
+    """All cases as scenario mappings (paths relative to scripts/scenarios/)."""
+    return {name: paper_scenario(name, c, p, g, d) for name, (c, p, g, _, d) in PAPER_CASES.items()}

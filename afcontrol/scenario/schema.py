@@ -1,0 +1,349 @@
+"""Scenario files: TOML loaded into frozen dataclasses, checked key by key.
+
+Unknown keys and wrong types are rejected with the file, the dotted key and
+what is allowed. Paths are resolved relative to the scenario file.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import sys
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, Optional, Union
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+from afcontrol.errors import ConfigError
+
+Number = Union[int, float]
+NumberOrList = Union[int, float, list]
+
+
+@dataclass(frozen=True)
+class RobotSection:
+    """[robot]: which arm. ``source``: URDF path (relative to the scenario file) or example-robot-data name."""
+
+    source: str
+    joints: Optional[list] = None
+    locked: Optional[list] = None
+    pose: Optional[dict] = None
+    package_dirs: list = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class ErrorSection:
+    """[plant.error]: kind = "none" | "scale" (p) | "random" (mass, com, inertia)."""
+
+    kind: Literal["none", "scale", "random"] = "none"
+    p: Number = 0.0
+    mass: Number = 0.2
+    com: Number = 0.0
+    inertia: Number = 0.2
+
+
+@dataclass(frozen=True)
+class FrictionSection:
+    """[plant.friction]: from = "params" | "urdf"; viscous, coulomb (scalar or per joint); smoothing (rad/s)."""
+
+    source: Literal["params", "urdf", "none"] = "none"
+    viscous: NumberOrList = 0.0
+    coulomb: NumberOrList = 0.0
+    smoothing: Number = 0.0
+
+
+@dataclass(frozen=True)
+class DisturbanceSection:
+    """[[plant.disturbance]]: kind = "paper" | "sinusoidal" | "constant" | "step" | "noise"."""
+
+    kind: Literal["paper", "sinusoidal", "constant", "step", "noise"]
+    amplitude: NumberOrList = 0.0
+    frequency: NumberOrList = 0.0
+    phase: NumberOrList = 0.0
+    value: NumberOrList = 0.0
+    t_on: Number = 0.0
+    std: NumberOrList = 0.0
+    cutoff: Number = 1.0
+    seed: Optional[int] = None
+
+
+@dataclass(frozen=True)
+class PayloadSection:
+    """[[plant.payload]]: an extra mass on a link from t_on on."""
+
+    link: str
+    mass: Number
+    offset: list = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    radius: Number = 0.0
+    t_on: Number = 0.0
+
+
+@dataclass(frozen=True)
+class PlantSection:
+    """[plant]: how the true robot differs from the nominal model."""
+
+    error: ErrorSection = field(default_factory=ErrorSection)
+    friction: FrictionSection = field(default_factory=FrictionSection)
+    disturbance: list = field(default_factory=list)  # of DisturbanceSection
+    disturbance_scale: Union[str, int, float, list] = 1.0  # "inertia" = diag M0(q_ref)
+    torque_limit: Union[str, list, None] = None  # "urdf" or per-joint N·m
+    payload: list = field(default_factory=list)  # of PayloadSection
+
+
+@dataclass(frozen=True)
+class ControllerSection:
+    """[controller]: name (registry) and params (constructor keywords)."""
+
+    name: str = "adaptive_fuzzy"
+    params: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class TrajectorySection:
+    """[trajectory]: kind = "paper" | "sinusoid" | "quintic" | "spline" | "csv"."""
+
+    kind: Literal["paper", "sinusoid", "quintic", "spline", "csv"] = "paper"
+    amplitude: NumberOrList = 0.0
+    frequency: NumberOrList = 0.0
+    phase: NumberOrList = 0.0
+    offset: Union[str, int, float, list] = "pose"
+    start: Union[str, list] = "pose"
+    goal: Optional[list] = None
+    duration: Number = 1.0
+    t_start: Number = 0.0
+    times: Optional[list] = None
+    waypoints: Optional[list] = None
+    degree: int = 3
+    file: Optional[str] = None
+    check_limits: bool = True
+
+
+@dataclass(frozen=True)
+class InitialSection:
+    """[initial]: q = "reference" (q_d(0)) | "pose" (q_ref) | list; v = list or zero."""
+
+    q: Union[str, list] = "reference"
+    v: Union[str, list] = "zero"
+
+
+@dataclass(frozen=True)
+class TimingSection:
+    """[timing]: duration, dt_sim, dt_control (s); log_every; integrator."""
+
+    duration: Number = 10.0
+    dt_sim: Number = 0.001
+    dt_control: Optional[Number] = None
+    log_every: int = 1
+    integrator: Literal["rk4", "euler"] = "rk4"
+
+
+@dataclass(frozen=True)
+class OutputsSection:
+    """[outputs]: what ``afcontrol run`` writes."""
+
+    plots: bool = True
+    csv: bool = False
+    window: Optional[list] = None  # [t0, t1] for the windowed metrics; default: second half
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole scenario. ``path`` is the file it came from (None for a dict); ``raw`` the checked mapping."""
+
+    robot: RobotSection
+    name: str = "scenario"
+    description: str = ""
+    seed: int = 0
+    plant: PlantSection = field(default_factory=PlantSection)
+    controller: ControllerSection = field(default_factory=ControllerSection)
+    trajectory: TrajectorySection = field(default_factory=TrajectorySection)
+    initial: InitialSection = field(default_factory=InitialSection)
+    timing: TimingSection = field(default_factory=TimingSection)
+    outputs: OutputsSection = field(default_factory=OutputsSection)
+    path: Optional[str] = None
+    raw: dict = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def base_dir(self) -> Path:
+        """Folder relative paths are resolved against."""
+        return Path(self.path).resolve().parent if self.path else Path.cwd()
+
+    def resolve(self, p: str) -> Path:
+        """A path from the scenario, relative to its file."""
+        pp = Path(p)
+        return pp if pp.is_absolute() else self.base_dir / pp
+
+    def with_overrides(self, overrides: dict) -> "Scenario":
+        """A new scenario with dotted keys replaced, e.g. ``{"plant.error.p": 0.5}`` (checked again)."""
+        return scenario_from_dict(apply_overrides(self.raw, overrides, self.origin), path=self.path)
+
+    @property
+    def origin(self) -> str:
+        return self.path or "<scenario>"
+
+
+_SECTION_LISTS = {("plant", "disturbance"): DisturbanceSection, ("plant", "payload"): PayloadSection}
+
+
+def load_scenario(path, overrides: dict | None = None) -> Scenario:
+    """Read a scenario TOML file (and apply dotted-key overrides)."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"scenario file not found: {str(p)!r}")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: invalid TOML: {exc}") from None
+    if overrides:
+        data = apply_overrides(data, overrides, str(p))
+    return scenario_from_dict(data, path=str(p))
+
+
+def scenario_from_dict(data: dict, path: str | None = None) -> Scenario:
+    """Check a mapping (parsed TOML) and build a :class:`Scenario`."""
+    origin = path or "<scenario>"
+    if not isinstance(data, dict):
+        raise ConfigError(f"{origin}: a scenario must be a table, got {type(data).__name__}")
+    if "robot" not in data:
+        raise ConfigError(f"{origin}: missing required table [robot] (with source = a URDF path or robot name)")
+    values = _build(Scenario, data, origin, "", skip=("path", "raw"))
+    return Scenario(**values, path=path, raw=copy.deepcopy(data))
+
+
+def apply_overrides(data: dict, overrides: dict, origin: str) -> dict:
+    """Copy of ``data`` with each dotted key set (tables are created as needed)."""
+    out = copy.deepcopy(data)
+    for key, value in overrides.items():
+        parts = key.split(".")
+        node = out
+        for i, part in enumerate(parts[:-1]):
+            nxt = node.get(part)
+            if nxt is None:
+                nxt = node[part] = {}
+            if not isinstance(nxt, dict):
+                raise ConfigError(f"{origin}: cannot set {key!r}: {'.'.join(parts[:i + 1])!r} is not a table")
+            node = nxt
+        node[parts[-1]] = value
+    return out
+
+
+def _type_name(tp) -> str:
+    origin = typing.get_origin(tp)
+    if tp is type(None):
+        return "nothing"
+    if origin is Union:
+        return " or ".join(dict.fromkeys(_type_name(a) for a in typing.get_args(tp)))
+    if origin is Literal:
+        return "one of " + ", ".join(repr(a) for a in typing.get_args(tp))
+    if tp in (int, float):
+        return "a number" if tp is float else "an integer"
+    if tp is str:
+        return "a string"
+    if tp is bool:
+        return "true or false"
+    if tp is list or origin is list:
+        return "a list"
+    if tp is dict or origin is dict:
+        return "a table"
+    if dataclasses.is_dataclass(tp):
+        return "a table"
+    return str(tp)
+
+
+def _matches(value, tp) -> bool:
+    origin = typing.get_origin(tp)
+    if tp is Any:
+        return True
+    if tp is type(None):
+        return value is None
+    if origin is Union:
+        return any(_matches(value, a) for a in typing.get_args(tp))
+    if origin is Literal:
+        return isinstance(value, str) and value in typing.get_args(tp)
+    if tp is bool:
+        return isinstance(value, bool)
+    if tp is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if tp is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if tp is str:
+        return isinstance(value, str)
+    if tp is list:
+        return isinstance(value, list)
+    if tp is dict:
+        return isinstance(value, dict)
+    if dataclasses.is_dataclass(tp):
+        return isinstance(value, dict)
+    return False
+
+
+def _check_finite(value, origin: str, key: str) -> None:
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ConfigError(f"{origin}: {key} must be finite, got {value}")
+    if isinstance(value, list):
+        for i, v in enumerate(value):
+            _check_finite(v, origin, f"{key}[{i}]")
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _check_finite(v, origin, f"{key}.{k}")
+
+
+def _build(cls, data: dict, origin: str, prefix: str, skip=()) -> dict:
+    hints = typing.get_type_hints(cls)
+    fields = [f for f in dataclasses.fields(cls) if f.name not in skip]
+    allowed = [f.name for f in fields]
+    for key in data:
+        if key not in allowed:
+            raise ConfigError(f"{origin}: unknown key {prefix + key!r}; allowed keys"
+                              f"{' in [' + prefix[:-1] + ']' if prefix else ''}: {', '.join(allowed)}")
+    out = {}
+    for f in fields:
+        key = prefix + f.name
+        if f.name not in data:
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                raise ConfigError(f"{origin}: missing required key {key!r}")
+            continue
+        value = data[f.name]
+        tp = hints[f.name]
+        sub_cls = _SECTION_LISTS.get(tuple(key.split(".")))
+        if sub_cls is not None:
+            if isinstance(value, dict):
+                value = [value]
+            if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+                raise ConfigError(f"{origin}: {key} must be a table or a list of tables ([[{key}]])")
+            out[f.name] = tuple(_make(sub_cls, v, origin, f"{key}[{i}].") for i, v in enumerate(value))
+            continue
+        if dataclasses.is_dataclass(tp):
+            if not isinstance(value, dict):
+                raise ConfigError(f"{origin}: {key} must be a table, got {_describe(value)}")
+            out[f.name] = _make(tp, value, origin, key + ".")
+            continue
+        if not _matches(value, tp):
+            raise ConfigError(f"{origin}: {key} must be {_type_name(tp)}, got {_describe(value)}")
+        _check_finite(value, origin, key)
+        out[f.name] = value
+    return out
+
+
+def _make(cls, data, origin, prefix):
+    return cls(**_build(cls, data, origin, prefix))
+
+
+def _describe(value) -> str:
+    if isinstance(value, bool):
+        return f"{str(value).lower()} (a boolean)"
+    if isinstance(value, str):
+        return f"{value!r} (a string)"
+    if isinstance(value, (int, float)):
+        return f"{value!r} (a number)"
+    if isinstance(value, list):
+        return "a list"
+    if isinstance(value, dict):
+        return "a table"
+    return type(value).__name__

@@ -1,1 +1,0 @@
-<robot name='x'><link name='a'></robot>
