@@ -79,7 +79,7 @@ def main(argv=None) -> int:
 
 
 def _one_line(exc: BaseException) -> str:
-    return " ".join(str(exc).split())
+    return " ".join(line.strip() for line in str(exc).splitlines())
 
 
 if __name__ == "__main__":  # pragma: no cover
