@@ -63,7 +63,7 @@ def plot_tracking(result, path) -> Path:
         _line(ax, result.t, result.q_d[:, j], color="k", ls="--", lw=1.0, label=f"{name}: $q_d$")
         _line(ax, result.t, result.q[:, j], color=f"C{j % 10}", lw=1.2, label=f"{name}: $q$")
         ax.set_ylabel("position (rad)")
-        ax.legend(loc="upper right", fontsize=7)
+        ax.legend(loc="best", fontsize=7)
     fig.suptitle(f"Position tracking, {_describe(result)}", fontsize=10)
     return _save(fig, path)
 
@@ -89,8 +89,9 @@ def plot_error(result, path) -> Path:
     for j, ax in enumerate(axes[:n]):
         _line(ax, result.t, _floor(e[:, j]), color=f"C{j % 10}", lw=1.0, label=_names(result)[j])
         ax.set_yscale("log")
+        _log_bottom(ax, e[:, j])
         ax.set_ylabel("|e| (rad)")
-        ax.legend(loc="upper right", fontsize=7)
+        ax.legend(loc="best", fontsize=7)
     fig.suptitle(f"Tracking error, {_describe(result)}", fontsize=10)
     return _save(fig, path)
 
@@ -114,7 +115,7 @@ def plot_torques(result, path) -> Path:
     for j, ax in enumerate(axes[:n]):
         _line(ax, result.t, result.tau[:, j], color=f"C{j % 10}", lw=1.0, label=f"{_names(result)[j]}: $\\tau$")
         ax.set_ylabel("τ (N·m)")
-        ax.legend(loc="upper right", fontsize=7)
+        ax.legend(loc="best", fontsize=7)
     fig.suptitle(f"Control torque, {_describe(result)}", fontsize=10)
     return _save(fig, path)
 
@@ -151,7 +152,7 @@ def plot_estimate(result, path) -> Path:
         _line(ax, result.t, f[:, j], color="k", lw=1.0, label=f"{name}: true $f$")
         _line(ax, result.t, fhat[:, j], color=f"C{j % 10}", lw=1.0, ls="--", label=f"{name}: $\\hat{{f}}$")
         ax.set_ylabel("f (rad/s²)")
-        ax.legend(loc="upper right", fontsize=7)
+        ax.legend(loc="best", fontsize=7)
     if norms:
         ax = axes[n]
         for i, key in enumerate(norms):
@@ -208,7 +209,8 @@ def plot_compare(results: dict, path, quantity: str = "error") -> Path:
         ax.set_ylabel({"error": "|e| (rad)", "tracking": "q (rad)", "torque": "τ (N·m)"}[quantity])
         if quantity == "error":
             ax.set_yscale("log")
-        ax.legend(loc="upper right", fontsize=7)
+            _log_bottom(ax, *(np.abs(tracking_error(res)[:, j]) for _, res in items))
+        ax.legend(loc="best", fontsize=7)
     what = {"error": "Tracking error", "tracking": "Position tracking", "torque": "Control torque"}[quantity]
     fig.suptitle(f"{what}: {', '.join(str(k) for k, _ in items)}", fontsize=10)
     return _save(fig, path)
@@ -324,6 +326,14 @@ def _envelope(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS):
 def _line(ax, t, y, **kwargs):
     tt, yy = _envelope(np.asarray(t, dtype=float), np.asarray(y, dtype=float))
     return ax.plot(tt, yy, **kwargs)
+
+
+def _log_bottom(ax, *series):
+    """Lower y limit of a log axis: half the smallest non-zero value (zeros lie below), at least the floor."""
+    positive = [x[x > 0] for x in series]
+    smallest = min((x.min() for x in positive if x.size), default=None)
+    if smallest is not None and np.isfinite(smallest):
+        ax.set_ylim(bottom=max(ERROR_FLOOR, 0.5 * smallest))
 
 
 def _floor(x: np.ndarray) -> np.ndarray:

@@ -161,12 +161,44 @@ def _sets_param(spec, key: str, rng_minmax, n: int, o: str):
                       f"{{lo, hi, levels}} / {{centres, widths}}, got {spec!r}")
 
 
+#: Gains every error-feedback controller shares; a baseline inherits them from the scenario.
+SHARED_GAINS = ("alpha", "beta")
+
+
+def controller_params(sc: Scenario, name: str) -> dict:
+    """Parameters of controller ``name`` in scenario ``sc``.
+
+    The scenario's own controller gets [controller.params]; another one gets
+    [controller.baselines.<name>] if present, else the paper preset (where one
+    exists) with the scenario's alpha and beta.
+    """
+    c = sc.controller
+    for key, value in c.baselines.items():
+        if key not in REGISTRY:
+            raise ConfigError(f"{sc.origin}: controller.baselines.{key}: unknown controller; "
+                              f"choose from {', '.join(sorted(REGISTRY))}")
+        if not isinstance(value, dict):
+            raise ConfigError(f"{sc.origin}: controller.baselines.{key} must be a table of parameters")
+    if name == c.name:
+        return dict(c.params)
+    if name in c.baselines:
+        return dict(c.baselines[name])
+    from afcontrol.controllers.presets import PAPER
+
+    out = {"preset": "paper"} if name in PAPER else {}
+    if name in PAPER:
+        out.update({k: c.params[k] for k in SHARED_GAINS if k in c.params})
+    return out
+
+
 def build_controller(sc: Scenario, robot: RobotModel, trajectory: Trajectory, timing: Timing,
                      name: str | None = None, params: dict | None = None) -> Controller:
     """The controller named by [controller] (or ``name``/``params`` overrides)."""
     o = sc.origin
     name = name or sc.controller.name
-    params = dict(sc.controller.params if params is None else params)
+    if params is None:
+        params = controller_params(sc, name)
+    params = dict(params)
     cls = REGISTRY.get(name)
     if cls is None:
         raise ConfigError(f"{o}: unknown controller {name!r}; choose from {', '.join(sorted(REGISTRY))}")

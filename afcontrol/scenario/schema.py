@@ -98,10 +98,17 @@ class PlantSection:
 
 @dataclass(frozen=True)
 class ControllerSection:
-    """[controller]: name (registry) and params (constructor keywords)."""
+    """[controller]: name (registry) and params (constructor keywords).
+
+    ``[controller.baselines.<name>]`` tables give the parameters another
+    controller uses when the scenario is run with it (``afcontrol compare``,
+    ``--controller``); without one, that controller gets the paper preset
+    and the scenario's alpha and beta.
+    """
 
     name: str = "adaptive_fuzzy"
     params: dict = field(default_factory=dict)
+    baselines: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -167,7 +167,7 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
             if integrator == "rk4":
                 accel(q, v, tau_hold, ts[0], a1)
                 if s == 0 and log_now:
-                    _log(L, row, q, v, a1, qd_c, vd, ad, tau_hold, ts[0], robot, plant, nominal, ndata, vs)
+                    _log(L, row, q, v, a1, qd_c, qd, vd, ad, tau_hold, ts[0], plant, nominal, ndata, vs)
                     t_log[row] = t
                     diag_log[row] = controller.diag
                     row += 1
@@ -188,7 +188,7 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
             else:
                 accel(q, v, tau_hold, ts[0], a1)
                 if s == 0 and log_now:
-                    _log(L, row, q, v, a1, qd_c, vd, ad, tau_hold, ts[0], robot, plant, nominal, ndata, vs)
+                    _log(L, row, q, v, a1, qd_c, qd, vd, ad, tau_hold, ts[0], plant, nominal, ndata, vs)
                     t_log[row] = t
                     diag_log[row] = controller.diag
                     row += 1
@@ -253,8 +253,9 @@ def _stage(q, c, vel, out, model, vs):
         out[:] = pin.integrate(model, q, c * vel)
 
 
-def _log(L, row, q, v, a, qd_c, vd, ad, tau, tau_d, robot, plant, nominal, ndata, vs):
-    L["q"][row] = q if vs else robot.coordinates(q)
+def _log(L, row, q, v, a, qd_c, qd, vd, ad, tau, tau_d, plant, nominal, ndata, vs):
+    # joint coordinates; for continuous joints q_d + (q ⊖ q_d), so q stays next to q_d across the ±π wrap
+    L["q"][row] = q if vs else qd_c + pin.difference(nominal, qd, q)
     L["v"][row] = v
     L["a"][row] = a
     L["q_d"][row] = qd_c
