@@ -32,7 +32,7 @@ from afcontrol.controllers.kernels import filtered_error, pd_acceleration
 from afcontrol.controllers.workspace import Workspace, f1, f2, f3, i1, i2
 from afcontrol.errors import GainError
 from afcontrol.fuzzy import GaussianSets, RuleBase
-from afcontrol.fuzzy.kernels import adapt_into, basis_into, estimate_into
+from afcontrol.fuzzy.kernels import basis_into, estimate_adapt_into
 
 SWITCHING = {"sign": 0, "sat": 1, "tanh": 2}
 QDD_SOURCES = {"reference": 0, "backward_difference": 1}
@@ -90,8 +90,11 @@ def afc_step(qc, qdc, v, vd, ad, ws, iws, diag):
     flags[3] = 0
     basis_into(x1, f2(ws, iws, _C1), f2(ws, iws, _IW1), i1(iws, _NL1), i2(iws, _GI1), f2(ws, iws, _MU1), F1)
     basis_into(x2, f2(ws, iws, _C2), f2(ws, iws, _IW2), i1(iws, _NL2), i2(iws, _GI2), f2(ws, iws, _MU2), F2)
-    estimate_into(th1, F1, go1, fh1)
-    estimate_into(th2, F2, go2, fh2)
+    g1 = scal[0] if flags[2] == 1 else 0.0
+    g2 = scal[1] if flags[2] == 1 else 0.0
+    # f̂ with θ(t_k), then θ(t_{k+1}) = θ(t_k) + η Δt F δᵀ (eq. 37, explicit Euler), in one pass
+    diag[9 * n] = estimate_adapt_into(th1, F1, go1, delta, g1, fh1)
+    diag[9 * n + 1] = estimate_adapt_into(th2, F2, go2, delta, g2, fh2)
     sw = flags[0]
     for i in range(n):
         fh[i] = fh1[i] + fh2[i]
@@ -109,17 +112,6 @@ def afc_step(qc, qdc, v, vd, ad, ws, iws, diag):
             s = np.tanh(d / mu[i])
         usl[i] = -ksl[i] * s
         u[i] = ual[i] + usl[i]
-    if flags[2] == 1:
-        adapt_into(th1, F1, go1, delta, scal[0])
-        adapt_into(th2, F2, go2, delta, scal[1])
-    s1 = 0.0
-    for x in th1.ravel():
-        s1 += x * x
-    s2 = 0.0
-    for x in th2.ravel():
-        s2 += x * x
-    diag[9 * n] = np.sqrt(s1)
-    diag[9 * n + 1] = np.sqrt(s2)
 
 
 def _sets(value, n: int, role: str, who: str) -> list[GaussianSets]:
@@ -252,7 +244,8 @@ class AdaptiveFuzzyController(Controller):
     def compute(self, t, q, v, q_d, v_d, a_d):
         qc, qdc = self._coords(q, q_d)
         afc_step(qc, qdc, v, v_d, a_d, self._w.ws, self._w.iws, self.diag)
-        self.tau[:] = pin.rnea(self.robot.model, self._data, q, v, self._u)
+        # pin.rnea returns its data.tau buffer: no copy (the caller copies what it keeps)
+        self.tau = pin.rnea(self.robot.model, self._data, q, v, self._u)
         return self.tau
 
     def params(self) -> dict:

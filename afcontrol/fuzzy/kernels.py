@@ -24,7 +24,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["adapt_into", "basis_into", "estimate_into", "normalized_into"]
+__all__ = ["adapt_into", "basis_into", "estimate_adapt_into", "estimate_into", "normalized_into"]
 
 
 @numba.njit(cache=True)
@@ -171,3 +171,45 @@ def adapt_into(theta, F, group_outputs, delta, gain):  # pragma: no cover - comp
             gf = gain * F[g, r]
             for j in range(m):
                 theta[g, r, j] += gf * delta[group_outputs[g, j]]
+
+
+@numba.njit(cache=True, fastmath={"reassoc", "contract"})
+def estimate_adapt_into(theta, F, group_outputs, delta, gain, fhat):  # pragma: no cover - compiled
+    """f̂ = θᵀF with the current θ, then θ += gain·F δᵀ, in one pass; returns ‖θ‖ (Frobenius) after the update.
+
+    Equivalent to :func:`estimate_into` followed by :func:`adapt_into`, but θ is
+    read once, in memory order. The sums may be reassociated (vectorized), so
+    f̂ can differ from the plain loop in the last bits; the update of each θ
+    entry is exact. ``gain = 0`` leaves θ unchanged.
+
+    Args:
+        theta: Weights, shape (G, R, m), updated in place.
+        F: Basis, shape (G, R).
+        group_outputs: Shape (G, m), int64.
+        delta: Filtered error, shape (n,).
+        gain: η · Δt.
+        fhat: Output, shape (n,), overwritten.
+    """
+    for i in range(fhat.shape[0]):
+        fhat[i] = 0.0
+    n_groups = theta.shape[0]
+    n_rules = theta.shape[1]
+    m = theta.shape[2]
+    sq = 0.0
+    gd = np.empty(m)
+    acc = np.empty(m)
+    for g in range(n_groups):
+        for j in range(m):
+            gd[j] = gain * delta[group_outputs[g, j]]
+            acc[j] = 0.0
+        for r in range(n_rules):
+            f = F[g, r]
+            for j in range(m):
+                th = theta[g, r, j]
+                acc[j] += th * f
+                th += gd[j] * f
+                theta[g, r, j] = th
+                sq += th * th
+        for j in range(m):
+            fhat[group_outputs[g, j]] += acc[j]
+    return np.sqrt(sq)
