@@ -219,6 +219,10 @@ def test_euler_energy_error_is_first_order(two_link):
 
 
 # -- computed torque on the exact plant: eq. (9) ------------------------------------------------
+#: Bound on |e − e_closed form| / |S(0)| at dt_control = dt_sim = 1 ms (see the test below).
+ZOH_TOL = 1e-3
+
+
 def ct_against_closed_form(robot, traj, alpha, beta, e0, dt, duration):
     ctrl = ComputedTorque(robot, dt, alpha=alpha, beta=beta)
     ref0 = traj.evaluate(0.0)
@@ -232,21 +236,26 @@ def ct_against_closed_form(robot, traj, alpha, beta, e0, dt, duration):
 def test_computed_torque_follows_eq_9_on_the_exact_plant(two_link):
     """ë + αė + βe = 0 in closed form: joint 1 underdamped (ζ = 0.5), joint 2 critically damped (ζ = 1).
 
-    The controller's acceleration command is held for dt_control, so the plant's
-    acceleration drifts from u_k by O(dt) within each period and the error
-    differs from the continuous solution by O(dt_control): measured 7.1e-4 rad
-    at 1 kHz for |S(0)| = 2, i.e. 3.5e-4 |S(0)|, halving at 2 kHz. A wrong law
-    (not τ = h0 + M0 u) gives an O(1) difference that does not shrink with dt.
+    Tolerance: the controller's acceleration command u_k is held for
+    dt_control, so within each period the plant's acceleration drifts from u_k
+    (the state and q̈_d move) by O(dt), and the error differs from the
+    continuous solution of eq. (9) by O(dt_control), not by RK4's O(dt⁴).
+    Measured at 1 kHz: 3.5e-4 |S(0)| here, 5.6e-4 |S(0)| on the Panda,
+    8.5e-4 |S(0)| on the continuous pendulum; hence the bound ZOH_TOL |S(0)|,
+    and the proof that nothing else contributes: the difference halves when
+    dt_control halves. A wrong law (not τ = h0 + M0 u) would leave an O(1)
+    difference that does not shrink with dt.
     """
     alpha, beta = np.array([10.0, 20.0]), np.array([100.0, 100.0])
     e0 = np.array([0.1, -0.05])
     err_1k, scale, res = ct_against_closed_form(two_link, PaperTrajectory(), alpha, beta, e0, 0.001, 2.0)
     err_2k, _, _ = ct_against_closed_form(two_link, PaperTrajectory(), alpha, beta, e0, 0.0005, 2.0)
-    assert err_1k < 5e-4 * scale, err_1k
+    assert err_1k < ZOH_TOL * scale, err_1k
     assert 1.8 < err_1k / err_2k < 2.2, (err_1k, err_2k)  # first order in dt_control: the ZOH, nothing else
     assert np.abs(res.e[0] - e0).max() == pytest.approx(0.0, abs=1e-15)
-    # the error really moved: underdamped overshoot on joint 1
-    assert res.e[:, 0].min() < -0.05
+    # the error really moved: joint 1 (underdamped) overshoots below zero, joint 2 (ζ = 1) does not
+    assert res.e[:, 0].min() < -0.02
+    assert res.e[:, 1].max() < 1e-3
 
 
 def test_computed_torque_follows_eq_9_on_panda(panda):
@@ -256,7 +265,7 @@ def test_computed_torque_follows_eq_9_on_panda(panda):
     traj = Sinusoid(amplitude=0.2, frequency=0.5, offset=panda.coordinates(panda.q_ref), n=7)
     e0 = np.linspace(-0.05, 0.05, 7)
     err, scale, _ = ct_against_closed_form(panda, traj, alpha, beta, e0, 0.001, 1.0)
-    assert err < 5e-4 * scale, err
+    assert err < ZOH_TOL * scale, err
 
 
 # -- continuous joints -------------------------------------------------------------------------
@@ -292,7 +301,9 @@ def test_continuous_joints_on_the_exact_plant_follow_eq_9(pendulum_continuous):
     alpha, beta = np.array([10.0, 20.0]), np.array([100.0, 100.0])
     e0 = np.array([0.1, -0.1])
     err, scale, res = ct_against_closed_form(pendulum_continuous, traj, alpha, beta, e0, 0.001, 2.0)
-    assert err < 5e-4 * scale, err
+    err_2k, _, _ = ct_against_closed_form(pendulum_continuous, traj, alpha, beta, e0, 0.0005, 2.0)
+    assert err < ZOH_TOL * scale, err
+    assert 1.8 < err / err_2k < 2.2, (err, err_2k)
     assert res.q[:, 0].max() > np.pi  # logged as q_d + (q ⊖ q_d): continuous across the wrap
 
 

@@ -196,10 +196,11 @@ def cmd_paper(args) -> int:
 
 def cmd_view(args) -> int:
     from afcontrol.simulation import Result
-    from afcontrol.viz import view_result
 
     result = Result.load(args.result)
     robot = _robot_of(result)
+    from afcontrol.viz import view_result
+
     view_result(result, robot, html=args.html, fps=args.fps, port=args.port, echo=print)
     return 0
 

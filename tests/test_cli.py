@@ -1,0 +1,139 @@
+"""The command line: outputs of run / compare / paper, and one-line errors with exit code 2."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from afcontrol.cli.main import main
+from afcontrol.simulation import Result
+
+from conftest import REPO
+
+TWO_LINK = str(REPO / "urdf" / "two_link.urdf")
+
+
+def scenario_file(tmp_path, controller="adaptive_fuzzy", duration=0.5):
+    p = tmp_path / "s.toml"
+    p.write_text(f'''name = "cli_case"
+[robot]
+source = "{TWO_LINK}"
+[plant.error]
+kind = "scale"
+p = 0.2
+[[plant.disturbance]]
+kind = "paper"
+[controller]
+name = "{controller}"
+params = {{ preset = "paper" }}
+[trajectory]
+kind = "paper"
+[timing]
+duration = {duration}
+dt_sim = 0.001
+''')
+    return p
+
+
+def test_robots_lists_the_arms(capsys):
+    assert main(["robots"]) == 0
+    out = capsys.readouterr().out
+    for name in ("panda", "ur5", "kinova", "double_pendulum_continuous"):
+        assert f"  {name} " in out
+
+
+def test_inspect_prints_the_summary(capsys):
+    assert main(["inspect", TWO_LINK]) == 0
+    out = capsys.readouterr().out
+    assert "controlled joints: 2 (nq = 2, nv = 2)" in out
+    assert "total moving mass: 2.000 kg" in out
+
+
+def test_inspect_joint_selection_and_unknown_joint(capsys):
+    assert main(["inspect", "panda", "--joints", "panda_joint1", "panda_joint2"]) == 0
+    assert "controlled joints: 2 (nq = 2, nv = 2)" in capsys.readouterr().out
+    assert main(["inspect", "panda", "--joints", "panda_joint9"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("afcontrol: error: unknown joint 'panda_joint9' (did you mean ")
+    assert err.count("\n") == 1
+
+
+def test_run_writes_result_metrics_and_plots(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["run", str(scenario_file(tmp_path)), "--out", str(out), "--csv"]) == 0
+    names = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
+    assert names == ["metrics.json", "plots/error.png", "plots/estimate.png", "plots/torques.png",
+                     "plots/tracking.png", "result.csv", "result.npz"]
+    res = Result.load(out / "result.npz")
+    assert res.t.shape == (500,) and res.success
+    m = json.loads((out / "metrics.json").read_text())
+    e = res.diagnostics["e"][res.t >= 0.25 - 1e-12]
+    np.testing.assert_allclose(m["rms_error_window"], np.sqrt((e ** 2).mean(axis=0)), rtol=1e-12)
+    assert (out / "result.csv").read_text().count("\n") == 501
+    assert not list(tmp_path.glob(".out.*")), "the temporary folder was left behind"
+
+
+def test_run_set_overrides_and_controller_switch(tmp_path):
+    out = tmp_path / "o"
+    assert main(["run", str(scenario_file(tmp_path)), "--out", str(out), "--no-plots", "--controller",
+                 "computed_torque", "--set", "plant.error.p=0.5", "--set", "timing.duration=0.2"]) == 0
+    res = Result.load(out / "result.npz")
+    assert res.metadata["controller"]["name"] == "computed_torque"
+    assert res.metadata["plant"]["error"]["p"] == 0.5 and res.t.shape == (200,)
+
+
+def test_bad_set_is_a_one_line_error(tmp_path, capsys):
+    assert main(["run", str(scenario_file(tmp_path)), "--set", "novalue"]) == 2
+    assert capsys.readouterr().err == "afcontrol: error: --set expects KEY=VALUE, got 'novalue'\n"
+
+
+def test_compare_writes_one_table(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    assert main(["compare", str(scenario_file(tmp_path, duration=0.3)), "--controllers", "computed_torque",
+                 "robust", "--out", str(out), "--no-plots"]) == 0
+    table = (out / "metrics.md").read_text()
+    assert table.count("| computed_torque |") == 2 and table.count("| robust |") == 2
+    js = json.loads((out / "metrics.json").read_text())
+    assert set(js) == {"computed_torque", "robust"}
+
+
+def test_view_of_a_missing_result_is_an_error(tmp_path, capsys):
+    assert main(["view", str(tmp_path / "nope.npz")]) == 2
+    assert capsys.readouterr().err == f"afcontrol: error: result file not found: {str(tmp_path / 'nope.npz')!r}\n"
+
+
+def test_paper_writes_figures_report_and_claims(tmp_path, capsys):
+    out = tmp_path / "paper"
+    assert main(["paper", "--out", str(out), "--no-beyond"]) == 0
+    for name in ("figure4.png", "figure5.png", "metrics.md", "metrics.json", "report.md", "report.json"):
+        assert (out / name).is_file(), name
+    report = json.loads((out / "report.json").read_text())
+    metrics = json.loads((out / "metrics.json").read_text())
+    claims = {c["id"]: c for c in report["claims"]}
+    rms = {k: np.array(v["rms_error_window"]) for k, v in metrics.items()}
+    assert claims["afc_20_tracks"]["holds"] == bool(np.all(rms["paper_afc_20"] < 1e-2))
+    assert claims["afc_50_errors"]["holds"] == bool(np.all(rms["paper_afc_50"] > 2 * rms["paper_afc_20"]))
+    assert claims["robust_less_precise_50"]["holds"] == bool(np.all(rms["paper_robust_50"] > rms["paper_afc_50"]))
+    # what our simulation finds (the report says so plainly): at 50 % the paper's robust controller is
+    # MORE precise than the paper's adaptive one, contrary to its section 4
+    assert claims["robust_less_precise_50"]["holds"] is False
+    assert claims["afc_20_tracks"]["holds"] is True
+    assert "does not hold" in (out / "report.md").read_text()
+    assert len(list((out / "results").glob("*.npz"))) == 8
+
+
+def test_import_afcontrol_loads_no_viewer_or_plotting():
+    code = ("import sys, afcontrol, afcontrol.scenario, afcontrol.metrics, afcontrol.simulation;"
+            "bad = [m for m in ('matplotlib', 'meshcat', 'pinocchio.visualize') if m in sys.modules];"
+            "print(','.join(bad))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.strip() == ""
+
+
+def test_console_script_is_installed():
+    out = subprocess.run(["afcontrol", "robots"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and "panda" in out.stdout

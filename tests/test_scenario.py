@@ -1,0 +1,167 @@
+"""Scenario files: schema checks with exact messages, building, round trips, shipped scenarios."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from afcontrol.cli.main import main
+from afcontrol.errors import ConfigError, TrajectoryError
+from afcontrol.reproduce.cases import paper_scenarios
+from afcontrol.scenario import build, load_scenario, run_scenario, scenario_from_dict
+from afcontrol.simulation import Result
+
+from conftest import REPO, raises_exactly
+
+SCENARIOS = REPO / "scripts" / "scenarios"
+TWO_LINK = str(REPO / "urdf" / "two_link.urdf")
+
+
+def short(**over) -> dict:
+    """A 0.2 s two-link scenario as a mapping."""
+    d = {"name": "short", "robot": {"source": TWO_LINK},
+         "plant": {"error": {"kind": "scale", "p": 0.2}, "disturbance": [{"kind": "paper"}]},
+         "controller": {"name": "computed_torque", "params": {"alpha": 20.0, "beta": 100.0}},
+         "trajectory": {"kind": "paper"}, "timing": {"duration": 0.2, "dt_sim": 0.001}}
+    for k, v in over.items():
+        d[k] = v
+    return d
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    return p
+
+
+BASE = f'''name = "bad"
+[robot]
+source = "{TWO_LINK}"
+[trajectory]
+kind = "paper"
+[timing]
+duration = 0.1
+'''
+
+BAD = [
+    ("unknown_key", BASE + "[plant]\nfrction = 1\n",
+     "{f}: unknown key 'plant.frction'; allowed keys in [plant]: error, friction, disturbance, disturbance_scale, "
+     "torque_limit, payload"),
+    ("unknown_top", "colour = 1\n" + BASE,
+     "{f}: unknown key 'colour'; allowed keys: robot, name, description, seed, plant, controller, trajectory, "
+     "initial, timing, outputs"),
+    ("wrong_type", BASE.replace("duration = 0.1", 'duration = "long"'),
+     "{f}: timing.duration must be an integer or a number, got 'long' (a string)"),
+    ("wrong_literal", BASE.replace('kind = "paper"', 'kind = "circle"'),
+     "{f}: trajectory.kind must be one of 'paper', 'sinusoid', 'quintic', 'spline', 'csv', got 'circle' (a string)"),
+    ("missing_robot", 'name = "x"\n[timing]\nduration = 1.0\n',
+     "{f}: missing required table [robot] (with source = a URDF path or robot name)"),
+    ("not_multiple", BASE.replace("duration = 0.1", "duration = 0.1\ndt_sim = 0.001\ndt_control = 0.0025"),
+     "{f}: timing: dt_control = 0.0025 s must be an integer multiple of dt_sim = 0.001 s (ratio 2.5)"),
+    ("negative_duration", BASE.replace("duration = 0.1", "duration = -1.0"),
+     "{f}: timing: duration must be a positive number of seconds, got -1.0"),
+    ("not_pd", BASE + '[controller]\nname = "computed_torque"\nparams = { alpha = [10.0, -1.0] }\n',
+     "{f}: controller.params: ComputedTorque: alpha must be positive definite, its smallest eigenvalue is -1"),
+    ("unknown_param", BASE + '[controller]\nname = "robust"\nparams = { alpah = 1.0 }\n',
+     "{f}: controller.params: unknown parameter 'alpah' for robust; allowed: alpha, beta, Q, rho, gamma"),
+    ("unknown_controller", BASE + '[controller]\nname = "lqr"\n',
+     "{f}: unknown controller 'lqr'; choose from adaptive_fuzzy, computed_torque, pd_gravity, robust"),
+    ("bad_toml", BASE + "[plant\n", None),
+]
+
+
+@pytest.mark.parametrize("case", BAD, ids=[c[0] for c in BAD])
+def test_bad_scenarios_fail_with_their_message(case, tmp_path):
+    _, text, message = case
+    path = write(tmp_path, text)
+    with pytest.raises(ConfigError) as info:
+        build(load_scenario(path))
+    if message is None:
+        assert str(info.value).startswith(f"{path}: invalid TOML: ")
+    else:
+        assert str(info.value) == message.format(f=path)
+
+
+@pytest.mark.parametrize("case", BAD, ids=[c[0] for c in BAD])
+def test_bad_scenarios_through_the_cli_write_nothing(case, tmp_path, capsys):
+    _, text, message = case
+    path = write(tmp_path, text)
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("afcontrol: error: ")
+    if message is not None:
+        assert err == f"afcontrol: error: {message.format(f=path)}\n"
+    assert not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+def test_reference_outside_limits_is_reported_before_the_run(tmp_path):
+    d = short(trajectory={"kind": "sinusoid", "amplitude": [8.0, 0.1], "frequency": [0.1, 0.1]},
+              timing={"duration": 5.0, "dt_sim": 0.001})
+    with raises_exactly(TrajectoryError, "reference leaves the position limits: joint 'joint1' reaches 6.290 rad "
+                                         "at t = 1.440 s, limits [-6.283, 6.283]"):
+        build(scenario_from_dict(d))
+
+
+def test_round_trip_load_run_save_load(tmp_path):
+    sc = scenario_from_dict(short())
+    res = run_scenario(sc, progress=False)
+    path = res.save(tmp_path / "r.npz")
+    back = Result.load(path)
+    for name in ("t", "q", "v", "a", "q_d", "tau", "tau_d", "f"):
+        np.testing.assert_array_equal(getattr(res, name), getattr(back, name))
+    assert back.metadata["scenario"]["data"] == sc.raw
+    again = run_scenario(scenario_from_dict(back.metadata["scenario"]["data"]), progress=False)
+    np.testing.assert_array_equal(again.q, res.q)
+
+
+def test_overrides_change_the_run():
+    sc = scenario_from_dict(short())
+    sc2 = sc.with_overrides({"plant.error.p": 0.5, "controller.params.alpha": 30.0})
+    assert sc2.plant.error.p == 0.5 and sc2.controller.params["alpha"] == 30.0
+    assert sc.plant.error.p == 0.2
+    with raises_exactly(ConfigError, "<scenario>: unknown key 'plant.error.q'; allowed keys in [plant.error]: "
+                                     "kind, p, mass, com, inertia"):
+        sc.with_overrides({"plant.error.q": 1})
+
+
+def test_paths_are_relative_to_the_scenario_file(tmp_path):
+    (tmp_path / "sub").mkdir()
+    csv = tmp_path / "sub" / "ref.csv"
+    t = np.linspace(0, 1, 11)
+    np.savetxt(csv, np.column_stack([t, 0.1 * t ** 2 * (3 - 2 * t), -0.1 * t ** 2 * (3 - 2 * t)]), delimiter=",",
+               header="t,joint1,joint2", comments="")
+    p = tmp_path / "sub" / "s.toml"
+    p.write_text(BASE.replace('kind = "paper"', 'kind = "csv"\nfile = "ref.csv"'))
+    setup = build(load_scenario(p))
+    assert setup.trajectory.n == 2
+    np.testing.assert_allclose(setup.trajectory.evaluate(1.0).qd, [0.1, -0.1], atol=1e-12)
+
+
+def test_shipped_paper_files_equal_the_builtin_cases():
+    for name, data in paper_scenarios().items():
+        on_disk = tomllib.loads((SCENARIOS / f"{name}.toml").read_text())
+        assert on_disk == data, name
+
+
+@pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.toml")), ids=lambda p: p.stem)
+def test_every_shipped_scenario_builds(path):
+    setup = build(load_scenario(path))
+    assert setup.robot.nv == setup.trajectory.n == setup.controller.n
+    assert setup.timing.control_steps == round(setup.timing.duration / setup.timing.dt_control)
+
+
+def test_baselines_inherit_alpha_beta_and_take_their_own_tables():
+    d = short(controller={"name": "adaptive_fuzzy", "params": {"preset": "paper", "alpha": 50.0, "beta": 60.0},
+                          "baselines": {"pd_gravity": {"kp": 10.0, "kd": 2.0}}})
+    sc = scenario_from_dict(d)
+    ct = build(sc, controller="computed_torque").controller
+    assert np.allclose(np.diag(ct.alpha), 50.0) and np.allclose(np.diag(ct.beta), 60.0)
+    pd = build(sc, controller="pd_gravity").controller
+    assert np.allclose(np.diag(pd.kp), 10.0)
+    rob = build(sc, controller="robust").controller
+    assert rob.rho == 10.0 and np.allclose(np.diag(rob.alpha), 50.0)
