@@ -97,6 +97,22 @@ def test_delta_is_P21_e_plus_P22_de(robot, cls):
         np.testing.assert_allclose(d["delta"], np.hstack([c.P[n:, :n], c.P[n:, n:]]) @ S, rtol=1e-12, atol=1e-15)
 
 
+def test_delta_with_full_gain_matrices(two_link):
+    """Coupled α, β and Q: P21 is not symmetric, so δ = P21 e + P22 ė (not P21ᵀ e) is tested for real."""
+    alpha = np.array([[40.0, 15.0], [15.0, 30.0]])
+    beta = np.array([[120.0, -30.0], [-30.0, 90.0]])
+    Q = np.array([[2.0, 0.3, 0.1, 0.0], [0.3, 1.0, 0.0, 0.2], [0.1, 0.0, 1.5, -0.4], [0.0, 0.2, -0.4, 1.0]])
+    for cls in (AdaptiveFuzzyController, RobustController):
+        c = cls(two_link, DT, alpha=alpha, beta=beta, Q=Q)
+        assert lyapunov_residual(c.P, c.A, Q) < 1e-10
+        np.testing.assert_allclose(c.Q, Q, rtol=1e-10, atol=1e-12)
+        assert np.abs(c.P21 - c.P21.T).max() > 1e-4
+        q, v, qd, vd = np.array([0.1, -0.2]), np.array([0.3, 0.1]), np.array([0.0, 0.1]), np.array([-0.2, 0.4])
+        c.compute(0.0, q, v, qd, vd, np.zeros(2))
+        S = np.r_[q - qd, v - vd]
+        np.testing.assert_allclose(c.diagnostics["delta"], (c.P @ S)[2:], rtol=1e-12, atol=1e-15)
+
+
 # -- computed torque and the robust controller -------------------------------------------------
 def test_computed_torque_is_h0_plus_M0_u(robot):
     rng = np.random.default_rng(2)

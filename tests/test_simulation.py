@@ -81,12 +81,18 @@ def record_plant_calls(plant):
     """Make the plant record (τ, τ_d) of every acceleration evaluation."""
     calls = []
     inner = plant.acceleration_into
+    inner_view = plant.acceleration_view
 
     def spy(q, v, tau, tau_d, out):
         calls.append((tau.copy(), tau_d.copy()))
         inner(q, v, tau, tau_d, out)
 
+    def spy_view(q, v, tau, tau_d):
+        calls.append((tau.copy(), tau_d.copy()))
+        return inner_view(q, v, tau, tau_d)
+
     plant.acceleration_into = spy
+    plant.acceleration_view = spy_view
     return calls
 
 
@@ -161,6 +167,53 @@ def test_zero_order_hold_and_stage_times(two_link, integrator, stages):
     # the logged torque is the held one, the logged disturbance the one at t_k
     np.testing.assert_array_equal(res.tau, res.t[:, None] * np.array([1.0, -1.0]))
     np.testing.assert_allclose(res.tau_d, res.t[:, None] * np.array([1.0, 2.0]), rtol=1e-12, atol=1e-15)
+
+
+def test_disturbance_table_across_chunks(two_link):
+    """The disturbance is tabulated 2048 control periods at a time; the stage times stay right across chunks."""
+    plant = Plant(two_link, disturbance=TimeDisturbance(2))
+    calls = record_plant_calls(plant)
+    res = simulate(two_link, plant, Spy(two_link, 0.002, mode="gravity"), STILL, Timing(4.2, 0.001, 0.002))
+    assert res.t.size == 2100 > 2048
+    np.testing.assert_allclose(res.tau_d, res.t[:, None] * [1.0, 2.0], rtol=1e-13, atol=1e-15)
+    stage_times = (0.001 * np.arange(4200)[:, None] + [0.0, 0.0005, 0.0005, 0.001]).ravel()
+    np.testing.assert_allclose([c[1][0] for c in calls], stage_times, rtol=1e-13, atol=1e-15)
+
+
+def test_one_rk4_step_by_hand(two_link):
+    """q, v after one step equal the classical RK4 combination of four plant accelerations."""
+    plant = Plant(two_link, error=ScaleError(0.1), disturbance=PaperDisturbance())
+    tau = np.array([3.0, -2.0])
+    law = lambda t, q, v, qd: tau  # noqa: E731
+    h = 0.01
+    res = simulate(two_link, plant, Spy(two_link, h, mode="law", law=law), STILL, Timing(2 * h, h),
+                   q0=[0.4, -0.3], v0=[1.0, -0.5])
+    q, v = res.q[0], res.v[0]
+
+    def acc(t, q, v):
+        return plant.acceleration(q, v, tau, PaperDisturbance().sample(t)[0])
+
+    a1 = acc(0, q, v)
+    q2, v2 = q + h / 2 * v, v + h / 2 * a1
+    a2 = acc(h / 2, q2, v2)
+    q3, v3 = q + h / 2 * v2, v + h / 2 * a2
+    a3 = acc(h / 2, q3, v3)
+    q4, v4 = q + h * v3, v + h * a3
+    a4 = acc(h, q4, v4)
+    np.testing.assert_allclose(res.a[0], a1, rtol=1e-14)
+    np.testing.assert_allclose(res.q[1], q + h / 6 * (v + 2 * v2 + 2 * v3 + v4), rtol=1e-13)
+    np.testing.assert_allclose(res.v[1], v + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4), rtol=1e-13)
+
+
+def test_one_semi_implicit_euler_step_by_hand(two_link):
+    """v ← v + h q̈(q, v), then q ← q + h v (the new velocity)."""
+    h = 0.01
+    res = simulate(two_link, Plant(two_link), Spy(two_link, h), STILL, Timing(2 * h, h), q0=[0.4, -0.3],
+                   v0=[1.0, -0.5], integrator="euler")
+    v1 = res.v[0] + h * res.a[0]
+    np.testing.assert_allclose(res.v[1], v1, rtol=1e-15)
+    np.testing.assert_allclose(res.q[1], res.q[0] + h * v1, rtol=1e-15)
+    assert np.abs(res.q[1] - (res.q[0] + h * res.v[0])).max() > 1e-4  # not explicit Euler
 
 
 def test_logged_acceleration_and_lumped_uncertainty_are_consistent(two_link):

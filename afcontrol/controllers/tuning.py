@@ -238,3 +238,113 @@ def tuned_params(scenario, robot, trajectory, timing, *, levels: int | None = No
         "qdd_universe": [[float(s.centres[0]), float(s.centres[-1])] for s in qdd_sets],
     }
     return Tuning(params=params, numbers=numbers)
+
+
+# ------------------------------------------------------------------------------------ learning measure
+
+
+class ThetaSnapshot:
+    """Simulator callback that copies θ1, θ2 of an adaptive fuzzy controller at time t0.
+
+    Use with ``simulate(..., callback=snap, callback_every=1)``. The callback
+    runs after the controller's step at t_k, which has already integrated θ to
+    θ(t_{k+1}); the copy is taken at the step with t_k + Δt = t0, so
+    :attr:`theta1`, :attr:`theta2` hold θ(t0), the weights the controller uses
+    at t0.
+
+    Attributes:
+        t0: Snapshot time, s.
+        theta1, theta2: Copies of the weights (None until taken).
+    """
+
+    def __init__(self, controller, t0: float):
+        self.controller = controller
+        self.t0 = float(t0)
+        self.theta1 = None
+        self.theta2 = None
+
+    def __call__(self, t, q, q_d) -> None:
+        if self.theta1 is None and t + self.controller.dt >= self.t0 - 0.5 * self.controller.dt:
+            self.theta1 = self.controller.theta1.copy()
+            self.theta2 = self.controller.theta2.copy()
+
+
+def frozen_estimate(result, controller, theta1, theta2) -> np.ndarray:
+    """f̂ of fixed weights along a logged trajectory: θ1ᵀ F1(q, q̇) + θ2ᵀ F2(q, q̈_in) at every row.
+
+    F1 and F2 are the controller's rule bases (eqs. 17, 20); the second input
+    of F2 is the logged q̈_d for ``qdd_source="reference"``, or the backward
+    difference of the logged velocity for ``"backward_difference"`` (which
+    needs ``log_every = 1``).
+
+    Args:
+        result: A :class:`~afcontrol.simulation.Result`.
+        controller: The :class:`AdaptiveFuzzyController` (or any object with
+            ``rules1``, ``rules2``, ``qdd_source``, ``dt``).
+        theta1, theta2: Weights, shapes ``rules1.theta_shape``, ``rules2.theta_shape``.
+
+    Returns:
+        f̂ (K, n), rad/s².
+    """
+    q = np.asarray(result.q, dtype=float)
+    v = np.asarray(result.v, dtype=float)
+    if controller.qdd_source == "reference":
+        acc = np.asarray(result.a_d, dtype=float)
+    else:
+        log_every = int((result.metadata.get("timing") or {}).get("log_every", 1))
+        if log_every != 1:
+            raise ConfigError("frozen_estimate: qdd_source='backward_difference' needs a result logged at every "
+                              f"control step (log_every = 1), got log_every = {log_every}")
+        acc = np.vstack([np.zeros((1, v.shape[1])), np.diff(v, axis=0) / controller.dt])
+    r1, r2 = controller.rules1, controller.rules2
+    out = np.zeros_like(q)
+    F1, F2 = r1.zeros_basis(), r2.zeros_basis()
+    s1, s2 = r1.make_scratch(), r2.make_scratch()
+    for k in range(q.shape[0]):
+        r1.basis_into(np.concatenate([q[k], v[k]]), F1, s1)
+        r2.basis_into(np.concatenate([q[k], acc[k]]), F2, s2)
+        out[k] = r1.estimate(theta1, F1) + r2.estimate(theta2, F2)
+    return out
+
+
+def frozen_theta_r2(result, controller, theta1, theta2, window) -> np.ndarray:
+    """R² of the frozen-weight estimate against the true f over a window.
+
+    The reading: "has θ *learned* f?" is answered by freezing the weights at
+    the window start, θ(t0), and evaluating f̂_frozen(t) = θ(t0)ᵀ F(x(t)) along
+    the same logged trajectory of the adapting run over [t0, t1]; R² near 1
+    means the weights hold f as a function of the state, not just its value
+    a moment ago. (Compare with the adapting R² of ``diagnostics['fhat']``,
+    which a fast enough adaptation can reach by merely chasing f.)
+
+    Args:
+        result: The adapting run.
+        controller: Its controller (rule bases and F2 input source).
+        theta1, theta2: θ(t0) (e.g. from :class:`ThetaSnapshot`).
+        window: (t0, t1), s.
+
+    Returns:
+        R² per joint, (n,) (see :func:`afcontrol.metrics.r2_score`).
+    """
+    from afcontrol.metrics import r2_score
+
+    t = np.asarray(result.t, dtype=float)
+    t0, t1 = (float(x) for x in window)
+    mask = (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
+    if not mask.any():
+        raise ConfigError(f"frozen_theta_r2: window ({t0:g}, {t1:g}) s holds no logged row")
+    sub = _rows(result, mask)
+    fhat = frozen_estimate(sub, controller, theta1, theta2)
+    return r2_score(np.asarray(result.f, dtype=float)[mask], fhat)
+
+
+class _Rows:
+    def __init__(self, result, mask):
+        self.q = np.asarray(result.q)[mask]
+        self.v = np.asarray(result.v)[mask]
+        self.a_d = np.asarray(result.a_d)[mask]
+        self.metadata = result.metadata
+
+
+def _rows(result, mask):
+    return _Rows(result, mask)

@@ -130,6 +130,12 @@ class Plant:
         total_torque_into(tau, tau_d, v, self.torque_limit, f.viscous, f.coulomb, f.smoothing, self._tau_total)
         out[:] = pin.aba(self.model, self.data, q, v, self._tau_total)
 
+    def acceleration_view(self, q, v, tau, tau_d) -> np.ndarray:
+        """Like :meth:`acceleration_into`, but returns Pinocchio's own ``data.ddq`` (no copy; overwritten by the next call)."""
+        f = self.friction
+        total_torque_into(tau, tau_d, v, self.torque_limit, f.viscous, f.coulomb, f.smoothing, self._tau_total)
+        return pin.aba(self.model, self.data, q, v, self._tau_total)
+
     def acceleration(self, q, v, tau, tau_d=None) -> np.ndarray:
         """q̈ = M⁻¹(sat(τ) + τ_d − h − τ_f), shape (nv,), rad/s²."""
         out = np.zeros(self.nv)

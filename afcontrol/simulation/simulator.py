@@ -17,8 +17,9 @@ import numpy as np
 import pinocchio as pin
 
 from afcontrol.errors import SimulationError
-from afcontrol.simulation.kernels import axpy_into, euler_update, first_bad, rk4_combine, rk4_increment
-from afcontrol.simulation.result import Result
+from afcontrol.simulation.kernels import (axpy_into, copy_checked, euler_update_checked, log_row, rk4_combine,
+                                          rk4_increment, state_bad)
+from afcontrol.simulation.result import JOINT_FIELDS, Result
 
 INTEGRATORS = ("rk4", "euler")
 _CHUNK = 2048  # control steps per disturbance table
@@ -122,11 +123,11 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
     if v.shape != (n,) or not np.all(np.isfinite(v)):
         raise SimulationError(f"v0 must be {n} finite joint velocities, got {np.asarray(v0).tolist()}")
 
-    # logs
-    L = {name: np.zeros((K, n)) for name in ("q", "v", "a", "q_d", "v_d", "a_d", "tau", "tau_d", "f")}
+    # logs: one (K, 9n) table in JOINT_FIELDS order (f is filled after the run)
+    LOG = np.zeros((K, 9 * n))
+    QCFG = None if vs else np.zeros((K, nq))
     t_log = np.zeros(K)
-    D = controller.diag.size
-    diag_log = np.zeros((K, D))
+    diag_log = np.zeros((K, controller.diag.size))
     # scratch
     a1, a2, a3, a4 = (np.zeros(n) for _ in range(4))
     v2, v3, v4 = (np.zeros(n) for _ in range(3))
@@ -134,95 +135,107 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
     dq = np.zeros(n)
     tau_hold = np.zeros(n)
     nominal = robot.model
-    ndata = nominal.createData()
     events: list[str] = []
 
     plant.reset()
     controller.reset()
     accel = plant.acceleration_into
+    accel_view = plant.acceleration_view
+    compute = controller.compute
+    evaluate = trajectory.evaluate_into
+    cdiag = controller.diag
+    log_every = timing.log_every
+    rk4 = integrator == "rk4"
     message, success, k_done = "completed", True, 0
     start = time.perf_counter()
     bar, next_check = None, min(N, 200)
     row = 0
     table = None
+    next_event = plant.next_event_time
     for k in range(N):
         t = k * dtc
-        if k % _CHUNK == 0:
-            table = _disturbance_table(plant, k * dtc, min(_CHUNK, N - k), n_sub, h)
-        if plant.next_event_time <= t + 1e-12:
+        kk = k % _CHUNK
+        if kk == 0:
+            table = _disturbance_table(plant, t, min(_CHUNK, N - k), n_sub, h)
+        if next_event <= t + 1e-12:
             events.extend(plant.apply_events(t + 1e-12))
-        trajectory.evaluate_into(t, qd_c, vd, ad)
+            next_event = plant.next_event_time
+        evaluate(t, qd_c, vd, ad)
         qd = qd_c if vs else robot.configuration(qd_c)
-        tau = controller.compute(t, q, v, qd, vd, ad)
-        bad = first_bad(tau, np.inf)
+        bad = copy_checked(compute(t, q, v, qd, vd, ad), tau_hold)
         if bad >= 0:
             message = f"controller returned a non-finite torque at t = {t:.4f} s on joint {names[bad]!r}"
             success = False
             break
-        tau_hold[:] = tau
-        kk = k % _CHUNK
-        log_now = k % timing.log_every == 0
+        bad = -1
         for s in range(n_sub):
-            ts = table[kk, s]
-            if integrator == "rk4":
-                accel(q, v, tau_hold, ts[0], a1)
-                if s == 0 and log_now:
-                    _log(L, row, q, v, a1, qd_c, qd, vd, ad, tau_hold, ts[0], plant, nominal, ndata, vs)
-                    t_log[row] = t
-                    diag_log[row] = controller.diag
-                    row += 1
+            td = table[kk, s]
+            if rk4 or not vs:
+                accel(q, v, tau_hold, td[0], a1)
+                acc = a1
+            else:
+                acc = accel_view(q, v, tau_hold, td[0])
+            if s == 0 and k % log_every == 0:
+                if vs:
+                    log_row(LOG, row, q, v, acc, qd_c, vd, ad, tau_hold, td[0])
+                else:
+                    # coordinates q_d + (q ⊖ q_d): q stays next to q_d across the ±π wrap of continuous joints
+                    log_row(LOG, row, qd_c + pin.difference(nominal, qd, q), v, acc, qd_c, vd, ad, tau_hold, td[0])
+                    QCFG[row] = q
+                t_log[row] = t
+                diag_log[row] = cdiag
+                row += 1
+            if rk4:
                 axpy_into(v, 0.5 * h, a1, v2)
                 _stage(q, 0.5 * h, v, qs, nominal, vs)
-                accel(qs, v2, tau_hold, ts[1], a2)
+                accel(qs, v2, tau_hold, td[1], a2)
                 axpy_into(v, 0.5 * h, a2, v3)
                 _stage(q, 0.5 * h, v2, qs, nominal, vs)
-                accel(qs, v3, tau_hold, ts[1], a3)
+                accel(qs, v3, tau_hold, td[1], a3)
                 axpy_into(v, h, a3, v4)
                 _stage(q, h, v3, qs, nominal, vs)
-                accel(qs, v4, tau_hold, ts[2], a4)
+                accel(qs, v4, tau_hold, td[2], a4)
                 if vs:
                     rk4_combine(q, v, v2, v3, v4, a1, a2, a3, a4, h)
                 else:
                     rk4_increment(v, v2, v3, v4, a1, a2, a3, a4, h, dq)
                     q[:] = pin.integrate(nominal, q, dq)
+            elif vs:
+                bad = euler_update_checked(q, v, acc, h, runaway_velocity, 1e6)
+                if bad >= 0:
+                    break
             else:
-                accel(q, v, tau_hold, ts[0], a1)
-                if s == 0 and log_now:
-                    _log(L, row, q, v, a1, qd_c, qd, vd, ad, tau_hold, ts[0], plant, nominal, ndata, vs)
-                    t_log[row] = t
-                    diag_log[row] = controller.diag
-                    row += 1
-                if vs:
-                    euler_update(q, v, a1, h)
-                else:
-                    axpy_into(v, h, a1, v)
-                    q[:] = pin.integrate(nominal, q, h * v)
+                axpy_into(v, h, a1, v)
+                q[:] = pin.integrate(nominal, q, h * v)
         k_done = k + 1
-        bad = first_bad(v, runaway_velocity)
-        if bad >= 0 or first_bad(q, 1e6) >= 0:
+        if rk4 or not vs:
+            bad = state_bad(q, v, runaway_velocity, 1e6)
+        if bad >= 0:
             t_end = (k + 1) * dtc
-            if bad >= 0:
+            if bad < n:
                 what = "is not finite" if not np.isfinite(v[bad]) else f"reached {v[bad]:.3g} rad/s"
                 message = (f"simulation diverged at t = {t_end:.4f} s: joint {names[bad]!r} velocity {what} "
                            f"(runaway limit {runaway_velocity:g} rad/s)")
             else:
-                j = first_bad(q, 1e6)
-                message = f"simulation diverged at t = {t_end:.4f} s: joint {names[j % n]!r} position is not finite"
+                message = (f"simulation diverged at t = {t_end:.4f} s: joint {names[min(bad - n, n - 1)]!r} "
+                           f"position is not finite")
             success = False
             break
         if callback is not None and callback_every and k % callback_every == 0:
             callback(t, q, qd)
-        if k + 1 == next_check and bar is None and progress:
+        if k + 1 == next_check:
+            next_check = -1
             elapsed = time.perf_counter() - start
-            if progress is True or elapsed / (k + 1) * N > 3.0:
+            if progress is True or (progress and elapsed / (k + 1) * N > 3.0):
                 from tqdm import tqdm
 
                 bar = tqdm(total=N, initial=k + 1, unit="step", desc="simulating", leave=False, mininterval=0.5)
-            next_check = -1
-        if bar is not None and k % 200 == 0:
-            bar.update(200 if k else 0)
+        elif bar is not None and (k + 1) % 500 == 0:
+            bar.update(500)
     if bar is not None:
         bar.close()
+    LOG = LOG[:row]
+    _lumped_uncertainty(LOG, QCFG[:row] if QCFG is not None else None, plant, nominal, n)
     wall = time.perf_counter() - start
     meta = {
         "robot": {"name": robot.name, "origin": robot.origin, "nq": nq, "nv": n, "locked": robot.locked},
@@ -242,7 +255,8 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
     for key, (off, shape) in controller.diag_layout.items():
         size = int(np.prod(shape)) if shape else 1
         diagnostics[key] = diag_log[:row, off:off + size].reshape((row, *shape))
-    return Result(t=t_log[:row].copy(), **{k2: arr[:row].copy() for k2, arr in L.items()}, diagnostics=diagnostics,
+    fields = {name: np.ascontiguousarray(LOG[:, i * n:(i + 1) * n]) for i, name in enumerate(JOINT_FIELDS)}
+    return Result(t=t_log[:row].copy(), **fields, diagnostics=diagnostics,
                   joint_names=names, success=success, message=message, metadata=meta)
 
 
@@ -253,19 +267,26 @@ def _stage(q, c, vel, out, model, vs):
         out[:] = pin.integrate(model, q, c * vel)
 
 
-def _log(L, row, q, v, a, qd_c, qd, vd, ad, tau, tau_d, plant, nominal, ndata, vs):
-    # joint coordinates; for continuous joints q_d + (q ⊖ q_d), so q stays next to q_d across the ±π wrap
-    L["q"][row] = q if vs else qd_c + pin.difference(nominal, qd, q)
-    L["v"][row] = v
-    L["a"][row] = a
-    L["q_d"][row] = qd_c
-    L["v_d"][row] = vd
-    L["a_d"][row] = ad
-    L["tau"][row] = tau
-    L["tau_d"][row] = tau_d
-    applied = plant.applied_torque(tau) if plant.has_torque_limit else tau
-    # f = q̈ − M0⁻¹(sat(τ) + τ_d − h0) = q̈ − ABA0(q, q̇, sat(τ) + τ_d)   (eq. 6)
-    L["f"][row] = a - pin.aba(nominal, ndata, q, v, applied + tau_d)
+def _lumped_uncertainty(LOG, qcfg, plant, nominal, n) -> None:
+    """Fill the f columns: f = q̈ − M0⁻¹(sat(τ) + τ_d − h0) = q̈ − ABA0(q, q̇, sat(τ) + τ_d) (eq. 6).
+
+    One batched ABA on the nominal model over all logged rows (Pinocchio's
+    ``abaInParallel``, column-major arrays).
+    """
+    K = LOG.shape[0]
+    if K == 0:
+        return
+    q = LOG[:, 0:n] if qcfg is None else qcfg
+    v = LOG[:, n:2 * n]
+    tau = LOG[:, 6 * n:7 * n]
+    if plant.has_torque_limit:
+        lim = np.where(plant.torque_limit > 0, plant.torque_limit, np.inf)
+        tau = np.clip(tau, -lim, lim)
+    total = tau + LOG[:, 7 * n:8 * n]
+    acc = np.zeros((nominal.nv, K), order="F")
+    pool = pin.ModelPool(nominal, 2)
+    pin.abaInParallel(2, pool, np.asfortranarray(q.T), np.asfortranarray(v.T), np.asfortranarray(total.T), acc)
+    LOG[:, 8 * n:9 * n] = LOG[:, 2 * n:3 * n] - acc.T
 
 
 def _disturbance_table(plant, t0, steps, n_sub, h):

@@ -261,31 +261,31 @@ class RobotScene:
         return np.array(pts)
 
     # -- camera -----------------------------------------------------------------------------
-    def set_camera(self, target, position) -> None:
-        """Look from ``position`` at ``target`` (world frame, z up, metres).
+    def set_camera(self, position) -> None:
+        """Put the camera at ``position`` (world frame, z up, metres), looking at the world origin.
 
-        Sets ``/Cameras/default`` (the orbit centre) and the position of
-        ``/Cameras/default/rotated/<object>`` relative to it (Meshcat's camera
-        frame is y up: world offset (x, y, z) is (x, z, −y) there).
-        ``MeshcatVisualizer.setCameraPosition`` does not work with meshcat 0.3.2.
+        With meshcat 0.3.2 the orbit controls always look at the world origin
+        (their target cannot be set, and ``MeshcatVisualizer.setCameraPosition``
+        fails), so this resets ``/Cameras/default`` to the identity and sets the
+        position of ``/Cameras/default/rotated/<object>``, whose frame is y up:
+        world (x, y, z) is (x, z, −y) there.
         """
-        target = np.asarray(target, dtype=float)
-        d = np.asarray(position, dtype=float) - target
-        T = np.eye(4)
-        T[:3, 3] = target
-        self.vis["/Cameras/default"].set_transform(T)
-        self.vis["/Cameras/default/rotated/<object>"].set_property("position", [float(d[0]), float(d[2]), float(-d[1])])
+        p = np.asarray(position, dtype=float)
+        self.vis["/Cameras/default"].set_transform(np.eye(4))
+        self.vis["/Cameras/default/rotated/<object>"].set_property("position", [float(p[0]), float(p[2]), float(-p[1])])
 
     def frame_camera(self, points) -> None:
-        """Point the camera at the bounding box of ``points`` (P, 3) so that all of it is in view."""
+        """Place the camera so that every point of ``points`` (P, 3) (plus the geometry size) is in view.
+
+        The camera looks at the origin from :data:`CAMERA_DIRECTION`, far enough
+        for the sphere about the origin that holds all the points.
+        """
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
-        lo, hi = pts.min(axis=0), pts.max(axis=0)
-        centre = 0.5 * (lo + hi)
         pad = max((_bounding_radius(g) for g in self.geometry.geometry_model.geometryObjects), default=0.05)
-        radius = max(0.5 * float(np.linalg.norm(hi - lo)) + pad, 0.25)
-        distance = 1.15 * radius / math.tan(math.radians(CAMERA_FOV / 2))
+        radius = max(float(np.max(np.linalg.norm(pts, axis=1))) + pad, 0.25)
+        distance = 1.05 * radius / math.sin(math.radians(CAMERA_FOV / 2))
         direction = np.asarray(CAMERA_DIRECTION) / np.linalg.norm(CAMERA_DIRECTION)
-        self.set_camera(centre, centre + distance * direction)
+        self.set_camera(distance * direction)
 
     def delete(self) -> None:
         """Remove the scene from the viewer."""

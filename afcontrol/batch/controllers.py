@@ -1,0 +1,222 @@
+"""B controllers of one type, packed into arrays and stepped together.
+
+A :class:`BatchController` takes B built controllers (same class, same nominal
+robot, possibly different gains), resets them, copies their parameters and
+state into batch arrays, and computes all B torques per control step:
+
+    u_b = (controller law of member b)           one numba kernel for the batch
+    τ_b = rnea0(q_b, q̇_b, u_b) = h0 + M0 u_b      (eq. 4) one ``pin.rneaInParallel`` call
+
+Each member's arithmetic is that of its controller's ``compute``, so the
+torques are bit-identical to the single-run controllers'. :meth:`write_back`
+stores the final state (θ, diagnostics) into the original controllers.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar
+
+import numpy as np
+import pinocchio as pin
+
+from afcontrol.batch import kernels as bk
+from afcontrol.controllers import AdaptiveFuzzyController, ComputedTorque, RobustController
+from afcontrol.controllers.adaptive_fuzzy import QDD_SOURCES, SWITCHING
+from afcontrol.errors import SimulationError
+
+
+class BatchController(ABC):
+    """B controllers of one class advanced in lock-step.
+
+    Args:
+        controllers: B >= 1 controllers of class :attr:`kind`, built on models
+            equal to ``robot.model``.
+        robot: The nominal :class:`~afcontrol.model.RobotModel`.
+
+    Attributes:
+        controllers: The members, in order.
+        B, n: Batch size and joint count.
+        DIAG: Latest diagnostics, (B, D), each row laid out as the members' ``diag``.
+        U: Latest outer-loop accelerations u, (B, n), rad/s².
+        TAU: Latest torques τ, (B, n), N·m (rows contiguous; ``TAU.T`` is column-major).
+    """
+
+    kind: ClassVar[type] = object
+
+    def __init__(self, controllers, robot):
+        self.controllers = list(controllers)
+        self.B = len(self.controllers)
+        self.n = robot.nv
+        self.name = self.controllers[0].name
+        self.diag_layout = dict(self.controllers[0].diag_layout)
+        for c in self.controllers:
+            c.reset()
+        self.DIAG = np.ascontiguousarray(np.stack([c.diag for c in self.controllers]))
+        self.U = np.zeros((self.B, self.n))
+        self.TAU = np.zeros((self.B, self.n))
+        self._pool = pin.ModelPool(robot.model, 1)
+        self._pack()
+
+    @abstractmethod
+    def _pack(self) -> None:
+        """Copy the members' parameters and state into batch arrays."""
+
+    @abstractmethod
+    def _law(self, Q, V, qd, vd, ad) -> None:
+        """Fill U and DIAG for states Q, V (B, n) and the shared reference (n,)."""
+
+    def compute(self, Q, V, qd, vd, ad) -> np.ndarray:
+        """τ (B, n), N·m, for measured Q, V (B, n) and the reference q_d, q̇_d, q̈_d (n,).
+
+        Returns the internal buffer :attr:`TAU`, overwritten by the next call.
+        """
+        self._law(Q, V, qd, vd, ad)
+        pin.rneaInParallel(1, self._pool, Q.T, V.T, self.U.T, self.TAU.T)
+        return self.TAU
+
+    def write_back(self) -> None:
+        """Store the final diagnostics (and adaptive state) into the member controllers."""
+        for b, c in enumerate(self.controllers):
+            c.diag[:] = self.DIAG[b]
+            c.tau[:] = self.TAU[b]
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(B={self.B}, n={self.n}, {self.name})"
+
+
+def _stack(values) -> np.ndarray:
+    return np.ascontiguousarray(np.stack([np.asarray(v, dtype=float) for v in values]))
+
+
+class BatchComputedTorque(BatchController):
+    """:class:`~afcontrol.controllers.ComputedTorque` for B members (α, β may differ)."""
+
+    kind = ComputedTorque
+
+    def _pack(self):
+        cs = self.controllers
+        self.ALPHA = _stack([c.alpha for c in cs])
+        self.BETA = _stack([c.beta for c in cs])
+
+    def _law(self, Q, V, qd, vd, ad):
+        bk.computed_torque_batch(Q, V, qd, vd, ad, self.ALPHA, self.BETA, self.DIAG, self.U)
+
+
+class BatchRobust(BatchController):
+    """:class:`~afcontrol.controllers.RobustController` for B members (α, β, Q, ρ, γ may differ)."""
+
+    kind = RobustController
+
+    def _pack(self):
+        cs = self.controllers
+        self.ALPHA = _stack([c.alpha for c in cs])
+        self.BETA = _stack([c.beta for c in cs])
+        self.P21 = _stack([c.P21 for c in cs])
+        self.P22 = _stack([c.P22 for c in cs])
+        self.RHO = np.array([c.rho for c in cs], dtype=float)
+        self.GAMMA = np.array([c.gamma for c in cs], dtype=float)
+
+    def _law(self, Q, V, qd, vd, ad):
+        bk.robust_batch(Q, V, qd, vd, ad, self.ALPHA, self.BETA, self.P21, self.P22, self.RHO, self.GAMMA,
+                        self.DIAG, self.U)
+
+
+class BatchAdaptiveFuzzy(BatchController):
+    """:class:`~afcontrol.controllers.AdaptiveFuzzyController` for B members.
+
+    Gains, switching function, μ, adaptation rates and membership sets may
+    differ between members; the rule-base structure (layout, level counts)
+    must be the same. The weights are stored member-innermost,
+    θ[chunk, g, r, j, lane] with :data:`afcontrol.batch.kernels.LANES` lanes per
+    chunk (see :mod:`afcontrol.batch.kernels`).
+    """
+
+    kind = AdaptiveFuzzyController
+
+    def _pack(self):
+        cs = self.controllers
+        c0 = cs[0]
+        for b, c in enumerate(cs):
+            for rb, rb0, which in ((c.rules1, c0.rules1, "F1"), (c.rules2, c0.rules2, "F2")):
+                same = (rb.centres.shape == rb0.centres.shape and np.array_equal(rb.nlev, rb0.nlev)
+                        and np.array_equal(rb.group_inputs, rb0.group_inputs)
+                        and np.array_equal(rb.group_outputs, rb0.group_outputs))
+                if not same:
+                    raise SimulationError(
+                        f"batched adaptive fuzzy controllers need the same rule-base structure; member {b} "
+                        f"has {which} layout {rb.layout!r} with levels {rb.nlev.tolist()}, member 0 has "
+                        f"{rb0.layout!r} with {rb0.nlev.tolist()}")
+        self.ALPHA = _stack([c.alpha for c in cs])
+        self.BETA = _stack([c.beta for c in cs])
+        self.P21 = _stack([c.P21 for c in cs])
+        self.P22 = _stack([c.P22 for c in cs])
+        self.KSL = _stack([c.k_sl for c in cs])
+        self.MU = _stack([np.ones(self.n) if c.mu is None else c.mu for c in cs])
+        self.SCAL = _stack([[c.eta1 * c.dt, c.eta2 * c.dt, c.dt] for c in cs])
+        self.FLAGS = np.array([[SWITCHING[c.switching], QDD_SOURCES[c.qdd_source], int(c.adapt), 1] for c in cs],
+                              dtype=np.int64)
+        self.VPREV = np.zeros((self.B, self.n))
+        self.C1 = _stack([c.rules1.centres for c in cs])
+        self.IW1 = _stack([c.rules1.inv_widths for c in cs])
+        self.C2 = _stack([c.rules2.centres for c in cs])
+        self.IW2 = _stack([c.rules2.inv_widths for c in cs])
+        r1, r2 = c0.rules1, c0.rules2
+        self._struct = tuple(np.ascontiguousarray(a, dtype=np.int64) for a in (
+            r1.nlev, r1.group_inputs, r1.group_outputs, r2.nlev, r2.group_inputs, r2.group_outputs))
+        self.X1 = np.zeros((self.B, 2 * self.n))
+        self.X2 = np.zeros((self.B, 2 * self.n))
+        self.MU1 = np.zeros(self.C1.shape)
+        self.MU2 = np.zeros(self.C2.shape)
+        L = bk.LANES
+        chunks = -(-self.B // L)
+        self.TH1 = np.zeros((chunks, *c0.theta1.shape, L))
+        self.TH2 = np.zeros((chunks, *c0.theta2.shape, L))
+        for b, c in enumerate(cs):
+            self.TH1[b // L, ..., b % L] = c.theta1
+            self.TH2[b // L, ..., b % L] = c.theta2
+
+    def _law(self, Q, V, qd, vd, ad):
+        nl1, gi1, go1, nl2, gi2, go2 = self._struct
+        bk.afc_batch(Q, V, qd, vd, ad, self.ALPHA, self.BETA, self.P21, self.P22, self.KSL, self.MU, self.SCAL,
+                     self.FLAGS, self.VPREV, self.C1, self.IW1, self.C2, self.IW2, nl1, gi1, go1, nl2, gi2, go2,
+                     self.TH1, self.TH2, self.X1, self.X2, self.MU1, self.MU2, self.DIAG, self.U)
+
+    def theta(self, b: int) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of member b's current weights (θ1, θ2), each (G, R, m)."""
+        L = bk.LANES
+        return self.TH1[b // L, ..., b % L].copy(), self.TH2[b // L, ..., b % L].copy()
+
+    def write_back(self):
+        super().write_back()
+        for b, c in enumerate(self.controllers):
+            c.theta1[...], c.theta2[...] = self.theta(b)
+            # The controller's remaining step state (previous velocity, first-step flag) lives in its
+            # packed workspace; keep it consistent so that a further compute() continues the run.
+            c._w.view("v_prev")[:] = self.VPREV[b]
+            c._w.view("flags")[:] = self.FLAGS[b]
+
+
+#: Controller class -> batch class.
+BATCH_CONTROLLERS: dict[type, type[BatchController]] = {
+    cls.kind: cls for cls in (BatchAdaptiveFuzzy, BatchRobust, BatchComputedTorque)}
+
+
+def batch_controller(controllers, robot) -> BatchController:
+    """Pack B controllers of one supported class (checked) into a :class:`BatchController`."""
+    controllers = list(controllers)
+    if not controllers:
+        raise SimulationError("a batch needs at least one controller")
+    kinds = {type(c) for c in controllers}
+    if len(kinds) != 1:
+        names = sorted(k.__name__ for k in kinds)
+        raise SimulationError(f"a batch needs controllers of one class, got {', '.join(names)}")
+    kind = kinds.pop()
+    cls = BATCH_CONTROLLERS.get(kind)
+    if cls is None:
+        supported = ", ".join(sorted(k.__name__ for k in BATCH_CONTROLLERS))
+        raise SimulationError(f"batched simulation does not support {kind.__name__}; supported: {supported}")
+    for b, c in enumerate(controllers):
+        if c.n != robot.nv or not (c.robot.model == robot.model):
+            raise SimulationError(f"controller {b} is not built on the batch's nominal model ({robot.name})")
+    return cls(controllers, robot)

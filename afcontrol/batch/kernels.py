@@ -1,0 +1,301 @@
+"""Numba kernels of the batched simulator: B rollouts advanced together.
+
+Per-member arrays are C-ordered (B, n): row b is member b, contiguous, so the
+single-run kernels (:mod:`afcontrol.simulation.kernels`,
+:mod:`afcontrol.controllers.kernels`, :func:`afcontrol.plant.plant.total_torque_into`)
+are called on each row unchanged, and the transpose ``X.T`` is the
+column-major (n, B) array that Pinocchio's ``rneaInParallel`` /
+``abaInParallel`` read and write in place.
+
+The fuzzy part of the adaptive controller (basis, estimate, adaptation, ‖θ‖)
+is laid out member-innermost ("structure of arrays"): the weights of a chunk of
+:data:`LANES` members are stored as θ[g, r, j, lane], so the inner loops run
+across members and vectorize, while each member sees exactly the sequence of
+floating-point operations of :func:`afcontrol.controllers.adaptive_fuzzy.afc_step`
+(no reassociation: numba compiles without fast-math). The results are
+therefore bit-identical to the single-run controller.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from afcontrol.controllers.kernels import computed_torque_step, filtered_error, pd_acceleration, robust_step
+from afcontrol.fuzzy.kernels import normalized_into
+from afcontrol.plant.plant import total_torque_into
+from afcontrol.simulation.kernels import axpy_into, euler_update, first_bad, rk4_combine
+
+#: Members per chunk of the fuzzy kernels (the innermost, vectorized axis).
+LANES = 8
+
+
+# ------------------------------------------------------------------------------------ controllers
+
+
+@numba.njit(cache=True)
+def computed_torque_batch(Q, V, qd, vd, ad, ALPHA, BETA, DIAG, U):  # pragma: no cover - compiled
+    """Computed torque for every member: DIAG[b] = [e, ė, u], U[b] = u (eq. 8)."""
+    n = Q.shape[1]
+    for b in range(Q.shape[0]):
+        computed_torque_step(Q[b], qd, V[b], vd, ad, ALPHA[b], BETA[b], DIAG[b])
+        for i in range(n):
+            U[b, i] = DIAG[b, 2 * n + i]
+
+
+@numba.njit(cache=True)
+def robust_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, RHO, GAMMA, DIAG, U):  # pragma: no cover
+    """The robust controller for every member: DIAG[b] = [e, ė, δ, u_r, u], U[b] = u."""
+    n = Q.shape[1]
+    for b in range(Q.shape[0]):
+        robust_step(Q[b], qd, V[b], vd, ad, ALPHA[b], BETA[b], P21[b], P22[b], RHO[b], GAMMA[b], DIAG[b])
+        for i in range(n):
+            U[b, i] = DIAG[b, 4 * n + i]
+
+
+@numba.njit(cache=True)
+def _kron_lanes(MT, gi, F):  # pragma: no cover - compiled
+    """F[g, :, lane] = ⊗_t MT[gi[g, t], :, lane] (np.kron order), in the order of ``basis_into``."""
+    lmax = MT.shape[1]
+    for g in range(gi.shape[0]):
+        for c in range(LANES):
+            F[g, 0, c] = 1.0
+        size = 1
+        for t in range(gi.shape[1]):
+            j = gi[g, t]
+            for idx in range(size - 1, -1, -1):
+                base = idx * lmax
+                for l in range(lmax - 1, -1, -1):
+                    for c in range(LANES):
+                        F[g, base + l, c] = F[g, idx, c] * MT[j, l, c]
+            size *= lmax
+
+
+@numba.njit(cache=True)
+def _estimate_adapt_lanes(TH, F, go, gain, delta, adapt, acc, fh, sq):  # pragma: no cover - compiled
+    """One pass over θ of a chunk: f̂ = θᵀF (eq. 20) with θ(t_k), then θ += η Δt F δᵀ (eq. 37), then Σθ².
+
+    Per lane, the operations and their order are those of ``estimate_into``,
+    ``adapt_into`` and the norm loop of ``afc_step``.
+    """
+    n_groups, n_rules, m = TH.shape[0], TH.shape[1], TH.shape[2]
+    for i in range(fh.shape[0]):
+        for c in range(LANES):
+            fh[i, c] = 0.0
+    for c in range(LANES):
+        sq[c] = 0.0
+    for g in range(n_groups):
+        for j in range(m):
+            for c in range(LANES):
+                acc[j, c] = 0.0
+        for r in range(n_rules):
+            for j in range(m):
+                o = go[g, j]
+                for c in range(LANES):
+                    th = TH[g, r, j, c]
+                    fr = F[g, r, c]
+                    acc[j, c] += th * fr
+                    if adapt[c]:
+                        th += (gain[c] * fr) * delta[o, c]
+                        TH[g, r, j, c] = th
+                    sq[c] += th * th
+        for j in range(m):
+            o = go[g, j]
+            for c in range(LANES):
+                fh[o, c] += acc[j, c]
+
+
+@numba.njit(cache=True)
+def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPREV, C1, IW1, C2, IW2,
+              nl1, gi1, go1, nl2, gi2, go2, TH1, TH2, X1, X2, MU1, MU2, DIAG, U):  # pragma: no cover
+    """The adaptive fuzzy controller (``afc_step``) for every member; U[b] = u, DIAG[b] as ``afc_step``.
+
+    Shapes: Q, V (B, n); ALPHA, BETA, P21, P22 (B, n, n); KSL, MU, VPREV (B, n);
+    SCAL (B, 3) = [η1 Δt, η2 Δt, Δt]; FLAGS (B, 4) = [switching, q̈ source,
+    adapt, first step]; C*, IW* (B, 2n, Lmax); TH1, TH2 (B/LANES, G, R, m, LANES);
+    X1, X2 (B, 2n); MU1, MU2 (B, 2n, Lmax); DIAG (B, 9n + 2); U (B, n).
+    Every member is computed (lanes are independent, so a diverged member
+    cannot affect the others).
+    """
+    B, n = Q.shape
+    n_in = 2 * n
+    MT1 = np.zeros((n_in, MU1.shape[2], LANES))
+    MT2 = np.zeros((n_in, MU2.shape[2], LANES))
+    F1 = np.zeros((TH1.shape[1], TH1.shape[2], LANES))
+    F2 = np.zeros((TH2.shape[1], TH2.shape[2], LANES))
+    acc = np.zeros((max(TH1.shape[3], TH2.shape[3]), LANES))
+    fh1 = np.zeros((n, LANES))
+    fh2 = np.zeros((n, LANES))
+    sq1 = np.zeros(LANES)
+    sq2 = np.zeros(LANES)
+    dl = np.zeros((n, LANES))
+    g1 = np.zeros(LANES)
+    g2 = np.zeros(LANES)
+    ad_l = np.zeros(LANES, dtype=np.bool_)
+    for ch in range(TH1.shape[0]):
+        b0 = ch * LANES
+        for c in range(LANES):
+            b = b0 + c
+            if b >= B:
+                # padding lane: no input, no adaptation
+                for j in range(n_in):
+                    for l in range(MT1.shape[1]):
+                        MT1[j, l, c] = 0.0
+                    for l in range(MT2.shape[1]):
+                        MT2[j, l, c] = 0.0
+                for i in range(n):
+                    dl[i, c] = 0.0
+                g1[c] = 0.0
+                g2[c] = 0.0
+                ad_l[c] = False
+                continue
+            diag = DIAG[b]
+            e = diag[0:n]
+            de = diag[n:2 * n]
+            delta = diag[2 * n:3 * n]
+            ual = diag[6 * n:7 * n]
+            flags = FLAGS[b]
+            vprev = VPREV[b]
+            x1 = X1[b]
+            x2 = X2[b]
+            pd_acceleration(Q[b], qd, V[b], vd, ad, ALPHA[b], BETA[b], e, de, ual)
+            filtered_error(P21[b], P22[b], e, de, delta)
+            for i in range(n):
+                x1[i] = Q[b, i]
+                x1[n + i] = V[b, i]
+                x2[i] = Q[b, i]
+                if flags[1] == 0:
+                    x2[n + i] = ad[i]
+                elif flags[3] == 1:
+                    x2[n + i] = 0.0
+                else:
+                    x2[n + i] = (V[b, i] - vprev[i]) / SCAL[b, 2]
+                vprev[i] = V[b, i]
+            flags[3] = 0
+            normalized_into(x1, C1[b], IW1[b], nl1, MU1[b])
+            normalized_into(x2, C2[b], IW2[b], nl2, MU2[b])
+            for j in range(n_in):
+                for l in range(MT1.shape[1]):
+                    MT1[j, l, c] = MU1[b, j, l]
+                for l in range(MT2.shape[1]):
+                    MT2[j, l, c] = MU2[b, j, l]
+            for i in range(n):
+                dl[i, c] = delta[i]
+            g1[c] = SCAL[b, 0]
+            g2[c] = SCAL[b, 1]
+            ad_l[c] = flags[2] == 1
+        _kron_lanes(MT1, gi1, F1)
+        _kron_lanes(MT2, gi2, F2)
+        _estimate_adapt_lanes(TH1[ch], F1, go1, g1, dl, ad_l, acc, fh1, sq1)
+        _estimate_adapt_lanes(TH2[ch], F2, go2, g2, dl, ad_l, acc, fh2, sq2)
+        for c in range(LANES):
+            b = b0 + c
+            if b >= B:
+                continue
+            diag = DIAG[b]
+            sw = FLAGS[b, 0]
+            mu = MU[b]
+            ksl = KSL[b]
+            for i in range(n):
+                diag[3 * n + i] = fh1[i, c]
+                diag[4 * n + i] = fh2[i, c]
+            for i in range(n):
+                f = diag[3 * n + i] + diag[4 * n + i]
+                diag[5 * n + i] = f
+                diag[6 * n + i] -= f
+                d = diag[2 * n + i]
+                if sw == 0:
+                    s = 1.0 if d > 0.0 else (-1.0 if d < 0.0 else 0.0)
+                elif sw == 1:
+                    s = d / mu[i]
+                    if s > 1.0:
+                        s = 1.0
+                    elif s < -1.0:
+                        s = -1.0
+                else:
+                    s = np.tanh(d / mu[i])
+                diag[7 * n + i] = -ksl[i] * s
+                diag[8 * n + i] = diag[6 * n + i] + diag[7 * n + i]
+                U[b, i] = diag[8 * n + i]
+            diag[9 * n] = np.sqrt(sq1[c])
+            diag[9 * n + 1] = np.sqrt(sq2[c])
+
+
+# ------------------------------------------------------------------------------------ plant and integrator
+
+
+@numba.njit(cache=True)
+def plant_torque(TAU, TD, didx, V, LIM, VIS, COU, SMOOTH, SCALE, OUT):  # pragma: no cover - compiled
+    """OUT[b] = (sat(τ) + τ_d − b q̇ − c s(q̇)) / SCALE[b]: the plant's total torque (SCALE = 1 + p or 1).
+
+    TD is (U, n): the disturbance of each distinct disturbance at the stage
+    time; member b uses row ``didx[b]``.
+    """
+    n = TAU.shape[1]
+    for b in range(TAU.shape[0]):
+        out = OUT[b]
+        total_torque_into(TAU[b], TD[didx[b]], V[b], LIM[b], VIS[b], COU[b], SMOOTH[b], out)
+        s = SCALE[b]
+        if s != 1.0:
+            for i in range(n):
+                out[i] = out[i] / s
+
+
+@numba.njit(cache=True)
+def rk4_stage(Q, V, A, W, cv, cq, QS, VS):  # pragma: no cover - compiled
+    """Inputs of the next RK4 stage: VS = V + cv·A, QS = Q + cq·W (vector-space joints)."""
+    for b in range(Q.shape[0]):
+        axpy_into(V[b], cv, A[b], VS[b])
+        axpy_into(Q[b], cq, W[b], QS[b])
+
+
+@numba.njit(cache=True)
+def rk4_update(Q, V, V2, V3, V4, A1, A2, A3, A4, h):  # pragma: no cover - compiled
+    """The RK4 update of every member (``rk4_combine`` on each row)."""
+    for b in range(Q.shape[0]):
+        rk4_combine(Q[b], V[b], V2[b], V3[b], V4[b], A1[b], A2[b], A3[b], A4[b], h)
+
+
+@numba.njit(cache=True)
+def euler_batch(Q, V, A, h):  # pragma: no cover - compiled
+    """Semi-implicit Euler on every member (``euler_update`` on each row)."""
+    for b in range(Q.shape[0]):
+        euler_update(Q[b], V[b], A[b], h)
+
+
+@numba.njit(cache=True)
+def applied_plus_disturbance(TAU, TD, didx, LIM, OUT):  # pragma: no cover - compiled
+    """OUT[b] = sat(τ_b) + τ_d,b, the torque that enters f of eq. (6) (no friction)."""
+    n = TAU.shape[1]
+    for b in range(TAU.shape[0]):
+        for i in range(n):
+            t = TAU[b, i]
+            lim = LIM[b, i]
+            if lim > 0.0:
+                if t > lim:
+                    t = lim
+                elif t < -lim:
+                    t = -lim
+            OUT[b, i] = t + TD[didx[b], i]
+
+
+@numba.njit(cache=True)
+def gather_rows(TD, didx, OUT):  # pragma: no cover - compiled
+    """OUT[b] = TD[didx[b]]."""
+    for b in range(OUT.shape[0]):
+        for i in range(OUT.shape[1]):
+            OUT[b, i] = TD[didx[b], i]
+
+
+@numba.njit(cache=True)
+def first_bad_rows(X, limit, active, out):  # pragma: no cover - compiled
+    """out[b] = first_bad(X[b], limit) for active members (-1 otherwise); returns how many are bad."""
+    count = 0
+    for b in range(X.shape[0]):
+        if active[b]:
+            out[b] = first_bad(X[b], limit)
+            if out[b] >= 0:
+                count += 1
+        else:
+            out[b] = -1
+    return count

@@ -1,0 +1,111 @@
+"""Benchmark whole runs: real-time factors, `afcontrol paper`, and the simulator against a plain loop.
+
+In one run on this machine:
+  * real-time factor (simulated s / wall s) of the 2-link paper run and the 7-joint panda run
+    (scripts/scenarios/panda.toml) under computed torque and under the adaptive controller (RK4, 1 kHz);
+  * wall time of `afcontrol paper` (a fresh process, figures included), without and with "beyond the paper";
+  * the same panda computed-torque task (10 s at 1 kHz, semi-implicit Euler, 20 % error) run by
+    afcontrol's simulator (with its logging, f and plant model) and by a plain Python loop over
+    Pinocchio calls; ratio = simulator / loop (target <= 1.0).
+
+    python scripts/bench_simulation.py [--skip-paper]
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+import afcontrol
+from afcontrol.controllers import make_controller
+from afcontrol.plant import Plant, ScaleError
+from afcontrol.scenario import build, load_scenario, run_setup
+from afcontrol.simulation import Timing, simulate
+from afcontrol.trajectories import Sinusoid
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def rtf(scenario: Path, controller: str) -> float:
+    setup = build(load_scenario(scenario), controller=controller)
+    run_setup(setup, progress=False)  # warm-up (numba caches, first-call costs)
+    setup = build(load_scenario(scenario), controller=controller)
+    res = run_setup(setup, progress=False)
+    return res.metadata["real_time_factor"]
+
+
+def plain_loop(robot, plant_model, traj, T: float, dt: float, alpha: float, beta: float) -> float:
+    """The computed-torque task written directly: returns wall time (s)."""
+    model, data = robot.model, robot.model.createData()
+    pdata = plant_model.createData()
+    A, w, ph, off = traj.amplitude, 2 * np.pi * traj.frequency, traj.phase, traj.offset
+    q = off + A * np.sin(ph)
+    v = A * w * np.cos(ph)
+    t0 = time.perf_counter()
+    for k in range(int(round(T / dt))):
+        t = k * dt
+        s = np.sin(w * t + ph)
+        qd = off + A * s
+        vd = A * w * np.cos(w * t + ph)
+        ad = -A * w * w * s
+        u = ad - alpha * (v - vd) - beta * (q - qd)
+        tau = pin.rnea(model, data, q, v, u)
+        a = pin.aba(plant_model, pdata, q, v, tau)
+        v = v + dt * a
+        q = q + dt * v
+    return time.perf_counter() - t0
+
+
+def loop_vs_simulator(repeats: int = 3) -> tuple[float, float]:
+    robot = afcontrol.load_robot("panda")
+    n = robot.nv
+    traj = Sinusoid(np.full(n, 0.2), np.full(n, 0.25), np.linspace(0, 1, n), robot.coordinates(robot.q_ref))
+    T, dt = 10.0, 1e-3
+    plant = Plant(robot, error=ScaleError(0.2))
+    q0 = traj.evaluate(0.0)
+    best_sim, best_loop = np.inf, np.inf
+    for _ in range(repeats):
+        ctrl = make_controller("computed_torque", robot, dt, alpha=100.0, beta=100.0)
+        t0 = time.perf_counter()
+        simulate(robot, plant, ctrl, traj, Timing(T, dt), q0=q0.qd, v0=q0.vd, integrator="euler", progress=False)
+        best_sim = min(best_sim, time.perf_counter() - t0)
+        best_loop = min(best_loop, plain_loop(robot, plant.model, traj, T, dt, 100.0, 100.0))
+    return best_sim, best_loop
+
+
+def paper_wall(beyond: bool) -> float:
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "afcontrol.cli.main", "paper", "--out", tmp]
+        if not beyond:
+            cmd.append("--no-beyond")
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True, timeout=900)
+        return time.perf_counter() - t0
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--skip-paper", action="store_true")
+    args = ap.parse_args(argv)
+    scen = REPO / "scripts" / "scenarios"
+    print("real-time factor (simulated / wall), RK4 at 1 kHz, 10 s:")
+    for name, path in (("2-link paper (20 %)", scen / "paper_afc_20.toml"), ("panda (7 joints)", scen / "panda.toml")):
+        for c in ("computed_torque", "adaptive_fuzzy"):
+            print(f"  {name:22s} {c:16s} {rtf(path, c):8.1f}x")
+    sim, loop = loop_vs_simulator()
+    print(f"panda computed torque, 10 s at 1 kHz, semi-implicit Euler: simulator {sim:.3f} s, "
+          f"plain loop {loop:.3f} s, ratio {sim / loop:.2f} (target <= 1.0)")
+    if not args.skip_paper:
+        print(f"afcontrol paper (no beyond): {paper_wall(False):.1f} s wall (target < 10 s)")
+        print(f"afcontrol paper (with beyond the paper): {paper_wall(True):.1f} s wall")
+
+
+if __name__ == "__main__":
+    main()
