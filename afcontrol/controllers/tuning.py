@@ -1,48 +1,58 @@
 """The "tuned" preset of the adaptive fuzzy controller: settings derived from a scenario.
 
-The paper's numbers (section 4) leave the estimator idle: with Q = I the
-filtered error δ = [P21 P22] S of eq. (31) is about 0.005 (ė + e), the
-membership universes end at ±π/6 while the reference reaches 2 rad, η = 0.1
-is far too small for that δ, and k_sl = σ1 + σ2 + d0 = 2.5 is below
-max |f + d|. This module derives, from a scenario (robot, trajectory, error
-bound, disturbance), settings under which the estimator of eqs. (20)–(21)
-really learns f, on any arm, without hand tuning. Every number and its reason
-is listed by :meth:`Tuning.explain`.
+With the paper's numbers (section 4) the estimator hardly learns: with Q = I the
+filtered error δ = [P21 P22] S of eq. (31) is about 0.005 (ė + e), a slow and
+tiny surface; the membership universes end at ±π/6 while the reference
+reaches 2 rad, so the basis saturates; η = 0.1 is far too small for that δ;
+and k_sl = σ1 + σ2 + d0 = 2.5 is below max |f + d|, so the sliding condition
+of the proof fails. :func:`tuned_params` derives, from a scenario (robot,
+reference, parameter-error bound, disturbance), settings under which the
+estimator of eqs. (20)–(21) learns f, on any arm, without hand tuning.
+:meth:`Tuning.explain` lists every number and its reason.
 
-Derivation (per joint i, α_i, β_i the scenario's PD gains, diagonal)
---------------------------------------------------------------------
-1. Surface. Pick P first, then Q: with
-   ``P21 = c λ I, P22 = c I, P11 = c (λ α + β)``,
-   ``Q = −(P A + Aᵀ P) = blockdiag(2 c λ β, 2 c (α − λ))`` (eq. 12), which is
-   positive definite iff ``0 < λ < α``, and P is then positive definite
-   (det = c²(λα + β − λ²) > 0). So δ = c (ė + λ e). We take c = 1 (δ in
-   rad/s) and λ the fast root of s² + α s + β (real when α² ≥ 4β; else α/2),
-   capped at ``surface_rate_cap / dt``. With that root β = λ(α − λ) and the
-   error dynamics (14) split exactly into ė = −λ e + δ and
-   δ̇ = −(α − λ) δ + (f + d − f̂) + u_sl.
-2. Switching term. u_sl = −k sat(δ/μ) (eq. 48). k = margin · (estimate of
-   max |f + d| along the reference), with f ≈ −p (q̈_d + M0⁻¹ h0) − M0⁻¹ τ_f
-   (eq. 19 with ΔM = p M0, Δh = p h0) and d = M0⁻¹ τ_d (eq. 7) sampled from the
-   scenario's disturbance. Inside the layer u_sl = −(k/μ) δ: a damping g = k/μ
-   of the δ loop; μ = k/g is chosen so that the δ loop has damping 2ω.
-3. Adaptation. Between samples f̂ = θᵀ F changes at the rate η ‖F‖² δ
-   (eq. 37), an integral action on δ. With Φ = ‖F1‖² + ‖F2‖² (the mean along
-   the reference) the δ loop is δ̈ + (α − λ + g) δ̇ + η Φ δ = (f + d)˙, and
-   choosing ``η Φ = ω²``, ``α − λ + g = 2ω`` makes it critically damped; with
-   ω = λ the whole linearized loop has the triple pole −λ:
-   s³ + (α + g) s² + (β + g λ + ηΦ) s + ηΦ λ = (s + λ)³.
-   The loop's gain on the unlearned part of f at the reference frequency is
-   about 1/(ηΦ λ) rad per rad/s², hence the issue's "η ‖F‖² λ".
-4. Universes: five (or ``levels``) Gaussian sets per input, centres evenly
-   over the input's range along the reference (q_d, q̇_d and q̈_d, widened by
-   ``range_margin``, clipped to the joint's position and velocity limits),
-   widths equal to the spacing (:meth:`GaussianSets.spread`).
-5. F2's acceleration input is q̈_d (``qdd_source="reference"``): the
-   backward difference of the velocity would close a fast loop through
-   f2 = −p q̈.
+Derivation (per joint i; α_i, β_i are the scenario's PD gains, diagonal)
+-----------------------------------------------------------------------
+1. Surface (eqs. 12, 31). Choose P first, then Q:
+   ``P21 = c λ I, P22 = c I, P11 = c (λ α + β)`` gives
+   ``Q = −(P A + Aᵀ P) = blockdiag(2 c λ β, 2 c (α − λ))``, positive definite
+   iff 0 < λ < α (and then det P = c²(λα + β − λ²) > 0, so P is positive
+   definite too). Hence δ = c (ė + λ e). We take c = 1 (δ in rad/s) and λ the
+   fast root of s² + α s + β (real when α² ≥ 4β, else α/2), at most
+   ``surface_rate · 1/dt``. With that root β = λ(α − λ), and the error
+   dynamics (14) split exactly into ė = −λ e + δ and
+   δ̇ = −(α − λ) δ + (f + d − f̂) + u_sl: on the surface e decays at the rate λ
+   (about 99/s for α = β = 100, against about 1/s for the paper's Q = I).
+2. Switching term (eq. 48). u_sl = −k sat(δ/μ). k = ``margin`` · (estimate
+   of max |f + d| along the reference), with f ≈ −p (q̈_d + M0⁻¹ h0(q_d, q̇_d))
+   − M0⁻¹ τ_f(q̇_d) / (1 − p) (eq. 19 with ΔM = p M0, Δh = p h0, plus the
+   friction bound) and d = M0⁻¹ τ_d (eq. 7) from the scenario's disturbance
+   signal. Inside the layer u_sl = −(k/μ) δ adds the damping g = k/μ to the
+   δ loop; μ = k/g with g chosen so that the δ loop's total damping is
+   K = (α − λ) + g = ``loop_rate``/dt (0.3/dt: K·dt stays below 1 even if the
+   plant is twice as responsive as the model), which puts μ at the scale δ
+   has once the error is small.
+3. Adaptation (eq. 37). Between samples f̂ = θᵀ F moves at η ‖F‖² δ: an
+   integral action on δ of gain η Φ with Φ = ‖F1‖² + ‖F2‖² (its mean along
+   the reference). Inside the layer the δ loop is
+   δ̈ + K δ̇ + η Φ δ = (f + d)˙ and on the surface e = δ/(s + λ), so the loop's
+   gain from an unlearned slow f (frequency ν) to e is about ν / (η Φ λ):
+   the issue's "η ‖F‖² λ". While |δ| > μ (the reaching phase at start-up)
+   only α − λ damps that loop, and a large η Φ winds f̂ up; so η Φ = ω² with
+   ω = ``adapt_ratio`` · α (α/4). Measured on the 2-link case at 50 %: ω = α/4
+   gives a torque no rougher than 1.3× computed torque's, ω = α 2.3×.
+4. Universes (eq. 47). ``levels`` Gaussian sets per input, centres evenly
+   over the input's range along the reference (q_d, q̇_d including 0, q̈_d),
+   widened by ``range_margin`` of the span on each side, clipped to the
+   joint's position and velocity limits; widths equal to the centre spacing
+   (:meth:`GaussianSets.spread`). Layout "full" for n ≤ 2 (the paper's grid,
+   625 rules per estimator), "per_joint" beyond.
+5. F2's acceleration input is q̈_d (``qdd_source = "reference"``): the
+   backward difference of the measured velocity would close a fast loop
+   through f2 = −p q̈ that oscillates at these adaptation gains.
 
-The discrete-time poles of the linearized loop (zero-order hold at dt, plant
-gain 1/(1 + p) and 1/(1 − p)) are checked and reported.
+The linearized loop (e, ė, f̂ per joint, frozen basis, plant gain γ on u) is
+checked: its continuous poles, and the spectral radius of its exact
+zero-order-hold discretization at dt for γ = 1/(1 + p), 1 and 1/(1 − p).
 """
 
 from __future__ import annotations
@@ -55,19 +65,25 @@ import numpy as np
 from afcontrol.errors import ConfigError
 from afcontrol.fuzzy import GaussianSets, RuleBase
 
-#: Default error bound when the scenario's plant has no parameter error.
+#: Parameter-error bound used when the scenario's plant has none.
 DEFAULT_ERROR_BOUND = 0.2
+
+#: Defaults of the derivation's few dimensionless choices (see the module docstring).
+DEFAULTS = {"levels": 5, "margin": 1.25, "range_margin": 0.1, "adapt_ratio": 0.25, "loop_rate": 0.3,
+            "surface_rate": 0.2, "samples": 2001}
 
 
 @dataclass(frozen=True)
 class Tuning:
-    """Settings of the tuned preset and the numbers they were derived from.
+    """Settings of the tuned preset and the numbers they come from.
 
     Attributes:
-        params: Keyword arguments of :class:`AdaptiveFuzzyController` (sets as
-            :class:`GaussianSets` objects).
-        numbers: Every derived number, JSON-able, by name.
-        reasons: One line per number: how it was obtained.
+        params: Keyword arguments of
+            :class:`~afcontrol.controllers.AdaptiveFuzzyController` (the sets
+            as :class:`~afcontrol.fuzzy.GaussianSets` objects, Q as a (2n, 2n)
+            array).
+        numbers: Every derived number by name, JSON-able (per-joint values as lists).
+        reasons: For each name in ``numbers``, one line saying how it was obtained.
     """
 
     params: dict
@@ -75,186 +91,264 @@ class Tuning:
     reasons: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
-        """JSON-able numbers (the sets as centres and widths)."""
-        return dict(self.numbers)
+        """JSON-able ``{"numbers": ..., "reasons": ...}``."""
+        return {"numbers": dict(self.numbers), "reasons": dict(self.reasons)}
 
     def explain(self) -> str:
-        """A readable listing of every derived number and why."""
-        lines = ["tuned adaptive fuzzy preset (afcontrol.controllers.tuning):"]
+        """Every derived number with its reason, one block per number."""
+        lines = ["tuned adaptive fuzzy preset (afcontrol.controllers.tuning)"]
         for key, value in self.numbers.items():
             lines.append(f"  {key} = {_fmt(value)}")
             if key in self.reasons:
                 lines.append(f"      {self.reasons[key]}")
         return "\n".join(lines)
 
+    def __repr__(self) -> str:
+        nb = self.numbers
+        return (f"Tuning(n={len(nb['lambda'])}, layout={nb['layout']!r}, lambda={_fmt(nb['lambda'])}, "
+                f"eta={nb['eta']:.4g}, k_sl={_fmt(nb['k_sl'])}, mu={_fmt(nb['mu'])})")
+
 
 def _fmt(v) -> str:
     if isinstance(v, float):
-        return f"{v:.6g}"
+        return f"{v:.4g}"
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_fmt(x) for x in v) + "]"
     return str(v)
 
 
 def _per_joint(value, n: int, what: str) -> np.ndarray:
-    a = np.asarray(value, dtype=float)
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"tuned preset: {what} must be a number or a list of {n} numbers, got {value!r}") from None
     if a.ndim == 0:
-        return np.full(n, float(a))
-    if a.shape == (n,):
-        return a.copy()
-    if a.shape == (n, n) and np.allclose(a, np.diag(np.diag(a))):
-        return np.diag(a).copy()
-    raise ConfigError(f"tuned preset: {what} must be a number, {n} numbers or a diagonal {n}x{n} matrix, "
-                      f"got shape {a.shape}")
+        a = np.full(n, float(a))
+    elif a.shape == (n, n) and np.array_equal(a, np.diag(np.diag(a))):
+        a = np.diag(a).copy()
+    elif a.shape != (n,):
+        raise ConfigError(f"tuned preset: {what} must be a number, a list of {n} numbers or a diagonal "
+                          f"{n}x{n} matrix, got shape {a.shape}")
+    if not np.all(np.isfinite(a) & (a > 0)):
+        raise ConfigError(f"tuned preset: {what} must be positive and finite, got {a.tolist()}")
+    return a
 
 
-def error_bound(scenario) -> float:
-    """|p| of the plant's parameter error: scale → |p|, random → max(mass, inertia) bound, none → 0.2."""
+def error_bound(scenario) -> tuple[float, str]:
+    """The parameter-error bound p of a scenario, and where it came from.
+
+    ``scale`` → |p|; ``random`` → max(mass, inertia) bound; ``none`` →
+    :data:`DEFAULT_ERROR_BOUND`.
+    """
     err = scenario.plant.error
     if err.kind == "scale":
-        return abs(float(err.p))
+        return abs(float(err.p)), f"plant.error: scale, p = {float(err.p):g}"
     if err.kind == "random":
-        return max(float(err.mass), float(err.inertia))
-    return DEFAULT_ERROR_BOUND
+        return max(float(err.mass), float(err.inertia)), (f"plant.error: random, bound max(mass, inertia) = "
+                                                         f"max({float(err.mass):g}, {float(err.inertia):g})")
+    return DEFAULT_ERROR_BOUND, f"plant.error: none, default bound {DEFAULT_ERROR_BOUND:g}"
 
 
-def tuned_params(scenario, robot, trajectory, timing, *, levels: int | None = None, layout: str | None = None,
-                 margin: float = 1.25, range_margin: float = 0.1, rate: float | None = None,
-                 surface_rate_cap: float = 0.2, samples: int = 2001) -> Tuning:
-    """Derive the tuned preset from a scenario (see the module docstring).
+def _spread_sets(lo, hi, lim_lo, lim_hi, floor: float, margin: float, levels: int) -> list[GaussianSets]:
+    span = np.maximum(hi - lo, floor)
+    mid = 0.5 * (lo + hi)
+    a = np.maximum(mid - (0.5 + margin) * span, lim_lo)
+    b = np.minimum(mid + (0.5 + margin) * span, lim_hi)
+    return [GaussianSets.spread(float(a[i]), float(b[i]), levels) for i in range(len(a))]
+
+
+def _loop_matrices(alpha, beta, lam, g, eta_phi, gamma, dt):
+    """Continuous A and ZOH-discretized Ad of the linear loop (e, ė, f̂) of one joint, plant gain γ."""
+    # u = -(alpha + g) ė - (beta + g lam) e - f̂ ;  ë = γ u ;  f̂˙ = ηΦ (ė + λ e)
+    kp, kd = beta + g * lam, alpha + g
+    A = np.array([[0.0, 1.0, 0.0], [-gamma * kp, -gamma * kd, -gamma], [eta_phi * lam, eta_phi, 0.0]])
+    # sampled: the control is held over dt; the integrator of f̂ is explicit Euler (as in the kernel)
+    Ad = np.array([[1.0 - 0.5 * dt * dt * gamma * kp, dt - 0.5 * dt * dt * gamma * kd, -0.5 * dt * dt * gamma],
+                   [-dt * gamma * kp, 1.0 - dt * gamma * kd, -dt * gamma],
+                   [dt * eta_phi * lam, dt * eta_phi, 1.0]])
+    return A, Ad
+
+
+def tuned_params(scenario, robot, trajectory, timing, **options) -> Tuning:
+    """Derive the tuned preset of the adaptive fuzzy controller from a scenario.
+
+    Only the nominal model, the reference, the scenario's stated error bound,
+    its friction coefficients (as a bound) and its external disturbance signal
+    τ_d(t) are read; never the perturbed plant's parameters.
 
     Args:
-        scenario: The :class:`~afcontrol.scenario.Scenario` (its plant error,
-            disturbance, friction and controller α, β are read).
-        robot: Nominal model.
-        trajectory: The reference.
+        scenario: The :class:`~afcontrol.scenario.Scenario`; its
+            ``controller.params`` alpha, beta are used (default 100).
+        robot: Nominal :class:`~afcontrol.model.RobotModel`.
+        trajectory: The reference (n = robot.nv).
         timing: :class:`~afcontrol.simulation.Timing` (dt_control, duration).
-        levels: Sets per input (default 5).
-        layout: "full" or "per_joint" (default: full for n <= 2).
-        margin: k = margin · max |f + d| estimate.
-        range_margin: Universes widened by this fraction of each range on each side.
-        rate: ω, the rate of the δ loop (1/s); default λ.
-        surface_rate_cap: λ at most this / dt.
-        samples: Reference samples used for ranges and bounds.
+        **options: Overrides of :data:`DEFAULTS` (levels, margin,
+            range_margin, adapt_ratio, loop_rate, surface_rate, samples) and
+            ``layout`` ("full" or "per_joint").
 
     Returns:
         A :class:`Tuning`.
+
+    Raises:
+        ConfigError: Unknown option, or α, β that are not positive diagonal gains.
     """
     from afcontrol.scenario.build import build_plant
 
+    unknown = sorted(set(options) - set(DEFAULTS) - {"layout"})
+    if unknown:
+        raise ConfigError(f"tuned_params: unknown option {unknown[0]!r}; allowed: "
+                          f"{', '.join(sorted(DEFAULTS))}, layout")
+    o = {**DEFAULTS, **{k: v for k, v in options.items() if k != "layout"}}
     n = robot.nv
     dt = float(timing.dt_control)
     T = float(timing.duration)
-    cp = dict(scenario.controller.params) if scenario.controller.name == "adaptive_fuzzy" else {}
+    cp = scenario.controller.params
     alpha = _per_joint(cp.get("alpha", 100.0), n, "alpha")
     beta = _per_joint(cp.get("beta", 100.0), n, "beta")
-    if np.any(alpha <= 0) or np.any(beta <= 0):
-        raise ConfigError(f"tuned preset: alpha and beta must be positive, got {alpha.tolist()}, {beta.tolist()}")
-    layout = layout or ("full" if n <= 2 else "per_joint")
-    levels = int(levels or 5)
+    layout = options.get("layout") or ("full" if n <= 2 else "per_joint")
+    levels = int(o["levels"])
+    samples = int(o["samples"])
 
     # 1. surface δ = c (ė + λ e)
-    disc = alpha**2 - 4 * beta
-    lam = np.where(disc >= 0, 0.5 * (alpha + np.sqrt(np.maximum(disc, 0.0))), 0.5 * alpha)
-    lam = np.minimum(lam, surface_rate_cap / dt)
-    lam = np.minimum(lam, 0.999 * alpha)
+    disc = alpha**2 - 4.0 * beta
+    root = np.where(disc >= 0, 0.5 * (alpha + np.sqrt(np.maximum(disc, 0.0))), 0.5 * alpha)
+    lam = np.minimum(np.minimum(root, o["surface_rate"] / dt), 0.99 * alpha)
     c = 1.0
-    q11 = 2 * c * lam * beta
-    q22 = 2 * c * (alpha - lam)
-    Q = np.block([[np.diag(q11), np.zeros((n, n))], [np.zeros((n, n)), np.diag(q22)]])
+    Q = np.zeros((2 * n, 2 * n))
+    Q[:n, :n] = np.diag(2.0 * c * lam * beta)
+    Q[n:, n:] = np.diag(2.0 * c * (alpha - lam))
 
-    # reference samples
+    # the reference, sampled
     ts = np.linspace(0.0, T, samples)
     ref = trajectory.sample(ts)
     qd, vd, ad = ref.qd, ref.vd, ref.ad
 
-    # 2. bounds of f and d along the reference
-    p = error_bound(scenario)
-    plant = build_plant(scenario, robot)  # read for tau_d(t) and the friction bound only
+    # 2. bounds of f and d along the reference, switching gain and boundary layer
+    p, p_source = error_bound(scenario)
+    plant = build_plant(scenario, robot)  # read for τ_d(t) and the friction coefficients only
     taud = plant.disturbance.sample(ts)
-    fr = plant.friction
+    fric = plant.friction
+    pf = min(p, 0.5)
     f_est = np.zeros_like(qd)
     d_est = np.zeros_like(qd)
     for k in range(samples):
         qk = robot.configuration(qd[k])
         Minv = np.linalg.inv(robot.mass_matrix(qk))
-        h0 = robot.bias(qk, vd[k])
-        f_est[k] = -p * (ad[k] + Minv @ h0) - Minv @ fr.torque(vd[k]) / (1.0 - min(p, 0.5))
+        f_est[k] = -p * (ad[k] + Minv @ robot.bias(qk, vd[k])) - Minv @ fric.torque(vd[k]) / (1.0 - pf)
         d_est[k] = Minv @ taud[k]
-    fd_max = np.abs(f_est + d_est).max(axis=0)
     f_max = np.abs(f_est).max(axis=0)
     d_max = np.abs(d_est).max(axis=0)
-    k_sl = margin * np.maximum(fd_max, 1e-3)
+    fd_max = np.abs(f_est + d_est).max(axis=0)
+    k_sl = o["margin"] * np.maximum(fd_max, 1e-3)
+    K = o["loop_rate"] / dt
+    g = np.maximum(K - (alpha - lam), 0.1 * K)
+    mu = k_sl / g
 
     # 4. universes
-    def spread(lo, hi, lim_lo, lim_hi, floor):
-        span = np.maximum(hi - lo, floor)
-        mid = 0.5 * (lo + hi)
-        a = mid - (0.5 + range_margin) * span
-        b = mid + (0.5 + range_margin) * span
-        a = np.maximum(a, lim_lo)
-        b = np.minimum(b, lim_hi)
-        return [GaussianSets.spread(float(a[i]), float(b[i]), levels) for i in range(n)]
-
-    inf = np.full(n, np.inf)
     vlim = np.where(np.isfinite(robot.velocity_limit) & (robot.velocity_limit > 0), robot.velocity_limit, np.inf)
-    q_sets = spread(qd.min(0), qd.max(0), robot.lower, robot.upper, 0.1)
-    qd_sets = spread(np.minimum(vd.min(0), 0.0), np.maximum(vd.max(0), 0.0), -vlim, vlim, 0.1)
-    qdd_sets = spread(ad.min(0), ad.max(0), -inf, inf, 0.1)
+    rm = o["range_margin"]
+    q_sets = _spread_sets(qd.min(0), qd.max(0), robot.lower, robot.upper, 0.1, rm, levels)
+    qd_sets = _spread_sets(np.minimum(vd.min(0), 0.0), np.maximum(vd.max(0), 0.0), -vlim, vlim, 0.1, rm, levels)
+    qdd_sets = _spread_sets(ad.min(0), ad.max(0), np.full(n, -np.inf), np.full(n, np.inf), 0.1, rm, levels)
 
     # 3. adaptation gain from Φ = ‖F1‖² + ‖F2‖² along the reference
     rules1 = RuleBase(n, layout, q_sets + qd_sets)
     rules2 = RuleBase(n, layout, q_sets + qdd_sets)
     phi = np.zeros((samples, n))
+    F1, F2 = rules1.zeros_basis(), rules2.zeros_basis()
+    s1, s2 = rules1.make_scratch(), rules2.make_scratch()
     for k in range(samples):
-        F1 = rules1.basis(np.concatenate([qd[k], vd[k]]))
-        F2 = rules2.basis(np.concatenate([qd[k], ad[k]]))
-        s1 = (F1**2).sum(axis=1)
-        s2 = (F2**2).sum(axis=1)
-        if layout == "full":
-            phi[k] = s1[0] + s2[0]
-        else:
-            phi[k] = s1 + s2
+        rules1.basis_into(np.concatenate([qd[k], vd[k]]), F1, s1)
+        rules2.basis_into(np.concatenate([qd[k], ad[k]]), F2, s2)
+        sq = (F1**2).sum(axis=1) + (F2**2).sum(axis=1)
+        phi[k] = sq[0] if layout == "full" else sq
     phi_mean = phi.mean(axis=0)
-    omega = lam if rate is None else np.full(n, float(rate))
+    omega = o["adapt_ratio"] * alpha
     eta = float(np.min(omega**2 / phi_mean))
-    g = np.maximum(2 * omega - (alpha - lam), 0.0)
-    mu = k_sl / np.maximum(g, 1e-9)
+    eta_phi = eta * phi_mean
+
+    # check: the linearized loop, continuous poles and discrete spectral radius
+    gammas = (1.0 / (1.0 + p), 1.0, 1.0 / (1.0 - pf))
+    poles, radius = [], []
+    for i in range(n):
+        A, _ = _loop_matrices(alpha[i], beta[i], lam[i], g[i], eta_phi[i], 1.0, dt)
+        poles.append(sorted(np.linalg.eigvals(A).real.tolist()))
+        radius.append(max(float(np.abs(np.linalg.eigvals(_loop_matrices(alpha[i], beta[i], lam[i], g[i],
+                                                                         eta_phi[i], gm, dt)[1])).max())
+                          for gm in gammas))
 
     params = {"alpha": alpha.tolist(), "beta": beta.tolist(), "Q": Q, "sigma1": 0.0, "sigma2": 0.0,
               "d0": float(d_max.max()), "k_sl": k_sl, "eta1": eta, "eta2": eta, "layout": layout,
               "q_sets": q_sets, "qd_sets": qd_sets, "qdd_sets": qdd_sets, "switching": "sat", "mu": mu,
               "qdd_source": "reference"}
+
+    def universe(sets):
+        return [[float(s.centres[0]), float(s.centres[-1]), float(s.widths[0])] for s in sets]
+
     numbers = {
         "alpha": alpha.tolist(), "beta": beta.tolist(), "dt": dt, "error_bound_p": p,
         "lambda": lam.tolist(), "c": c, "Q_diag": np.diag(Q).tolist(),
         "max_abs_f_estimate": f_max.tolist(), "max_abs_d_estimate": d_max.tolist(),
-        "max_abs_f_plus_d_estimate": fd_max.tolist(), "k_sl": k_sl.tolist(), "boundary_gain_g": g.tolist(),
-        "mu": mu.tolist(), "phi_mean": phi_mean.tolist(), "phi_min": phi.min(0).tolist(),
-        "phi_max": phi.max(0).tolist(), "omega": omega.tolist(), "eta": eta, "layout": layout,
-        "levels": levels, "rules": [rules1.n_active_rules, rules2.n_active_rules],
-        "q_universe": [[float(s.centres[0]), float(s.centres[-1])] for s in q_sets],
-        "qd_universe": [[float(s.centres[0]), float(s.centres[-1])] for s in qd_sets],
-        "qdd_universe": [[float(s.centres[0]), float(s.centres[-1])] for s in qdd_sets],
+        "max_abs_f_plus_d_estimate": fd_max.tolist(), "k_sl": k_sl.tolist(),
+        "delta_damping_K": float(K), "boundary_gain_g": g.tolist(), "mu": mu.tolist(),
+        "layout": layout, "levels": levels, "rules": [rules1.n_active_rules, rules2.n_active_rules],
+        "q_universe": universe(q_sets), "qd_universe": universe(qd_sets), "qdd_universe": universe(qdd_sets),
+        "phi_mean": phi_mean.tolist(), "phi_range": [float(phi.min()), float(phi.max())],
+        "omega": omega.tolist(), "eta": eta, "eta_phi": eta_phi.tolist(),
+        "eta_phi_lambda": (eta_phi * lam).tolist(),
+        "loop_poles": poles, "discrete_spectral_radius": radius,
     }
-    return Tuning(params=params, numbers=numbers)
+    reasons = {
+        "alpha": "scenario's controller.params.alpha (default 100), per joint",
+        "beta": "scenario's controller.params.beta (default 100), per joint",
+        "dt": "control period, s",
+        "error_bound_p": p_source,
+        "lambda": f"fast root of s^2 + alpha s + beta (alpha/2 if complex), at most {o['surface_rate']:g}/dt; "
+                  "delta_i = de_i + lambda_i e_i (1/s)",
+        "c": "scale of delta = c (de + lambda e): 1, so delta is in rad/s",
+        "Q_diag": "Q = blockdiag(2 c lambda beta, 2 c (alpha - lambda)), positive definite iff 0 < lambda < alpha; "
+                  "then P21 = c lambda, P22 = c",
+        "max_abs_f_estimate": "max over the reference of |p (qdd_d + M0^-1 h0) + M0^-1 tau_f / (1 - p)|, rad/s^2",
+        "max_abs_d_estimate": "max over the reference of |M0^-1 tau_d(t)| (eq. 7), rad/s^2",
+        "max_abs_f_plus_d_estimate": "max of |f + d| with the estimates above, rad/s^2",
+        "k_sl": f"{o['margin']:g} x max |f + d|: the sliding condition of eqs. (42)-(45) with theta = 0, rad/s^2",
+        "delta_damping_K": f"{o['loop_rate']:g}/dt: damping of the delta loop inside the boundary layer, 1/s",
+        "boundary_gain_g": "K - (alpha - lambda): what u_sl = -(k/mu) delta adds inside the layer, 1/s",
+        "mu": "k_sl / g, boundary layer of sat(delta/mu), rad/s",
+        "layout": "full grid for n <= 2, per-joint groups beyond",
+        "levels": "Gaussian sets per input, widths = centre spacing",
+        "rules": "rules of F1 and F2",
+        "q_universe": f"[first centre, last centre, width] over q_d's range +-{rm:g} span, within joint limits, rad",
+        "qd_universe": f"same for dq_d (0 included), within velocity limits, rad/s",
+        "qdd_universe": "same for ddq_d (F2's second input is ddq_d), rad/s^2",
+        "phi_mean": "mean along the reference of ||F1||^2 + ||F2||^2 per output",
+        "phi_range": "its smallest and largest sampled value",
+        "omega": f"{o['adapt_ratio']:g} x alpha: natural rate of the adaptation's integral action, 1/s",
+        "eta": "eta1 = eta2 = min_i omega_i^2 / phi_i",
+        "eta_phi": "eta * phi: integral gain of f-hat on delta, 1/s^2",
+        "eta_phi_lambda": "eta * phi * lambda: the loop gain from a slow unlearned f to e is about nu / this",
+        "loop_poles": "real parts of the poles of the linearized (e, de, f-hat) loop inside the layer, 1/s",
+        "discrete_spectral_radius": "of its zero-order-hold discretization at dt, worst of plant gains "
+                                    "1/(1+p), 1, 1/(1-p) (< 1: stable)",
+    }
+    return Tuning(params=params, numbers=numbers, reasons=reasons)
 
 
-# ------------------------------------------------------------------------------------ learning measure
+# ------------------------------------------------------------------------------------ has θ learned f?
 
 
 class ThetaSnapshot:
-    """Simulator callback that copies θ1, θ2 of an adaptive fuzzy controller at time t0.
+    """Simulator callback that copies θ1, θ2 of an adaptive fuzzy controller at the time t0.
 
-    Use with ``simulate(..., callback=snap, callback_every=1)``. The callback
-    runs after the controller's step at t_k, which has already integrated θ to
-    θ(t_{k+1}); the copy is taken at the step with t_k + Δt = t0, so
-    :attr:`theta1`, :attr:`theta2` hold θ(t0), the weights the controller uses
-    at t0.
+    Use as ``simulate(..., callback=snap, callback_every=1)``. The simulator
+    calls it after the controller's step at t_k, which has already integrated
+    the weights to θ(t_{k+1}); the copy is taken at the step with
+    t_k + Δt = t0, so :attr:`theta1`, :attr:`theta2` are θ(t0), the weights
+    the controller uses at t0.
 
     Attributes:
-        t0: Snapshot time, s.
-        theta1, theta2: Copies of the weights (None until taken).
+        t0: Snapshot time, s (> 0, a multiple of the control period).
+        theta1, theta2: Copies of the weights, None until taken.
     """
 
     def __init__(self, controller, t0: float):
@@ -264,67 +358,74 @@ class ThetaSnapshot:
         self.theta2 = None
 
     def __call__(self, t, q, q_d) -> None:
-        if self.theta1 is None and t + self.controller.dt >= self.t0 - 0.5 * self.controller.dt:
+        if self.theta1 is None and t + 1.5 * self.controller.dt > self.t0:
             self.theta1 = self.controller.theta1.copy()
             self.theta2 = self.controller.theta2.copy()
 
 
-def frozen_estimate(result, controller, theta1, theta2) -> np.ndarray:
-    """f̂ of fixed weights along a logged trajectory: θ1ᵀ F1(q, q̇) + θ2ᵀ F2(q, q̈_in) at every row.
+def frozen_estimate(result, controller, theta1, theta2, rows=None) -> np.ndarray:
+    """f̂ of fixed weights along a logged trajectory: θ1ᵀ F1(q, q̇) + θ2ᵀ F2(q, x2) (eqs. 20–21).
 
-    F1 and F2 are the controller's rule bases (eqs. 17, 20); the second input
-    of F2 is the logged q̈_d for ``qdd_source="reference"``, or the backward
+    F1, F2 are the controller's rule bases; x2, F2's acceleration input, is
+    the logged q̈_d for ``qdd_source = "reference"``, or the backward
     difference of the logged velocity for ``"backward_difference"`` (which
-    needs ``log_every = 1``).
+    needs ``log_every = 1``; zero at the first row, as in the controller).
 
     Args:
-        result: A :class:`~afcontrol.simulation.Result`.
-        controller: The :class:`AdaptiveFuzzyController` (or any object with
-            ``rules1``, ``rules2``, ``qdd_source``, ``dt``).
-        theta1, theta2: Weights, shapes ``rules1.theta_shape``, ``rules2.theta_shape``.
+        result: A :class:`~afcontrol.simulation.Result` (q in joint coordinates).
+        controller: The :class:`~afcontrol.controllers.AdaptiveFuzzyController`
+            that ran it (its ``rules1``, ``rules2``, ``qdd_source``, ``dt``).
+        theta1, theta2: Weights of shapes ``rules1.theta_shape``, ``rules2.theta_shape``.
+        rows: Optional boolean mask or index array of the rows to evaluate.
 
     Returns:
-        f̂ (K, n), rad/s².
+        f̂, (K', n) for the K' selected rows, rad/s².
     """
     q = np.asarray(result.q, dtype=float)
     v = np.asarray(result.v, dtype=float)
     if controller.qdd_source == "reference":
         acc = np.asarray(result.a_d, dtype=float)
     else:
-        log_every = int((result.metadata.get("timing") or {}).get("log_every", 1))
+        log_every = int(((result.metadata or {}).get("timing") or {}).get("log_every", 1))
         if log_every != 1:
-            raise ConfigError("frozen_estimate: qdd_source='backward_difference' needs a result logged at every "
+            raise ConfigError("frozen_estimate: qdd_source = 'backward_difference' needs a result logged at every "
                               f"control step (log_every = 1), got log_every = {log_every}")
         acc = np.vstack([np.zeros((1, v.shape[1])), np.diff(v, axis=0) / controller.dt])
+    idx = np.arange(q.shape[0]) if rows is None else np.arange(q.shape[0])[rows]
     r1, r2 = controller.rules1, controller.rules2
-    out = np.zeros_like(q)
     F1, F2 = r1.zeros_basis(), r2.zeros_basis()
     s1, s2 = r1.make_scratch(), r2.make_scratch()
-    for k in range(q.shape[0]):
+    out = np.zeros((idx.size, q.shape[1]))
+    for j, k in enumerate(idx):
         r1.basis_into(np.concatenate([q[k], v[k]]), F1, s1)
         r2.basis_into(np.concatenate([q[k], acc[k]]), F2, s2)
-        out[k] = r1.estimate(theta1, F1) + r2.estimate(theta2, F2)
+        out[j] = r1.estimate(theta1, F1) + r2.estimate(theta2, F2)
     return out
 
 
 def frozen_theta_r2(result, controller, theta1, theta2, window) -> np.ndarray:
-    """R² of the frozen-weight estimate against the true f over a window.
+    """R² of the frozen-weight estimate against the true f over a window [t0, t1].
 
-    The reading: "has θ *learned* f?" is answered by freezing the weights at
-    the window start, θ(t0), and evaluating f̂_frozen(t) = θ(t0)ᵀ F(x(t)) along
-    the same logged trajectory of the adapting run over [t0, t1]; R² near 1
-    means the weights hold f as a function of the state, not just its value
-    a moment ago. (Compare with the adapting R² of ``diagnostics['fhat']``,
-    which a fast enough adaptation can reach by merely chasing f.)
+    Reading: θ has *learned* f (rather than chased it) if the weights frozen
+    at the window start, θ(t0), still reproduce f over the window:
+    f̂_frozen(t) = θ(t0)ᵀ F(x(t)) is evaluated along the same logged
+    trajectory x(t) of the adapting run (:func:`frozen_estimate`), and
+    compared with the logged true f (eq. 6) by :func:`afcontrol.metrics.r2_score`.
+    A fast adaptation can make the adapting f̂ follow f by chasing it (the
+    adapting R² of ``Metrics.r2_window``); only a learned θ keeps the
+    frozen R² near 1.
 
     Args:
         result: The adapting run.
-        controller: Its controller (rule bases and F2 input source).
-        theta1, theta2: θ(t0) (e.g. from :class:`ThetaSnapshot`).
+        controller: Its controller.
+        theta1, theta2: θ(t0), e.g. from :class:`ThetaSnapshot`.
         window: (t0, t1), s.
 
     Returns:
-        R² per joint, (n,) (see :func:`afcontrol.metrics.r2_score`).
+        R² per joint, (n,).
+
+    Raises:
+        ConfigError: The window holds no logged row.
     """
     from afcontrol.metrics import r2_score
 
@@ -333,18 +434,5 @@ def frozen_theta_r2(result, controller, theta1, theta2, window) -> np.ndarray:
     mask = (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
     if not mask.any():
         raise ConfigError(f"frozen_theta_r2: window ({t0:g}, {t1:g}) s holds no logged row")
-    sub = _rows(result, mask)
-    fhat = frozen_estimate(sub, controller, theta1, theta2)
+    fhat = frozen_estimate(result, controller, theta1, theta2, rows=mask)
     return r2_score(np.asarray(result.f, dtype=float)[mask], fhat)
-
-
-class _Rows:
-    def __init__(self, result, mask):
-        self.q = np.asarray(result.q)[mask]
-        self.v = np.asarray(result.v)[mask]
-        self.a_d = np.asarray(result.a_d)[mask]
-        self.metadata = result.metadata
-
-
-def _rows(result, mask):
-    return _Rows(result, mask)

@@ -1,0 +1,15 @@
+"""Batched simulation: many rollouts of one robot advanced together, one step at a time.
+
+``simulate_batch(robot, plants, controllers, trajectory, timing, q0s=...)``
+returns one :class:`~afcontrol.simulation.Result` per member, equal to what
+:func:`~afcontrol.simulation.simulate` gives for that member alone (to about
+1e-14). ``run_batch(scenarios)`` does the same from scenario files.
+"""
+
+from afcontrol.batch.controllers import BATCH_CONTROLLERS, BatchController, batch_controller
+from afcontrol.batch.dynamics import DYNAMICS, PlantBatch
+from afcontrol.batch.scenarios import batch_key, run_batch, run_setups_batched
+from afcontrol.batch.simulator import simulate_batch
+
+__all__ = ["BATCH_CONTROLLERS", "DYNAMICS", "BatchController", "PlantBatch", "batch_controller", "batch_key",
+           "run_batch", "run_setups_batched", "simulate_batch"]

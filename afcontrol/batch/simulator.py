@@ -1,0 +1,236 @@
+"""Batched fixed-step simulation: B rollouts of one robot advanced in lock-step.
+
+Same scheme as :func:`afcontrol.simulation.simulate` (zero-order hold over
+``dt_control``, RK4 or semi-implicit Euler at ``dt_sim``, the disturbance
+tabulated at the stage times, divergence detection), with every per-member
+operation done for the whole batch at once:
+
+* controller: one batched numba kernel + one ``pin.rneaInParallel``
+  (:mod:`afcontrol.batch.controllers`);
+* plant: one numba kernel for sat(τ) + τ_d − τ_f, then ABA by the route of
+  :class:`~afcontrol.batch.dynamics.PlantBatch`;
+* integrator and checks: numba kernels over the (B, n) state.
+
+Each member's result equals the single simulator's to about 1e-14 (the ABA
+convention, see :mod:`afcontrol.batch.dynamics`); a member that diverges
+stops there, with the single simulator's message, while the others go on.
+
+Memory: the logs take about 8 · K · B · (6n + D) bytes (K logged rows, D the
+controller's diagnostics size); use ``timing.log_every`` for long runs.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from afcontrol.batch import kernels as bk
+from afcontrol.batch.controllers import batch_controller
+from afcontrol.batch.dynamics import PlantBatch
+from afcontrol.errors import SimulationError
+from afcontrol.simulation.result import Result
+from afcontrol.simulation.simulator import _CHUNK, INTEGRATORS, Timing, _versions
+
+
+def _initial(values, B: int, n: int, default: np.ndarray, what: str) -> np.ndarray:
+    if values is None:
+        return np.ascontiguousarray(np.tile(default, (B, 1)))
+    a = np.array(values, dtype=float)
+    if a.shape == (n,):
+        a = np.tile(a, (B, 1))
+    if a.shape != (B, n) or not np.all(np.isfinite(a)):
+        raise SimulationError(f"{what} must be {B} x {n} finite numbers (one row per member), "
+                              f"got shape {np.shape(values)}")
+    return np.ascontiguousarray(a)
+
+
+def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0s=None, v0s=None,
+                   integrator: str = "rk4", runaway_velocity: float = 1e4, dynamics: str = "auto",
+                   progress="auto", metadata=None) -> list[Result]:
+    """Run B tracking simulations of one robot together.
+
+    Args:
+        robot: Nominal :class:`~afcontrol.model.RobotModel`, vector-space joints only.
+        plants: B :class:`~afcontrol.plant.Plant` objects (parameter errors,
+            friction, limits and disturbances may differ; no payloads).
+        controllers: B controllers of one class among adaptive fuzzy, robust
+            and computed torque (gains may differ), or a callable ``f(b)``
+            returning member b's controller. They are reset, and hold the
+            final state afterwards.
+        trajectory: The shared reference, n = robot.nv.
+        timing: The shared :class:`~afcontrol.simulation.Timing`.
+        q0s, v0s: Initial coordinates / velocities, (B, n) or (n,) for all;
+            default the reference at t = 0 and zero.
+        integrator: "rk4" or "euler".
+        runaway_velocity: |q̇| (rad/s) beyond which a member is declared diverged.
+        dynamics: ABA route, "auto", "grouped" or "scaled" (:mod:`afcontrol.batch.dynamics`).
+        progress: True, False or "auto" (a bar when the batch takes more than ~3 s).
+        metadata: None, one dict for all, or a list of B dicts, merged into each result's metadata.
+
+    Returns:
+        B :class:`~afcontrol.simulation.Result` objects, in member order.
+
+    Raises:
+        SimulationError: An unsupported or inconsistent configuration.
+    """
+    if integrator not in INTEGRATORS:
+        raise SimulationError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+    plants = list(plants)
+    B = len(plants)
+    if B == 0:
+        raise SimulationError("a batch needs at least one plant")
+    controllers = [controllers(b) for b in range(B)] if callable(controllers) else list(controllers)
+    if len(controllers) != B:
+        raise SimulationError(f"a batch needs one controller per plant, got {len(controllers)} for {B} plants")
+    if not robot.is_vector_space:
+        raise SimulationError(f"batched simulation supports vector-space joints only (revolute/prismatic); "
+                              f"{robot.name} has nq = {robot.nq}, nv = {robot.nv}")
+    n = robot.nv
+    if trajectory.n != n:
+        raise SimulationError(f"trajectory has {trajectory.n} joints, the robot has {n}")
+    metas = [dict(metadata or {}) for _ in range(B)] if not isinstance(metadata, (list, tuple)) \
+        else [dict(m or {}) for m in metadata]
+    if len(metas) != B:
+        raise SimulationError(f"metadata must be one dict or {B} dicts, got {len(metas)}")
+    h, dtc, n_sub = timing.dt_sim, timing.dt_control, timing.substeps
+    N = timing.control_steps
+    K = (N + timing.log_every - 1) // timing.log_every
+    names = robot.joint_names
+
+    qd_c, vd, ad = np.zeros(n), np.zeros(n), np.zeros(n)
+    trajectory.evaluate_into(0.0, qd_c, vd, ad)
+    Q = _initial(q0s, B, n, qd_c.copy(), "q0s")
+    V = _initial(v0s, B, n, np.zeros(n), "v0s")
+
+    for p in plants:
+        p.reset()
+    ctrl = batch_controller(controllers, robot)
+    pb = PlantBatch(robot, plants, dynamics)
+    D = ctrl.DIAG.shape[1]
+    f_pool = pin.ModelPool(robot.model, 1)
+
+    t_log = np.zeros(K)
+    LR = {k: np.zeros((K, n)) for k in ("q_d", "v_d", "a_d")}
+    LM = {k: np.zeros((K, B, n)) for k in ("q", "v", "a", "tau", "tau_d", "f")}
+    LDIAG = np.zeros((K, B, D))
+    A1, A2, A3, A4, V2, V3, V4, QS, TT, TAUH, APP, FA = (np.zeros((B, n)) for _ in range(12))
+    bad = np.zeros(B, dtype=np.int64)
+    badq = np.zeros(B, dtype=np.int64)
+    active = np.ones(B, dtype=np.bool_)
+    rows = np.full(B, -1)
+    k_done = np.full(B, N)
+    messages = ["completed"] * B
+    LIM, VIS, COU, SM, SC, didx = pb.LIM, pb.VIS, pb.COU, pb.SMOOTH, pb.SCALE, pb.didx
+    rk4 = integrator == "rk4"
+
+    start = time.perf_counter()
+    bar, next_check = None, min(N, 50)
+    row = 0
+    table = None
+    for k in range(N):
+        t = k * dtc
+        if k % _CHUNK == 0:
+            table = pb.disturbance_table(k * dtc, min(_CHUNK, N - k), n_sub, h)
+        trajectory.evaluate_into(t, qd_c, vd, ad)
+        tau = ctrl.compute(Q, V, qd_c, vd, ad)
+        if bk.first_bad_rows(tau, np.inf, active, bad):
+            for b in np.flatnonzero(bad >= 0):
+                messages[b] = f"controller returned a non-finite torque at t = {t:.4f} s on joint {names[bad[b]]!r}"
+                active[b], rows[b], k_done[b] = False, row, k
+            if not active.any():
+                break
+        TAUH[:] = tau
+        kk = k % _CHUNK
+        log_now = k % timing.log_every == 0
+        for s in range(n_sub):
+            ts = table[kk, s]
+            bk.plant_torque(TAUH, ts[0], didx, V, LIM, VIS, COU, SM, SC, TT)
+            pb.aba_into(Q, V, TT, A1)
+            if s == 0 and log_now:
+                t_log[row] = t
+                LR["q_d"][row], LR["v_d"][row], LR["a_d"][row] = qd_c, vd, ad
+                LM["q"][row], LM["v"][row], LM["a"][row], LM["tau"][row] = Q, V, A1, TAUH
+                bk.gather_rows(ts[0], didx, LM["tau_d"][row])
+                # f = q̈ − ABA0(q, q̇, sat(τ) + τ_d)   (eq. 6)
+                bk.applied_plus_disturbance(TAUH, ts[0], didx, LIM, APP)
+                pin.abaInParallel(1, f_pool, Q.T, V.T, APP.T, FA.T)
+                np.subtract(A1, FA, out=LM["f"][row])
+                LDIAG[row] = ctrl.DIAG
+                row += 1
+            if rk4:
+                bk.rk4_stage(Q, V, A1, V, 0.5 * h, 0.5 * h, QS, V2)
+                bk.plant_torque(TAUH, ts[1], didx, V2, LIM, VIS, COU, SM, SC, TT)
+                pb.aba_into(QS, V2, TT, A2)
+                bk.rk4_stage(Q, V, A2, V2, 0.5 * h, 0.5 * h, QS, V3)
+                bk.plant_torque(TAUH, ts[1], didx, V3, LIM, VIS, COU, SM, SC, TT)
+                pb.aba_into(QS, V3, TT, A3)
+                bk.rk4_stage(Q, V, A3, V3, h, h, QS, V4)
+                bk.plant_torque(TAUH, ts[2], didx, V4, LIM, VIS, COU, SM, SC, TT)
+                pb.aba_into(QS, V4, TT, A4)
+                bk.rk4_update(Q, V, V2, V3, V4, A1, A2, A3, A4, h)
+            else:
+                bk.euler_batch(Q, V, A1, h)
+        nv_bad = bk.first_bad_rows(V, runaway_velocity, active, bad)
+        nq_bad = bk.first_bad_rows(Q, 1e6, active, badq)
+        if nv_bad or nq_bad:
+            t_end = (k + 1) * dtc
+            for b in np.flatnonzero((bad >= 0) | (badq >= 0)):
+                if bad[b] >= 0:
+                    vb = V[b, bad[b]]
+                    what = "is not finite" if not np.isfinite(vb) else f"reached {vb:.3g} rad/s"
+                    messages[b] = (f"simulation diverged at t = {t_end:.4f} s: joint {names[bad[b]]!r} velocity "
+                                   f"{what} (runaway limit {runaway_velocity:g} rad/s)")
+                else:
+                    messages[b] = (f"simulation diverged at t = {t_end:.4f} s: joint {names[badq[b] % n]!r} "
+                                   f"position is not finite")
+                active[b], rows[b], k_done[b] = False, row, k + 1
+            if not active.any():
+                break
+        if k + 1 == next_check and bar is None and progress:
+            elapsed = time.perf_counter() - start
+            if progress is True or elapsed / (k + 1) * N > 3.0:
+                from tqdm import tqdm
+
+                bar = tqdm(total=N, initial=k + 1, unit="step", desc=f"simulating x{B}", leave=False,
+                           mininterval=0.5)
+            next_check = -1
+        if bar is not None and k % 50 == 0:
+            bar.update(50 if k else 0)
+    if bar is not None:
+        bar.close()
+    wall = time.perf_counter() - start
+    ctrl.write_back()
+    rows[rows < 0] = row
+    return [_result(b, rows[b], k_done[b], messages[b], t_log, LR, LM, LDIAG, ctrl, robot, plants[b],
+                    trajectory, timing, integrator, wall, B, pb.route, metas[b]) for b in range(B)]
+
+
+def _result(b, r, k_done, message, t_log, LR, LM, LDIAG, ctrl, robot, plant, trajectory, timing, integrator,
+            wall, B, route, extra) -> Result:
+    c = ctrl.controllers[b]
+    share = wall / B
+    meta = {
+        "robot": {"name": robot.name, "origin": robot.origin, "nq": robot.nq, "nv": robot.nv, "locked": robot.locked},
+        "plant": plant.to_dict(),
+        "controller": {"name": c.name, "params": c.params(), "repr": repr(c)},
+        "trajectory": trajectory.to_dict(),
+        "timing": {"duration": timing.duration, "dt_sim": timing.dt_sim, "dt_control": timing.dt_control,
+                   "log_every": timing.log_every, "integrator": integrator, "control_steps_done": int(k_done)},
+        "events": [],
+        "wall_time": share,
+        "real_time_factor": (k_done * timing.dt_control) / share if share > 0 else float("inf"),
+        "versions": _versions(),
+        "diag_layout": {key: [off, list(shape)] for key, (off, shape) in ctrl.diag_layout.items()},
+        "batch": {"size": B, "index": b, "dynamics": route, "wall_time": wall},
+    }
+    meta.update(extra)
+    diagnostics = {}
+    for key, (off, shape) in ctrl.diag_layout.items():
+        size = int(np.prod(shape)) if shape else 1
+        diagnostics[key] = LDIAG[:r, b, off:off + size].reshape((r, *shape)).copy()
+    arrays = {k: v[:r].copy() for k, v in LR.items()}
+    arrays.update({k: v[:r, b].copy() for k, v in LM.items()})
+    return Result(t=t_log[:r].copy(), **arrays, diagnostics=diagnostics, joint_names=robot.joint_names,
+                  success=message == "completed", message=message, metadata=meta)
