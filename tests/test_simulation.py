@@ -370,6 +370,9 @@ def test_continuous_joints_on_the_exact_plant_follow_eq_9(pendulum_continuous):
     ((1.0, 0.001), {"log_every": 0}, "log_every must be an integer >= 1, got 0"),
     ((1.0, 0.001), {"log_every": 2.0}, "log_every must be an integer >= 1, got 2.0"),
     ((1.0005, 0.001), {}, "duration = 1.0005 s must be a whole number of control periods dt_control = 0.001 s"),
+    # a long run: 1e6 + 0.4 periods used to pass and silently run 1000 s (2000.0009 s ran 2000.001 s)
+    ((1000.0004, 0.001), {}, "duration = 1000 s must be a whole number of control periods dt_control = 0.001 s"),
+    ((2000.0009, 0.001), {}, "duration = 2000 s must be a whole number of control periods dt_control = 0.001 s"),
 ])
 def test_timing_errors(args, kwargs, message):
     with raises_exactly(SimulationError, message):
@@ -380,6 +383,10 @@ def test_timing_accepts_float_multiples():
     t = Timing(1.0, 0.001, 0.005)  # 0.005 / 0.001 = 5.000000000000001
     assert (t.substeps, t.control_steps, t.dt_control) == (5, 200, 0.005)
     assert Timing(2.0, 0.01).dt_control == 0.01
+    # durations that are whole numbers of periods up to float rounding (0.3 / 0.1 = 2.9999999999999996)
+    assert Timing(0.3, 0.1).control_steps == 3
+    assert Timing(1000.0, 0.001).control_steps == 1_000_000
+    assert Timing(4321.123, 0.001).control_steps == 4_321_123
 
 
 def test_simulate_argument_errors(two_link, panda):

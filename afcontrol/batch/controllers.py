@@ -8,7 +8,9 @@ state into batch arrays, and computes all B torques per control step:
     τ_b = rnea0(q_b, q̇_b, u_b) = h0 + M0 u_b      (eq. 4) one ``pin.rneaInParallel`` call
 
 Each member's arithmetic is that of its controller's ``compute``, so the
-torques are bit-identical to the single-run controllers'. :meth:`write_back`
+torques equal the single-run controllers' (bit for bit for computed torque
+and robust; to rounding for the adaptive fuzzy one, whose single-run kernel
+reassociates its sums). :meth:`write_back`
 stores the final state (θ, diagnostics) into the original controllers.
 """
 
@@ -22,7 +24,7 @@ import pinocchio as pin
 
 from afcontrol.batch import kernels as bk
 from afcontrol.controllers import AdaptiveFuzzyController, ComputedTorque, RobustController
-from afcontrol.controllers.adaptive_fuzzy import QDD_SOURCES, SWITCHING
+from afcontrol.controllers.adaptive_fuzzy import QD_SOURCES, QDD_SOURCES, SWITCHING
 from afcontrol.errors import SimulationError
 
 
@@ -128,7 +130,7 @@ class BatchAdaptiveFuzzy(BatchController):
     Gains, switching function, μ, adaptation rates and membership sets may
     differ between members; the rule-base structure (layout, level counts)
     must be the same. The weights are stored member-innermost,
-    θ[chunk, g, r, j, lane] with :data:`afcontrol.batch.kernels.LANES` lanes per
+    θ[chunk, g, r, j, lane] with :func:`afcontrol.batch.kernels.lanes_for` lanes per
     chunk (see :mod:`afcontrol.batch.kernels`).
     """
 
@@ -154,8 +156,8 @@ class BatchAdaptiveFuzzy(BatchController):
         self.KSL = _stack([c.k_sl for c in cs])
         self.MU = _stack([np.ones(self.n) if c.mu is None else c.mu for c in cs])
         self.SCAL = _stack([[c.eta1 * c.dt, c.eta2 * c.dt, c.dt] for c in cs])
-        self.FLAGS = np.array([[SWITCHING[c.switching], QDD_SOURCES[c.qdd_source], int(c.adapt), 1] for c in cs],
-                              dtype=np.int64)
+        self.FLAGS = np.array([[SWITCHING[c.switching], QDD_SOURCES[c.qdd_source], int(c.adapt), 1,
+                                QD_SOURCES[c.qd_source]] for c in cs], dtype=np.int64)
         self.VPREV = np.zeros((self.B, self.n))
         self.C1 = _stack([c.rules1.centres for c in cs])
         self.IW1 = _stack([c.rules1.inv_widths for c in cs])
@@ -168,7 +170,7 @@ class BatchAdaptiveFuzzy(BatchController):
         self.X2 = np.zeros((self.B, 2 * self.n))
         self.MU1 = np.zeros(self.C1.shape)
         self.MU2 = np.zeros(self.C2.shape)
-        L = bk.LANES
+        self.lanes = L = bk.lanes_for(self.B)
         chunks = -(-self.B // L)
         self.TH1 = np.zeros((chunks, *c0.theta1.shape, L))
         self.TH2 = np.zeros((chunks, *c0.theta2.shape, L))
@@ -184,7 +186,7 @@ class BatchAdaptiveFuzzy(BatchController):
 
     def theta(self, b: int) -> tuple[np.ndarray, np.ndarray]:
         """Copies of member b's current weights (θ1, θ2), each (G, R, m)."""
-        L = bk.LANES
+        L = self.lanes
         return self.TH1[b // L, ..., b % L].copy(), self.TH2[b // L, ..., b % L].copy()
 
     def write_back(self):

@@ -9,11 +9,12 @@ column-major (n, B) array that Pinocchio's ``rneaInParallel`` /
 
 The fuzzy part of the adaptive controller (basis, estimate, adaptation, ‖θ‖)
 is laid out member-innermost ("structure of arrays"): the weights of a chunk of
-:data:`LANES` members are stored as θ[g, r, j, lane], so the inner loops run
-across members and vectorize, while each member sees exactly the sequence of
-floating-point operations of :func:`afcontrol.controllers.adaptive_fuzzy.afc_step`
-(no reassociation: numba compiles without fast-math). The results are
-therefore bit-identical to the single-run controller.
+up to :data:`MAX_LANES` members are stored as θ[g, r, j, lane], so the inner
+loops run across members and vectorize. Each member follows the algebra of
+:func:`afcontrol.controllers.adaptive_fuzzy.afc_step` step for step; the
+single-run kernel reassociates its θᵀF sums (fast-math), so the two agree to
+rounding, not bit for bit. These kernels do not reassociate: a member's
+arithmetic is the same whatever its lane and whatever the other members.
 """
 
 from __future__ import annotations
@@ -24,10 +25,15 @@ import numpy as np
 from afcontrol.controllers.kernels import computed_torque_step, filtered_error, pd_acceleration, robust_step
 from afcontrol.fuzzy.kernels import normalized_into
 from afcontrol.plant.plant import total_torque_into
-from afcontrol.simulation.kernels import axpy_into, euler_update, first_bad, rk4_combine
+from afcontrol.simulation.kernels import axpy_into, euler_update, rk4_combine, state_bad
 
-#: Members per chunk of the fuzzy kernels (the innermost, vectorized axis).
-LANES = 8
+#: Most members per chunk of the fuzzy kernels (the innermost, vectorized axis).
+MAX_LANES = 64
+
+
+def lanes_for(B: int) -> int:
+    """Lanes per chunk for a batch of B: B rounded up to a multiple of 8, at most :data:`MAX_LANES`."""
+    return min(MAX_LANES, -(-B // 8) * 8)
 
 
 # ------------------------------------------------------------------------------------ controllers
@@ -57,52 +63,68 @@ def robust_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, RHO, GAMMA, DIAG, U): 
 def _kron_lanes(MT, gi, F):  # pragma: no cover - compiled
     """F[g, :, lane] = ⊗_t MT[gi[g, t], :, lane] (np.kron order), in the order of ``basis_into``."""
     lmax = MT.shape[1]
+    nl = MT.shape[2]
     for g in range(gi.shape[0]):
-        for c in range(LANES):
-            F[g, 0, c] = 1.0
+        Fg = F[g]
+        for c in range(nl):
+            Fg[0, c] = 1.0
         size = 1
         for t in range(gi.shape[1]):
-            j = gi[g, t]
+            M = MT[gi[g, t]]
             for idx in range(size - 1, -1, -1):
                 base = idx * lmax
+                src = Fg[idx]
                 for l in range(lmax - 1, -1, -1):
-                    for c in range(LANES):
-                        F[g, base + l, c] = F[g, idx, c] * MT[j, l, c]
+                    dst = Fg[base + l]
+                    ml = M[l]
+                    for c in range(nl):
+                        dst[c] = src[c] * ml[c]
             size *= lmax
 
 
 @numba.njit(cache=True)
-def _estimate_adapt_lanes(TH, F, go, gain, delta, adapt, acc, fh, sq):  # pragma: no cover - compiled
-    """One pass over θ of a chunk: f̂ = θᵀF (eq. 20) with θ(t_k), then θ += η Δt F δᵀ (eq. 37), then Σθ².
+def _estimate_adapt_lanes(TH, F, go, gain, delta, acc, gd, fh, sq):  # pragma: no cover - compiled
+    """One pass over θ of a chunk, per lane: f̂ = θᵀF with θ(t_k) (eq. 20), θ += (η Δt δ) F (eq. 37), Σθ².
 
-    Per lane, the operations and their order are those of ``estimate_into``,
-    ``adapt_into`` and the norm loop of ``afc_step``.
+    The per-lane algebra is that of :func:`afcontrol.fuzzy.kernels.estimate_adapt_into`
+    (which may reassociate its sums: the two agree to rounding); gain = 0
+    leaves θ unchanged. The lane loop is innermost, so it vectorizes across
+    members without reassociating anything: a member's arithmetic does not
+    depend on its lane or on the other members.
     """
     n_groups, n_rules, m = TH.shape[0], TH.shape[1], TH.shape[2]
+    nl = TH.shape[3]
     for i in range(fh.shape[0]):
-        for c in range(LANES):
+        for c in range(nl):
             fh[i, c] = 0.0
-    for c in range(LANES):
+    for c in range(nl):
         sq[c] = 0.0
     for g in range(n_groups):
         for j in range(m):
-            for c in range(LANES):
-                acc[j, c] = 0.0
+            D = delta[go[g, j]]
+            G = gd[j]
+            A = acc[j]
+            for c in range(nl):
+                G[c] = gain[c] * D[c]
+                A[c] = 0.0
         for r in range(n_rules):
+            Fr = F[g, r]
             for j in range(m):
-                o = go[g, j]
-                for c in range(LANES):
-                    th = TH[g, r, j, c]
-                    fr = F[g, r, c]
-                    acc[j, c] += th * fr
-                    if adapt[c]:
-                        th += (gain[c] * fr) * delta[o, c]
-                        TH[g, r, j, c] = th
+                T = TH[g, r, j]
+                A = acc[j]
+                G = gd[j]
+                for c in range(nl):
+                    th = T[c]
+                    f = Fr[c]
+                    A[c] += th * f
+                    th += G[c] * f
+                    T[c] = th
                     sq[c] += th * th
         for j in range(m):
-            o = go[g, j]
-            for c in range(LANES):
-                fh[o, c] += acc[j, c]
+            H = fh[go[g, j]]
+            A = acc[j]
+            for c in range(nl):
+                H[c] += A[c]
 
 
 @numba.njit(cache=True)
@@ -111,30 +133,31 @@ def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPR
     """The adaptive fuzzy controller (``afc_step``) for every member; U[b] = u, DIAG[b] as ``afc_step``.
 
     Shapes: Q, V (B, n); ALPHA, BETA, P21, P22 (B, n, n); KSL, MU, VPREV (B, n);
-    SCAL (B, 3) = [η1 Δt, η2 Δt, Δt]; FLAGS (B, 4) = [switching, q̈ source,
-    adapt, first step]; C*, IW* (B, 2n, Lmax); TH1, TH2 (B/LANES, G, R, m, LANES);
+    SCAL (B, 3) = [η1 Δt, η2 Δt, Δt]; FLAGS (B, 5) = [switching, q̈ source,
+    adapt, first step, q̇ source]; C*, IW* (B, 2n, Lmax); TH1, TH2 (chunks, G, R, m, lanes);
     X1, X2 (B, 2n); MU1, MU2 (B, 2n, Lmax); DIAG (B, 9n + 2); U (B, n).
     Every member is computed (lanes are independent, so a diverged member
     cannot affect the others).
     """
     B, n = Q.shape
     n_in = 2 * n
-    MT1 = np.zeros((n_in, MU1.shape[2], LANES))
-    MT2 = np.zeros((n_in, MU2.shape[2], LANES))
-    F1 = np.zeros((TH1.shape[1], TH1.shape[2], LANES))
-    F2 = np.zeros((TH2.shape[1], TH2.shape[2], LANES))
-    acc = np.zeros((max(TH1.shape[3], TH2.shape[3]), LANES))
-    fh1 = np.zeros((n, LANES))
-    fh2 = np.zeros((n, LANES))
-    sq1 = np.zeros(LANES)
-    sq2 = np.zeros(LANES)
-    dl = np.zeros((n, LANES))
-    g1 = np.zeros(LANES)
-    g2 = np.zeros(LANES)
-    ad_l = np.zeros(LANES, dtype=np.bool_)
+    nl = TH1.shape[4]
+    MT1 = np.zeros((n_in, MU1.shape[2], nl))
+    MT2 = np.zeros((n_in, MU2.shape[2], nl))
+    F1 = np.zeros((TH1.shape[1], TH1.shape[2], nl))
+    F2 = np.zeros((TH2.shape[1], TH2.shape[2], nl))
+    acc = np.zeros((max(TH1.shape[3], TH2.shape[3]), nl))
+    gd = np.zeros((max(TH1.shape[3], TH2.shape[3]), nl))
+    fh1 = np.zeros((n, nl))
+    fh2 = np.zeros((n, nl))
+    sq1 = np.zeros(nl)
+    sq2 = np.zeros(nl)
+    dl = np.zeros((n, nl))
+    g1 = np.zeros(nl)
+    g2 = np.zeros(nl)
     for ch in range(TH1.shape[0]):
-        b0 = ch * LANES
-        for c in range(LANES):
+        b0 = ch * nl
+        for c in range(nl):
             b = b0 + c
             if b >= B:
                 # padding lane: no input, no adaptation
@@ -147,7 +170,6 @@ def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPR
                     dl[i, c] = 0.0
                 g1[c] = 0.0
                 g2[c] = 0.0
-                ad_l[c] = False
                 continue
             diag = DIAG[b]
             e = diag[0:n]
@@ -162,7 +184,7 @@ def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPR
             filtered_error(P21[b], P22[b], e, de, delta)
             for i in range(n):
                 x1[i] = Q[b, i]
-                x1[n + i] = V[b, i]
+                x1[n + i] = V[b, i] if flags[4] == 0 else vd[i]
                 x2[i] = Q[b, i]
                 if flags[1] == 0:
                     x2[n + i] = ad[i]
@@ -181,14 +203,13 @@ def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPR
                     MT2[j, l, c] = MU2[b, j, l]
             for i in range(n):
                 dl[i, c] = delta[i]
-            g1[c] = SCAL[b, 0]
-            g2[c] = SCAL[b, 1]
-            ad_l[c] = flags[2] == 1
+            g1[c] = SCAL[b, 0] if flags[2] == 1 else 0.0
+            g2[c] = SCAL[b, 1] if flags[2] == 1 else 0.0
         _kron_lanes(MT1, gi1, F1)
         _kron_lanes(MT2, gi2, F2)
-        _estimate_adapt_lanes(TH1[ch], F1, go1, g1, dl, ad_l, acc, fh1, sq1)
-        _estimate_adapt_lanes(TH2[ch], F2, go2, g2, dl, ad_l, acc, fh2, sq2)
-        for c in range(LANES):
+        _estimate_adapt_lanes(TH1[ch], F1, go1, g1, dl, acc, gd, fh1, sq1)
+        _estimate_adapt_lanes(TH2[ch], F2, go2, g2, dl, acc, gd, fh2, sq2)
+        for c in range(nl):
             b = b0 + c
             if b >= B:
                 continue
@@ -288,12 +309,30 @@ def gather_rows(TD, didx, OUT):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def first_bad_rows(X, limit, active, out):  # pragma: no cover - compiled
-    """out[b] = first_bad(X[b], limit) for active members (-1 otherwise); returns how many are bad."""
+def nonfinite_rows(X, active, out):  # pragma: no cover - compiled
+    """out[b] = index of the first non-finite entry of X[b] for active members, else -1; returns how many."""
     count = 0
     for b in range(X.shape[0]):
+        out[b] = -1
         if active[b]:
-            out[b] = first_bad(X[b], limit)
+            for i in range(X.shape[1]):
+                if not np.isfinite(X[b, i]):
+                    out[b] = i
+                    count += 1
+                    break
+    return count
+
+
+@numba.njit(cache=True)
+def state_bad_rows(Q, V, v_limit, q_limit, active, out):  # pragma: no cover - compiled
+    """out[b] = state_bad(Q[b], V[b], ...) for active members (-1 otherwise): i < n velocity, n + j position.
+
+    Returns how many active members are bad.
+    """
+    count = 0
+    for b in range(Q.shape[0]):
+        if active[b]:
+            out[b] = state_bad(Q[b], V[b], v_limit, q_limit)
             if out[b] >= 0:
                 count += 1
         else:

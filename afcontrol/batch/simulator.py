@@ -117,7 +117,6 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
     LDIAG = np.zeros((K, B, D))
     A1, A2, A3, A4, V2, V3, V4, QS, TT, TAUH, APP, FA = (np.zeros((B, n)) for _ in range(12))
     bad = np.zeros(B, dtype=np.int64)
-    badq = np.zeros(B, dtype=np.int64)
     active = np.ones(B, dtype=np.bool_)
     rows = np.full(B, -1)
     k_done = np.full(B, N)
@@ -135,7 +134,7 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
             table = pb.disturbance_table(k * dtc, min(_CHUNK, N - k), n_sub, h)
         trajectory.evaluate_into(t, qd_c, vd, ad)
         tau = ctrl.compute(Q, V, qd_c, vd, ad)
-        if bk.first_bad_rows(tau, np.inf, active, bad):
+        if bk.nonfinite_rows(tau, active, bad):
             for b in np.flatnonzero(bad >= 0):
                 messages[b] = f"controller returned a non-finite torque at t = {t:.4f} s on joint {names[bad[b]]!r}"
                 active[b], rows[b], k_done[b] = False, row, k
@@ -172,22 +171,12 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
                 bk.rk4_update(Q, V, V2, V3, V4, A1, A2, A3, A4, h)
             else:
                 bk.euler_batch(Q, V, A1, h)
-        nv_bad = bk.first_bad_rows(V, runaway_velocity, active, bad)
-        nq_bad = bk.first_bad_rows(Q, 1e6, active, badq)
-        if nv_bad or nq_bad:
-            t_end = (k + 1) * dtc
-            for b in np.flatnonzero((bad >= 0) | (badq >= 0)):
-                if bad[b] >= 0:
-                    vb = V[b, bad[b]]
-                    what = "is not finite" if not np.isfinite(vb) else f"reached {vb:.3g} rad/s"
-                    messages[b] = (f"simulation diverged at t = {t_end:.4f} s: joint {names[bad[b]]!r} velocity "
-                                   f"{what} (runaway limit {runaway_velocity:g} rad/s)")
-                else:
-                    messages[b] = (f"simulation diverged at t = {t_end:.4f} s: joint {names[badq[b] % n]!r} "
-                                   f"position is not finite")
-                active[b], rows[b], k_done[b] = False, row, k + 1
-            if not active.any():
-                break
+                if bk.state_bad_rows(Q, V, runaway_velocity, 1e6, active, bad):
+                    _diverged(bad, V, k, dtc, names, runaway_velocity, messages, active, rows, k_done, row)
+        if rk4 and bk.state_bad_rows(Q, V, runaway_velocity, 1e6, active, bad):
+            _diverged(bad, V, k, dtc, names, runaway_velocity, messages, active, rows, k_done, row)
+        if not active.any():
+            break
         if k + 1 == next_check and bar is None and progress:
             elapsed = time.perf_counter() - start
             if progress is True or elapsed / (k + 1) * N > 3.0:
@@ -205,6 +194,22 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
     rows[rows < 0] = row
     return [_result(b, rows[b], k_done[b], messages[b], t_log, LR, LM, LDIAG, ctrl, robot, plants[b],
                     trajectory, timing, integrator, wall, B, pb.route, metas[b]) for b in range(B)]
+
+
+def _diverged(bad, V, k, dtc, names, runaway_velocity, messages, active, rows, k_done, row) -> None:
+    """Stop the members with bad[b] >= 0 at the end of control step k, with the single simulator's message."""
+    n = V.shape[1]
+    t_end = (k + 1) * dtc
+    for b in np.flatnonzero(bad >= 0):
+        i = bad[b]
+        if i < n:
+            vb = V[b, i]
+            what = "is not finite" if not np.isfinite(vb) else f"reached {vb:.3g} rad/s"
+            messages[b] = (f"simulation diverged at t = {t_end:.4f} s: joint {names[i]!r} velocity {what} "
+                           f"(runaway limit {runaway_velocity:g} rad/s)")
+        else:
+            messages[b] = f"simulation diverged at t = {t_end:.4f} s: joint {names[min(i - n, n - 1)]!r} position is not finite"
+        active[b], rows[b], k_done[b] = False, row, k + 1
 
 
 def _result(b, r, k_done, message, t_log, LR, LM, LDIAG, ctrl, robot, plant, trajectory, timing, integrator,

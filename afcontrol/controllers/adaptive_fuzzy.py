@@ -36,6 +36,7 @@ from afcontrol.fuzzy.kernels import basis_into, estimate_adapt_into
 
 SWITCHING = {"sign": 0, "sat": 1, "tanh": 2}
 QDD_SOURCES = {"reference": 0, "backward_difference": 1}
+QD_SOURCES = {"measured": 0, "reference": 1}
 
 # float slots
 _ALPHA, _BETA, _P21, _P22, _KSL, _MU, _VPREV, _SCAL = range(8)
@@ -64,7 +65,7 @@ def afc_step(qc, qdc, v, vd, ad, ws, iws, diag):
     mu = f1(ws, iws, _MU)
     vprev = f1(ws, iws, _VPREV)
     scal = f1(ws, iws, _SCAL)  # [gain1, gain2, dt]
-    flags = i1(iws, _FLAGS)  # [switching, qdd source, adapt, first step]
+    flags = i1(iws, _FLAGS)  # [switching, qdd source, adapt, first step, qd source]
     x1 = f1(ws, iws, _X1)
     x2 = f1(ws, iws, _X2)
     F1 = f2(ws, iws, _F1)
@@ -78,7 +79,7 @@ def afc_step(qc, qdc, v, vd, ad, ws, iws, diag):
     filtered_error(f2(ws, iws, _P21), f2(ws, iws, _P22), e, de, delta)
     for i in range(n):
         x1[i] = qc[i]
-        x1[n + i] = v[i]
+        x1[n + i] = v[i] if flags[4] == 0 else vd[i]
         x2[i] = qc[i]
         if flags[1] == 0:
             x2[n + i] = ad[i]
@@ -145,6 +146,8 @@ class AdaptiveFuzzyController(Controller):
         switching: "sign" (eq. 34), "sat" (eq. 48) or "tanh".
         mu: Boundary layer of sat/tanh in units of δ, scalar or (n,).
         qdd_source: "reference" (q̈_d) or "backward_difference".
+        qd_source: F1's velocity input: "measured" (q̇, the paper's F1(q, q̇), default)
+            or "reference" (q̇_d: no fast loop through f̂ when the learned f is steep in q̇).
         adapt: False freezes θ (then the controller is computed torque plus the switching term).
         max_rules: Largest full grid accepted.
 
@@ -159,7 +162,8 @@ class AdaptiveFuzzyController(Controller):
 
     def __init__(self, robot, dt: float, alpha=100.0, beta=100.0, Q=1.0, sigma1=1.0, sigma2=1.0, d0=0.5,
                  k_sl=None, eta1=0.1, eta2=0.1, layout="auto", q_sets=None, qd_sets=None, qdd_sets=None,
-                 switching="sign", mu=None, qdd_source="reference", adapt=True, max_rules=20_000):
+                 switching="sign", mu=None, qdd_source="reference", adapt=True, max_rules=20_000,
+                 qd_source="measured"):
         super().__init__(robot, dt)
         who = type(self).__name__
         n = self.n
@@ -197,6 +201,10 @@ class AdaptiveFuzzyController(Controller):
             raise GainError(f"{who}: qdd_source must be one of {', '.join(map(repr, QDD_SOURCES))}, "
                             f"got {qdd_source!r}")
         self.qdd_source = qdd_source
+        if qd_source not in QD_SOURCES:
+            raise GainError(f"{who}: qd_source must be one of {', '.join(map(repr, QD_SOURCES))}, "
+                            f"got {qd_source!r}")
+        self.qd_source = qd_source
         self.adapt = bool(adapt)
         if layout == "auto":
             layout = "full" if n <= 2 else "per_joint"
@@ -221,7 +229,8 @@ class AdaptiveFuzzyController(Controller):
         for name, val in (("nl1", self.rules1.nlev), ("gi1", self.rules1.group_inputs),
                           ("go1", self.rules1.group_outputs), ("nl2", self.rules2.nlev),
                           ("gi2", self.rules2.group_inputs), ("go2", self.rules2.group_outputs),
-                          ("flags", [SWITCHING[switching], QDD_SOURCES[qdd_source], int(self.adapt), 1])):
+                          ("flags", [SWITCHING[switching], QDD_SOURCES[qdd_source], int(self.adapt), 1,
+                                     QD_SOURCES[qd_source]])):
             w.add_int(name, val)
         self._w = w.build()
         self.theta1 = w.view("theta1")
@@ -244,7 +253,6 @@ class AdaptiveFuzzyController(Controller):
     def compute(self, t, q, v, q_d, v_d, a_d):
         qc, qdc = self._coords(q, q_d)
         afc_step(qc, qdc, v, v_d, a_d, self._w.ws, self._w.iws, self.diag)
-        # pin.rnea returns its data.tau buffer: no copy (the caller copies what it keeps)
         self.tau = pin.rnea(self.robot.model, self._data, q, v, self._u)
         return self.tau
 
@@ -253,7 +261,7 @@ class AdaptiveFuzzyController(Controller):
                 "sigma1": self.sigma1, "sigma2": self.sigma2, "d0": self.d0, "k_sl": self.k_sl.tolist(),
                 "eta1": self.eta1, "eta2": self.eta2, "layout": self.layout, "switching": self.switching,
                 "mu": None if self.mu is None else self.mu.tolist(), "qdd_source": self.qdd_source,
-                "adapt": self.adapt, "rules": [self.rules1.n_active_rules, self.rules2.n_active_rules]}
+                "qd_source": self.qd_source, "adapt": self.adapt, "rules": [self.rules1.n_active_rules, self.rules2.n_active_rules]}
 
     def __repr__(self) -> str:
         return (f"AdaptiveFuzzyController(n={self.n}, layout={self.layout!r}, rules={self.rules1.n_active_rules}"

@@ -39,7 +39,6 @@ class ComputedTorque(Controller):
     def compute(self, t, q, v, q_d, v_d, a_d):
         qc, qdc = self._coords(q, q_d)
         computed_torque_step(qc, qdc, v, v_d, a_d, self.alpha, self.beta, self.diag)
-        # pin.rnea returns its data.tau buffer: no copy (the caller copies what it keeps)
         self.tau = pin.rnea(self.robot.model, self._data, q, v, self._u)
         return self.tau
 

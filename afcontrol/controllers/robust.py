@@ -38,7 +38,6 @@ class RobustController(Controller):
     def compute(self, t, q, v, q_d, v_d, a_d):
         qc, qdc = self._coords(q, q_d)
         robust_step(qc, qdc, v, v_d, a_d, self.alpha, self.beta, self.P21, self.P22, self.rho, self.gamma, self.diag)
-        # pin.rnea returns its data.tau buffer: no copy (the caller copies what it keeps)
         self.tau = pin.rnea(self.robot.model, self._data, q, v, self._u)
         return self.tau
 

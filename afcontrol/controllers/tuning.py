@@ -69,8 +69,8 @@ from afcontrol.fuzzy import GaussianSets, RuleBase
 DEFAULT_ERROR_BOUND = 0.2
 
 #: Defaults of the derivation's few dimensionless choices (see the module docstring).
-DEFAULTS = {"levels": 5, "margin": 1.25, "range_margin": 0.1, "adapt_ratio": 0.25, "loop_rate": 0.3,
-            "surface_rate": 0.2, "samples": 2001}
+DEFAULTS = {"levels": 5, "margin": 1.25, "range_margin": 0.1, "adapt_ratio": 0.4, "loop_rate": 0.4,
+            "surface_rate": 0.2, "lambda_ratio": 0.9, "samples": 2001}
 
 
 @dataclass(frozen=True)
@@ -157,6 +157,30 @@ def _spread_sets(lo, hi, lim_lo, lim_hi, floor: float, margin: float, levels: in
     return [GaussianSets.spread(float(a[i]), float(b[i]), levels) for i in range(len(a))]
 
 
+def _position_sets(robot, qd, margin: float, levels: int) -> tuple[list[GaussianSets], list[str]]:
+    """Sets of the q inputs, in the controller's joint coordinates.
+
+    A continuous joint's coordinate is its angle wrapped to (−π, π]
+    (:meth:`RobotModel.coordinates`); if the reference crosses ±π there, the
+    coordinate jumps by 2π and no universe on a line fits it: that input then
+    gets a single set (its normalized membership is 1, the input is ignored).
+    """
+    n = robot.nv
+    lo, hi = qd.min(0).copy(), qd.max(0).copy()
+    single = []
+    for i, joint in enumerate(robot.joints):
+        if joint.continuous:
+            w = np.angle(np.exp(1j * qd[:, i]))
+            if w.max() - w.min() > (hi[i] - lo[i]) + 1e-9:
+                single.append(joint.name)
+            lo[i], hi[i] = w.min(), w.max()
+    sets = _spread_sets(lo, hi, robot.lower, robot.upper, 0.1, margin, levels)
+    for i, joint in enumerate(robot.joints):
+        if joint.name in single:
+            sets[i] = GaussianSets(centres=[0.0], widths=math.pi)
+    return sets, single
+
+
 def _loop_matrices(alpha, beta, lam, g, eta_phi, gamma, dt):
     """Continuous A and ZOH-discretized Ad of the linear loop (e, ė, f̂) of one joint, plant gain γ."""
     # u = -(alpha + g) ė - (beta + g lam) e - f̂ ;  ë = γ u ;  f̂˙ = ηΦ (ė + λ e)
@@ -212,11 +236,8 @@ def tuned_params(scenario, robot, trajectory, timing, **options) -> Tuning:
     # 1. surface δ = c (ė + λ e)
     disc = alpha**2 - 4.0 * beta
     root = np.where(disc >= 0, 0.5 * (alpha + np.sqrt(np.maximum(disc, 0.0))), 0.5 * alpha)
-    lam = np.minimum(np.minimum(root, o["surface_rate"] / dt), 0.99 * alpha)
-    c = 1.0
-    Q = np.zeros((2 * n, 2 * n))
-    Q[:n, :n] = np.diag(2.0 * c * lam * beta)
-    Q[n:, n:] = np.diag(2.0 * c * (alpha - lam))
+    p, p_source = error_bound(scenario)
+    lam = np.minimum(np.minimum(root, o["surface_rate"] / dt), o["lambda_ratio"] * alpha / (1.0 + p))
 
     # the reference, sampled
     ts = np.linspace(0.0, T, samples)
@@ -224,7 +245,6 @@ def tuned_params(scenario, robot, trajectory, timing, **options) -> Tuning:
     qd, vd, ad = ref.qd, ref.vd, ref.ad
 
     # 2. bounds of f and d along the reference, switching gain and boundary layer
-    p, p_source = error_bound(scenario)
     plant = build_plant(scenario, robot)  # read for τ_d(t) and the friction coefficients only
     taud = plant.disturbance.sample(ts)
     fric = plant.friction
@@ -242,12 +262,11 @@ def tuned_params(scenario, robot, trajectory, timing, **options) -> Tuning:
     k_sl = o["margin"] * np.maximum(fd_max, 1e-3)
     K = o["loop_rate"] / dt
     g = np.maximum(K - (alpha - lam), 0.1 * K)
-    mu = k_sl / g
 
     # 4. universes
     vlim = np.where(np.isfinite(robot.velocity_limit) & (robot.velocity_limit > 0), robot.velocity_limit, np.inf)
     rm = o["range_margin"]
-    q_sets = _spread_sets(qd.min(0), qd.max(0), robot.lower, robot.upper, 0.1, rm, levels)
+    q_sets, wrapped = _position_sets(robot, qd, rm, levels)
     qd_sets = _spread_sets(np.minimum(vd.min(0), 0.0), np.maximum(vd.max(0), 0.0), -vlim, vlim, 0.1, rm, levels)
     qdd_sets = _spread_sets(ad.min(0), ad.max(0), np.full(n, -np.inf), np.full(n, np.inf), 0.1, rm, levels)
 
@@ -263,9 +282,14 @@ def tuned_params(scenario, robot, trajectory, timing, **options) -> Tuning:
         sq = (F1**2).sum(axis=1) + (F2**2).sum(axis=1)
         phi[k] = sq[0] if layout == "full" else sq
     phi_mean = phi.mean(axis=0)
-    omega = o["adapt_ratio"] * alpha
-    eta = float(np.min(omega**2 / phi_mean))
-    eta_phi = eta * phi_mean
+    omega = np.minimum(o["adapt_ratio"] * alpha, lam)
+    eta = float(np.max(omega**2 / phi_mean))
+    c = omega**2 / (eta * phi_mean)  # per-joint scale of δ: η c_i Φ_i = ω_i² with one η
+    eta_phi = eta * c * phi_mean
+    Q = np.zeros((2 * n, 2 * n))
+    Q[:n, :n] = np.diag(2.0 * c * lam * beta)
+    Q[n:, n:] = np.diag(2.0 * c * (alpha - lam))
+    mu = c * k_sl / g
 
     # check: the linearized loop, continuous poles and discrete spectral radius
     gammas = (1.0 / (1.0 + p), 1.0, 1.0 / (1.0 - pf))
@@ -280,14 +304,14 @@ def tuned_params(scenario, robot, trajectory, timing, **options) -> Tuning:
     params = {"alpha": alpha.tolist(), "beta": beta.tolist(), "Q": Q, "sigma1": 0.0, "sigma2": 0.0,
               "d0": float(d_max.max()), "k_sl": k_sl, "eta1": eta, "eta2": eta, "layout": layout,
               "q_sets": q_sets, "qd_sets": qd_sets, "qdd_sets": qdd_sets, "switching": "sat", "mu": mu,
-              "qdd_source": "reference"}
+              "qdd_source": "reference", "qd_source": "reference"}
 
     def universe(sets):
         return [[float(s.centres[0]), float(s.centres[-1]), float(s.widths[0])] for s in sets]
 
     numbers = {
         "alpha": alpha.tolist(), "beta": beta.tolist(), "dt": dt, "error_bound_p": p,
-        "lambda": lam.tolist(), "c": c, "Q_diag": np.diag(Q).tolist(),
+        "lambda": lam.tolist(), "c": c.tolist(), "Q_diag": np.diag(Q).tolist(),
         "max_abs_f_estimate": f_max.tolist(), "max_abs_d_estimate": d_max.tolist(),
         "max_abs_f_plus_d_estimate": fd_max.tolist(), "k_sl": k_sl.tolist(),
         "delta_damping_K": float(K), "boundary_gain_g": g.tolist(), "mu": mu.tolist(),
@@ -383,6 +407,7 @@ def frozen_estimate(result, controller, theta1, theta2, rows=None) -> np.ndarray
     """
     q = np.asarray(result.q, dtype=float)
     v = np.asarray(result.v, dtype=float)
+    vel = np.asarray(result.v_d, dtype=float) if getattr(controller, "qd_source", "measured") == "reference" else v
     if controller.qdd_source == "reference":
         acc = np.asarray(result.a_d, dtype=float)
     else:
@@ -397,7 +422,7 @@ def frozen_estimate(result, controller, theta1, theta2, rows=None) -> np.ndarray
     s1, s2 = r1.make_scratch(), r2.make_scratch()
     out = np.zeros((idx.size, q.shape[1]))
     for j, k in enumerate(idx):
-        r1.basis_into(np.concatenate([q[k], v[k]]), F1, s1)
+        r1.basis_into(np.concatenate([q[k], vel[k]]), F1, s1)
         r2.basis_into(np.concatenate([q[k], acc[k]]), F2, s2)
         out[j] = r1.estimate(theta1, F1) + r2.estimate(theta2, F2)
     return out

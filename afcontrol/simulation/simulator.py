@@ -57,7 +57,8 @@ class Timing:
         if isinstance(self.log_every, bool) or not isinstance(self.log_every, (int, np.integer)) or self.log_every < 1:
             raise SimulationError(f"log_every must be an integer >= 1, got {self.log_every!r}")
         steps = self.duration / dtc
-        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        # relative 1e-9, like the ratio check: float error is ~1e-16, and 1e-6 let a whole period slip past 1e6 steps
+        if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
             raise SimulationError(f"duration = {self.duration:g} s must be a whole number of control periods "
                                   f"dt_control = {dtc:g} s")
 
@@ -217,7 +218,7 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
                 message = (f"simulation diverged at t = {t_end:.4f} s: joint {names[bad]!r} velocity {what} "
                            f"(runaway limit {runaway_velocity:g} rad/s)")
             else:
-                message = (f"simulation diverged at t = {t_end:.4f} s: joint {names[min(bad - n, n - 1)]!r} "
+                message = (f"simulation diverged at t = {t_end:.4f} s: joint {names[_joint_of_q(nominal, bad - n)]!r} "
                            f"position is not finite")
             success = False
             break
@@ -231,7 +232,7 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
 
                 bar = tqdm(total=N, initial=k + 1, unit="step", desc="simulating", leave=False, mininterval=0.5)
         elif bar is not None and (k + 1) % 500 == 0:
-            bar.update(500)
+            bar.update(k + 1 - bar.n)
     if bar is not None:
         bar.close()
     LOG = LOG[:row]
@@ -258,6 +259,15 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
     fields = {name: np.ascontiguousarray(LOG[:, i * n:(i + 1) * n]) for i, name in enumerate(JOINT_FIELDS)}
     return Result(t=t_log[:row].copy(), **fields, diagnostics=diagnostics,
                   joint_names=names, success=success, message=message, metadata=meta)
+
+
+def _joint_of_q(model, iq: int) -> int:
+    """Index (in velocity order) of the joint that owns configuration entry iq."""
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        if jm.idx_q <= iq < jm.idx_q + jm.nq:
+            return j - 1
+    return model.njoints - 2
 
 
 def _stage(q, c, vel, out, model, vs):

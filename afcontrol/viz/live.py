@@ -24,6 +24,8 @@ from __future__ import annotations
 import logging
 import time
 
+import numpy as np
+
 from afcontrol.errors import VisualizationError
 from afcontrol.viz.scene import RobotScene
 
@@ -43,6 +45,7 @@ class LiveViewer:
 
     Attributes:
         frames_sent, frames_skipped: Counters.
+        last_t, last_q: Time and configuration (a copy) of the last frame sent.
         enabled: False once the viewer failed to answer.
     """
 
@@ -56,6 +59,8 @@ class LiveViewer:
         self.frames_sent = 0
         self.frames_skipped = 0
         self.enabled = True
+        self.last_t = None
+        self.last_q = None
         self._next = float("-inf")
 
     def __call__(self, t, q_config, q_d_config=None) -> None:
@@ -74,6 +79,8 @@ class LiveViewer:
             log.warning("live view stopped at t = %.3f s: %s", float(t), exc)
             return
         self.frames_sent += 1
+        self.last_t = float(t)
+        self.last_q = np.array(q_config, dtype=float)
 
     def __repr__(self) -> str:
         return (f"LiveViewer({self.scene.robot.name!r}, rate={1.0 / self.period:g}/s, sent={self.frames_sent}, "

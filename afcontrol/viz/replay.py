@@ -117,10 +117,12 @@ def animation_for(result, robot, fps: float = 30, *, ghost: bool = True, root: s
 
 
 def show_result(result, robot, vis, fps: float = 30, *, ghost: bool = True, play: bool = True,
-                repetitions: int = 1) -> RobotScene:
+                repetitions: int = 1, aim_at_centre: bool = False) -> RobotScene:
     """Draw the robot in ``vis`` and send the run's animation (play/pause/scrub in the browser).
 
-    The camera is framed on the whole motion; the first frame is displayed.
+    The camera is framed on the whole motion (aimed at the origin, or at the
+    motion's centre with ``aim_at_centre``: see :meth:`RobotScene.set_camera`);
+    the first frame is displayed.
 
     Returns:
         The :class:`RobotScene`.
@@ -128,7 +130,8 @@ def show_result(result, robot, vis, fps: float = 30, *, ghost: bool = True, play
     _, qs, qds = result_configurations(result, robot, fps)  # validate before drawing anything
     scene = RobotScene(robot, vis, ghost=ghost)
     step = max(1, len(qs) // 25)
-    scene.frame_camera(scene.points(list(qs[::step]) + list(qds[::step]) + [qs[-1]]))
+    scene.frame_camera(*scene.bounding_spheres(list(qs[::step]) + list(qds[::step]) + [qs[-1]]),
+                       aim_at_centre=aim_at_centre)
     scene.display(qs[0], qds[0] if ghost else None)
     vis.set_animation(animation_for(result, robot, fps, scene=scene), play=play, repetitions=repetitions)
     return scene
@@ -160,12 +163,14 @@ def export_html(result, robot, path, fps: float = 30, *, ghost: bool = True, pla
     with LoopbackServer() as server:
         vis = server.visualizer()
         vis["/"].delete()  # a clean tree: no old objects or animations in the page
-        show_result(result, robot, vis, fps, ghost=ghost, play=play, repetitions=repetitions)
+        scene = show_result(result, robot, vis, fps, ghost=ghost, play=play, repetitions=repetitions,
+                            aim_at_centre=True)
         page = vis.static_html()
     if title is None:
         controller = (result.metadata or {}).get("controller", {}).get("name")
         title = f"afcontrol: {robot.name}" + (f", {controller}" if controller else "")
     page = page.replace("<title>MeshCat</title>", f"<title>{_html.escape(title)}</title>", 1)
+    page = _aim_orbit_controls(page, scene.camera_target)
     data = page.encode("utf-8")
     tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
     try:
@@ -181,3 +186,19 @@ def export_html(result, robot, path, fps: float = 30, *, ghost: bool = True, pla
             pass
         raise
     return path, len(data)
+
+
+def _aim_orbit_controls(page: str, target) -> str:
+    """Make the page's orbit controls aim at ``target`` (world, z up) instead of the origin.
+
+    The static page defines ``var viewer = new MeshCat.Viewer(...)``; three.js
+    is y up there: world (x, y, z) is (x, z, −y).
+    """
+    x, y, z = (float(v) for v in target)
+    script = (f"<script>if (window.viewer && viewer.controls) {{ viewer.controls.target.set({x!r}, {z!r}, {-y!r}); "
+              f"viewer.controls.update(); viewer.set_dirty(); }}</script>")
+    marker = '<script id="embedded-json"></script>'
+    if marker not in page:
+        log.warning("unexpected Meshcat page layout: the exported page's camera aims at the origin")
+        return page
+    return page.replace(marker, script + "\n" + marker, 1)

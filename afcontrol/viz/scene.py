@@ -182,7 +182,7 @@ class RobotScene:
         for obj, node in zip(objs, self.ghost_nodes):
             self._send_shape(obj, node, ghost=True)
         q = self.robot.q_ref
-        self.frame_camera(self.points([q]))
+        self.frame_camera(*self.bounding_spheres([q]))
         self.display(q, q if self.ghost else None)
 
     def _send_shape(self, obj, node: str, ghost: bool) -> None:
@@ -251,41 +251,60 @@ class RobotScene:
             for node, T in zip(self.ghost_nodes, self.placements(q_d_config)):
                 self.vis[node].set_transform(T)
 
-    def points(self, configurations) -> np.ndarray:
-        """Joint origins and geometry positions (P, 3) over the given configurations (for the camera)."""
-        pts = [np.zeros(3)]
+    def bounding_spheres(self, configurations) -> tuple[np.ndarray, np.ndarray]:
+        """Spheres that hold the geometry over the given configurations (for the camera).
+
+        Returns:
+            ``(centres (P, 3), radii (P,))`` in metres: one per geometry and
+            configuration (its bounding box's centre and radius), plus the world origin.
+        """
+        local = [_bounding_sphere(g) for g in self.geometry.geometry_model.geometryObjects]
+        centres, radii = [np.zeros(3)], [0.0]
         for q in configurations:
-            for T in self.placements(q):
-                pts.append(T[:3, 3].copy())
-            pts.extend(np.array(self.data.oMi[j].translation) for j in range(1, self.model.njoints))
-        return np.array(pts)
+            for T, (c, r) in zip(self.placements(q), local):
+                centres.append(T[:3, :3] @ c + T[:3, 3])
+                radii.append(r)
+        return np.array(centres), np.array(radii)
 
     # -- camera -----------------------------------------------------------------------------
-    def set_camera(self, position) -> None:
-        """Put the camera at ``position`` (world frame, z up, metres), looking at the world origin.
+    def set_camera(self, position, target=(0.0, 0.0, 0.0)) -> None:
+        """Put the camera at ``position``, aimed at ``target`` (world frame, z up, metres).
 
-        With meshcat 0.3.2 the orbit controls always look at the world origin
-        (their target cannot be set, and ``MeshcatVisualizer.setCameraPosition``
-        fails), so this resets ``/Cameras/default`` to the identity and sets the
-        position of ``/Cameras/default/rotated/<object>``, whose frame is y up:
-        world (x, y, z) is (x, z, −y) there.
+        With meshcat 0.3.2 the orbit controls of a page always aim at the
+        world origin: their target is not part of the protocol, and
+        ``MeshcatVisualizer.setCameraPosition`` fails. So this resets
+        ``/Cameras/default`` to the identity and sets the position of
+        ``/Cameras/default/rotated/<object>`` (a y-up frame: world (x, y, z)
+        is (x, z, −y) there). ``target`` is only remembered
+        (:attr:`camera_target`): :func:`~afcontrol.viz.export_html` writes it
+        into the page; a live page keeps aiming at the origin.
         """
         p = np.asarray(position, dtype=float)
+        self.camera_position = p.copy()
+        self.camera_target = np.asarray(target, dtype=float).copy()
         self.vis["/Cameras/default"].set_transform(np.eye(4))
         self.vis["/Cameras/default/rotated/<object>"].set_property("position", [float(p[0]), float(p[2]), float(-p[1])])
 
-    def frame_camera(self, points) -> None:
-        """Place the camera so that every point of ``points`` (P, 3) (plus the geometry size) is in view.
+    def frame_camera(self, centres, radii=None, *, aim_at_centre: bool = False) -> None:
+        """Place the camera so that the spheres (``centres`` (P, 3), ``radii`` (P,), m) are all in view.
 
-        The camera looks at the origin from :data:`CAMERA_DIRECTION`, far enough
-        for the sphere about the origin that holds all the points.
+        The camera looks at the target o (the origin, or with
+        ``aim_at_centre`` the centre of the spheres' bounding box) from
+        :data:`CAMERA_DIRECTION` d, at the smallest distance D that keeps each
+        sphere inside a cone of 85 % of the vertical half field of view α: with
+        a = (c − o)·d and b = |c − o − a d|, D = max (a + (b + r) / tan α).
         """
-        pts = np.asarray(points, dtype=float).reshape(-1, 3)
-        pad = max((_bounding_radius(g) for g in self.geometry.geometry_model.geometryObjects), default=0.05)
-        radius = max(float(np.max(np.linalg.norm(pts, axis=1))) + pad, 0.25)
-        distance = 1.05 * radius / math.sin(math.radians(CAMERA_FOV / 2))
-        direction = np.asarray(CAMERA_DIRECTION) / np.linalg.norm(CAMERA_DIRECTION)
-        self.set_camera(distance * direction)
+        c = np.asarray(centres, dtype=float).reshape(-1, 3)
+        r = np.zeros(len(c)) if radii is None else np.asarray(radii, dtype=float).reshape(len(c))
+        target = 0.5 * ((c - r[:, None]).min(axis=0) + (c + r[:, None]).max(axis=0)) if aim_at_centre else np.zeros(3)
+        d = np.asarray(CAMERA_DIRECTION, dtype=float)
+        d /= np.linalg.norm(d)
+        rel = c - target
+        a = rel @ d
+        b = np.linalg.norm(rel - np.outer(a, d), axis=1)
+        tan_alpha = math.tan(0.85 * math.radians(CAMERA_FOV / 2))
+        distance = max(float(np.max(a + (b + r) / tan_alpha)), float(np.max(a + 2 * r)), 0.5)
+        self.set_camera(target + distance * d, target)
 
     def delete(self) -> None:
         """Remove the scene from the viewer."""
@@ -392,16 +411,18 @@ def _capsule(length: float, radius: float, segments: int = 24, rings: int = 8) -
     return np.array(verts, dtype=np.float32), np.array(faces, dtype=np.uint32)
 
 
-def _bounding_radius(obj) -> float:
+def _bounding_sphere(obj) -> tuple[np.ndarray, float]:
+    """Centre (3,) in the geometry frame and radius (m) of a geometry object's bounding box."""
     geom = obj.geometry
     try:
         geom.computeLocalAABB()
-        radius = float(geom.aabb_radius) + float(np.linalg.norm(geom.aabb_center))
+        centre, radius = np.array(geom.aabb_center, dtype=float), float(geom.aabb_radius)
     except (AttributeError, RuntimeError):
-        return 0.05
-    if _shape_kind(obj) in ("file", "triangles"):
-        return radius  # Pinocchio's loader already applied the mesh scale
-    return radius * float(np.max(np.abs(obj.meshScale)))
+        return np.zeros(3), 0.05
+    if _shape_kind(obj) not in ("file", "triangles"):  # Pinocchio's mesh loader already applied the scale
+        scale = np.abs(np.asarray(obj.meshScale, dtype=float))
+        centre, radius = centre * scale, radius * float(np.max(scale))
+    return centre, radius
 
 
 def _rgb_int(rgba) -> int:

@@ -1,0 +1,178 @@
+"""What a worker process runs: members in, result-table rows out (plain JSON-able dicts).
+
+:func:`run_members` is the task function for both engines (local processes
+and Dask): it takes payloads (:func:`payload`) and returns one row per
+member. It never raises for a member's own failure: a build error (bad
+parameters) or a diverged run becomes a row with ``status`` "error" or
+"diverged" and the message in ``error``.
+
+Metric columns: for every per-joint metric of :mod:`afcontrol.metrics`
+(``ARRAY_FIELDS``) the row has one aggregate over the joints and the value
+per joint, ``<metric>_1 ... <metric>_n``. Aggregates: RMS quantities
+(``rms_error``, ``rms_error_window``, ``rms_torque``) are the RMS over the
+joints, i.e. over every sample of every joint; maxima (``max_error``,
+``max_error_window``, ``peak_torque``) the maximum; ``iae`` and
+``total_variation`` the sum; ``chattering`` the mean over the joints;
+``r2_window`` the worst (smallest) joint.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+import time
+
+#: How each per-joint metric is aggregated over the joints.
+AGGREGATES = {"rms_error": "rms", "max_error": "max", "rms_error_window": "rms", "max_error_window": "max",
+              "iae": "sum", "rms_torque": "rms", "peak_torque": "max", "chattering": "mean",
+              "total_variation": "sum", "r2_window": "min"}
+
+#: Row fields a worker fills (besides the metrics), in table order.
+RUN_FIELDS = ("status", "error", "controller", "robot", "n_joints", "control_steps", "sim_steps", "wall_time",
+              "worker")
+
+
+def payload(sweep, member) -> dict:
+    """The JSON-able task data of one member."""
+    return {"run_id": member.run_id, "index": member.index, "scenario": member.scenario,
+            "path": sweep.scenario_path, "window": list(sweep.window) if sweep.window else None}
+
+
+def run_members(payloads, batch: bool = False) -> list[dict]:
+    """Run members; returns one row dict per payload, in order.
+
+    Args:
+        payloads: From :func:`payload`.
+        batch: Simulate members that share robot, reference, timing and
+            controller class together (:mod:`afcontrol.batch`); the others,
+            and any batch that cannot be formed, run one by one.
+    """
+    from afcontrol.scenario import build, scenario_from_dict
+
+    rows: list = [None] * len(payloads)
+    setups = {}
+    for i, p in enumerate(payloads):
+        t0 = time.perf_counter()
+        try:
+            setups[i] = build(scenario_from_dict(p["scenario"], path=p["path"]))
+        except Exception as exc:  # a bad member: a row, not a crash
+            rows[i] = _error_row(p, exc, time.perf_counter() - t0)
+    if batch and len(setups) > 1:
+        _run_batched(payloads, setups, rows)
+    for i, setup in setups.items():
+        if rows[i] is None:
+            rows[i] = _run_one(payloads[i], setup)
+    return rows
+
+
+def _run_one(p, setup) -> dict:
+    from afcontrol.scenario import run_setup
+
+    t0 = time.perf_counter()
+    try:
+        result = run_setup(setup, progress=False)
+        return result_row(p, setup, result, time.perf_counter() - t0)
+    except Exception as exc:
+        return _error_row(p, exc, time.perf_counter() - t0, setup)
+
+
+def _run_batched(payloads, setups, rows) -> None:
+    from afcontrol.batch import batch_key, run_setups_batched
+    from afcontrol.errors import SimulationError
+
+    groups: dict[str, list[int]] = {}
+    for i, s in setups.items():
+        groups.setdefault(batch_key(s), []).append(i)
+    for idx in groups.values():
+        if len(idx) < 2:
+            continue
+        t0 = time.perf_counter()
+        try:
+            results = run_setups_batched([setups[i] for i in idx], progress=False)
+        except SimulationError:
+            continue  # not batchable (controller class, joints, payloads...): run one by one
+        share = (time.perf_counter() - t0) / len(idx)
+        for i, res in zip(idx, results):
+            try:
+                rows[i] = result_row(payloads[i], setups[i], res, share)
+            except Exception as exc:
+                rows[i] = _error_row(payloads[i], exc, share, setups[i])
+
+
+def result_row(p, setup, result, wall: float) -> dict:
+    """The row of a finished run: status, sizes, and the metrics (empty for a diverged run)."""
+    from afcontrol.metrics import ARRAY_FIELDS, compute_metrics
+
+    steps = int(result.metadata.get("timing", {}).get("control_steps_done", result.t.size))
+    row = _base_row(p, setup, wall)
+    row.update(control_steps=steps, sim_steps=steps * setup.timing.substeps)
+    if not result.success:
+        row.update(status="diverged", error=result.message)
+        return row
+    m = compute_metrics(result, window=p["window"]).to_dict()
+    row["status"] = "ok"
+    for name in ARRAY_FIELDS:
+        values = m.get(name)
+        row[name] = _aggregate(values, AGGREGATES[name])
+        row[name + "[]"] = values
+    return row
+
+
+def _base_row(p, setup=None, wall=math.nan) -> dict:
+    row = {"run_id": p["run_id"], "status": "error", "error": "", "wall_time": wall,
+           "worker": f"{socket.gethostname()}:{os.getpid()}", "control_steps": 0, "sim_steps": 0}
+    if setup is not None:
+        row.update(controller=setup.controller.name, robot=setup.robot.name, n_joints=setup.robot.nv)
+    else:
+        sc = p["scenario"]
+        row.update(controller=(sc.get("controller") or {}).get("name", "adaptive_fuzzy"), robot="", n_joints=0)
+    return row
+
+
+def _error_row(p, exc, wall, setup=None) -> dict:
+    from afcontrol.errors import AfcontrolError
+
+    row = _base_row(p, setup, wall)
+    msg = " ".join(line.strip() for line in str(exc).splitlines())
+    row["error"] = msg if isinstance(exc, AfcontrolError) else f"{type(exc).__name__}: {msg}"
+    return row
+
+
+def _aggregate(values, how: str):
+    if values is None:
+        return None
+    xs = [x for x in values if x is not None]
+    if len(xs) != len(values) or not xs:
+        return None
+    if how == "rms":
+        return math.sqrt(sum(x * x for x in xs) / len(xs))
+    if how == "max":
+        return max(xs)
+    if how == "min":
+        return min(xs)
+    if how == "sum":
+        return math.fsum(xs)
+    return math.fsum(xs) / len(xs)
+
+
+def warm_up(p: dict | None = None) -> None:
+    """Prepare a fresh worker: import the simulation stack and, given a payload, simulate two control steps of it.
+
+    numba loads its cached kernels at their first call; doing that here keeps
+    it out of the first real run (and out of throughput figures). Errors are
+    ignored: the member itself will report them.
+    """
+    import copy
+
+    from afcontrol.scenario import build, run_setup, scenario_from_dict
+
+    if p is None:
+        return
+    try:
+        data = copy.deepcopy(p["scenario"])
+        timing = data.setdefault("timing", {})
+        timing["duration"] = 2 * (timing.get("dt_control") or timing.get("dt_sim", 0.001))
+        run_setup(build(scenario_from_dict(data, path=p["path"])), progress=False)
+    except Exception:
+        pass
