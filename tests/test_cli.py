@@ -137,3 +137,24 @@ def test_import_afcontrol_loads_no_viewer_or_plotting():
 def test_console_script_is_installed():
     out = subprocess.run(["afcontrol", "robots"], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and "panda" in out.stdout
+
+
+def test_run_html_export_and_view_html(tmp_path, capsys):
+    out, html = tmp_path / "o", tmp_path / "run.html"
+    assert main(["run", str(scenario_file(tmp_path, controller="computed_torque", duration=1.0)), "--out", str(out),
+                 "--no-plots", "--html", str(html), "--fps", "10"]) == 0
+    text = capsys.readouterr().out
+    size = html.stat().st_size
+    assert f"wrote {html} ({size / 1e6:.2f} MB)" in text
+    page = html.read_text()
+    assert page.lstrip().lower().startswith("<!doctype html") or "<html" in page[:500].lower()
+    html2 = tmp_path / "view.html"
+    assert main(["view", str(out / "result.npz"), "--html", str(html2), "--fps", "10"]) == 0
+    assert html2.stat().st_size > 100_000
+
+
+def test_html_into_a_missing_folder_is_refused_before_the_run(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main(["run", str(scenario_file(tmp_path)), "--out", str(out), "--html", str(tmp_path / "no" / "x.html")]) == 2
+    assert capsys.readouterr().err == f"afcontrol: error: --html: folder {str(tmp_path / 'no')!r} does not exist\n"
+    assert not out.exists()

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import logging
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -42,7 +43,7 @@ from afcontrol.plant import PaperDisturbance, Plant, ScaleError
 from afcontrol.simulation import Timing, simulate
 from afcontrol.trajectories import PaperTrajectory, Sinusoid
 from afcontrol.viz import (LiveViewer, LoopbackServer, RobotScene, animation_for, export_html, frame_indices,
-                           listening_sockets, missing_meshes_message)
+                           missing_meshes_message)
 from conftest import REPO, raises_exactly
 
 CHROMIUM = os.environ.get("AFCONTROL_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
@@ -264,7 +265,8 @@ MISSING_MESH_URDF = """<?xml version="1.0"?>
     <limit lower="-3" upper="3" effort="10" velocity="5"/>
   </joint>
   <link name="l1">
-    <inertial><origin xyz="0.5 0 0"/><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>
+    <inertial><origin xyz="0.5 0 0"/><mass value="1"/>
+      <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>
     <visual><geometry><mesh filename="meshes/upper_arm.stl"/></geometry></visual>
   </link>
   <joint name="j2" type="revolute">
@@ -272,7 +274,8 @@ MISSING_MESH_URDF = """<?xml version="1.0"?>
     <limit lower="-3" upper="3" effort="10" velocity="5"/>
   </joint>
   <link name="l2">
-    <inertial><origin xyz="0.4 0 0"/><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>
+    <inertial><origin xyz="0.4 0 0"/><mass value="1"/>
+      <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>
     <visual><geometry><box size="0.1 0.1 0.1"/></geometry></visual>
   </link>
 </robot>
@@ -310,8 +313,7 @@ def test_missing_mesh_gives_message_and_fallback_geometry(tmp_path, caplog):
 
 
 def test_model_without_visuals_gets_fallback(tmp_path, caplog):
-    text = MISSING_MESH_URDF.replace('<visual><geometry><mesh filename="meshes/upper_arm.stl"/></geometry></visual>', "")
-    text = text.replace('<visual><geometry><box size="0.1 0.1 0.1"/></geometry></visual>', "")
+    text = re.sub(r"<visual>.*?</visual>", "", MISSING_MESH_URDF)
     robot = afcontrol.load_robot(text)
     with caplog.at_level(logging.WARNING, logger="afcontrol.viz"):
         scene = RobotScene(robot, RecordingVisualizer(), ghost=False)
@@ -334,7 +336,8 @@ class FakeScene:
 
     def display(self, q, qd=None):
         if self.fail:
-            raise VisualizationError("the Meshcat server at tcp://127.0.0.1:1 did not answer 'set_transform' within 1 s")
+            raise VisualizationError("the Meshcat server at tcp://127.0.0.1:1 did not answer 'set_transform' "
+                                     "within 1 s")
         self.shown.append(q)
 
 
@@ -457,6 +460,8 @@ def test_seeking_the_animation_changes_the_picture(browser, pages, two_link):
     try:
         duration = page.evaluate("() => viewer.animator.duration")
         assert abs(duration - 44 / FPS) < 1e-6  # frames 0..44 of a 3 s run at 15 fps
+        x, up, minus_y = page.evaluate("() => viewer.controls.target.toArray()")  # three.js is y up
+        assert x > 0.3 and up > 0.3 and minus_y == pytest.approx(0.0, abs=1e-9)  # at the arm (x-z plane), not 0
         a = seek_and_shoot(page, 0.2)
         b = seek_and_shoot(page, 1.0)
         a_again = seek_and_shoot(page, 0.2)
@@ -470,7 +475,7 @@ def test_seeking_the_animation_changes_the_picture(browser, pages, two_link):
 
 
 def test_readme_screenshot(browser, pages, panda):
-    """Writes docs/viewer.png (800×600) when AFCONTROL_WRITE_SCREENSHOT=1; otherwise checks the page renders at that size."""
+    """An 800×600 view of the Panda run; written to docs/viewer.png when AFCONTROL_WRITE_SCREENSHOT=1."""
     page = open_static(browser, pages["panda"][0], len(panda.visual_model.geometryObjects), viewport=(800, 600))
     try:
         page.evaluate("() => viewer.animator.pause()")
@@ -486,6 +491,25 @@ def test_readme_screenshot(browser, pages, panda):
         tmp.write_bytes(png)
         os.replace(tmp, out)
         assert out.stat().st_size < 300_000
+
+
+def test_view_result_exports_and_serves(tmp_path, two_link, two_link_run):
+    from afcontrol.viz import view_result
+
+    lines = []
+    out = view_result(two_link_run, two_link, html=tmp_path / "run.html", fps=5, block=False, out=lines.append)
+    try:
+        assert out.server.running and out.web_url == out.server.web_url
+        assert out.html == tmp_path / "run.html" and out.html.stat().st_size == out.html_bytes
+    finally:
+        out.server.stop()
+    port = out.web_url.split(":")[2].split("/")[0]
+    assert lines == [f"wrote {out.html} ({out.html_bytes / 1e6:.1f} MB)",
+                     f"Meshcat viewer: {out.web_url}  (listening on 127.0.0.1 only)",
+                     f"On a remote machine: run `ssh -L {port}:127.0.0.1:{port} <this host>` locally, then open "
+                     f"{out.web_url}"]
+    with raises_exactly(VisualizationError, "nothing to do: give an HTML file, or open_server=True"):
+        view_result(two_link_run, two_link, open_server=False)
 
 
 # -- the live server in Chromium --------------------------------------------------------------

@@ -163,6 +163,10 @@ class BatchAdaptiveFuzzy(BatchController):
         self.IW1 = _stack([c.rules1.inv_widths for c in cs])
         self.C2 = _stack([c.rules2.centres for c in cs])
         self.IW2 = _stack([c.rules2.inv_widths for c in cs])
+        n = self.n
+        self._shared_q = bool(np.array_equal(self.C1[:, :n], self.C2[:, :n])
+                              and np.array_equal(self.IW1[:, :n], self.IW2[:, :n])
+                              and np.array_equal(c0.rules1.nlev[:n], c0.rules2.nlev[:n]))
         r1, r2 = c0.rules1, c0.rules2
         self._struct = tuple(np.ascontiguousarray(a, dtype=np.int64) for a in (
             r1.nlev, r1.group_inputs, r1.group_outputs, r2.nlev, r2.group_inputs, r2.group_outputs))
@@ -182,7 +186,7 @@ class BatchAdaptiveFuzzy(BatchController):
         nl1, gi1, go1, nl2, gi2, go2 = self._struct
         bk.afc_batch(Q, V, qd, vd, ad, self.ALPHA, self.BETA, self.P21, self.P22, self.KSL, self.MU, self.SCAL,
                      self.FLAGS, self.VPREV, self.C1, self.IW1, self.C2, self.IW2, nl1, gi1, go1, nl2, gi2, go2,
-                     self.TH1, self.TH2, self.X1, self.X2, self.MU1, self.MU2, self.DIAG, self.U)
+                     self.TH1, self.TH2, self.X1, self.X2, self.MU1, self.MU2, self.DIAG, self.U, self._shared_q)
 
     def theta(self, b: int) -> tuple[np.ndarray, np.ndarray]:
         """Copies of member b's current weights (θ1, θ2), each (G, R, m)."""

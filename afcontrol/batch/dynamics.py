@@ -67,7 +67,7 @@ class PlantBatch:
 
     Attributes:
         route: The route in use, "grouped" or "scaled".
-        LIM, VIS, COU: Torque limits (0 = none), viscous and Coulomb friction, (B, n).
+        PP: (3, B, n): torque limits (0 = none), viscous and Coulomb friction coefficients.
         SMOOTH: Coulomb smoothing (B,); SCALE: 1 + p for "scaled", else 1 (B,).
         didx: Index of each member's disturbance among the distinct ones, (B,).
         groups: For "grouped": lists of member indices sharing one model.
@@ -85,9 +85,8 @@ class PlantBatch:
                 raise SimulationError(f"batched simulation does not support payload events (plant {b} has "
                                       f"{len(p.payloads)}); simulate that member alone")
         self.B, self.n = B, n
-        self.LIM = np.ascontiguousarray(np.stack([p.torque_limit for p in self.plants]), dtype=float)
-        self.VIS = np.ascontiguousarray(np.stack([p.friction.viscous for p in self.plants]), dtype=float)
-        self.COU = np.ascontiguousarray(np.stack([p.friction.coulomb for p in self.plants]), dtype=float)
+        self.PP = np.ascontiguousarray(np.stack([np.stack([p.torque_limit, p.friction.viscous, p.friction.coulomb])
+                                                 for p in self.plants], axis=1), dtype=float)
         self.SMOOTH = np.array([p.friction.smoothing for p in self.plants], dtype=float)
         keys, self._dist_plants, didx = {}, [], []
         for p in self.plants:

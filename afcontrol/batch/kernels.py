@@ -129,8 +129,11 @@ def _estimate_adapt_lanes(TH, F, go, gain, delta, acc, gd, fh, sq):  # pragma: n
 
 @numba.njit(cache=True)
 def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPREV, C1, IW1, C2, IW2,
-              nl1, gi1, go1, nl2, gi2, go2, TH1, TH2, X1, X2, MU1, MU2, DIAG, U):  # pragma: no cover
+              nl1, gi1, go1, nl2, gi2, go2, TH1, TH2, X1, X2, MU1, MU2, DIAG, U, shared_q):  # pragma: no cover
     """The adaptive fuzzy controller (``afc_step``) for every member; U[b] = u, DIAG[b] as ``afc_step``.
+
+    ``shared_q``: F1 and F2 have the same sets on their q inputs (the
+    controller's construction), so the q memberships are computed once.
 
     Shapes: Q, V (B, n); ALPHA, BETA, P21, P22 (B, n, n); KSL, MU, VPREV (B, n);
     SCAL (B, 3) = [η1 Δt, η2 Δt, Δt]; FLAGS (B, 5) = [switching, q̈ source,
@@ -195,7 +198,12 @@ def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPR
                 vprev[i] = V[b, i]
             flags[3] = 0
             normalized_into(x1, C1[b], IW1[b], nl1, MU1[b])
-            normalized_into(x2, C2[b], IW2[b], nl2, MU2[b])
+            if shared_q:
+                # row j of the memberships depends on x[j] and the sets of input j only
+                normalized_into(x2[n:], C2[b, n:], IW2[b, n:], nl2[n:], MU2[b, n:])
+                MU2[b, :n] = MU1[b, :n]
+            else:
+                normalized_into(x2, C2[b], IW2[b], nl2, MU2[b])
             for j in range(n_in):
                 for l in range(MT1.shape[1]):
                     MT1[j, l, c] = MU1[b, j, l]
@@ -243,98 +251,107 @@ def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPR
 
 
 # ------------------------------------------------------------------------------------ plant and integrator
+#
+# PP (3, B, n) packs each member's plant constants: PP[0] torque limits (0 = none), PP[1] viscous and
+# PP[2] Coulomb friction coefficients; SMOOTH (B,) the Coulomb smoothing; SCALE (B,) 1 + p on the
+# "scaled" ABA route, else 1. TD (U, n) is the disturbance of each distinct disturbance at the stage
+# time; member b uses row didx[b].
+
+
+@numba.njit(cache=True, inline="always")
+def _plant_torque_row(b, TAU, TD, didx, V, PP, SMOOTH, SCALE, out):  # pragma: no cover - compiled
+    total_torque_into(TAU[b], TD[didx[b]], V[b], PP[0, b], PP[1, b], PP[2, b], SMOOTH[b], out)
+    s = SCALE[b]
+    if s != 1.0:
+        for i in range(out.shape[0]):
+            out[i] = out[i] / s
 
 
 @numba.njit(cache=True)
-def plant_torque(TAU, TD, didx, V, LIM, VIS, COU, SMOOTH, SCALE, OUT):  # pragma: no cover - compiled
-    """OUT[b] = (sat(τ) + τ_d − b q̇ − c s(q̇)) / SCALE[b]: the plant's total torque (SCALE = 1 + p or 1).
-
-    TD is (U, n): the disturbance of each distinct disturbance at the stage
-    time; member b uses row ``didx[b]``.
-    """
-    n = TAU.shape[1]
+def plant_torque(TAU, TD, didx, V, PP, SMOOTH, SCALE, OUT):  # pragma: no cover - compiled
+    """OUT[b] = (sat(τ) + τ_d − b q̇ − c s(q̇)) / SCALE[b]: the plant's total torque (``Plant.acceleration_into``)."""
     for b in range(TAU.shape[0]):
-        out = OUT[b]
-        total_torque_into(TAU[b], TD[didx[b]], V[b], LIM[b], VIS[b], COU[b], SMOOTH[b], out)
-        s = SCALE[b]
-        if s != 1.0:
-            for i in range(n):
-                out[i] = out[i] / s
+        _plant_torque_row(b, TAU, TD, didx, V, PP, SMOOTH, SCALE, OUT[b])
 
 
 @numba.njit(cache=True)
-def rk4_stage(Q, V, A, W, cv, cq, QS, VS):  # pragma: no cover - compiled
-    """Inputs of the next RK4 stage: VS = V + cv·A, QS = Q + cq·W (vector-space joints)."""
+def hold_torque(TAU, TAUH, active, bad):  # pragma: no cover - compiled
+    """TAUH = TAU (the zero-order hold); bad[b] = first non-finite joint of an active member, else -1.
+
+    Returns how many active members have a non-finite torque.
+    """
+    count = 0
+    for b in range(TAU.shape[0]):
+        bad[b] = -1
+        for i in range(TAU.shape[1]):
+            x = TAU[b, i]
+            TAUH[b, i] = x
+            if bad[b] < 0 and active[b] and not np.isfinite(x):
+                bad[b] = i
+        if bad[b] >= 0:
+            count += 1
+    return count
+
+
+@numba.njit(cache=True)
+def rk4_stage(Q, V, A, W, cv, cq, QS, VS, TAU, TD, didx, PP, SMOOTH, SCALE, TT):  # pragma: no cover - compiled
+    """Next RK4 stage: VS = V + cv·A, QS = Q + cq·W (vector-space joints), and the plant torque TT at (QS, VS)."""
     for b in range(Q.shape[0]):
         axpy_into(V[b], cv, A[b], VS[b])
         axpy_into(Q[b], cq, W[b], QS[b])
+        _plant_torque_row(b, TAU, TD, didx, VS, PP, SMOOTH, SCALE, TT[b])
 
 
 @numba.njit(cache=True)
-def rk4_update(Q, V, V2, V3, V4, A1, A2, A3, A4, h):  # pragma: no cover - compiled
-    """The RK4 update of every member (``rk4_combine`` on each row)."""
+def rk4_update(Q, V, V2, V3, V4, A1, A2, A3, A4, h, v_limit, q_limit, active, bad):  # pragma: no cover - compiled
+    """The RK4 update of every member (``rk4_combine``), then ``state_bad`` of the active ones into bad.
+
+    Returns how many active members are bad (bad[b] = i < n: velocity i; n + j: position j).
+    """
+    count = 0
     for b in range(Q.shape[0]):
         rk4_combine(Q[b], V[b], V2[b], V3[b], V4[b], A1[b], A2[b], A3[b], A4[b], h)
+        bad[b] = state_bad(Q[b], V[b], v_limit, q_limit) if active[b] else -1
+        if bad[b] >= 0:
+            count += 1
+    return count
 
 
 @numba.njit(cache=True)
-def euler_batch(Q, V, A, h):  # pragma: no cover - compiled
-    """Semi-implicit Euler on every member (``euler_update`` on each row)."""
+def euler_update_rows(Q, V, A, h, v_limit, q_limit, active, bad):  # pragma: no cover - compiled
+    """Semi-implicit Euler on every member (``euler_update``), then ``state_bad`` as :func:`rk4_update`."""
+    count = 0
     for b in range(Q.shape[0]):
         euler_update(Q[b], V[b], A[b], h)
+        bad[b] = state_bad(Q[b], V[b], v_limit, q_limit) if active[b] else -1
+        if bad[b] >= 0:
+            count += 1
+    return count
 
 
 @numba.njit(cache=True)
-def applied_plus_disturbance(TAU, TD, didx, LIM, OUT):  # pragma: no cover - compiled
-    """OUT[b] = sat(τ_b) + τ_d,b, the torque that enters f of eq. (6) (no friction)."""
-    n = TAU.shape[1]
-    for b in range(TAU.shape[0]):
+def log_rows(row, Q, V, A, TAU, TD, didx, PP, DIAG, LQ, LV, LA, LTAU, LTD, LDIAG, APP):  # pragma: no cover
+    """Log row ``row`` of every member (q, q̇, q̈, τ, τ_d, diagnostics; logs are (K, B, ...)).
+
+    Also APP[b] = sat(τ_b) + τ_d,b, the torque that enters f of eq. (6) (no friction).
+    """
+    n = Q.shape[1]
+    for b in range(Q.shape[0]):
+        d = didx[b]
         for i in range(n):
+            LQ[row, b, i] = Q[b, i]
+            LV[row, b, i] = V[b, i]
+            LA[row, b, i] = A[b, i]
             t = TAU[b, i]
-            lim = LIM[b, i]
+            LTAU[row, b, i] = t
+            td = TD[d, i]
+            LTD[row, b, i] = td
+            lim = PP[0, b, i]
             if lim > 0.0:
                 if t > lim:
                     t = lim
                 elif t < -lim:
                     t = -lim
-            OUT[b, i] = t + TD[didx[b], i]
-
-
-@numba.njit(cache=True)
-def gather_rows(TD, didx, OUT):  # pragma: no cover - compiled
-    """OUT[b] = TD[didx[b]]."""
-    for b in range(OUT.shape[0]):
-        for i in range(OUT.shape[1]):
-            OUT[b, i] = TD[didx[b], i]
-
-
-@numba.njit(cache=True)
-def nonfinite_rows(X, active, out):  # pragma: no cover - compiled
-    """out[b] = index of the first non-finite entry of X[b] for active members, else -1; returns how many."""
-    count = 0
-    for b in range(X.shape[0]):
-        out[b] = -1
-        if active[b]:
-            for i in range(X.shape[1]):
-                if not np.isfinite(X[b, i]):
-                    out[b] = i
-                    count += 1
-                    break
-    return count
-
-
-@numba.njit(cache=True)
-def state_bad_rows(Q, V, v_limit, q_limit, active, out):  # pragma: no cover - compiled
-    """out[b] = state_bad(Q[b], V[b], ...) for active members (-1 otherwise): i < n velocity, n + j position.
-
-    Returns how many active members are bad.
-    """
-    count = 0
-    for b in range(Q.shape[0]):
-        if active[b]:
-            out[b] = state_bad(Q[b], V[b], v_limit, q_limit)
-            if out[b] >= 0:
-                count += 1
-        else:
-            out[b] = -1
-    return count
+            APP[b, i] = t + td
+        for k in range(DIAG.shape[1]):
+            LDIAG[row, b, k] = DIAG[b, k]

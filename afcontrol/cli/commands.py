@@ -117,14 +117,20 @@ def cmd_run(args) -> int:
 
     sc = load_scenario(args.scenario, overrides=parse_sets(args.set))
     setup = build(sc, controller=args.controller)
+    if not (args.fps > 0):
+        raise ConfigError(f"--fps must be positive, got {args.fps:g}")
     out_dir = _default_out(sc, args.out)
     html = Path(args.html) if args.html else None
-    callback, every, server = None, 0, None
+    if html is not None and not html.parent.is_dir():
+        raise ConfigError(f"--html: folder {str(html.parent)!r} does not exist")
+    callback, every, server, viewer = None, 0, None, None
     if args.view:
         from afcontrol.viz import LiveViewer, LoopbackServer
 
         server = LoopbackServer().start()
-        print(f"viewer: {server.web_url}  (bound to 127.0.0.1; on a remote machine use ssh -L)")
+        port = server.web_url.rsplit(":", 1)[1].split("/")[0]
+        print(f"Meshcat viewer: {server.web_url}  (listening on 127.0.0.1 only; on a remote machine run "
+              f"`ssh -L {port}:127.0.0.1:{port} <host>` locally)")
         viewer = LiveViewer(setup.robot, server.visualizer(), rate=args.fps)
         callback, every = viewer, max(1, int(round(1.0 / (args.fps * setup.timing.dt_control))))
     try:
@@ -145,13 +151,23 @@ def cmd_run(args) -> int:
         if server is not None:
             from afcontrol.viz import show_result
 
-            show_result(result, setup.robot, server.visualizer(), fps=args.fps)
+            show_result(result, setup.robot, server.visualizer(), fps=args.fps, scene=viewer.scene)
             print(f"replay loaded at {server.web_url}; press Ctrl-C to stop the server")
-            server.wait()
+            _wait_for_ctrl_c(server)
     finally:
         if server is not None:
             server.stop()
     return 0 if result.success else 1
+
+
+def _wait_for_ctrl_c(server) -> None:
+    import time
+
+    try:
+        while server.running:
+            time.sleep(0.25)
+    except KeyboardInterrupt:
+        print("stopping the Meshcat server")
 
 
 def cmd_compare(args) -> int:
@@ -201,7 +217,9 @@ def cmd_view(args) -> int:
     robot = _robot_of(result)
     from afcontrol.viz import view_result
 
-    view_result(result, robot, html=args.html, fps=args.fps, port=args.port, echo=print)
+    if not (args.fps > 0):
+        raise ConfigError(f"--fps must be positive, got {args.fps:g}")
+    view_result(result, robot, html=args.html, open_server=args.html is None, fps=args.fps, port=args.port, out=print)
     return 0
 
 

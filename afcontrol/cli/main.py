@@ -52,7 +52,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("result", help="a result.npz written by run")
     s.add_argument("--html", metavar="FILE", help="write a self-contained HTML file instead of serving")
     s.add_argument("--fps", type=float, default=30.0)
-    s.add_argument("--port", type=int, default=7000, help="web port on 127.0.0.1 (default 7000)")
+    s.add_argument("--port", type=int, default=None, help="web port on 127.0.0.1 (default: first free from 7000)")
 
     s = sub.add_parser("sweep", help="run a sweep file (grid / random draws) over a base scenario")
     s.add_argument("sweep", help="sweep TOML file")

@@ -1,58 +1,71 @@
 """The "tuned" preset of the adaptive fuzzy controller: settings derived from a scenario.
 
-With the paper's numbers (section 4) the estimator hardly learns: with Q = I the
-filtered error δ = [P21 P22] S of eq. (31) is about 0.005 (ė + e), a slow and
-tiny surface; the membership universes end at ±π/6 while the reference
-reaches 2 rad, so the basis saturates; η = 0.1 is far too small for that δ;
-and k_sl = σ1 + σ2 + d0 = 2.5 is below max |f + d|, so the sliding condition
-of the proof fails. :func:`tuned_params` derives, from a scenario (robot,
-reference, parameter-error bound, disturbance), settings under which the
-estimator of eqs. (20)–(21) learns f, on any arm, without hand tuning.
-:meth:`Tuning.explain` lists every number and its reason.
+With the paper's numbers (section 4) the estimator hardly learns: with Q = I
+the filtered error δ = [P21 P22] S of eq. (31) is about 0.005 (ė + e), a
+tiny, slow surface; the membership universes end at ±π/6 while the
+reference reaches 2 rad, so the basis saturates; η = 0.1 is far too small
+for that δ; and k_sl = σ1 + σ2 + d0 = 2.5 is below max |f + d|, so the
+sliding condition of the proof does not hold. :func:`tuned_params` derives,
+from a scenario (robot, reference, error bound, disturbance), settings under
+which the estimator of eqs. (20)–(21) learns f, on any arm, without hand
+tuning; :meth:`Tuning.explain` lists every number and its reason.
 
-Derivation (per joint i; α_i, β_i are the scenario's PD gains, diagonal)
------------------------------------------------------------------------
-1. Surface (eqs. 12, 31). Choose P first, then Q:
-   ``P21 = c λ I, P22 = c I, P11 = c (λ α + β)`` gives
-   ``Q = −(P A + Aᵀ P) = blockdiag(2 c λ β, 2 c (α − λ))``, positive definite
-   iff 0 < λ < α (and then det P = c²(λα + β − λ²) > 0, so P is positive
-   definite too). Hence δ = c (ė + λ e). We take c = 1 (δ in rad/s) and λ the
-   fast root of s² + α s + β (real when α² ≥ 4β, else α/2), at most
-   ``surface_rate · 1/dt``. With that root β = λ(α − λ), and the error
-   dynamics (14) split exactly into ė = −λ e + δ and
-   δ̇ = −(α − λ) δ + (f + d − f̂) + u_sl: on the surface e decays at the rate λ
-   (about 99/s for α = β = 100, against about 1/s for the paper's Q = I).
-2. Switching term (eq. 48). u_sl = −k sat(δ/μ). k = ``margin`` · (estimate
-   of max |f + d| along the reference), with f ≈ −p (q̈_d + M0⁻¹ h0(q_d, q̇_d))
-   − M0⁻¹ τ_f(q̇_d) / (1 − p) (eq. 19 with ΔM = p M0, Δh = p h0, plus the
-   friction bound) and d = M0⁻¹ τ_d (eq. 7) from the scenario's disturbance
-   signal. Inside the layer u_sl = −(k/μ) δ adds the damping g = k/μ to the
-   δ loop; μ = k/g with g chosen so that the δ loop's total damping is
-   K = (α − λ) + g = ``loop_rate``/dt (0.3/dt: K·dt stays below 1 even if the
-   plant is twice as responsive as the model), which puts μ at the scale δ
-   has once the error is small.
-3. Adaptation (eq. 37). Between samples f̂ = θᵀ F moves at η ‖F‖² δ: an
-   integral action on δ of gain η Φ with Φ = ‖F1‖² + ‖F2‖² (its mean along
-   the reference). Inside the layer the δ loop is
-   δ̈ + K δ̇ + η Φ δ = (f + d)˙ and on the surface e = δ/(s + λ), so the loop's
-   gain from an unlearned slow f (frequency ν) to e is about ν / (η Φ λ):
-   the issue's "η ‖F‖² λ". While |δ| > μ (the reaching phase at start-up)
-   only α − λ damps that loop, and a large η Φ winds f̂ up; so η Φ = ω² with
-   ω = ``adapt_ratio`` · α (α/4). Measured on the 2-link case at 50 %: ω = α/4
-   gives a torque no rougher than 1.3× computed torque's, ω = α 2.3×.
+Derivation (per joint i; α, β the scenario's PD gains, diagonal; p the error bound)
+---------------------------------------------------------------------------------
+Plant gain. With M = (1 + p) M0 the acceleration responds to u with the gain
+γ = 1/(1 + p), and p is known only as a bound: γ ∈ [1/(1 + p), 1/(1 − p)].
+
+1. Surface (eqs. 12, 31). Choose P, then Q: ``P21 = c λ, P22 = c,
+   P11 = c (λ α + β)`` give ``Q = −(P A + Aᵀ P) = blockdiag(2 c λ β,
+   2 c (α − λ))``, positive definite iff 0 < λ < α (then det P =
+   c²(λα + β − λ²) > 0 too). So δ = c (ė + λ e): on δ = 0 the error decays
+   at the rate λ (the paper's Q = I gives about 1/s). λ is the fast root of
+   s² + α s + β (α/2 if complex), capped at ``surface_rate``/dt and at
+   ``lambda_ratio`` · α/(1 + p) (0.9 α/(1 + p)): see 3.
+2. Switching term (eq. 48). u_sl = −k sat(δ/μ), k = ``margin`` · (estimate of
+   max |f + d| along the reference); f ≈ −p (q̈_d + M0⁻¹ h0(q_d, q̇_d))
+   − M0⁻¹ τ_f(q̇_d)/(1 − p) (eq. 19 with ΔM = p M0, Δh = p h0, plus the
+   friction as a bound) and d = M0⁻¹ τ_d (eq. 7) from the scenario's
+   disturbance signal. Outside the layer this is the sliding condition
+   (42)–(45) with θ = 0. Inside it, u_sl = −(k c/μ)(ė + λ e); μ = c k/g puts
+   the extra damping g = K − (α − λ) there, K = ``loop_rate``/dt (0.4/dt:
+   K·dt·γ stays below 1 for γ up to 2), which sets μ at the scale δ has once
+   the error is small.
+3. Adaptation (eq. 37). Between samples f̂ = θᵀ F moves at η c Φ (ė + λ e),
+   Φ = ‖F1‖² + ‖F2‖² (its mean along the reference): an integral action of
+   gain ω² = η c Φ. With it the linearized loop inside the layer is
+   s³ + γ(α + g) s² + γ(β + g λ + ω²) s + γ ω² λ, and an unlearned slow f of
+   frequency ν leaves e ≈ ν |f| / (ω² λ): the issue's "η ‖F‖² λ". While
+   |δ| > μ (the start-up) only the PD part damps it:
+   s³ + γ α s² + γ(β + ω²) s + γ ω² λ, Hurwitz for every ω iff λ ≤ γ α,
+   hence λ ≤ 0.9 α/(1 + p); with λ at the fast root (99/s for α = β = 100)
+   f̂ winds up and, at p = 0.5, ω = α/2 oscillates. ω = ``adapt_ratio`` · α
+   (0.4 α, at most λ): measured on the 2-link case (30 s), ω = 0.25 α leaves
+   2.3–4e-5 rad at 50 %, ω = 0.5 α roughens the torque (1.4–1.7× computed
+   torque's) and lowers the frozen-θ R² (the estimate chases f instead of
+   learning it), ω = α gives 4–8×. One η serves all joints: η = max ω²/Φ
+   and c_i = ω_i²/(η Φ_i) ≤ 1.
 4. Universes (eq. 47). ``levels`` Gaussian sets per input, centres evenly
-   over the input's range along the reference (q_d, q̇_d including 0, q̈_d),
-   widened by ``range_margin`` of the span on each side, clipped to the
-   joint's position and velocity limits; widths equal to the centre spacing
-   (:meth:`GaussianSets.spread`). Layout "full" for n ≤ 2 (the paper's grid,
-   625 rules per estimator), "per_joint" beyond.
-5. F2's acceleration input is q̈_d (``qdd_source = "reference"``): the
-   backward difference of the measured velocity would close a fast loop
-   through f2 = −p q̈ that oscillates at these adaptation gains.
+   over the input's range along the reference (q_d; q̇_d with 0; q̈_d),
+   widened by ``range_margin`` of the span on each side and clipped to the
+   joint's position and velocity limits; widths equal to the spacing
+   (:meth:`GaussianSets.spread`). A continuous joint whose wrapped angle
+   crosses ±π gets one set on q (the input is then ignored). Layout "full"
+   for n ≤ 2 (625 rules per estimator), "per_joint" beyond.
+5. Inputs. F2's acceleration input is q̈_d (``qdd_source = "reference"``):
+   the backward difference of the velocity closes a fast loop through
+   f2 = −p q̈. For the same reason F1's velocity input is q̇_d
+   (``qd_source = "reference"``): once θ has learned a friction that is
+   steep in q̇, the measured q̇ in F1 closes a fast velocity loop through
+   f̂ (measured on kinova: torque bursts at 25 Hz, 7× computed torque's
+   chattering; with q̇_d, 1×). Once the error is small, q̇ ≈ q̇_d.
 
-The linearized loop (e, ė, f̂ per joint, frozen basis, plant gain γ on u) is
-checked: its continuous poles, and the spectral radius of its exact
-zero-order-hold discretization at dt for γ = 1/(1 + p), 1 and 1/(1 − p).
+Check: the continuous poles (γ = 1) and the spectral radius of the sampled
+loop (zero-order hold at dt, explicit Euler on θ as in the kernel) for
+γ = 1/(1 + p), 1, 1/(1 − p) are reported.
+
+Learning measure: :func:`frozen_theta_r2` (θ frozen at the window start,
+evaluated along the same logged trajectory) with :class:`ThetaSnapshot`.
 """
 
 from __future__ import annotations
@@ -284,7 +297,7 @@ def tuned_params(scenario, robot, trajectory, timing, **options) -> Tuning:
     phi_mean = phi.mean(axis=0)
     omega = np.minimum(o["adapt_ratio"] * alpha, lam)
     eta = float(np.max(omega**2 / phi_mean))
-    c = omega**2 / (eta * phi_mean)  # per-joint scale of δ: η c_i Φ_i = ω_i² with one η
+    c = np.minimum(omega**2 / (eta * phi_mean), 1.0)  # per-joint scale of δ: η c_i Φ_i = ω_i² with one η
     eta_phi = eta * c * phi_mean
     Q = np.zeros((2 * n, 2 * n))
     Q[:n, :n] = np.diag(2.0 * c * lam * beta)
@@ -316,7 +329,8 @@ def tuned_params(scenario, robot, trajectory, timing, **options) -> Tuning:
         "max_abs_f_plus_d_estimate": fd_max.tolist(), "k_sl": k_sl.tolist(),
         "delta_damping_K": float(K), "boundary_gain_g": g.tolist(), "mu": mu.tolist(),
         "layout": layout, "levels": levels, "rules": [rules1.n_active_rules, rules2.n_active_rules],
-        "q_universe": universe(q_sets), "qd_universe": universe(qd_sets), "qdd_universe": universe(qdd_sets),
+        "q_universe": universe(q_sets), "q_input_ignored": wrapped, "qd_universe": universe(qd_sets),
+        "qdd_universe": universe(qdd_sets),
         "phi_mean": phi_mean.tolist(), "phi_range": [float(phi.min()), float(phi.max())],
         "omega": omega.tolist(), "eta": eta, "eta_phi": eta_phi.tolist(),
         "eta_phi_lambda": (eta_phi * lam).tolist(),
@@ -327,30 +341,32 @@ def tuned_params(scenario, robot, trajectory, timing, **options) -> Tuning:
         "beta": "scenario's controller.params.beta (default 100), per joint",
         "dt": "control period, s",
         "error_bound_p": p_source,
-        "lambda": f"fast root of s^2 + alpha s + beta (alpha/2 if complex), at most {o['surface_rate']:g}/dt; "
-                  "delta_i = de_i + lambda_i e_i (1/s)",
-        "c": "scale of delta = c (de + lambda e): 1, so delta is in rad/s",
-        "Q_diag": "Q = blockdiag(2 c lambda beta, 2 c (alpha - lambda)), positive definite iff 0 < lambda < alpha; "
-                  "then P21 = c lambda, P22 = c",
+        "lambda": f"fast root of s^2 + alpha s + beta (alpha/2 if complex), at most {o['surface_rate']:g}/dt and "
+                  f"{o['lambda_ratio']:g} alpha/(1 + p); delta_i = c_i (de_i + lambda_i e_i), 1/s",
+        "c": "scale of delta: c_i = omega_i^2 / (eta phi_i), so that one eta gives every joint "
+             "eta c_i phi_i = omega_i^2",
+        "Q_diag": "Q = blockdiag(2 c lambda beta, 2 c (alpha - lambda)) (eq. 12), positive definite iff "
+                  "0 < lambda < alpha; then P21 = c lambda, P22 = c",
         "max_abs_f_estimate": "max over the reference of |p (qdd_d + M0^-1 h0) + M0^-1 tau_f / (1 - p)|, rad/s^2",
         "max_abs_d_estimate": "max over the reference of |M0^-1 tau_d(t)| (eq. 7), rad/s^2",
         "max_abs_f_plus_d_estimate": "max of |f + d| with the estimates above, rad/s^2",
         "k_sl": f"{o['margin']:g} x max |f + d|: the sliding condition of eqs. (42)-(45) with theta = 0, rad/s^2",
         "delta_damping_K": f"{o['loop_rate']:g}/dt: damping of the delta loop inside the boundary layer, 1/s",
-        "boundary_gain_g": "K - (alpha - lambda): what u_sl = -(k/mu) delta adds inside the layer, 1/s",
-        "mu": "k_sl / g, boundary layer of sat(delta/mu), rad/s",
+        "boundary_gain_g": "K - (alpha - lambda): the damping u_sl = -(k/mu) delta adds inside the layer, 1/s",
+        "mu": "c k_sl / g, boundary layer of sat(delta/mu), in units of delta",
         "layout": "full grid for n <= 2, per-joint groups beyond",
         "levels": "Gaussian sets per input, widths = centre spacing",
         "rules": "rules of F1 and F2",
         "q_universe": f"[first centre, last centre, width] over q_d's range +-{rm:g} span, within joint limits, rad",
+        "q_input_ignored": "continuous joints whose wrapped angle crosses +-pi along the reference (one set on q)",
         "qd_universe": f"same for dq_d (0 included), within velocity limits, rad/s",
         "qdd_universe": "same for ddq_d (F2's second input is ddq_d), rad/s^2",
         "phi_mean": "mean along the reference of ||F1||^2 + ||F2||^2 per output",
         "phi_range": "its smallest and largest sampled value",
-        "omega": f"{o['adapt_ratio']:g} x alpha: natural rate of the adaptation's integral action, 1/s",
-        "eta": "eta1 = eta2 = min_i omega_i^2 / phi_i",
-        "eta_phi": "eta * phi: integral gain of f-hat on delta, 1/s^2",
-        "eta_phi_lambda": "eta * phi * lambda: the loop gain from a slow unlearned f to e is about nu / this",
+        "omega": f"{o['adapt_ratio']:g} alpha, at most lambda: rate of the adaptation's integral action, 1/s",
+        "eta": "eta1 = eta2 = max_i omega_i^2 / phi_i",
+        "eta_phi": "eta c phi = omega^2: integral gain of f-hat on (de + lambda e), 1/s^2",
+        "eta_phi_lambda": "omega^2 lambda: a slow unlearned f of frequency nu leaves e ~ nu |f| / this, 1/s^3",
         "loop_poles": "real parts of the poles of the linearized (e, de, f-hat) loop inside the layer, 1/s",
         "discrete_spectral_radius": "of its zero-order-hold discretization at dt, worst of plant gains "
                                     "1/(1+p), 1, 1/(1-p) (< 1: stable)",

@@ -20,6 +20,9 @@ A sweep expands into *members*, one scenario each::
     "plant.error" = { kind = "random", mass = 0.3, inertia = 0.3 }   # a value: set on every draw
     "initial.q" = { uniform = [[-0.1, -0.1], [0.1, 0.1]] }          # a distribution: drawn per draw
 
+    [execution]
+    batch = 64                                        # members per task, simulated together (default 1)
+
     [outputs]
     table = "csv"                                     # or "parquet" (needs pandas and pyarrow)
     window = [2.5, 5.0]                               # windowed metrics; default the second half
@@ -30,6 +33,11 @@ value is merged key by key (``"controller" = {name = "robust"}`` sets
 ``controller.name`` only); any other value replaces. Distributions:
 ``{uniform = [lo, hi]}``, ``{normal = [mean, std]}``, ``{integers = [lo, hi]}``
 (inclusive) with numbers or equal-length lists, and ``{choice = [a, b, ...]}``.
+
+With ``batch`` > 1, members that share robot, reference, timing and
+controller class are simulated together by :mod:`afcontrol.batch` (their
+metrics agree with one-at-a-time runs to about 1e-12); the others run one at
+a time in the same task.
 
 Draw d of key k uses the generator ``default_rng([seed, d, hash(k)])`` and the
 scenario seed of draw d is drawn from ``SeedSequence([seed, d])``: draws do not
@@ -63,7 +71,9 @@ else:  # pragma: no cover
 from afcontrol.errors import ConfigError
 
 #: Allowed top-level keys of a sweep file.
-TOP_KEYS = ("name", "description", "scenario", "seed", "overrides", "grid", "random", "outputs")
+TOP_KEYS = ("name", "description", "scenario", "seed", "overrides", "grid", "random", "execution", "outputs")
+#: Allowed keys of [execution].
+EXECUTION_KEYS = ("batch",)
 #: Allowed keys of [outputs].
 OUTPUT_KEYS = ("table", "window", "plots")
 #: Table formats.
@@ -113,6 +123,7 @@ class Sweep:
         draws: Number of random draws per grid point (0: none).
         random: ``{dotted key: value or distribution}`` of [random].
         scenario_seed: Whether each draw gets its own scenario seed.
+        batch: Members per task (simulated together when compatible); 1: one at a time.
         table: "csv" or "parquet".
         window: (t0, t1) of the windowed metrics, or None (second half).
         plots: Whether to write the summary plots.
@@ -130,6 +141,7 @@ class Sweep:
     draws: int
     random: dict
     scenario_seed: bool
+    batch: int
     table: str
     window: Optional[tuple]
     plots: bool
@@ -228,6 +240,15 @@ def sweep_from_dict(data: dict, path: str) -> Sweep:
     if not grid and not draws:
         raise ConfigError(f"{o}: nothing to sweep: add a [grid] table and/or [random] with draws")
 
+    execution = _table(data, "execution", o)
+    for key in execution:
+        if key not in EXECUTION_KEYS:
+            raise ConfigError(f"{o}: unknown key {'execution.' + key!r}; allowed keys in [execution]: "
+                              f"{', '.join(EXECUTION_KEYS)}")
+    batch = execution.get("batch", 1)
+    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+        raise ConfigError(f"{o}: execution.batch must be an integer >= 1, got {_describe(batch)}")
+
     outputs = _table(data, "outputs", o)
     for key in outputs:
         if key not in OUTPUT_KEYS:
@@ -252,7 +273,7 @@ def sweep_from_dict(data: dict, path: str) -> Sweep:
     members = _expand(base, o, seed, overrides, grid, draws, rnd, scenario_seed, window)
     return Sweep(path=path, name=name, description=description, scenario_path=str(scenario_path), base=base,
                  seed=seed, overrides=overrides, grid=grid, draws=draws, random=rnd, scenario_seed=scenario_seed,
-                 table=table, window=window, plots=plots, members=tuple(members))
+                 batch=batch, table=table, window=window, plots=plots, members=tuple(members))
 
 
 # ------------------------------------------------------------------------------------ expansion
@@ -407,8 +428,8 @@ def _check_scenario_key(key: str, o, section: str) -> None:
     for i, part in enumerate(parts):
         fields = {f.name: f for f in dataclasses.fields(cls) if f.name not in ("path", "raw")}
         if part not in fields:
-            where = f"[{'.'.join(parts[:i])}]" if i else "the top level"
-            raise ConfigError(f"{o}: [{section}] {key!r} is not a scenario key; allowed in {where}: "
+            where = f"in [{'.'.join(parts[:i])}]" if i else "at the top level"
+            raise ConfigError(f"{o}: [{section}] {key!r} is not a scenario key; allowed {where}: "
                               f"{', '.join(fields)}")
         tp = typing.get_type_hints(cls)[part]
         if dataclasses.is_dataclass(tp):

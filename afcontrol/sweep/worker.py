@@ -156,23 +156,30 @@ def _aggregate(values, how: str):
     return math.fsum(xs) / len(xs)
 
 
-def warm_up(p: dict | None = None) -> None:
+def warm_up(p: dict | None = None, ready=None) -> None:
     """Prepare a fresh worker: import the simulation stack and, given a payload, simulate two control steps of it.
 
     numba loads its cached kernels at their first call; doing that here keeps
     it out of the first real run (and out of throughput figures). Errors are
-    ignored: the member itself will report them.
+    ignored: the member itself will report them. ``ready``: a queue that
+    receives this process's pid when done.
     """
     import copy
 
     from afcontrol.scenario import build, run_setup, scenario_from_dict
 
-    if p is None:
-        return
-    try:
-        data = copy.deepcopy(p["scenario"])
-        timing = data.setdefault("timing", {})
-        timing["duration"] = 2 * (timing.get("dt_control") or timing.get("dt_sim", 0.001))
-        run_setup(build(scenario_from_dict(data, path=p["path"])), progress=False)
-    except Exception:
-        pass
+    if p is not None:
+        try:
+            data = copy.deepcopy(p["scenario"])
+            timing = data.setdefault("timing", {})
+            timing["duration"] = 2 * (timing.get("dt_control") or timing.get("dt_sim", 0.001))
+            run_setup(build(scenario_from_dict(data, path=p["path"])), progress=False)
+        except Exception:
+            pass
+    if ready is not None:
+        ready.put(os.getpid())
+
+
+def idle() -> int:
+    """A task that does nothing (makes a process pool start its workers); returns the pid."""
+    return os.getpid()

@@ -18,12 +18,34 @@ then open http://127.0.0.1:7000/static/ in your local browser (use the port
 the server printed). Or export an HTML file and copy it.
 """
 
-from afcontrol.viz.live import LiveViewer
-from afcontrol.viz.replay import animation_for, export_html, frame_indices, show_result
-from afcontrol.viz.scene import RobotScene, missing_meshes_message, scene_geometry
-from afcontrol.viz.server import LoopbackServer, connect, listening_sockets
-from afcontrol.viz.view import ViewResult, view_result
+from importlib import import_module
+from typing import TYPE_CHECKING
 
-__all__ = ["LiveViewer", "LoopbackServer", "RobotScene", "ViewResult", "animation_for", "connect", "export_html",
-           "frame_indices", "listening_sockets", "missing_meshes_message", "scene_geometry", "show_result",
-           "view_result"]
+if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily (below)
+    from afcontrol.viz.live import LiveViewer
+    from afcontrol.viz.replay import animation_for, export_html, frame_indices, show_result
+    from afcontrol.viz.scene import RobotScene, missing_meshes_message, scene_geometry
+    from afcontrol.viz.server import LoopbackServer, connect, listening_sockets
+    from afcontrol.viz.view import ViewResult, view_result
+
+_EXPORTS = {
+    "LiveViewer": "live",
+    "animation_for": "replay", "export_html": "replay", "frame_indices": "replay", "show_result": "replay",
+    "RobotScene": "scene", "missing_meshes_message": "scene", "scene_geometry": "scene",
+    "LoopbackServer": "server", "connect": "server", "listening_sockets": "server",
+    "ViewResult": "view", "view_result": "view",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):  # PEP 562: submodules load on first use (``python -m afcontrol.viz.server`` stays clean)
+    if name in _EXPORTS:
+        value = getattr(import_module(f"afcontrol.viz.{_EXPORTS[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'afcontrol.viz' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))

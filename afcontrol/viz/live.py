@@ -64,7 +64,7 @@ class LiveViewer:
         self._next = float("-inf")
 
     def __call__(self, t, q_config, q_d_config=None) -> None:
-        """Show configuration ``q_config`` (nq,) and reference ``q_d_config`` (nq,) unless the last frame is too recent."""
+        """Show configuration ``q_config`` (nq,) and reference ``q_d_config`` (nq,), unless too early."""
         if not self.enabled:
             return
         now = self.clock()

@@ -9,9 +9,15 @@ continuous joints never spin through a wrap). The browser's "Animations"
 panel plays, pauses and scrubs it (``time``).
 
 An exported HTML file contains the Meshcat viewer, every mesh and the
-animation: open it anywhere, no server needed. Its size is dominated by the
-meshes (base64 text), not by the run length: a robot drawn from primitives
-is about 0.9 MB (the viewer's JavaScript), the Panda about 18 MB.
+animation: open it anywhere, no server needed. Its size is
+
+    0.85 MB (viewer JavaScript) + 4/3 × meshes + about 124 B × nodes × frames,
+
+nodes = 2 × geometries with the ghost. Measured: the 2-link arm (primitives,
+10 nodes) 0.88 MB at 1 fps, 0.93 MB for 3 s at 15 fps, 1.1 MB at 60 fps;
+the Panda (22 nodes) 19.4 MB at 1 fps, 19.5 MB for 3 s at 15 fps, 19.9 MB at
+60 fps, of which 14 MB are its Collada meshes and 4.4 MB the ghost's
+(binary triangles). The meshes dominate; the run length barely matters.
 
 Viewing remotely: copy the HTML file, or see :mod:`afcontrol.viz.server`
 (``ssh -L 7000:127.0.0.1:7000 host``, then open http://127.0.0.1:7000/static/).
@@ -117,18 +123,25 @@ def animation_for(result, robot, fps: float = 30, *, ghost: bool = True, root: s
 
 
 def show_result(result, robot, vis, fps: float = 30, *, ghost: bool = True, play: bool = True,
-                repetitions: int = 1, aim_at_centre: bool = False) -> RobotScene:
+                repetitions: int = 1, aim_at_centre: bool = False, scene: RobotScene | None = None) -> RobotScene:
     """Draw the robot in ``vis`` and send the run's animation (play/pause/scrub in the browser).
 
     The camera is framed on the whole motion (aimed at the origin, or at the
     motion's centre with ``aim_at_centre``: see :meth:`RobotScene.set_camera`);
     the first frame is displayed.
 
+    Args:
+        scene: A :class:`RobotScene` already in ``vis`` (e.g. the one a
+            :class:`~afcontrol.viz.LiveViewer` used during the run) to reuse
+            instead of sending the meshes again; ``ghost`` is then the scene's.
+
     Returns:
         The :class:`RobotScene`.
     """
     _, qs, qds = result_configurations(result, robot, fps)  # validate before drawing anything
-    scene = RobotScene(robot, vis, ghost=ghost)
+    if scene is None:
+        scene = RobotScene(robot, vis, ghost=ghost)
+    ghost = scene.ghost
     step = max(1, len(qs) // 25)
     scene.frame_camera(*scene.bounding_spheres(list(qs[::step]) + list(qds[::step]) + [qs[-1]]),
                        aim_at_centre=aim_at_centre)

@@ -202,15 +202,26 @@ class RobotScene:
         intrinsic = scale
         if kind == "file" and not ghost:
             fmt = _MESH_FORMATS[os.path.splitext(obj.meshPath)[1].lower()]
-            if fmt == "dae" and not obj.overrideMaterial:
-                from pinocchio.visualize.meshcat_visualizer import DaeMeshGeometry
+            try:
+                if fmt == "dae" and not obj.overrideMaterial:
+                    from pinocchio.visualize.meshcat_visualizer import DaeMeshGeometry
 
-                dae = DaeMeshGeometry(obj.meshPath)  # keeps the file's colours and textures
-                dae.path = target.path
-                target.window.send(dae)
+                    shape = DaeMeshGeometry(obj.meshPath)  # keeps the file's colours and textures
+                    shape.path = target.path
+                else:
+                    loader = {"dae": mg.DaeMeshGeometry, "stl": mg.StlMeshGeometry, "obj": mg.ObjMeshGeometry}[fmt]
+                    shape = loader.from_file(obj.meshPath)
+            except Exception as exc:  # noqa: BLE001 - unreadable file or texture: Pinocchio's triangles will do
+                log.warning("%s: cannot read %r for display (%s); drawing its triangles instead",
+                            self.robot.name, obj.meshPath, str(exc).strip().splitlines()[0] if str(exc) else exc)
+                kind = "triangles"
             else:
-                loader = {"dae": mg.DaeMeshGeometry, "stl": mg.StlMeshGeometry, "obj": mg.ObjMeshGeometry}[fmt]
-                target.set_object(loader.from_file(obj.meshPath), material)
+                if isinstance(shape, mg.MeshGeometry):
+                    target.set_object(shape, material)
+                else:
+                    target.window.send(shape)
+        if kind == "file" and not ghost:
+            pass
         elif kind in ("file", "triangles"):
             vertices, faces = _triangles(geom)
             target.set_object(_mesh_with_normals(vertices, faces), material)

@@ -96,7 +96,7 @@ class LoopbackServer:
         self.web_url: str | None = None
         self.zmq_url: str | None = None
         self._proc: subprocess.Popen | None = None
-        self._log_path: str | None = None
+        self._log_fd: int | None = None  # the child's stderr: an unlinked temporary file
         self._clients: list = []
 
     # -- lifetime ---------------------------------------------------------------------------
@@ -109,7 +109,7 @@ class LoopbackServer:
         """Whether the server process is alive."""
         return self._proc is not None and self._proc.poll() is None
 
-    def start(self) -> "LoopbackServer":
+    def start(self) -> LoopbackServer:
         """Start the child process and wait (at most ``start_timeout``) for its URLs."""
         if self.running:
             return self
@@ -118,15 +118,15 @@ class LoopbackServer:
             args += ["--port", str(self.port)]
         if self.zmq_port is not None:
             args += ["--zmq-port", str(self.zmq_port)]
-        fd, self._log_path = tempfile.mkstemp(prefix="afcontrol-meshcat-", suffix=".log")
+        fd, log_path = tempfile.mkstemp(prefix="afcontrol-meshcat-", suffix=".log")
+        os.unlink(log_path)  # nothing is left behind, whatever happens to either process
+        self._log_fd = fd
         try:
             self._proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=fd,
                                           start_new_session=True, close_fds=True)
         except OSError as exc:
-            os.close(fd)
-            self._remove_log()
+            self._close_log()
             raise VisualizationError(f"cannot start the Meshcat server ({' '.join(args)}): {exc}") from None
-        os.close(fd)
         atexit.register(self.stop)
         try:
             lines = self._read_urls()
@@ -189,9 +189,9 @@ class LoopbackServer:
                     proc.wait(timeout=timeout)
             if proc.stdout is not None and not proc.stdout.closed:
                 proc.stdout.close()
-        self._remove_log()
+        self._close_log()
 
-    def __enter__(self) -> "LoopbackServer":
+    def __enter__(self) -> LoopbackServer:
         return self.start()
 
     def __exit__(self, *exc) -> None:
@@ -204,20 +204,17 @@ class LoopbackServer:
         except Exception:  # noqa: BLE001
             pass
 
-    def _remove_log(self) -> None:
-        if self._log_path:
-            try:
-                os.unlink(self._log_path)
-            except OSError:
-                pass
-            self._log_path = None
+    def _close_log(self) -> None:
+        if self._log_fd is not None:
+            os.close(self._log_fd)
+            self._log_fd = None
 
     def _log_tail(self) -> str:
-        if not self._log_path:
+        if self._log_fd is None:
             return ""
         try:
-            with open(self._log_path, encoding="utf-8", errors="replace") as f:
-                tail = f.read()[-1500:].strip()
+            size = os.fstat(self._log_fd).st_size
+            tail = os.pread(self._log_fd, 2000, max(0, size - 2000)).decode("utf-8", "replace").strip()
         except OSError:
             return ""
         return f"; its output was:\n{tail}" if tail else ""
@@ -257,7 +254,8 @@ def connect(zmq_url: str, web_url: str | None = None, timeout: float = REQUEST_T
             the server does not answer.
     """
     if not (zmq_url.startswith(f"tcp://{LOOPBACK}:") or zmq_url.startswith("ipc://")):
-        raise VisualizationError(f"expected a ZMQ url on the loopback interface (tcp://{LOOPBACK}:PORT), got {zmq_url!r}")
+        raise VisualizationError(f"expected a ZMQ url on the loopback interface (tcp://{LOOPBACK}:PORT), "
+                                 f"got {zmq_url!r}")
     import meshcat
 
     window = _timed_window_class()(zmq_url, web_url, timeout)
@@ -429,8 +427,10 @@ def main(argv=None) -> int:
     """Run the server (``python -m afcontrol.viz.server``); prints ``zmq_url=...`` and ``web_url=...``."""
     parser = argparse.ArgumentParser(prog="python -m afcontrol.viz.server",
                                      description="Meshcat server listening on 127.0.0.1 only")
-    parser.add_argument("--port", type=int, default=None, help=f"web port (default: first free from {DEFAULT_WEB_PORT})")
-    parser.add_argument("--zmq-port", type=int, default=None, help=f"ZMQ port (default: first free from {DEFAULT_ZMQ_PORT})")
+    parser.add_argument("--port", type=int, default=None,
+                        help=f"web port (default: first free from {DEFAULT_WEB_PORT})")
+    parser.add_argument("--zmq-port", type=int, default=None,
+                        help=f"ZMQ port (default: first free from {DEFAULT_ZMQ_PORT})")
     parser.add_argument("--parent-pid", type=int, default=None, help="exit when this process is gone")
     args = parser.parse_args(argv)
 

@@ -1,0 +1,111 @@
+"""Where a sweep's tasks run: existing engines only, no scheduler of our own.
+
+* :class:`LocalEngine`: ``concurrent.futures.ProcessPoolExecutor`` with N
+  worker processes (forkserver where available, else spawn; each worker warms
+  up once: imports and numba's cached kernels).
+* :class:`DaskEngine`: a running Dask distributed cluster,
+  ``distributed.Client(address)`` + ``client.submit`` / ``as_completed``.
+
+Both yield ``(task index, result)`` as tasks finish, in completion order.
+"""
+
+from __future__ import annotations
+
+import os
+
+from afcontrol.errors import ConfigError
+
+
+class LocalEngine:
+    """Local worker processes.
+
+    The constructor returns once every worker has started and warmed up, so
+    the time of :meth:`run` is simulation time.
+
+    Args:
+        workers: Number of processes (default: all cores).
+        warm: Optional payload each worker simulates briefly at start-up
+            (:func:`afcontrol.sweep.worker.warm_up`).
+        timeout: Seconds to wait for the workers to start.
+    """
+
+    def __init__(self, workers: int | None = None, warm: dict | None = None, timeout: float = 300.0):
+        import concurrent.futures as cf
+        import multiprocessing as mp
+        import queue
+
+        from afcontrol.sweep.worker import idle, warm_up
+
+        if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+            raise ConfigError(f"--workers must be an integer >= 1, got {workers!r}")
+        self.workers = workers or os.cpu_count() or 1
+        ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
+        ready = ctx.Queue()
+        self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=warm_up,
+                                            initargs=(warm, ready))
+        self.description = f"{self.workers} local worker process{'es' if self.workers != 1 else ''}"
+        try:
+            for _ in range(self.workers):  # the pool starts a process per submission, up to max_workers
+                self._pool.submit(idle)
+            for _ in range(self.workers):
+                ready.get(timeout=timeout)
+        except queue.Empty:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            raise ConfigError(f"the {self.description} did not start within {timeout:g} s") from None
+
+    def run(self, fn, tasks):
+        """Submit ``fn(*args)`` for each args tuple; yield (index, result) as they finish."""
+        import concurrent.futures as cf
+
+        futures = {self._pool.submit(fn, *args): i for i, args in enumerate(tasks)}
+        self._futures = list(futures)
+        for fut in cf.as_completed(futures):
+            yield futures[fut], fut.result()
+
+    def close(self, cancel: bool = False) -> None:
+        """Shut the pool down; ``cancel``: drop the tasks not started yet and do not wait for the running ones."""
+        self._pool.shutdown(wait=not cancel, cancel_futures=cancel)
+
+
+class DaskEngine:
+    """An existing Dask distributed cluster.
+
+    Args:
+        address: Scheduler address, e.g. ``tcp://127.0.0.1:8786``.
+        warm: Optional payload every worker simulates briefly first
+            (:func:`afcontrol.sweep.worker.warm_up`, through ``client.run``).
+        timeout: Seconds to wait for the connection.
+    """
+
+    def __init__(self, address: str, warm: dict | None = None, timeout: float = 20.0):
+        try:
+            from distributed import Client
+        except ImportError:
+            raise ConfigError("--scheduler needs dask.distributed: pip install 'afcontrol[sweep]'") from None
+        try:
+            self.client = Client(address, timeout=timeout)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise ConfigError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
+        self.workers = len(self.client.scheduler_info().get("workers", {}))
+        if warm is not None:
+            from afcontrol.sweep.worker import warm_up
+
+            self.client.run(warm_up, warm)
+        self.description = f"the Dask cluster at {address} ({self.workers} workers)"
+        self._futures = []
+
+    def run(self, fn, tasks):
+        """Submit ``fn(*args)`` for each args tuple; yield (index, result) as they finish."""
+        from distributed import as_completed
+
+        futures = [self.client.submit(fn, *args, pure=False) for args in tasks]
+        self._futures = futures
+        index = {f.key: i for i, f in enumerate(futures)}
+        for fut in as_completed(futures):
+            yield index[fut.key], fut.result()
+
+    def close(self, cancel: bool = False) -> None:
+        """Disconnect (``cancel``: cancel the unfinished tasks first). The cluster keeps running."""
+        if cancel and self._futures:
+            self.client.cancel(self._futures)
+        self.client.close()

@@ -1,0 +1,162 @@
+"""Batched simulation: B rollouts advanced together equal B single runs.
+
+Checked: for the adaptive fuzzy, robust and computed-torque controllers, with
+per-member parameter errors p, initial states, gains, switching functions,
+disturbances, friction and torque limits, every logged array of every member
+of a batch equals :func:`afcontrol.simulation.simulate` on that member alone
+to 1e-9 (absolute, relative beyond 1; measured: about 1e-12), through each
+ABA route; a diverging member
+stops with the single run's message while the others go on; unsupported
+configurations are refused with exact messages.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from afcontrol.batch import PlantBatch, run_batch, run_setups_batched, simulate_batch
+from afcontrol.controllers import ComputedTorque, PDGravity
+from afcontrol.errors import SimulationError
+from afcontrol.plant import PaperDisturbance, Payload, Plant, RandomError, ScaleError
+from afcontrol.scenario import build, load_scenario, run_setup
+from afcontrol.simulation import JOINT_FIELDS, Timing
+from afcontrol.trajectories import PaperTrajectory
+from conftest import raises_exactly
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scripts" / "scenarios"
+TOL = 1e-9
+
+
+def _max_diff(a, b) -> float:
+    """Largest |a − b| / max(1, |b|) over t, every joint field and every diagnostic (shapes must match).
+
+    An absolute difference for values up to 1, a relative one beyond (a diverging run reaches 1e5).
+    """
+    def d(x, y):
+        assert x.shape == y.shape
+        return float((np.abs(x - y) / np.maximum(1.0, np.abs(y))).max()) if x.size else 0.0
+
+    worst = d(a.t, b.t)
+    for name in JOINT_FIELDS:
+        worst = max(worst, d(getattr(a, name), getattr(b, name)))
+    assert set(a.diagnostics) == set(b.diagnostics)
+    for key in a.diagnostics:
+        worst = max(worst, d(a.diagnostics[key], b.diagnostics[key]))
+    return worst
+
+
+def _members(name: str, B: int, extra=lambda i: {}):
+    rng = np.random.default_rng(7)
+    base = load_scenario(SCENARIOS / f"{name}.toml", overrides={"timing.duration": 0.4})
+    return [base.with_overrides({"plant.error.p": float(p), "initial.q": rng.uniform(-0.1, 0.1, 2).tolist(),
+                                 **extra(i)})
+            for i, p in enumerate(np.linspace(0.0, 0.5, B))]
+
+
+@pytest.mark.parametrize("name, extra", [
+    ("paper_afc_20", lambda i: {"controller.params.alpha": 80.0 + 5 * i, "controller.params.eta1": 0.1 * (1 + i)}),
+    ("paper_afc_20", lambda i: {"controller.params.switching": ["sign", "sat", "tanh"][i % 3],
+                                **({"controller.params.mu": 0.01 * (1 + i)} if i % 3 else {})}),
+    ("paper_robust_20", lambda i: {"controller.params.rho": 5.0 + i}),
+    ("paper_ct_20", lambda i: {"controller.params.beta": 50.0 + 10 * i}),
+], ids=["adaptive_fuzzy-gains", "adaptive_fuzzy-switching", "robust", "computed_torque"])
+@pytest.mark.parametrize("dynamics", ["grouped", "scaled"])
+def test_batched_runs_equal_single_runs(name, extra, dynamics):
+    scenarios = _members(name, 11, extra)  # 11: two chunks of lanes, the second one padded
+    batched = run_batch(scenarios, dynamics=dynamics, progress=False)
+    assert len(batched) == 11
+    worst = 0.0
+    for sc, rb in zip(scenarios, batched):
+        rs = run_setup(build(sc), progress=False)
+        assert rb.success and rs.success
+        assert rb.message == rs.message
+        worst = max(worst, _max_diff(rb, rs))
+        assert rb.metadata["controller"] == rs.metadata["controller"]
+        assert rb.metadata["plant"] == rs.metadata["plant"]
+        assert rb.metadata["scenario"] == rs.metadata["scenario"]
+        assert rb.metadata["batch"]["dynamics"] == dynamics
+    assert worst < TOL
+
+
+def test_mixed_plants_disturbances_friction_and_limits():
+    """RandomError plants (one model each), noise disturbances with their own seeds, friction, saturation."""
+    base = load_scenario(SCENARIOS / "paper_afc_20.toml", overrides={
+        "timing.duration": 0.3, "plant.error": {"kind": "random", "mass": 0.3, "com": 0.01, "inertia": 0.3},
+        "plant.friction": {"source": "params", "viscous": 0.2, "coulomb": 0.1, "smoothing": 0.05},
+        "plant.torque_limit": [40.0, 15.0],
+        "plant.disturbance": [{"kind": "paper"}, {"kind": "noise", "std": 0.3, "cutoff": 5.0}]})
+    scenarios = [base.with_overrides({"seed": s}) for s in range(5)]
+    setups = [build(sc) for sc in scenarios]
+    batched = run_setups_batched(setups, progress=False)
+    assert batched[0].metadata["batch"]["dynamics"] == "grouped"
+    tau_d = [r.tau_d for r in batched]
+    assert not np.allclose(tau_d[0], tau_d[1])  # the members' noises differ
+    for sc, rb in zip(scenarios, batched):
+        rs = run_setup(build(sc), progress=False)
+        assert _max_diff(rb, rs) < TOL
+
+
+def test_identical_plants_share_one_pool(two_link):
+    plants = [Plant(two_link, error=ScaleError(0.2), disturbance=PaperDisturbance()) for _ in range(3)]
+    pb = PlantBatch(two_link, plants)
+    assert (pb.route, pb.groups, pb.n_disturbances) == ("grouped", [[0, 1, 2]], 1)
+    pb = PlantBatch(two_link, [Plant(two_link, error=ScaleError(p)) for p in (0.1, 0.2)])
+    assert (pb.route, pb.SCALE.tolist()) == ("scaled", [1.1, 1.2])
+
+
+def test_diverging_member_stops_alone():
+    scenarios = _members("paper_ct_20", 4, lambda i: {"controller.params.alpha": 1e5 if i == 2 else 100.0})
+    batched = run_batch(scenarios, progress=False)
+    for i, (sc, rb) in enumerate(zip(scenarios, batched)):
+        rs = run_setup(build(sc), progress=False)
+        assert rb.success is rs.success is (i != 2)
+        assert rb.message == rs.message
+        assert rb.t.size == rs.t.size
+        assert _max_diff(rb, rs) < TOL
+    assert batched[2].message.startswith("simulation diverged at t = 0.0020 s: joint 'joint1' velocity reached")
+    assert batched[2].t.size == 2 and batched[0].t.size == 400
+
+
+def test_controllers_hold_their_final_state():
+    scenarios = _members("paper_afc_20", 3)
+    setups = [build(sc) for sc in scenarios]
+    run_setups_batched(setups, progress=False)
+    singles = [build(sc) for sc in scenarios]
+    for s in singles:
+        run_setup(s, progress=False)
+    for a, b in zip(setups, singles):
+        assert np.abs(a.controller.theta1 - b.controller.theta1).max() < TOL
+        assert np.abs(a.controller.theta2 - b.controller.theta2).max() < TOL
+        assert np.abs(a.controller.theta1).max() > 0
+
+
+def test_unsupported_configurations(two_link, pendulum_continuous):
+    timing = Timing(0.01, 0.001)
+    traj = PaperTrajectory()
+    plants = [Plant(two_link), Plant(two_link)]
+    with raises_exactly(SimulationError, "batched simulation does not support PDGravity; supported: "
+                                         "AdaptiveFuzzyController, ComputedTorque, RobustController"):
+        simulate_batch(two_link, plants, [PDGravity(two_link, 0.001)] * 2, traj, timing)
+    with raises_exactly(SimulationError, "a batch needs controllers of one class, got ComputedTorque, PDGravity"):
+        simulate_batch(two_link, plants, [ComputedTorque(two_link, 0.001), PDGravity(two_link, 0.001)], traj,
+                       timing)
+    with raises_exactly(SimulationError, "a batch needs one controller per plant, got 1 for 2 plants"):
+        simulate_batch(two_link, plants, [ComputedTorque(two_link, 0.001)], traj, timing)
+    with raises_exactly(SimulationError, "batched simulation supports vector-space joints only (revolute/prismatic); "
+                                         "double_pendulum_continuous has nq = 4, nv = 2"):
+        simulate_batch(pendulum_continuous, [Plant(pendulum_continuous)],
+                       [ComputedTorque(pendulum_continuous, 0.001)], traj, timing)
+    payload = Plant(two_link, payloads=[Payload("link2", 0.5, t_on=0.005)])
+    with raises_exactly(SimulationError, "batched simulation does not support payload events (plant 1 has 1); "
+                                         "simulate that member alone"):
+        simulate_batch(two_link, [Plant(two_link), payload], lambda b: ComputedTorque(two_link, 0.001), traj,
+                       timing)
+    with raises_exactly(SimulationError, "dynamics='scaled' needs plants that differ from the nominal model by a "
+                                         "ScaleError only (and no armature)"):
+        simulate_batch(two_link, [Plant(two_link, error=RandomError(), rng=np.random.default_rng(0))],
+                       [ComputedTorque(two_link, 0.001)], traj, timing, dynamics="scaled")
+    with raises_exactly(SimulationError, "q0s must be 2 x 2 finite numbers (one row per member), got shape (3,)"):
+        simulate_batch(two_link, plants, lambda b: ComputedTorque(two_link, 0.001), traj, timing, q0s=[0, 0, 0])

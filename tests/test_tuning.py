@@ -1,0 +1,210 @@
+"""The tuned preset of the adaptive fuzzy controller (afcontrol.controllers.tuning) and the frozen-θ R².
+
+* the derived settings are reproducible and finite for every shipped scenario,
+  and Q gives the designed surface δ = c (ė + λ e) (P21 = c λ, P22 = c);
+* adaptation does the work: with θ frozen at 0 the tuned run is much worse;
+* the frozen-θ R² is exact on a synthetic case with a known θ*;
+* the paper preset's numbers are unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from afcontrol.controllers import AdaptiveFuzzyController
+from afcontrol.controllers.presets import PAPER, preset_params
+from afcontrol.controllers.tuning import DEFAULTS, ThetaSnapshot, frozen_estimate, frozen_theta_r2, tuned_params
+from afcontrol.errors import ConfigError
+from afcontrol.fuzzy import GaussianSets, kron_basis
+from afcontrol.metrics import window_rms
+from afcontrol.reproduce.beyond import _base_setup, two_link_scenario, tuned_setup
+from afcontrol.scenario import load_scenario, run_scenario
+from afcontrol.scenario.build import run_setup
+from afcontrol.simulation import Result
+
+from conftest import raises_exactly
+
+REPO = Path(__file__).resolve().parents[1]
+SCENARIOS = sorted((REPO / "scripts" / "scenarios").glob("*.toml"))
+
+
+def _finite(x) -> bool:
+    if isinstance(x, dict):
+        return all(_finite(v) for v in x.values())
+    if isinstance(x, (list, tuple)):
+        return all(_finite(v) for v in x)
+    if isinstance(x, (int, float)) and not isinstance(x, bool):
+        return math.isfinite(x)
+    return True
+
+
+# ------------------------------------------------------------------------------------ derived settings
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_tuned_settings_are_reproducible_finite_and_consistent(path):
+    sc = load_scenario(path)
+    base = _base_setup(sc)
+    a = tuned_params(sc, base.robot, base.trajectory, base.timing)
+    b = tuned_params(sc, base.robot, base.trajectory, base.timing)
+    assert a.to_dict() == b.to_dict()
+    np.testing.assert_array_equal(a.params["Q"], b.params["Q"])
+    for key in ("q_sets", "qd_sets", "qdd_sets"):
+        for sa, sb in zip(a.params[key], b.params[key]):
+            np.testing.assert_array_equal(sa.centres, sb.centres)
+            np.testing.assert_array_equal(sa.widths, sb.widths)
+    nb = a.numbers
+    assert _finite(nb)
+    n = base.robot.nv
+    lam, alpha, c = (np.asarray(nb[k]) for k in ("lambda", "alpha", "c"))
+    assert np.all((lam > 0) & (lam < alpha))
+    assert np.all((c > 0) & (c <= 1))
+    assert np.all(np.asarray(nb["k_sl"]) > 0) and np.all(np.asarray(nb["mu"]) > 0) and nb["eta"] > 0
+    assert max(nb["discrete_spectral_radius"]) < 1.0
+    assert np.linalg.eigvalsh(a.params["Q"]).min() > 0
+    # the designed surface: P21 = c λ, P22 = c (P solves eq. 12 with the derived Q)
+    ctrl = AdaptiveFuzzyController(base.robot, base.timing.dt_control, **a.params)
+    np.testing.assert_allclose(ctrl.P21, np.diag(c * lam), rtol=1e-8, atol=1e-9 * c.max() * lam.max())
+    np.testing.assert_allclose(ctrl.P22, np.diag(c), rtol=1e-8, atol=1e-9 * c.max())
+    assert ctrl.rules1.n_inputs == 2 * n
+    text = a.explain()
+    assert all(f"  {key} = " in text for key in nb)
+
+
+def test_unknown_tuning_option_is_rejected():
+    sc = two_link_scenario(0.5, duration=1.0)
+    base = _base_setup(sc)
+    allowed = ", ".join(sorted(DEFAULTS)) + ", layout"
+    with raises_exactly(ConfigError, f"tuned_params: unknown option 'gain'; allowed: {allowed}"):
+        tuned_params(sc, base.robot, base.trajectory, base.timing, gain=2.0)
+
+
+def test_tuned_preset_through_presets_module():
+    sc = two_link_scenario(0.5, duration=1.0)
+    base = _base_setup(sc)
+    params = preset_params("tuned", "adaptive_fuzzy", sc, base.robot, base.trajectory, base.timing)
+    assert params["switching"] == "sat" and params["qdd_source"] == "reference" and params["qd_source"] == "reference"
+    assert all(isinstance(s, GaussianSets) for s in params["q_sets"])
+
+
+# ------------------------------------------------------------------------------------ adaptation does the work
+
+
+def test_adaptation_does_the_work():
+    sc = two_link_scenario(0.5, duration=10.0)
+    base = _base_setup(sc)
+    on, _ = tuned_setup(sc, base)
+    off, _ = tuned_setup(sc, base, adapt=False)
+    r_on, r_off = run_setup(on, progress=False), run_setup(off, progress=False)
+    rms_on, rms_off = window_rms(r_on, 5.0, 10.0), window_rms(r_off, 5.0, 10.0)
+    assert np.all(rms_on < 0.5 * rms_off), (rms_on, rms_off)
+    assert np.all(rms_on < 1e-4)
+    assert r_on.diagnostics["theta1_norm"][-1] > 1.0 and r_off.diagnostics["theta1_norm"][-1] == 0.0
+
+
+# ------------------------------------------------------------------------------------ frozen-θ R²
+
+
+def _synthetic(controller, theta1, theta2, K=400, dt=1e-3):
+    """A logged trajectory whose true f is exactly θ*ᵀ F(x), F computed independently (kron_basis)."""
+    t = np.arange(K) * dt
+    w = np.array([1.3, 2.1])
+    q = np.stack([0.8 * np.sin(w[0] * 10 * t), 1.5 * np.cos(w[1] * 10 * t)], axis=1)
+    v = np.stack([8 * w[0] * np.cos(w[0] * 10 * t), -15 * w[1] * np.sin(w[1] * 10 * t)], axis=1)
+    a_d = -0.5 * q
+    s1, s2 = controller.rules1.sets, controller.rules2.sets
+    f = np.zeros_like(q)
+    for k in range(K):
+        F1 = kron_basis(np.r_[q[k], v[k]], list(s1))
+        F2 = kron_basis(np.r_[q[k], a_d[k]], list(s2))
+        f[k] = theta1[0].T @ F1 + theta2[0].T @ F2
+    z = np.zeros_like(q)
+    res = Result(t=t, q=q, v=v, a=z, q_d=q, v_d=v, a_d=a_d, tau=z, tau_d=z, f=f, joint_names=("j1", "j2"),
+                 metadata={"timing": {"dt_control": dt, "log_every": 1}})
+    return res, f
+
+
+def test_frozen_theta_r2_on_a_known_theta(two_link):
+    sets_q = [GaussianSets.spread(-1.0, 1.0, 4), GaussianSets.spread(-2.0, 2.0, 3)]
+    sets_v = [GaussianSets.spread(-12.0, 12.0, 3), GaussianSets.spread(-35.0, 35.0, 4)]
+    sets_a = [GaussianSets.spread(-0.5, 0.5, 3), GaussianSets.spread(-1.0, 1.0, 3)]
+    ctrl = AdaptiveFuzzyController(two_link, 1e-3, layout="full", q_sets=sets_q, qd_sets=sets_v, qdd_sets=sets_a,
+                                   switching="sat", mu=1.0, qd_source="measured")
+    rng = np.random.default_rng(7)
+    th1 = np.zeros(ctrl.rules1.theta_shape)
+    th2 = np.zeros(ctrl.rules2.theta_shape)
+    th1[0, ctrl.rules1.active_rules(0)] = rng.normal(0.0, 3.0, (ctrl.rules1.n_active_rules, 2))
+    th2[0, ctrl.rules2.active_rules(0)] = rng.normal(0.0, 3.0, (ctrl.rules2.n_active_rules, 2))
+    res, f = _synthetic(ctrl, th1[:, ctrl.rules1.active_rules(0)], th2[:, ctrl.rules2.active_rules(0)])
+    window = (0.1, 0.3)
+    mask = (res.t >= window[0] - 1e-9) & (res.t <= window[1] + 1e-9)
+    np.testing.assert_allclose(frozen_estimate(res, ctrl, th1, th2, rows=mask), f[mask], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(frozen_theta_r2(res, ctrl, th1, th2, window), [1.0, 1.0], rtol=0, atol=1e-12)
+    # half the weights: f̂ = f/2, R² = 1 − Σ(f/2)² / Σ(f − f̄)²
+    fw = f[mask]
+    expect = 1.0 - ((0.5 * fw) ** 2).sum(0) / ((fw - fw.mean(0)) ** 2).sum(0)
+    np.testing.assert_allclose(frozen_theta_r2(res, ctrl, 0.5 * th1, 0.5 * th2, window), expect, rtol=1e-10)
+    # θ = 0: f̂ = 0, R² = 1 − Σ f² / Σ (f − f̄)²
+    expect0 = 1.0 - (fw**2).sum(0) / ((fw - fw.mean(0)) ** 2).sum(0)
+    np.testing.assert_allclose(frozen_theta_r2(res, ctrl, 0 * th1, 0 * th2, window), expect0, rtol=1e-10)
+    with raises_exactly(ConfigError, "frozen_theta_r2: window (5, 6) s holds no logged row"):
+        frozen_theta_r2(res, ctrl, th1, th2, (5.0, 6.0))
+
+
+def test_theta_snapshot_is_the_weight_used_at_t0():
+    sc = two_link_scenario(0.5, duration=1.0)
+    setup, _ = tuned_setup(sc)
+    snap = ThetaSnapshot(setup.controller, 0.5)
+    res = run_setup(setup, progress=False, callback=snap, callback_every=1)
+    k0 = int(np.argmin(np.abs(res.t - 0.5)))
+    frozen = frozen_estimate(res, setup.controller, snap.theta1, snap.theta2, rows=np.arange(k0, res.t.size))
+    np.testing.assert_allclose(frozen[0], res.diagnostics["fhat"][k0], rtol=1e-12, atol=1e-12)
+    assert np.abs(frozen[-1] - res.diagnostics["fhat"][-1]).max() > 1e-6  # θ kept adapting after t0
+
+
+def test_qd_source_reference_feeds_qd_d_to_F1(two_link):
+    s = [GaussianSets.spread(-2.0, 2.0, 5)] * 2
+    q, v, vd, ad = np.array([0.3, -0.4]), np.array([1.5, -0.7]), np.array([0.2, 0.9]), np.array([0.1, 0.2])
+    for source, vel in (("measured", v), ("reference", vd)):
+        c = AdaptiveFuzzyController(two_link, 1e-3, layout="full", q_sets=s, qd_sets=s, qdd_sets=s, qd_source=source)
+        c.reset()
+        c.compute(0.0, q, v, q, vd, ad)
+        np.testing.assert_allclose(c.F1[0], kron_basis(np.r_[q, vel], s + s), rtol=1e-12, atol=1e-16)
+
+
+def test_qd_source_is_checked(two_link):
+    with raises_exactly(Exception, "AdaptiveFuzzyController: qd_source must be one of 'measured', 'reference', "
+                                   "got 'estimated'"):
+        AdaptiveFuzzyController(two_link, 1e-3, qd_source="estimated")
+
+
+# ------------------------------------------------------------------------------------ the paper preset is unchanged
+
+#: Recorded before the tuned preset existed (10 s, RK4 at 1 kHz): RMS e1 over [5, 10) s, τ1 at the last row,
+#: ‖θ1‖ at the last row.
+PAPER_NUMBERS = {
+    "paper_afc_20.toml": (0.0012102581128354323, 30.389853610518763, 1.131308525484121e-05),
+    "paper_afc_50.toml": (0.013864070755640476, 37.880159397228994, 6.409806510456576e-05),
+}
+
+
+@pytest.mark.parametrize("name", sorted(PAPER_NUMBERS))
+def test_paper_preset_numbers_are_unchanged(name):
+    res = run_scenario(REPO / "scripts" / "scenarios" / name, progress=False)
+    e = res.diagnostics["e"]
+    rms = float(np.sqrt(np.mean(e[res.t >= 5.0 - 1e-9] ** 2, axis=0))[0])
+    got = (rms, float(res.tau[-1, 0]), float(res.diagnostics["theta1_norm"][-1]))
+    np.testing.assert_allclose(got, PAPER_NUMBERS[name], rtol=1e-12, atol=0)
+    params = res.metadata["controller"]["params"]
+    assert params["qd_source"] == "measured" and params["qdd_source"] == "reference"
+    assert params["switching"] == "sign" and params["k_sl"] == [2.5, 2.5] and params["eta1"] == 0.1
+    np.testing.assert_allclose(params["Q"], np.eye(4), atol=1e-9)
+
+
+def test_paper_preset_parameters_are_the_papers():
+    assert PAPER["adaptive_fuzzy"] == {"alpha": 100.0, "beta": 100.0, "Q": 1.0, "sigma1": 1.0, "sigma2": 1.0,
+                                       "d0": 0.5, "eta1": 0.1, "eta2": 0.1, "layout": "full", "switching": "sign"}
