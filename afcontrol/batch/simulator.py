@@ -115,14 +115,19 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
     LR = {k: np.zeros((K, n)) for k in ("q_d", "v_d", "a_d")}
     LM = {k: np.zeros((K, B, n)) for k in ("q", "v", "a", "tau", "tau_d", "f")}
     LDIAG = np.zeros((K, B, D))
+    LQ, LV, LA, LTAU, LTD, LF = (LM[k] for k in ("q", "v", "a", "tau", "tau_d", "f"))
     A1, A2, A3, A4, V2, V3, V4, QS, TT, TAUH, APP, FA = (np.zeros((B, n)) for _ in range(12))
     bad = np.zeros(B, dtype=np.int64)
     active = np.ones(B, dtype=np.bool_)
     rows = np.full(B, -1)
     k_done = np.full(B, N)
     messages = ["completed"] * B
-    LIM, VIS, COU, SM, SC, didx = pb.LIM, pb.VIS, pb.COU, pb.SMOOTH, pb.SCALE, pb.didx
+    PP, SM, SC, didx = pb.PP, pb.SMOOTH, pb.SCALE, pb.didx
+    aba = pb.aba_into
     rk4 = integrator == "rk4"
+    hh = 0.5 * h
+    log_every = timing.log_every
+    diag = ctrl.DIAG
 
     start = time.perf_counter()
     bar, next_check = None, min(N, 50)
@@ -130,63 +135,52 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
     table = None
     for k in range(N):
         t = k * dtc
-        if k % _CHUNK == 0:
-            table = pb.disturbance_table(k * dtc, min(_CHUNK, N - k), n_sub, h)
+        kk = k % _CHUNK
+        if kk == 0:
+            table = pb.disturbance_table(t, min(_CHUNK, N - k), n_sub, h)
         trajectory.evaluate_into(t, qd_c, vd, ad)
-        tau = ctrl.compute(Q, V, qd_c, vd, ad)
-        if bk.nonfinite_rows(tau, active, bad):
+        if bk.hold_torque(ctrl.compute(Q, V, qd_c, vd, ad), TAUH, active, bad):
             for b in np.flatnonzero(bad >= 0):
                 messages[b] = f"controller returned a non-finite torque at t = {t:.4f} s on joint {names[bad[b]]!r}"
                 active[b], rows[b], k_done[b] = False, row, k
             if not active.any():
                 break
-        TAUH[:] = tau
-        kk = k % _CHUNK
-        log_now = k % timing.log_every == 0
         for s in range(n_sub):
             ts = table[kk, s]
-            bk.plant_torque(TAUH, ts[0], didx, V, LIM, VIS, COU, SM, SC, TT)
-            pb.aba_into(Q, V, TT, A1)
-            if s == 0 and log_now:
+            bk.plant_torque(TAUH, ts[0], didx, V, PP, SM, SC, TT)
+            aba(Q, V, TT, A1)
+            if s == 0 and k % log_every == 0:
                 t_log[row] = t
                 LR["q_d"][row], LR["v_d"][row], LR["a_d"][row] = qd_c, vd, ad
-                LM["q"][row], LM["v"][row], LM["a"][row], LM["tau"][row] = Q, V, A1, TAUH
-                bk.gather_rows(ts[0], didx, LM["tau_d"][row])
+                bk.log_rows(row, Q, V, A1, TAUH, ts[0], didx, PP, diag, LQ, LV, LA, LTAU, LTD, LDIAG, APP)
                 # f = q̈ − ABA0(q, q̇, sat(τ) + τ_d)   (eq. 6)
-                bk.applied_plus_disturbance(TAUH, ts[0], didx, LIM, APP)
                 pin.abaInParallel(1, f_pool, Q.T, V.T, APP.T, FA.T)
-                np.subtract(A1, FA, out=LM["f"][row])
-                LDIAG[row] = ctrl.DIAG
+                np.subtract(A1, FA, out=LF[row])
                 row += 1
             if rk4:
-                bk.rk4_stage(Q, V, A1, V, 0.5 * h, 0.5 * h, QS, V2)
-                bk.plant_torque(TAUH, ts[1], didx, V2, LIM, VIS, COU, SM, SC, TT)
-                pb.aba_into(QS, V2, TT, A2)
-                bk.rk4_stage(Q, V, A2, V2, 0.5 * h, 0.5 * h, QS, V3)
-                bk.plant_torque(TAUH, ts[1], didx, V3, LIM, VIS, COU, SM, SC, TT)
-                pb.aba_into(QS, V3, TT, A3)
-                bk.rk4_stage(Q, V, A3, V3, h, h, QS, V4)
-                bk.plant_torque(TAUH, ts[2], didx, V4, LIM, VIS, COU, SM, SC, TT)
-                pb.aba_into(QS, V4, TT, A4)
-                bk.rk4_update(Q, V, V2, V3, V4, A1, A2, A3, A4, h)
-            else:
-                bk.euler_batch(Q, V, A1, h)
-                if bk.state_bad_rows(Q, V, runaway_velocity, 1e6, active, bad):
+                bk.rk4_stage(Q, V, A1, V, hh, hh, QS, V2, TAUH, ts[1], didx, PP, SM, SC, TT)
+                aba(QS, V2, TT, A2)
+                bk.rk4_stage(Q, V, A2, V2, hh, hh, QS, V3, TAUH, ts[1], didx, PP, SM, SC, TT)
+                aba(QS, V3, TT, A3)
+                bk.rk4_stage(Q, V, A3, V3, h, h, QS, V4, TAUH, ts[2], didx, PP, SM, SC, TT)
+                aba(QS, V4, TT, A4)
+                if bk.rk4_update(Q, V, V2, V3, V4, A1, A2, A3, A4, h, runaway_velocity, 1e6, active, bad) \
+                        and s == n_sub - 1:
                     _diverged(bad, V, k, dtc, names, runaway_velocity, messages, active, rows, k_done, row)
-        if rk4 and bk.state_bad_rows(Q, V, runaway_velocity, 1e6, active, bad):
-            _diverged(bad, V, k, dtc, names, runaway_velocity, messages, active, rows, k_done, row)
+            elif bk.euler_update_rows(Q, V, A1, h, runaway_velocity, 1e6, active, bad):
+                _diverged(bad, V, k, dtc, names, runaway_velocity, messages, active, rows, k_done, row)
         if not active.any():
             break
-        if k + 1 == next_check and bar is None and progress:
+        if k + 1 == next_check:
+            next_check = -1
             elapsed = time.perf_counter() - start
-            if progress is True or elapsed / (k + 1) * N > 3.0:
+            if progress is True or (progress and elapsed / (k + 1) * N > 3.0):
                 from tqdm import tqdm
 
                 bar = tqdm(total=N, initial=k + 1, unit="step", desc=f"simulating x{B}", leave=False,
                            mininterval=0.5)
-            next_check = -1
-        if bar is not None and k % 50 == 0:
-            bar.update(50 if k else 0)
+        elif bar is not None and (k + 1) % 100 == 0:
+            bar.update(k + 1 - bar.n)
     if bar is not None:
         bar.close()
     wall = time.perf_counter() - start
