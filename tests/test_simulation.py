@@ -371,8 +371,8 @@ def test_continuous_joints_on_the_exact_plant_follow_eq_9(pendulum_continuous):
     ((1.0, 0.001), {"log_every": 2.0}, "log_every must be an integer >= 1, got 2.0"),
     ((1.0005, 0.001), {}, "duration = 1.0005 s must be a whole number of control periods dt_control = 0.001 s"),
     # a long run: 1e6 + 0.4 periods used to pass and silently run 1000 s (2000.0009 s ran 2000.001 s)
-    ((1000.0004, 0.001), {}, "duration = 1000 s must be a whole number of control periods dt_control = 0.001 s"),
-    ((2000.0009, 0.001), {}, "duration = 2000 s must be a whole number of control periods dt_control = 0.001 s"),
+    ((1000.0004, 0.001), {}, "duration = 1000.0004 s must be a whole number of control periods dt_control = 0.001 s"),
+    ((2000.0009, 0.001), {}, "duration = 2000.0009 s must be a whole number of control periods dt_control = 0.001 s"),
 ])
 def test_timing_errors(args, kwargs, message):
     with raises_exactly(SimulationError, message):

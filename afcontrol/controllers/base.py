@@ -9,6 +9,7 @@ names to (offset, shape), so a simulator can log all of them with one copy.
 
 from __future__ import annotations
 
+import numbers
 from abc import ABC, abstractmethod
 from typing import ClassVar
 
@@ -31,7 +32,7 @@ class Controller(ABC):
     name: ClassVar[str] = ""
 
     def __init__(self, robot, dt: float):
-        if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
+        if not (isinstance(dt, numbers.Real) and not isinstance(dt, bool) and np.isfinite(dt) and dt > 0):
             raise GainError(f"{type(self).__name__}: control period dt must be positive and finite (s), got {dt!r}")
         self.robot = robot
         self.dt = float(dt)

@@ -13,7 +13,7 @@ def as_matrix(value, n: int, what: str, *, who: str) -> np.ndarray:
     try:
         a = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise GainError(f"{who}: {what} must be a number, a list of {n} numbers or an {n}x{n} matrix, "
+        raise GainError(f"{who}: {what} must be a number, a list of {n} numbers or a {n}x{n} matrix, "
                         f"got {value!r}") from None
     if a.ndim == 0:
         m = float(a) * np.eye(n)
@@ -22,10 +22,10 @@ def as_matrix(value, n: int, what: str, *, who: str) -> np.ndarray:
     elif a.shape == (n, n):
         m = a.copy()
     else:
-        raise GainError(f"{who}: {what} must be a number, a list of {n} numbers or an {n}x{n} matrix, "
+        raise GainError(f"{who}: {what} must be a number, a list of {n} numbers or a {n}x{n} matrix, "
                         f"got shape {a.shape}")
-    if not np.all(np.isfinite(m)):
-        raise GainError(f"{who}: {what} must be finite, got {m.tolist()}")
+    if not np.all(np.isfinite(a)):
+        raise GainError(f"{who}: {what} must be finite, got {a.tolist()}")
     return m
 
 

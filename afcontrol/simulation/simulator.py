@@ -9,6 +9,7 @@ runaway state stops it with a message, keeping what was computed.
 
 from __future__ import annotations
 
+import numbers
 import platform
 import time
 from dataclasses import dataclass
@@ -23,6 +24,10 @@ from afcontrol.simulation.result import JOINT_FIELDS, Result
 
 INTEGRATORS = ("rk4", "euler")
 _CHUNK = 2048  # control steps per disturbance table
+
+
+def _is_real(x) -> bool:
+    return isinstance(x, numbers.Real) and not isinstance(x, bool)
 
 
 @dataclass(frozen=True)
@@ -44,10 +49,10 @@ class Timing:
     def __post_init__(self):
         for name in ("duration", "dt_sim"):
             x = getattr(self, name)
-            if not (isinstance(x, (int, float)) and np.isfinite(x) and x > 0):
+            if not (_is_real(x) and np.isfinite(x) and x > 0):
                 raise SimulationError(f"{name} must be a positive number of seconds, got {x!r}")
         dtc = self.dt_sim if self.dt_control is None else self.dt_control
-        if not (isinstance(dtc, (int, float)) and np.isfinite(dtc) and dtc > 0):
+        if not (_is_real(dtc) and np.isfinite(dtc) and dtc > 0):
             raise SimulationError(f"dt_control must be a positive number of seconds, got {dtc!r}")
         ratio = dtc / self.dt_sim
         if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
@@ -59,7 +64,7 @@ class Timing:
         steps = self.duration / dtc
         # relative 1e-9, like the ratio check: float error is ~1e-16, and 1e-6 let a whole period slip past 1e6 steps
         if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
-            raise SimulationError(f"duration = {self.duration:g} s must be a whole number of control periods "
+            raise SimulationError(f"duration = {self.duration!r} s must be a whole number of control periods "
                                   f"dt_control = {dtc:g} s")
 
     @property
