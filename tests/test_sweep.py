@@ -202,6 +202,22 @@ name = "long"
     assert table.read_bytes() == after
 
 
+def test_a_torn_last_line_is_dropped_and_its_run_redone(tmp_path, capsys):
+    path = _write(tmp_path, "grid", GRID)
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "2"]) == 0
+    table = out / "results.csv"
+    full = table.read_bytes()
+    lines = full.splitlines(keepends=True)
+    table.write_bytes(b"".join(lines[:-1]) + lines[-1][:20])  # killed while writing the last row
+    capsys.readouterr()
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "1", "--resume"]) == 0
+    assert "5 already done, running 1 on 1 local worker process" in capsys.readouterr().out
+    rows = read_rows(table)
+    assert len(rows) == 6 and len({r["run_id"] for r in rows}) == 6
+    assert table.read_bytes().startswith(b"".join(lines[:-1]))
+
+
 def test_diverging_and_bad_members_are_failed_rows(tmp_path):
     body = """
 [grid]
@@ -275,3 +291,10 @@ def test_an_existing_table_needs_resume(tmp_path, capsys):
     assert capsys.readouterr().err == (f"afcontrol: error: {out / 'results.csv'}: its columns differ from this "
                                        f"sweep's (it was written by another sweep or version); use another --out\n")
     assert sorted(p.name for p in out.iterdir()) == ["results.csv"]
+
+
+def test_importing_the_sweep_package_stays_light():
+    code = ("import sys, afcontrol.sweep, afcontrol.batch; "
+            "print(sorted(m for m in ('matplotlib', 'distributed', 'dask', 'pandas', 'pyarrow') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"

@@ -2,10 +2,13 @@
 
 Per-member arrays are C-ordered (B, n): row b is member b, contiguous, so the
 single-run kernels (:mod:`afcontrol.simulation.kernels`,
-:mod:`afcontrol.controllers.kernels`, :func:`afcontrol.plant.plant.total_torque_into`)
-are called on each row unchanged, and the transpose ``X.T`` is the
-column-major (n, B) array that Pinocchio's ``rneaInParallel`` /
-``abaInParallel`` read and write in place.
+:mod:`afcontrol.controllers.kernels`, :func:`afcontrol.plant.plant.total_torque_into`,
+:func:`afcontrol.fuzzy.kernels.normalized_into`) run on each row unchanged,
+and the transpose ``X.T`` is the column-major (n, B) array that Pinocchio's
+``rneaInParallel`` / ``abaInParallel`` read and write in place. Those kernels
+are recompiled from their own Python source with ``inline="always"``
+(:func:`_inlined`): the same arithmetic, without a function call and its
+array-argument marshalling per member (which cost more than the arithmetic).
 
 The fuzzy part of the adaptive controller (basis, estimate, adaptation, ‖θ‖)
 is laid out member-innermost ("structure of arrays"): the weights of a chunk of
@@ -22,10 +25,27 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from afcontrol.controllers.kernels import computed_torque_step, filtered_error, pd_acceleration, robust_step
-from afcontrol.fuzzy.kernels import normalized_into
-from afcontrol.plant.plant import total_torque_into
-from afcontrol.simulation.kernels import axpy_into, euler_update, rk4_combine, state_bad
+from afcontrol.controllers import kernels as ck
+from afcontrol.fuzzy import kernels as fk
+from afcontrol.plant import plant as pk
+from afcontrol.simulation import kernels as sk
+
+
+def _inlined(dispatcher):
+    """The single-run kernel ``dispatcher`` compiled from its own source, to be inlined where it is called."""
+    return numba.njit(inline="always")(dispatcher.py_func)
+
+
+computed_torque_step = _inlined(ck.computed_torque_step)
+robust_step = _inlined(ck.robust_step)
+pd_acceleration = _inlined(ck.pd_acceleration)
+filtered_error = _inlined(ck.filtered_error)
+normalized_into = _inlined(fk.normalized_into)
+total_torque_into = _inlined(pk.total_torque_into)
+axpy_into = _inlined(sk.axpy_into)
+rk4_combine = _inlined(sk.rk4_combine)
+euler_update = _inlined(sk.euler_update)
+state_bad = _inlined(sk.state_bad)
 
 #: Most members per chunk of the fuzzy kernels (the innermost, vectorized axis).
 MAX_LANES = 64

@@ -103,7 +103,7 @@ def write_run(result, out: OutputDir, *, plots=True, csv=False, window=None) -> 
 
 def _print_metrics(md: dict, result) -> None:
     names = result.joint_names
-    print(f"{'joint':24s} {'RMS e (2nd half)':>17s} {'max |e|':>10s} {'RMS tau':>10s}")
+    print(f"{'joint':24s} {'RMS e (window)':>17s} {'max |e|':>10s} {'RMS tau':>10s}")
     for i, j in enumerate(names):
         print(f"{j:24s} {md['rms_error_window'][i]:17.3e} {md['max_error'][i]:10.3e} {md['rms_torque'][i]:10.3f}")
 
@@ -135,6 +135,10 @@ def cmd_run(args) -> int:
         callback, every = viewer, max(1, int(round(1.0 / (args.fps * setup.timing.dt_control))))
     try:
         print(f"running {sc.name}: {setup.robot.name} ({setup.robot.nv} joints), {setup.controller!r}")
+        if _is_tuned(sc, setup):
+            from afcontrol.controllers.tuning import tuned_params
+
+            print(tuned_params(sc, setup.robot, setup.trajectory, setup.timing).explain())
         result = run_setup(setup, callback=callback, callback_every=every)
         with OutputDir(out_dir) as out:
             md = write_run(result, out, plots=not args.no_plots and sc.outputs.plots, csv=args.csv or sc.outputs.csv,
@@ -158,6 +162,13 @@ def cmd_run(args) -> int:
         if server is not None:
             server.stop()
     return 0 if result.success else 1
+
+
+def _is_tuned(sc, setup) -> bool:
+    from afcontrol.scenario.build import controller_params
+
+    return setup.controller.name == "adaptive_fuzzy" and \
+        controller_params(sc, setup.controller.name).get("preset") == "tuned"
 
 
 def _wait_for_ctrl_c(server) -> None:

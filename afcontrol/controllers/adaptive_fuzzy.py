@@ -12,7 +12,10 @@ Reading choices (see the README): the paper prints F2(q, q̇) in eqs. (36)–(37
 where F2(q, q̈) is meant; q̈ is not measured, so F2's second input is q̈_d
 (``qdd_source="reference"``, the default) or the backward difference of the
 measured velocity (``"backward_difference"``: the previous step's
-acceleration, zero at the first step). The adaptation law is integrated by
+acceleration, zero at the first step). F1's velocity input is the measured
+q̇ (``qd_source="measured"``, the paper and the default) or q̇_d
+(``"reference"``, used by the tuned preset, see
+:mod:`afcontrol.controllers.tuning`). The adaptation law is integrated by
 explicit Euler over the control period: the torque at t_k uses θ(t_k), then
 θ(t_{k+1}) = θ(t_k) + η Δt F δᵀ.
 
@@ -261,7 +264,8 @@ class AdaptiveFuzzyController(Controller):
                 "sigma1": self.sigma1, "sigma2": self.sigma2, "d0": self.d0, "k_sl": self.k_sl.tolist(),
                 "eta1": self.eta1, "eta2": self.eta2, "layout": self.layout, "switching": self.switching,
                 "mu": None if self.mu is None else self.mu.tolist(), "qdd_source": self.qdd_source,
-                "qd_source": self.qd_source, "adapt": self.adapt, "rules": [self.rules1.n_active_rules, self.rules2.n_active_rules]}
+                "qd_source": self.qd_source, "adapt": self.adapt,
+                "rules": [self.rules1.n_active_rules, self.rules2.n_active_rules]}
 
     def __repr__(self) -> str:
         return (f"AdaptiveFuzzyController(n={self.n}, layout={self.layout!r}, rules={self.rules1.n_active_rules}"

@@ -142,9 +142,12 @@ def reference_ranges(trajectory: Trajectory, duration: float, samples: int = 200
 
 
 def _sets_param(spec, key: str, rng_minmax, n: int, o: str):
-    if spec == "paper":
+    if isinstance(spec, GaussianSets) or (isinstance(spec, (list, tuple)) and spec
+                                          and all(isinstance(x, GaussianSets) for x in spec)):
+        return spec  # already built (e.g. by a preset)
+    if isinstance(spec, str) and spec == "paper":
         return GaussianSets.paper()
-    if spec == "auto":
+    if isinstance(spec, str) and spec == "auto":
         lo, hi = rng_minmax
         span = np.maximum(hi - lo, 0.2)
         mid = 0.5 * (hi + lo)

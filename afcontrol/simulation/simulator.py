@@ -154,7 +154,7 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
     rk4 = integrator == "rk4"
     message, success, k_done = "completed", True, 0
     start = time.perf_counter()
-    bar, next_check = None, min(N, 200)
+    bar, next_check, t200 = None, min(N, 1000), start
     row = 0
     table = None
     next_event = plant.next_event_time
@@ -229,10 +229,12 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
             break
         if callback is not None and callback_every and k % callback_every == 0:
             callback(t, q, qd)
+        if k + 1 == 200:
+            t200 = time.perf_counter()  # the first steps include one-off costs (numba cache loads)
         if k + 1 == next_check:
             next_check = -1
-            elapsed = time.perf_counter() - start
-            if progress is True or (progress and elapsed / (k + 1) * N > 3.0):
+            rate = (time.perf_counter() - t200) / max(k + 1 - 200, 1)
+            if progress is True or (progress and rate * (N - k - 1) > 3.0):
                 from tqdm import tqdm
 
                 bar = tqdm(total=N, initial=k + 1, unit="step", desc="simulating", leave=False, mininterval=0.5)

@@ -150,6 +150,7 @@ def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | N
 
     plan_ids = {m.run_id for m in sweep.members}
     rows = [r for r in read_rows(table.path) if r["run_id"] in plan_ids] if table.path.exists() else []
+    rows.sort(key=lambda r: r["member"])
     from afcontrol.sweep.summary import summarize, write_summary
 
     files = write_summary(rows, sweep.param_columns, out, title=f"sweep {sweep.name}", plots=sweep.plots)

@@ -103,18 +103,21 @@ class ResultsTable:
         if not self.path.is_file():
             return []
         raw = self.path.read_bytes()
-        if raw and not raw.endswith(b"\n"):
-            keep = raw[:raw.rfind(b"\n") + 1]
-            with open(self.path, "r+b") as fh:
-                fh.truncate(len(keep))
-            raw = keep
         if not raw:
             return []
-        reader = csv.reader(io.StringIO(raw.decode("utf-8"), newline=""))
-        header = next(reader)
+        complete = raw[:raw.rfind(b"\n") + 1]
+        if not complete:  # killed while writing the header
+            with open(self.path, "r+b") as fh:
+                fh.truncate(0)
+            return []
+        reader = csv.reader(io.StringIO(complete.decode("utf-8", errors="replace"), newline=""))
+        header = next(reader, None)
         if header != self.columns:
             raise ConfigError(f"{self.path}: its columns differ from this sweep's (it was written by another sweep "
                               f"or version); use another --out")
+        if len(complete) != len(raw):
+            with open(self.path, "r+b") as fh:
+                fh.truncate(len(complete))
         return [dict(zip(header, r)) for r in reader if r]
 
     def open(self) -> "ResultsTable":
