@@ -35,6 +35,7 @@ class BatchController(ABC):
         controllers: B >= 1 controllers of class :attr:`kind`, built on models
             equal to ``robot.model``.
         robot: The nominal :class:`~afcontrol.model.RobotModel`.
+        threads: Threads of the ``rneaInParallel`` call.
 
     Attributes:
         controllers: The members, in order.
@@ -46,7 +47,7 @@ class BatchController(ABC):
 
     kind: ClassVar[type] = object
 
-    def __init__(self, controllers, robot):
+    def __init__(self, controllers, robot, threads: int = 1):
         self.controllers = list(controllers)
         self.B = len(self.controllers)
         self.n = robot.nv
@@ -57,7 +58,8 @@ class BatchController(ABC):
         self.DIAG = np.ascontiguousarray(np.stack([c.diag for c in self.controllers]))
         self.U = np.zeros((self.B, self.n))
         self.TAU = np.zeros((self.B, self.n))
-        self._pool = pin.ModelPool(robot.model, 1)
+        self._threads = threads
+        self._pool = pin.ModelPool(robot.model, threads)
         self._pack()
 
     @abstractmethod
@@ -74,7 +76,7 @@ class BatchController(ABC):
         Returns the internal buffer :attr:`TAU`, overwritten by the next call.
         """
         self._law(Q, V, qd, vd, ad)
-        pin.rneaInParallel(1, self._pool, Q.T, V.T, self.U.T, self.TAU.T)
+        pin.rneaInParallel(self._threads, self._pool, Q.T, V.T, self.U.T, self.TAU.T)
         return self.TAU
 
     def write_back(self) -> None:
@@ -208,7 +210,7 @@ BATCH_CONTROLLERS: dict[type, type[BatchController]] = {
     cls.kind: cls for cls in (BatchAdaptiveFuzzy, BatchRobust, BatchComputedTorque)}
 
 
-def batch_controller(controllers, robot) -> BatchController:
+def batch_controller(controllers, robot, threads: int = 1) -> BatchController:
     """Pack B controllers of one supported class (checked) into a :class:`BatchController`."""
     controllers = list(controllers)
     if not controllers:
@@ -225,4 +227,4 @@ def batch_controller(controllers, robot) -> BatchController:
     for b, c in enumerate(controllers):
         if c.n != robot.nv or not (c.robot.model == robot.model):
             raise SimulationError(f"controller {b} is not built on the batch's nominal model ({robot.name})")
-    return cls(controllers, robot)
+    return cls(controllers, robot, threads)

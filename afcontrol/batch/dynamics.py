@@ -64,6 +64,7 @@ class PlantBatch:
         robot: The nominal model (the plants were built from an equal one).
         plants: B :class:`~afcontrol.plant.Plant` objects (no payloads).
         dynamics: "auto", "grouped" or "scaled" (see the module docstring).
+        threads: Threads of each ``abaInParallel`` call.
 
     Attributes:
         route: The route in use, "grouped" or "scaled".
@@ -73,7 +74,7 @@ class PlantBatch:
         groups: For "grouped": lists of member indices sharing one model.
     """
 
-    def __init__(self, robot, plants, dynamics: str = "auto"):
+    def __init__(self, robot, plants, dynamics: str = "auto", threads: int = 1):
         if dynamics not in DYNAMICS:
             raise SimulationError(f"dynamics must be one of {', '.join(map(repr, DYNAMICS))}, got {dynamics!r}")
         self.plants = list(plants)
@@ -84,7 +85,7 @@ class PlantBatch:
             if p.payloads:
                 raise SimulationError(f"batched simulation does not support payload events (plant {b} has "
                                       f"{len(p.payloads)}); simulate that member alone")
-        self.B, self.n = B, n
+        self.B, self.n, self.threads = B, n, threads
         self.PP = np.ascontiguousarray(np.stack([np.stack([p.torque_limit, p.friction.viscous, p.friction.coulomb])
                                                  for p in self.plants], axis=1), dtype=float)
         self.SMOOTH = np.array([p.friction.smoothing for p in self.plants], dtype=float)
@@ -111,7 +112,7 @@ class PlantBatch:
         self.SCALE = np.ones(B)
         if self.route == "scaled":
             self.SCALE[:] = [1.0 if p.error is None else 1.0 + p.error.p for p in self.plants]
-            self._pools = [(None, pin.ModelPool(robot.model, 1))]
+            self._pools = [(None, pin.ModelPool(robot.model, threads))]
             self._singles = []
         else:
             self._pools, self._singles = [], []
@@ -120,7 +121,7 @@ class PlantBatch:
                     self._singles.append(idx[0])
                 else:
                     sel = None if len(idx) == B else np.array(idx)
-                    self._pools.append((sel, pin.ModelPool(self.plants[idx[0]].model, 1)))
+                    self._pools.append((sel, pin.ModelPool(self.plants[idx[0]].model, threads)))
 
     @property
     def n_disturbances(self) -> int:
@@ -134,12 +135,13 @@ class PlantBatch:
 
     def aba_into(self, Q, V, TT, A) -> None:
         """A[b] = ABA_b(Q[b], V[b], TT[b]) for every member; all (B, n), TT already divided by SCALE."""
+        th = self.threads
         for sel, pool in self._pools:
             if sel is None:
-                pin.abaInParallel(1, pool, Q.T, V.T, TT.T, A.T)
+                pin.abaInParallel(th, pool, Q.T, V.T, TT.T, A.T)
             else:
                 Ag = np.zeros((sel.size, self.n))
-                pin.abaInParallel(1, pool, Q[sel].T, V[sel].T, TT[sel].T, Ag.T)
+                pin.abaInParallel(th, pool, Q[sel].T, V[sel].T, TT[sel].T, Ag.T)
                 A[sel] = Ag
         for b in self._singles:
             p = self.plants[b]

@@ -350,11 +350,8 @@ def euler_update_rows(Q, V, A, h, v_limit, q_limit, active, bad):  # pragma: no 
 
 
 @numba.njit(cache=True)
-def log_rows(row, Q, V, A, TAU, TD, didx, PP, DIAG, LQ, LV, LA, LTAU, LTD, LDIAG, APP):  # pragma: no cover
-    """Log row ``row`` of every member (q, q̇, q̈, τ, τ_d, diagnostics; logs are (K, B, ...)).
-
-    Also APP[b] = sat(τ_b) + τ_d,b, the torque that enters f of eq. (6) (no friction).
-    """
+def log_rows(row, Q, V, A, TAU, TD, didx, DIAG, LQ, LV, LA, LTAU, LTD, LDIAG):  # pragma: no cover
+    """Log row ``row`` of every member: q, q̇, q̈, τ, τ_d and the diagnostics (logs are (K, B, ...))."""
     n = Q.shape[1]
     for b in range(Q.shape[0]):
         d = didx[b]
@@ -362,16 +359,26 @@ def log_rows(row, Q, V, A, TAU, TD, didx, PP, DIAG, LQ, LV, LA, LTAU, LTD, LDIAG
             LQ[row, b, i] = Q[b, i]
             LV[row, b, i] = V[b, i]
             LA[row, b, i] = A[b, i]
-            t = TAU[b, i]
-            LTAU[row, b, i] = t
-            td = TD[d, i]
-            LTD[row, b, i] = td
-            lim = PP[0, b, i]
-            if lim > 0.0:
-                if t > lim:
-                    t = lim
-                elif t < -lim:
-                    t = -lim
-            APP[b, i] = t + td
+            LTAU[row, b, i] = TAU[b, i]
+            LTD[row, b, i] = TD[d, i]
         for k in range(DIAG.shape[1]):
             LDIAG[row, b, k] = DIAG[b, k]
+
+
+@numba.njit(cache=True)
+def applied_torque_rows(LTAU, LTD, PP, OUT):  # pragma: no cover - compiled
+    """OUT[k, b] = sat(τ) + τ_d of logged row k of member b: the torque that enters f of eq. (6) (no friction).
+
+    sat clips to ±PP[0, b] where that limit is > 0, as ``np.clip`` in the single simulator.
+    """
+    for k in range(LTAU.shape[0]):
+        for b in range(LTAU.shape[1]):
+            for i in range(LTAU.shape[2]):
+                t = LTAU[k, b, i]
+                lim = PP[0, b, i]
+                if lim > 0.0:
+                    if t > lim:
+                        t = lim
+                    elif t < -lim:
+                        t = -lim
+                OUT[k, b, i] = t + LTD[k, b, i]

@@ -23,7 +23,7 @@ def batch_key(setup) -> str:
                       sort_keys=True, default=str)
 
 
-def run_setups_batched(setups, *, dynamics: str = "auto", progress="auto") -> list:
+def run_setups_batched(setups, *, dynamics: str = "auto", threads: int = 1, progress="auto") -> list:
     """Simulate built :class:`~afcontrol.scenario.Setup` objects together; one Result each, as ``run_setup``.
 
     Raises:
@@ -44,18 +44,20 @@ def run_setups_batched(setups, *, dynamics: str = "auto", progress="auto") -> li
                            "data": s.scenario.raw}, "seed": s.scenario.seed} for s in setups]
     return simulate_batch(s0.robot, [s.plant for s in setups], [s.controller for s in setups], s0.trajectory,
                           s0.timing, q0s=[s.q0 for s in setups], v0s=[s.v0 for s in setups],
-                          integrator=s0.integrator, dynamics=dynamics, progress=progress, metadata=metas)
+                          integrator=s0.integrator, dynamics=dynamics, threads=threads, progress=progress,
+                          metadata=metas)
 
 
-def run_batch(scenarios, *, dynamics: str = "auto", progress="auto") -> list:
+def run_batch(scenarios, *, dynamics: str = "auto", threads: int = 1, progress="auto") -> list:
     """Build and run scenarios (Scenario objects or TOML paths) as one batch; equals ``run_scenario`` on each.
 
     Args:
         scenarios: Scenarios sharing robot, reference, timing, integrator and controller class.
         dynamics: ABA route (:mod:`afcontrol.batch.dynamics`).
+        threads: Threads of the per-step Pinocchio calls.
         progress: As :func:`~afcontrol.batch.simulate_batch`.
     """
     from afcontrol.scenario import Scenario, build, load_scenario
 
     setups = [build(sc if isinstance(sc, Scenario) else load_scenario(sc)) for sc in scenarios]
-    return run_setups_batched(setups, dynamics=dynamics, progress=progress)
+    return run_setups_batched(setups, dynamics=dynamics, threads=threads, progress=progress)

@@ -48,7 +48,7 @@ def _initial(values, B: int, n: int, default: np.ndarray, what: str) -> np.ndarr
 
 def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0s=None, v0s=None,
                    integrator: str = "rk4", runaway_velocity: float = 1e4, dynamics: str = "auto",
-                   progress="auto", metadata=None) -> list[Result]:
+                   threads: int = 1, progress="auto", metadata=None) -> list[Result]:
     """Run B tracking simulations of one robot together.
 
     Args:
@@ -66,6 +66,9 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
         integrator: "rk4" or "euler".
         runaway_velocity: |q̇| (rad/s) beyond which a member is declared diverged.
         dynamics: ABA route, "auto", "grouped" or "scaled" (:mod:`afcontrol.batch.dynamics`).
+        threads: Threads of the per-step Pinocchio calls (``rneaInParallel``,
+            ``abaInParallel``); the lumped uncertainty f is computed after the
+            run with 2 threads, as the single simulator does.
         progress: True, False or "auto" (a bar when the batch takes more than ~3 s).
         metadata: None, one dict for all, or a list of B dicts, merged into each result's metadata.
 
@@ -104,19 +107,20 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
     Q = _initial(q0s, B, n, qd_c.copy(), "q0s")
     V = _initial(v0s, B, n, np.zeros(n), "v0s")
 
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise SimulationError(f"threads must be an integer >= 1, got {threads!r}")
     for p in plants:
         p.reset()
-    ctrl = batch_controller(controllers, robot)
-    pb = PlantBatch(robot, plants, dynamics)
+    ctrl = batch_controller(controllers, robot, threads=threads)
+    pb = PlantBatch(robot, plants, dynamics, threads=threads)
     D = ctrl.DIAG.shape[1]
-    f_pool = pin.ModelPool(robot.model, 1)
 
     t_log = np.zeros(K)
     LR = {k: np.zeros((K, n)) for k in ("q_d", "v_d", "a_d")}
     LM = {k: np.zeros((K, B, n)) for k in ("q", "v", "a", "tau", "tau_d", "f")}
     LDIAG = np.zeros((K, B, D))
     LQ, LV, LA, LTAU, LTD, LF = (LM[k] for k in ("q", "v", "a", "tau", "tau_d", "f"))
-    A1, A2, A3, A4, V2, V3, V4, QS, TT, TAUH, APP, FA = (np.zeros((B, n)) for _ in range(12))
+    A1, A2, A3, A4, V2, V3, V4, QS, TT, TAUH = (np.zeros((B, n)) for _ in range(10))
     bad = np.zeros(B, dtype=np.int64)
     active = np.ones(B, dtype=np.bool_)
     rows = np.full(B, -1)
@@ -152,10 +156,7 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
             if s == 0 and k % log_every == 0:
                 t_log[row] = t
                 LR["q_d"][row], LR["v_d"][row], LR["a_d"][row] = qd_c, vd, ad
-                bk.log_rows(row, Q, V, A1, TAUH, ts[0], didx, PP, diag, LQ, LV, LA, LTAU, LTD, LDIAG, APP)
-                # f = q̈ − ABA0(q, q̇, sat(τ) + τ_d)   (eq. 6)
-                pin.abaInParallel(1, f_pool, Q.T, V.T, APP.T, FA.T)
-                np.subtract(A1, FA, out=LF[row])
+                bk.log_rows(row, Q, V, A1, TAUH, ts[0], didx, PP, diag, LQ, LV, LA, LTAU, LTD, LDIAG)
                 row += 1
             if rk4:
                 bk.rk4_stage(Q, V, A1, V, hh, hh, QS, V2, TAUH, ts[1], didx, PP, SM, SC, TT)
@@ -183,11 +184,29 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
             bar.update(k + 1 - bar.n)
     if bar is not None:
         bar.close()
+    _lumped_uncertainty(robot.model, LM, pb.PP, row)
     wall = time.perf_counter() - start
     ctrl.write_back()
     rows[rows < 0] = row
     return [_result(b, rows[b], k_done[b], messages[b], t_log, LR, LM, LDIAG, ctrl, robot, plants[b],
                     trajectory, timing, integrator, wall, B, pb.route, metas[b]) for b in range(B)]
+
+
+def _lumped_uncertainty(nominal, LM, PP, K: int) -> None:
+    """Fill LM["f"][:K]: f = q̈ − ABA0(q, q̇, sat(τ) + τ_d) (eq. 6), one ``abaInParallel`` over all rows and members.
+
+    As the single simulator: Pinocchio's batched ABA with 2 threads, after the run.
+    """
+    if K == 0:
+        return
+    B, n = LM["q"].shape[1], LM["q"].shape[2]
+    applied = np.zeros((K, B, n))
+    bk.applied_torque_rows(LM["tau"][:K], LM["tau_d"][:K], PP, applied)
+    acc = np.zeros((K * B, n))
+    pool = pin.ModelPool(nominal, 2)
+    pin.abaInParallel(2, pool, LM["q"][:K].reshape(K * B, n).T, LM["v"][:K].reshape(K * B, n).T,
+                      applied.reshape(K * B, n).T, acc.T)
+    np.subtract(LM["a"][:K], acc.reshape(K, B, n), out=LM["f"][:K])
 
 
 def _diverged(bad, V, k, dtc, names, runaway_velocity, messages, active, rows, k_done, row) -> None:
