@@ -70,11 +70,12 @@ def test_P_solves_the_lyapunov_equation_random_gains(n, seed):
     beta = np.diag(rng.uniform(0.5, 800.0, n))
     G = rng.normal(size=(2 * n, 2 * n))
     Q = G @ G.T + 0.1 * np.eye(2 * n)
-    a, b, A, P = error_gains(alpha, beta, Q, n, who="test")
+    a, b, A, P, Qm = error_gains(alpha, beta, Q, n, who="test")
+    np.testing.assert_array_equal(Qm, Q)
     assert lyapunov_residual(P, A, Q) < 1e-10
     assert np.linalg.eigvalsh(P)[0] > 0
     # diagonal gains and Q = I decouple: per joint the 2x2 closed form
-    _, _, A1, P1 = error_gains(alpha, beta, 1.0, n, who="test")
+    _, _, A1, P1, _ = error_gains(alpha, beta, 1.0, n, who="test")
     ai, bi = np.diag(alpha), np.diag(beta)
     np.testing.assert_allclose(np.diag(P1[n:, :n]), 1 / (2 * bi), rtol=1e-9)
     np.testing.assert_allclose(np.diag(P1[n:, n:]), (1 + bi) / (2 * ai * bi), rtol=1e-9)

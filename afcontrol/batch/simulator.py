@@ -156,7 +156,7 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
             if s == 0 and k % log_every == 0:
                 t_log[row] = t
                 LR["q_d"][row], LR["v_d"][row], LR["a_d"][row] = qd_c, vd, ad
-                bk.log_rows(row, Q, V, A1, TAUH, ts[0], didx, PP, diag, LQ, LV, LA, LTAU, LTD, LDIAG)
+                bk.log_rows(row, Q, V, A1, TAUH, ts[0], didx, diag, LQ, LV, LA, LTAU, LTD, LDIAG)
                 row += 1
             if rk4:
                 bk.rk4_stage(Q, V, A1, V, hh, hh, QS, V2, TAUH, ts[1], didx, PP, SM, SC, TT)

@@ -170,8 +170,7 @@ class AdaptiveFuzzyController(Controller):
         super().__init__(robot, dt)
         who = type(self).__name__
         n = self.n
-        self.alpha, self.beta, self.A, self.P = error_gains(alpha, beta, Q, n, who=who)
-        self.Q = -(self.P @ self.A + self.A.T @ self.P)
+        self.alpha, self.beta, self.A, self.P, self.Q = error_gains(alpha, beta, Q, n, who=who)
         self.sigma1 = positive_scalar(sigma1, "sigma1", who=who, allow_zero=True)
         self.sigma2 = positive_scalar(sigma2, "sigma2", who=who, allow_zero=True)
         self.d0 = positive_scalar(d0, "d0", who=who, allow_zero=True)
@@ -264,8 +263,7 @@ class AdaptiveFuzzyController(Controller):
                 "sigma1": self.sigma1, "sigma2": self.sigma2, "d0": self.d0, "k_sl": self.k_sl.tolist(),
                 "eta1": self.eta1, "eta2": self.eta2, "layout": self.layout, "switching": self.switching,
                 "mu": None if self.mu is None else self.mu.tolist(), "qdd_source": self.qdd_source,
-                "qd_source": self.qd_source, "adapt": self.adapt,
-                "rules": [self.rules1.n_active_rules, self.rules2.n_active_rules]}
+                "qd_source": self.qd_source, "adapt": self.adapt}
 
     def __repr__(self) -> str:
         return (f"AdaptiveFuzzyController(n={self.n}, layout={self.layout!r}, rules={self.rules1.n_active_rules}"

@@ -76,7 +76,7 @@ def solve_lyapunov(A: np.ndarray, Q: np.ndarray) -> np.ndarray:
 
 
 def error_gains(alpha, beta, Q, n: int, *, who: str):
-    """Check α, β, Q and return (α, β, A, P) as matrices."""
+    """Check α, β, Q and return (α, β, A, P, Q) as matrices."""
     a = as_matrix(alpha, n, "alpha", who=who)
     b = as_matrix(beta, n, "beta", who=who)
     check_positive_definite(a, "alpha", who=who)
@@ -87,4 +87,4 @@ def error_gains(alpha, beta, Q, n: int, *, who: str):
     check_positive_definite(q, "Q", who=who, symmetric=True)
     P = solve_lyapunov(A, q)
     check_positive_definite(P, "P (the Lyapunov solution)", who=who)
-    return a, b, A, P
+    return a, b, A, P, q

@@ -22,8 +22,7 @@ class RobustController(Controller):
     def __init__(self, robot, dt: float, alpha=100.0, beta=100.0, Q=1.0, rho=10.0, gamma=0.001):
         super().__init__(robot, dt)
         who = type(self).__name__
-        self.alpha, self.beta, self.A, self.P = error_gains(alpha, beta, Q, self.n, who=who)
-        self.Q = -(self.P @ self.A + self.A.T @ self.P)
+        self.alpha, self.beta, self.A, self.P, self.Q = error_gains(alpha, beta, Q, self.n, who=who)
         self.rho = positive_scalar(rho, "rho", who=who)
         self.gamma = positive_scalar(gamma, "gamma", who=who)
         n = self.n
