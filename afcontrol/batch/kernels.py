@@ -81,7 +81,12 @@ def robust_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, RHO, GAMMA, DIAG, U): 
 
 @numba.njit(cache=True)
 def _kron_lanes(MT, gi, F):  # pragma: no cover - compiled
-    """F[g, :, lane] = ⊗_t MT[gi[g, t], :, lane] (np.kron order), in the order of ``basis_into``."""
+    """F[g, :, lane] = ⊗_t MT[gi[g, t], :, lane] over the group's inputs but the LAST one (np.kron order).
+
+    These are the partial products of ``basis_into``'s in-place expansion; the
+    last factor is applied on the fly by :func:`_estimate_adapt_lanes`, so the
+    full basis (Lmax times larger) is never stored. F is (G, Lmax^(k-1), lanes).
+    """
     lmax = MT.shape[1]
     nl = MT.shape[2]
     for g in range(gi.shape[0]):
@@ -89,7 +94,7 @@ def _kron_lanes(MT, gi, F):  # pragma: no cover - compiled
         for c in range(nl):
             Fg[0, c] = 1.0
         size = 1
-        for t in range(gi.shape[1]):
+        for t in range(gi.shape[1] - 1):
             M = MT[gi[g, t]]
             for idx in range(size - 1, -1, -1):
                 base = idx * lmax
@@ -103,17 +108,21 @@ def _kron_lanes(MT, gi, F):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _estimate_adapt_lanes(TH, F, go, gain, delta, acc, gd, fh, sq):  # pragma: no cover - compiled
+def _estimate_adapt_lanes(TH, FP, MT, gi, go, gain, delta, acc, gd, fr, fh, sq):  # pragma: no cover - compiled
     """One pass over θ of a chunk, per lane: f̂ = θᵀF with θ(t_k) (eq. 20), θ += (η Δt δ) F (eq. 37), Σθ².
 
+    F[g, r] = FP[g, r // Lmax] · MT[last input of g, r % Lmax]: the last step
+    of ``basis_into``'s expansion, done here (same product, same rounding).
     The per-lane algebra is that of :func:`afcontrol.fuzzy.kernels.estimate_adapt_into`
     (which may reassociate its sums: the two agree to rounding); gain = 0
     leaves θ unchanged. The lane loop is innermost, so it vectorizes across
     members without reassociating anything: a member's arithmetic does not
     depend on its lane or on the other members.
     """
-    n_groups, n_rules, m = TH.shape[0], TH.shape[1], TH.shape[2]
+    n_groups, m = TH.shape[0], TH.shape[2]
     nl = TH.shape[3]
+    lmax = MT.shape[1]
+    last = gi.shape[1] - 1
     for i in range(fh.shape[0]):
         for c in range(nl):
             fh[i, c] = 0.0
@@ -127,19 +136,26 @@ def _estimate_adapt_lanes(TH, F, go, gain, delta, acc, gd, fh, sq):  # pragma: n
             for c in range(nl):
                 G[c] = gain[c] * D[c]
                 A[c] = 0.0
-        for r in range(n_rules):
-            Fr = F[g, r]
-            for j in range(m):
-                T = TH[g, r, j]
-                A = acc[j]
-                G = gd[j]
+        M = MT[gi[g, last]]
+        Fg = FP[g]
+        for rp in range(TH.shape[1] // lmax):
+            P = Fg[rp]
+            for l in range(lmax):
+                ml = M[l]
                 for c in range(nl):
-                    th = T[c]
-                    f = Fr[c]
-                    A[c] += th * f
-                    th += G[c] * f
-                    T[c] = th
-                    sq[c] += th * th
+                    fr[c] = P[c] * ml[c]
+                r = rp * lmax + l
+                for j in range(m):
+                    T = TH[g, r, j]
+                    A = acc[j]
+                    G = gd[j]
+                    for c in range(nl):
+                        th = T[c]
+                        f = fr[c]
+                        A[c] += th * f
+                        th += G[c] * f
+                        T[c] = th
+                        sq[c] += th * th
         for j in range(m):
             H = fh[go[g, j]]
             A = acc[j]
@@ -167,8 +183,9 @@ def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPR
     nl = TH1.shape[4]
     MT1 = np.zeros((n_in, MU1.shape[2], nl))
     MT2 = np.zeros((n_in, MU2.shape[2], nl))
-    F1 = np.zeros((TH1.shape[1], TH1.shape[2], nl))
-    F2 = np.zeros((TH2.shape[1], TH2.shape[2], nl))
+    F1 = np.zeros((TH1.shape[1], TH1.shape[2] // MU1.shape[2], nl))
+    F2 = np.zeros((TH2.shape[1], TH2.shape[2] // MU2.shape[2], nl))
+    fr = np.zeros(nl)
     acc = np.zeros((max(TH1.shape[3], TH2.shape[3]), nl))
     gd = np.zeros((max(TH1.shape[3], TH2.shape[3]), nl))
     fh1 = np.zeros((n, nl))
@@ -235,8 +252,8 @@ def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPR
             g2[c] = SCAL[b, 1] if flags[2] == 1 else 0.0
         _kron_lanes(MT1, gi1, F1)
         _kron_lanes(MT2, gi2, F2)
-        _estimate_adapt_lanes(TH1[ch], F1, go1, g1, dl, acc, gd, fh1, sq1)
-        _estimate_adapt_lanes(TH2[ch], F2, go2, g2, dl, acc, gd, fh2, sq2)
+        _estimate_adapt_lanes(TH1[ch], F1, MT1, gi1, go1, g1, dl, acc, gd, fr, fh1, sq1)
+        _estimate_adapt_lanes(TH2[ch], F2, MT2, gi2, go2, g2, dl, acc, gd, fr, fh2, sq2)
         for c in range(nl):
             b = b0 + c
             if b >= B:

@@ -152,6 +152,10 @@ def cmd_run(args) -> int:
 
             path, size = export_html(result, setup.robot, html, fps=args.fps)
             print(f"wrote {path} ({size / 1e6:.2f} MB)")
+        if args.export_plant:
+            from afcontrol.plant import export_plant_urdf
+
+            print(f"wrote the true plant to {export_plant_urdf(setup.plant, setup.robot, args.export_plant)}")
         if server is not None:
             from afcontrol.viz import show_result
 

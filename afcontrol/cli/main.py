@@ -38,6 +38,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--view", action="store_true", help="stream the run live to a Meshcat page on 127.0.0.1")
     s.add_argument("--html", metavar="FILE", help="export the animated run as one self-contained HTML file")
     s.add_argument("--fps", type=float, default=30.0, help="frames per second of the viewer/HTML (default 30)")
+    s.add_argument("--export-plant", metavar="FILE", help="also write the true plant as a URDF (for other simulators)")
 
     s = sub.add_parser("compare", help="run one scenario under several controllers")
     run_like(s)

@@ -1,0 +1,87 @@
+"""Export the true plant as a URDF, so another simulator can load the same "true" robot.
+
+The URDF is the nominal robot's (with absolute mesh paths), rewritten with yourdfpy: the inertial of each
+controlled joint's child link becomes the plant's body inertia (what Pinocchio simulates: that link plus
+every link merged into it through fixed or locked joints), and the merged links get no inertial. Loading the
+file with the same locked joints gives the plant's dynamics exactly (M, h to rounding; a test checks it).
+Payloads attached later in a run (t_on > 0) are not included; those attached from the start are.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+
+import numpy as np
+
+from afcontrol.errors import ModelError
+
+
+def plant_urdf(plant, robot) -> str:
+    """The plant as URDF text (see the module docstring).
+
+    Args:
+        plant: A :class:`~afcontrol.plant.Plant` built on ``robot``.
+        robot: The nominal :class:`~afcontrol.model.RobotModel`.
+    """
+    import yourdfpy
+    from lxml import etree
+
+    if not robot.urdf_xml:
+        raise ModelError("the robot has no URDF text to export (it was not loaded from a URDF)")
+    urdf = yourdfpy.URDF.load(io.StringIO(robot.urdf_xml), filename_handler=yourdfpy.filename_handler_null,
+                              load_meshes=False, build_scene_graph=False)
+    joints = {j.name: j for j in urdf.robot.joints}
+    links = {lk.name: lk for lk in urdf.robot.links}
+    children: dict[str, list] = {}
+    for j in urdf.robot.joints:
+        children.setdefault(j.parent, []).append(j)
+    controlled = set(robot.joint_names)
+    model = plant.model
+    for jid in range(1, model.njoints):
+        name = model.names[jid]
+        if name not in joints:
+            raise ModelError(f"joint {name!r} of the plant is not in the robot's URDF")
+        child = joints[name].child
+        merged = _merged_links(child, children, controlled)
+        I = model.inertias[jid]
+        lk = links[child]
+        lk.inertial = yourdfpy.Inertial(origin=_translation(np.asarray(I.lever)), mass=float(I.mass),
+                                        inertia=np.array(I.inertia))
+        for other in merged:
+            links[other].inertial = None
+    tree = urdf.write_xml()
+    head = etree.Comment(f" true plant of {robot.name} exported by afcontrol: {plant.error!r}; "
+                         f"load it with the same locked joints: {sorted(robot.locked)} ")
+    tree.getroot().insert(0, head)
+    return etree.tostring(tree, pretty_print=True, encoding="unicode")
+
+
+def export_plant_urdf(plant, robot, path: str | os.PathLike) -> Path:
+    """Write :func:`plant_urdf` to ``path`` atomically and return the path."""
+    p = Path(path)
+    text = plant_urdf(plant, robot)
+    tmp = p.with_name(p.name + ".part")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, p)
+    return p
+
+
+def _merged_links(child: str, children: dict, controlled: set) -> list[str]:
+    """Links below ``child`` reached without crossing a controlled joint (Pinocchio merges them into its body)."""
+    out, stack = [], [child]
+    while stack:
+        link = stack.pop()
+        for j in children.get(link, []):
+            if j.name in controlled:
+                continue
+            out.append(j.child)
+            stack.append(j.child)
+    return out
+
+
+def _translation(p: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = p
+    return T
