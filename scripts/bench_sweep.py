@@ -1,17 +1,20 @@
 """Benchmark sweeps and batched simulation, in one run.
 
   * sweep throughput (simulated integration steps per second) of the same
-    sweep (the 2-link adaptive fuzzy case over a grid of parameter errors p) on
-    1 and on 2 local worker processes; target ratio >= 1.8;
+    sweep (24 runs of 20 s of the 2-link adaptive fuzzy case, p varied) on 1 and
+    on 2 local worker processes; target ratio >= 1.8;
   * batched simulation of 256 rollouts of the 2-link paper case (adaptive
     fuzzy, p = 0.2, paper disturbance, RK4 at 1 kHz, random initial states,
     2 s) against running them one at a time in this process, per rollout;
     target >= 5x. Also the variant with a different p per rollout (the
     "scaled" ABA route), and the largest difference between the two.
 
-    python scripts/bench_sweep.py [--members 24] [--duration 6] [--rollouts 256] [--single 32]
+    python scripts/bench_sweep.py [--members 24] [--duration 20] [--rollouts 256] [--single 32] [--threads 1 2]
 
-Timings exclude worker start-up and model building (both done before the clock starts).
+Timings exclude worker start-up and model building (both done before the clock starts); every
+figure is the best of --repeat runs (the machine may be shared: other processes take cores).
+"threads" is the thread count of the batched Pinocchio calls (the single simulator computes its
+lumped uncertainty f with 2 threads, and so does the batch).
 """
 
 from __future__ import annotations
@@ -31,18 +34,29 @@ REPO = Path(__file__).resolve().parents[1]
 PAPER = REPO / "scripts" / "scenarios" / "paper_afc_20.toml"
 
 
-def sweep_rate(members: int, duration: float, workers: int, tmp: Path) -> float:
+def sweep_rate(members: int, duration: float, workers: int, tmp: Path, tag: str) -> float:
+    """Simulated steps per second of a sweep of ``members`` runs of the 2-link adaptive case (p varied)."""
     ps = ", ".join(f"{p:.4f}" for p in np.linspace(0.0, 0.5, members))
-    path = tmp / f"bench_{workers}.toml"
+    path = tmp / f"bench_{tag}.toml"
     path.write_text(f'name = "bench"\nscenario = "{PAPER.as_posix()}"\n[grid]\n"plant.error.p" = [{ps}]\n'
                     f'[overrides]\n"timing.duration" = {duration}\n[outputs]\nplots = false\n')
-    report = run_sweep(load_sweep(path), tmp / f"out_{workers}", workers=workers, progress=False,
+    report = run_sweep(load_sweep(path), tmp / f"out_{tag}", workers=workers, progress=False,
                        echo=lambda *a: None)
     assert report.ran == members and report.failed == 0
     return report.steps_per_second
 
 
-def batched_vs_single(rollouts: int, single: int, duration: float, vary_p: bool):
+def best_of(fn, repeat: int):
+    """(smallest wall time, last value) of ``repeat`` calls of fn()."""
+    best, value = float("inf"), None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        value = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, value
+
+
+def batched_vs_single(rollouts: int, single: int, duration: float, vary_p: bool, threads: int, repeat: int):
     rng = np.random.default_rng(0)
     base = load_scenario(PAPER, overrides={"timing.duration": duration})
     ps = np.linspace(0.0, 0.5, rollouts) if vary_p else np.full(rollouts, 0.2)
@@ -51,14 +65,11 @@ def batched_vs_single(rollouts: int, single: int, duration: float, vary_p: bool)
     run_setups_batched([build(sc) for sc in scenarios[:8]], progress=False)  # warm-up (numba caches)
     run_setup(build(scenarios[0]), progress=False)
     setups = [build(sc) for sc in scenarios]
-    t0 = time.perf_counter()
-    batched = run_setups_batched(setups, progress=False)
-    t_batch = time.perf_counter() - t0
+    t_batch, batched = best_of(lambda: run_setups_batched(setups, threads=threads, progress=False), repeat)
     idx = np.linspace(0, rollouts - 1, single).round().astype(int)
     singles = [build(scenarios[i]) for i in idx]
-    t0 = time.perf_counter()
-    results = [run_setup(s, progress=False) for s in singles]
-    t_single = (time.perf_counter() - t0) / single
+    t_single, results = best_of(lambda: [run_setup(s, progress=False) for s in singles], repeat)
+    t_single /= single
     worst = 0.0
     for i, r in zip(idx, results):
         b = batched[i]
@@ -70,25 +81,33 @@ def batched_vs_single(rollouts: int, single: int, duration: float, vary_p: bool)
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--members", type=int, default=24, help="sweep members (default 24)")
-    ap.add_argument("--duration", type=float, default=6.0, help="simulated seconds per sweep member (default 6)")
+    ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds per sweep member (default 20)")
     ap.add_argument("--rollouts", type=int, default=256, help="batch size (default 256)")
     ap.add_argument("--single", type=int, default=32, help="rollouts timed one at a time (default 32)")
     ap.add_argument("--batch-duration", type=float, default=2.0, help="simulated seconds per rollout (default 2)")
+    ap.add_argument("--threads", type=int, nargs="+", default=[1],
+                    help="threads of the batched Pinocchio calls to try (default 1)")
+    ap.add_argument("--repeat", type=int, default=3, help="timings are the best of this many (default 3)")
     args = ap.parse_args(argv)
 
+    r1 = r2 = 0.0
     with tempfile.TemporaryDirectory() as tmp:
-        r1 = sweep_rate(args.members, args.duration, 1, Path(tmp))
-        r2 = sweep_rate(args.members, args.duration, 2, Path(tmp))
+        for k in range(args.repeat):  # alternate, keep the best of each (the machine may be shared)
+            r1 = max(r1, sweep_rate(args.members, args.duration, 1, Path(tmp), f"1_{k}"))
+            r2 = max(r2, sweep_rate(args.members, args.duration, 2, Path(tmp), f"2_{k}"))
     print(f"sweep 1 worker: {r1:.4g} steps/s")
     print(f"sweep 2 workers: {r2:.4g} steps/s (ratio {r2 / r1:.2f}, target >= 1.8)")
 
     for vary_p, what in ((False, "p = 0.2, random initial states"), (True, "p in [0, 0.5], one per rollout")):
-        tb, ts, worst, route = batched_vs_single(args.rollouts, args.single, args.batch_duration, vary_p)
-        per = tb / args.rollouts
-        print(f"batched ({args.rollouts} rollouts of the 2-link paper case, {what}, {args.batch_duration:g} s, "
-              f"ABA route {route!r}): {tb:.3f} s, {per * 1e3:.2f} ms per rollout")
-        print(f"one at a time: {ts * 1e3:.2f} ms per rollout (mean of {args.single}); "
-              f"batched is {ts / per:.1f}x faster per rollout (target >= 5); max |batched - single| = {worst:.2e}")
+        for threads in args.threads:
+            tb, ts, worst, route = batched_vs_single(args.rollouts, args.single, args.batch_duration, vary_p, threads,
+                                                     args.repeat)
+            per = tb / args.rollouts
+            print(f"batched ({args.rollouts} rollouts of the 2-link paper case, {what}, {args.batch_duration:g} s, "
+                  f"ABA route {route!r}, {threads} thread{'s' if threads > 1 else ''}): {tb:.3f} s, "
+                  f"{per * 1e3:.2f} ms per rollout")
+            print(f"one at a time: {ts * 1e3:.2f} ms per rollout (mean of {args.single}); batched is "
+                  f"{ts / per:.1f}x faster per rollout (target >= 5); max |batched - single| = {worst:.2e}")
     return 0
 
 

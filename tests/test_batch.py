@@ -60,9 +60,12 @@ def _members(name: str, B: int, extra=lambda i: {}):
     ("paper_afc_20", lambda i: {"controller.params.alpha": 80.0 + 5 * i, "controller.params.eta1": 0.1 * (1 + i)}),
     ("paper_afc_20", lambda i: {"controller.params.switching": ["sign", "sat", "tanh"][i % 3],
                                 **({"controller.params.mu": 0.01 * (1 + i)} if i % 3 else {})}),
+    ("paper_afc_20", lambda i: {"controller.params.qd_source": "reference",
+                                "controller.params.qdd_source": ["reference", "backward_difference"][i % 2],
+                                "controller.params.adapt": i != 4}),
     ("paper_robust_20", lambda i: {"controller.params.rho": 5.0 + i}),
     ("paper_ct_20", lambda i: {"controller.params.beta": 50.0 + 10 * i}),
-], ids=["adaptive_fuzzy-gains", "adaptive_fuzzy-switching", "robust", "computed_torque"])
+], ids=["adaptive_fuzzy-gains", "adaptive_fuzzy-switching", "adaptive_fuzzy-sources", "robust", "computed_torque"])
 @pytest.mark.parametrize("dynamics", ["grouped", "scaled"])
 def test_batched_runs_equal_single_runs(name, extra, dynamics):
     scenarios = _members(name, 11, extra)  # 11: two chunks of lanes, the second one padded
@@ -96,6 +99,18 @@ def test_mixed_plants_disturbances_friction_and_limits():
     assert not np.allclose(tau_d[0], tau_d[1])  # the members' noises differ
     for sc, rb in zip(scenarios, batched):
         rs = run_setup(build(sc), progress=False)
+        assert _max_diff(rb, rs) < TOL
+
+
+@pytest.mark.parametrize("name", ["paper_afc_20", "paper_ct_20"])
+def test_euler_substeps_and_log_decimation(name):
+    """Semi-implicit Euler, two integration steps per control period, every other control step logged."""
+    scenarios = _members(name, 3, lambda i: {"timing.integrator": "euler", "timing.dt_sim": 0.0005,
+                                             "timing.dt_control": 0.001, "timing.log_every": 2})
+    batched = run_batch(scenarios, progress=False)
+    for sc, rb in zip(scenarios, batched):
+        rs = run_setup(build(sc), progress=False)
+        assert rb.t.size == rs.t.size == 200
         assert _max_diff(rb, rs) < TOL
 
 

@@ -158,3 +158,72 @@ def test_html_into_a_missing_folder_is_refused_before_the_run(tmp_path, capsys):
     assert main(["run", str(scenario_file(tmp_path)), "--out", str(out), "--html", str(tmp_path / "no" / "x.html")]) == 2
     assert capsys.readouterr().err == f"afcontrol: error: --html: folder {str(tmp_path / 'no')!r} does not exist\n"
     assert not out.exists()
+
+
+def test_a_diverging_run_keeps_its_rows_and_says_why(tmp_path, capsys):
+    sc = REPO / "scripts" / "scenarios" / "tuned_two_link_50.toml"  # has a metrics window [25, 30] s
+    out = tmp_path / "o"
+    assert main(["run", str(sc), "--out", str(out), "--no-plots", "--set", "controller.params.eta1=1e15"]) == 1
+    text = capsys.readouterr().out
+    assert "FAILED: simulation diverged at t = " in text and "(kept 2 rows)" in text
+    assert "note: the run stopped before the metrics window: metrics of its second half" in text
+    res = Result.load(out / "result.npz")
+    assert not res.success and res.t.size == 2 and np.all(np.isfinite(res.q))
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["success"] is False and m["message"] == res.message
+
+
+def test_a_run_failing_at_the_first_step_writes_its_message(tmp_path, capsys):
+    sc = REPO / "scripts" / "scenarios" / "paper_robust_20.toml"
+    out = tmp_path / "o"
+    assert main(["run", str(sc), "--out", str(out), "--set", "controller.params.rho=1e200"]) == 1
+    m = json.loads((out / "metrics.json").read_text())
+    assert m == {"success": False, "rows": 0, "note": "no row was logged",
+                 "message": "controller returned a non-finite torque at t = 0.0000 s on joint 'joint1'"}
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--out", "{tmp}/afile"], "output folder '{tmp}/afile' exists and is not a folder"),
+    (["--export-plant", "{tmp}/no/p.urdf"], "--export-plant: folder '{tmp}/no' does not exist"),
+    (["--controller", "robust", "--set", "controller.params.rho=3"],
+     "--set controller.params.rho applies to the scenario's controller 'adaptive_fuzzy', not to --controller "
+     "robust; use --set controller.baselines.robust.rho=..."),
+])
+def test_run_option_errors_before_running(args, message, tmp_path, capsys):
+    (tmp_path / "afile").write_text("x")
+    sc = str(REPO / "scripts" / "scenarios" / "paper_afc_20.toml")
+    argv = ["run", sc] + [a.format(tmp=tmp_path) for a in args]
+    if "--out" not in args:
+        argv += ["--out", str(tmp_path / "o")]
+    assert main(argv) == 2
+    assert capsys.readouterr().err == f"afcontrol: error: {message.format(tmp=tmp_path)}\n"
+    assert not (tmp_path / "o").exists()
+
+
+def test_view_of_a_file_that_is_not_a_result(tmp_path, capsys):
+    p = tmp_path / "empty.npz"
+    p.write_bytes(b"")
+    assert main(["view", str(p)]) == 2
+    assert capsys.readouterr().err.startswith(f"afcontrol: error: {str(p)!r} is not an afcontrol result file: ")
+
+
+def test_rerun_into_the_same_folder_removes_stale_plots(tmp_path):
+    out = tmp_path / "o"
+    assert main(["run", str(scenario_file(tmp_path, duration=0.2)), "--out", str(out)]) == 0
+    assert (out / "plots" / "estimate.png").is_file()
+    assert main(["run", str(scenario_file(tmp_path, duration=0.2)), "--out", str(out), "--controller",
+                 "computed_torque"]) == 0
+    assert not (out / "plots" / "estimate.png").exists() and (out / "plots" / "tracking.png").is_file()
+
+
+@pytest.mark.parametrize("plant, message", [
+    ('[plant.error]\nkind = "scale"\np = -1.5\n',
+     "parameter error p = -1.5 would make every mass non-positive (1 + p = -0.5); p must be > -1"),
+    ('[[plant.payload]]\nlink = "hand"\nmass = 1.0\n', "payload link 'hand' does not exist"),
+])
+def test_bad_plant_through_the_cli(plant, message, tmp_path, capsys):
+    p = tmp_path / "s.toml"
+    p.write_text(f'name = "x"\n[robot]\nsource = "{TWO_LINK}"\n[timing]\nduration = 0.1\n' + plant)
+    assert main(["run", str(p), "--out", str(tmp_path / "o")]) == 2
+    assert capsys.readouterr().err == f"afcontrol: error: {message}\n"
+    assert not (tmp_path / "o").exists()

@@ -138,10 +138,49 @@ def _floating_joint(tmp_path):
                              "afcontrol controls 1-DoF joints (revolute, continuous, prismatic) only")
 
 
+def _missing_child_link(tmp_path):
+    src = _write(tmp_path, mutated('<child link="link2"/>', '<child link="link9"/>'))
+    return src, ModelError, f"{src}: joint 'joint2' names child link 'link9', which does not exist"
+
+
+def _unknown_joint_type(tmp_path):
+    src = _write(tmp_path, mutated('type="revolute"', 'type="hinge"'))
+    return src, ModelError, (f"{src}: joint 'joint1' has type 'hinge'; allowed: revolute, continuous, prismatic, "
+                             f"fixed, floating, planar")
+
+
+def _revolute_without_limit(tmp_path):
+    import re as _re
+
+    text = _re.sub(r"<limit[^>]*/>", "", TWO_LINK, count=1)
+    src = _write(tmp_path, text)
+    return src, ModelError, (f"{src}: joint 'joint1' (revolute) has no <limit>; the URDF format requires lower, "
+                             f"upper, effort and velocity for it")
+
+
+def _zero_axis(tmp_path):
+    src = _write(tmp_path, mutated('<axis xyz="0 -1 0"/>', '<axis xyz="0 0 0"/>'))
+    return src, ModelError, f'{src}: joint \'joint1\' has a zero axis (xyz="0 0 0")'
+
+
+def _two_roots(tmp_path):
+    src = _write(tmp_path, mutated("</robot>", '<link name="stray"/></robot>'))
+    return src, ModelError, (f"{src}: the links form 2 separate trees (root links: 'base_link', 'stray'); "
+                             f"a URDF must be one tree")
+
+
+def _massless_moving_link(tmp_path):
+    src = _write(tmp_path, FIXED_ONLY.replace('type="fixed"', 'type="continuous"'))
+    return src, ModelError, (f"{src}: the mass matrix M0 is singular at the reference pose: joint(s) 'weld' move "
+                             f"no mass (a moving link without <inertial>?); every controlled joint must move some "
+                             f"inertia")
+
+
 CASES = {f.__name__.lstrip("_"): f for f in (
     _missing_file, _directory, _malformed_xml, _not_a_robot, _no_movable_joint, _unknown_robot, _not_an_arm,
     _missing_mesh, _missing_package_mesh, _duplicate_joint, _duplicate_link, _negative_mass, _nan_mass,
-    _text_mass, _inf_origin, _negative_inertia, _triangle_inertia, _floating_joint)}
+    _text_mass, _inf_origin, _negative_inertia, _triangle_inertia, _floating_joint, _missing_child_link,
+    _unknown_joint_type, _revolute_without_limit, _zero_axis, _two_roots, _massless_moving_link)}
 
 
 @pytest.mark.parametrize("case", CASES)

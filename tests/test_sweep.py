@@ -136,6 +136,7 @@ def test_random_sweep_is_reproducible_from_its_seed(tmp_path):
     run_sweep(b, tmp_path / "two", workers=1, progress=False, echo=lambda *a: None)
     one, two = (_stable(read_rows(tmp_path / d / "results.csv")) for d in ("one", "two"))
     assert one == two and len(one) == 3
+    assert [r["initial.q"] for r in sorted(one, key=lambda r: r["member"])] == [m.params["initial.q"] for m in a.members]
     assert len({r["rms_error_window"] for r in one}) == 3  # three different random plants
 
 
@@ -159,7 +160,7 @@ name = "long"
 [grid]
 "plant.error.p" = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]
 [overrides]
-"timing.duration" = 6.0
+"timing.duration" = 15.0
 """
     path = _write(tmp_path, "long", body, scenario="paper_ct_20")
     out = tmp_path / "out"
@@ -194,7 +195,7 @@ name = "long"
     rows = read_rows(table)
     sweep = load_sweep(path)
     assert sorted(r["run_id"] for r in rows) == sorted(m.run_id for m in sweep.members)  # each run once
-    assert all(r["status"] == "ok" and r["control_steps"] == 6000 for r in rows)
+    assert all(r["status"] == "ok" and r["control_steps"] == 15000 for r in rows)
 
     # resuming a complete table runs nothing
     assert main(["sweep", str(path), "--out", str(out), "--resume"]) == 0

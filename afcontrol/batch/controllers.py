@@ -166,9 +166,18 @@ class BatchAdaptiveFuzzy(BatchController):
         self.C2 = _stack([c.rules2.centres for c in cs])
         self.IW2 = _stack([c.rules2.inv_widths for c in cs])
         n = self.n
-        self._shared_q = bool(np.array_equal(self.C1[:, :n], self.C2[:, :n])
-                              and np.array_equal(self.IW1[:, :n], self.IW2[:, :n])
-                              and np.array_equal(c0.rules1.nlev[:n], c0.rules2.nlev[:n]))
+        C1, C2, W1, W2 = self.C1, self.C2, self.IW1, self.IW2
+
+        def uniform(*arrays):  # the same on every member
+            return all(bool((a == a[:1]).all()) for a in arrays)
+
+        # which memberships the kernel may compute once (see afcontrol.batch.kernels.afc_batch)
+        self._share = np.array([
+            np.array_equal(C1[:, :n], C2[:, :n]) and np.array_equal(W1[:, :n], W2[:, :n])
+            and np.array_equal(c0.rules1.nlev[:n], c0.rules2.nlev[:n]),
+            all(c.qd_source == "reference" for c in cs) and uniform(C1[:, n:], W1[:, n:]),
+            all(c.qdd_source == "reference" for c in cs) and uniform(C2[:, n:], W2[:, n:]),
+        ], dtype=np.bool_)
         r1, r2 = c0.rules1, c0.rules2
         self._struct = tuple(np.ascontiguousarray(a, dtype=np.int64) for a in (
             r1.nlev, r1.group_inputs, r1.group_outputs, r2.nlev, r2.group_inputs, r2.group_outputs))
@@ -180,15 +189,18 @@ class BatchAdaptiveFuzzy(BatchController):
         chunks = -(-self.B // L)
         self.TH1 = np.zeros((chunks, *c0.theta1.shape, L))
         self.TH2 = np.zeros((chunks, *c0.theta2.shape, L))
+        self.N2 = np.zeros((chunks, 2, L))  # ‖θ1‖², ‖θ2‖² per member
         for b, c in enumerate(cs):
             self.TH1[b // L, ..., b % L] = c.theta1
             self.TH2[b // L, ..., b % L] = c.theta2
+            self.N2[b // L, :, b % L] = (np.sum(c.theta1 ** 2), np.sum(c.theta2 ** 2))
 
     def _law(self, Q, V, qd, vd, ad):
         nl1, gi1, go1, nl2, gi2, go2 = self._struct
         bk.afc_batch(Q, V, qd, vd, ad, self.ALPHA, self.BETA, self.P21, self.P22, self.KSL, self.MU, self.SCAL,
                      self.FLAGS, self.VPREV, self.C1, self.IW1, self.C2, self.IW2, nl1, gi1, go1, nl2, gi2, go2,
-                     self.TH1, self.TH2, self.X1, self.X2, self.MU1, self.MU2, self.DIAG, self.U, self._shared_q)
+                     self.TH1, self.TH2, self.N2, self.X1, self.X2, self.MU1, self.MU2, self.DIAG, self.U,
+                     self._share)
 
     def theta(self, b: int) -> tuple[np.ndarray, np.ndarray]:
         """Copies of member b's current weights (θ1, θ2), each (G, R, m)."""

@@ -108,8 +108,8 @@ def _kron_lanes(MT, gi, F):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _estimate_adapt_lanes(TH, FP, MT, gi, go, gain, delta, acc, gd, fr, fh, sq):  # pragma: no cover - compiled
-    """One pass over θ of a chunk, per lane: f̂ = θᵀF with θ(t_k) (eq. 20), θ += (η Δt δ) F (eq. 37), Σθ².
+def _estimate_adapt_lanes(TH, FP, MT, gi, go, gain, delta, acc, gd, fr, fn, fh, N2):  # pragma: no cover
+    """One pass over θ of a chunk, per lane: f̂ = θᵀF with θ(t_k) (eq. 20), then θ += (η Δt δ) F (eq. 37).
 
     F[g, r] = FP[g, r // Lmax] · MT[last input of g, r % Lmax]: the last step
     of ``basis_into``'s expansion, done here (same product, same rounding).
@@ -118,6 +118,14 @@ def _estimate_adapt_lanes(TH, FP, MT, gi, go, gain, delta, acc, gd, fr, fh, sq):
     leaves θ unchanged. The lane loop is innermost, so it vectorizes across
     members without reassociating anything: a member's arithmetic does not
     depend on its lane or on the other members.
+
+    N2 (lanes,) holds ‖θ‖² and is advanced by the exact identity, per group g
+    with update ΔΘ_g = F_g d_gᵀ (d_g = η Δt δ of the group's outputs):
+
+        ‖Θ_g + ΔΘ_g‖² = ‖Θ_g‖² + 2 d_gᵀ (Θ_gᵀ F_g) + ‖F_g‖² ‖d_g‖²,   ‖F_g‖² = Π_t ‖μ̄_t‖²
+
+    (Θ_gᵀ F_g is the estimate just accumulated, F_g the Kronecker product of
+    the normalized memberships μ̄_t), instead of summing θ² over every rule.
     """
     n_groups, m = TH.shape[0], TH.shape[2]
     nl = TH.shape[3]
@@ -126,8 +134,6 @@ def _estimate_adapt_lanes(TH, FP, MT, gi, go, gain, delta, acc, gd, fr, fh, sq):
     for i in range(fh.shape[0]):
         for c in range(nl):
             fh[i, c] = 0.0
-    for c in range(nl):
-        sq[c] = 0.0
     for g in range(n_groups):
         for j in range(m):
             D = delta[go[g, j]]
@@ -153,27 +159,49 @@ def _estimate_adapt_lanes(TH, FP, MT, gi, go, gain, delta, acc, gd, fr, fh, sq):
                         th = T[c]
                         f = fr[c]
                         A[c] += th * f
-                        th += G[c] * f
-                        T[c] = th
-                        sq[c] += th * th
+                        T[c] = th + G[c] * f
         for j in range(m):
             H = fh[go[g, j]]
             A = acc[j]
             for c in range(nl):
                 H[c] += A[c]
+        # ‖θ‖² after the update
+        for c in range(nl):
+            fn[c] = 1.0
+        for t in range(gi.shape[1]):
+            Mt = MT[gi[g, t]]
+            for c in range(nl):
+                fr[c] = 0.0
+            for l in range(lmax):
+                ml = Mt[l]
+                for c in range(nl):
+                    fr[c] += ml[c] * ml[c]
+            for c in range(nl):
+                fn[c] *= fr[c]
+        for j in range(m):
+            A = acc[j]
+            G = gd[j]
+            for c in range(nl):
+                N2[c] += 2.0 * G[c] * A[c] + fn[c] * (G[c] * G[c])
 
 
 @numba.njit(cache=True)
 def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPREV, C1, IW1, C2, IW2,
-              nl1, gi1, go1, nl2, gi2, go2, TH1, TH2, X1, X2, MU1, MU2, DIAG, U, shared_q):  # pragma: no cover
+              nl1, gi1, go1, nl2, gi2, go2, TH1, TH2, N2, X1, X2, MU1, MU2, DIAG, U, share):  # pragma: no cover
     """The adaptive fuzzy controller (``afc_step``) for every member; U[b] = u, DIAG[b] as ``afc_step``.
 
-    ``shared_q``: F1 and F2 have the same sets on their q inputs (the
-    controller's construction), so the q memberships are computed once.
+    Memberships computed once instead of per member or per estimator (each row
+    of the memberships depends only on its input and that input's sets, so
+    the values are the same): ``share[0]``: F1 and F2 have the same sets on
+    their q inputs (the controller's construction), q's memberships serve
+    both; ``share[1]``: every member feeds q̇_d to F1 and has the same q̇ sets;
+    ``share[2]``: every member feeds q̈_d to F2 and has the same q̈ sets (the
+    reference is common to the batch).
 
     Shapes: Q, V (B, n); ALPHA, BETA, P21, P22 (B, n, n); KSL, MU, VPREV (B, n);
     SCAL (B, 3) = [η1 Δt, η2 Δt, Δt]; FLAGS (B, 5) = [switching, q̈ source,
     adapt, first step, q̇ source]; C*, IW* (B, 2n, Lmax); TH1, TH2 (chunks, G, R, m, lanes);
+    N2 (chunks, 2, lanes): ‖θ1‖², ‖θ2‖² (see :func:`_estimate_adapt_lanes`);
     X1, X2 (B, 2n); MU1, MU2 (B, 2n, Lmax); DIAG (B, 9n + 2); U (B, n).
     Every member is computed (lanes are independent, so a diverged member
     cannot affect the others).
@@ -190,11 +218,20 @@ def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPR
     gd = np.zeros((max(TH1.shape[3], TH2.shape[3]), nl))
     fh1 = np.zeros((n, nl))
     fh2 = np.zeros((n, nl))
-    sq1 = np.zeros(nl)
-    sq2 = np.zeros(nl)
+    fn = np.zeros(nl)
     dl = np.zeros((n, nl))
     g1 = np.zeros(nl)
     g2 = np.zeros(nl)
+    if share[1]:
+        normalized_into(vd, C1[0, n:], IW1[0, n:], nl1[n:], MU1[0, n:])
+        mu_vd = MU1[0, n:].copy()
+    else:
+        mu_vd = np.zeros((n, MU1.shape[2]))
+    if share[2]:
+        normalized_into(ad, C2[0, n:], IW2[0, n:], nl2[n:], MU2[0, n:])
+        mu_ad = MU2[0, n:].copy()
+    else:
+        mu_ad = np.zeros((n, MU2.shape[2]))
     for ch in range(TH1.shape[0]):
         b0 = ch * nl
         for c in range(nl):
@@ -234,13 +271,19 @@ def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPR
                     x2[n + i] = (V[b, i] - vprev[i]) / SCAL[b, 2]
                 vprev[i] = V[b, i]
             flags[3] = 0
-            normalized_into(x1, C1[b], IW1[b], nl1, MU1[b])
-            if shared_q:
-                # row j of the memberships depends on x[j] and the sets of input j only
-                normalized_into(x2[n:], C2[b, n:], IW2[b, n:], nl2[n:], MU2[b, n:])
+            normalized_into(x1[:n], C1[b, :n], IW1[b, :n], nl1[:n], MU1[b, :n])
+            if share[1]:
+                MU1[b, n:] = mu_vd
+            else:
+                normalized_into(x1[n:], C1[b, n:], IW1[b, n:], nl1[n:], MU1[b, n:])
+            if share[0]:
                 MU2[b, :n] = MU1[b, :n]
             else:
-                normalized_into(x2, C2[b], IW2[b], nl2, MU2[b])
+                normalized_into(x2[:n], C2[b, :n], IW2[b, :n], nl2[:n], MU2[b, :n])
+            if share[2]:
+                MU2[b, n:] = mu_ad
+            else:
+                normalized_into(x2[n:], C2[b, n:], IW2[b, n:], nl2[n:], MU2[b, n:])
             for j in range(n_in):
                 for l in range(MT1.shape[1]):
                     MT1[j, l, c] = MU1[b, j, l]
@@ -252,8 +295,8 @@ def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPR
             g2[c] = SCAL[b, 1] if flags[2] == 1 else 0.0
         _kron_lanes(MT1, gi1, F1)
         _kron_lanes(MT2, gi2, F2)
-        _estimate_adapt_lanes(TH1[ch], F1, MT1, gi1, go1, g1, dl, acc, gd, fr, fh1, sq1)
-        _estimate_adapt_lanes(TH2[ch], F2, MT2, gi2, go2, g2, dl, acc, gd, fr, fh2, sq2)
+        _estimate_adapt_lanes(TH1[ch], F1, MT1, gi1, go1, g1, dl, acc, gd, fr, fn, fh1, N2[ch, 0])
+        _estimate_adapt_lanes(TH2[ch], F2, MT2, gi2, go2, g2, dl, acc, gd, fr, fn, fh2, N2[ch, 1])
         for c in range(nl):
             b = b0 + c
             if b >= B:
@@ -283,8 +326,8 @@ def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPR
                 diag[7 * n + i] = -ksl[i] * s
                 diag[8 * n + i] = diag[6 * n + i] + diag[7 * n + i]
                 U[b, i] = diag[8 * n + i]
-            diag[9 * n] = np.sqrt(sq1[c])
-            diag[9 * n + 1] = np.sqrt(sq2[c])
+            diag[9 * n] = np.sqrt(max(N2[ch, 0, c], 0.0))
+            diag[9 * n + 1] = np.sqrt(max(N2[ch, 1, c], 0.0))
 
 
 # ------------------------------------------------------------------------------------ plant and integrator
@@ -368,34 +411,34 @@ def euler_update_rows(Q, V, A, h, v_limit, q_limit, active, bad):  # pragma: no 
 
 @numba.njit(cache=True)
 def log_rows(row, Q, V, A, TAU, TD, didx, DIAG, LQ, LV, LA, LTAU, LTD, LDIAG):  # pragma: no cover
-    """Log row ``row`` of every member: q, q̇, q̈, τ, τ_d and the diagnostics (logs are (K, B, ...))."""
+    """Log row ``row`` of every member: q, q̇, q̈, τ, τ_d and the diagnostics (logs are (B, K, ...))."""
     n = Q.shape[1]
     for b in range(Q.shape[0]):
         d = didx[b]
         for i in range(n):
-            LQ[row, b, i] = Q[b, i]
-            LV[row, b, i] = V[b, i]
-            LA[row, b, i] = A[b, i]
-            LTAU[row, b, i] = TAU[b, i]
-            LTD[row, b, i] = TD[d, i]
+            LQ[b, row, i] = Q[b, i]
+            LV[b, row, i] = V[b, i]
+            LA[b, row, i] = A[b, i]
+            LTAU[b, row, i] = TAU[b, i]
+            LTD[b, row, i] = TD[d, i]
         for k in range(DIAG.shape[1]):
-            LDIAG[row, b, k] = DIAG[b, k]
+            LDIAG[b, row, k] = DIAG[b, k]
 
 
 @numba.njit(cache=True)
 def applied_torque_rows(LTAU, LTD, PP, OUT):  # pragma: no cover - compiled
-    """OUT[k, b] = sat(τ) + τ_d of logged row k of member b: the torque that enters f of eq. (6) (no friction).
+    """OUT[b, k] = sat(τ) + τ_d of logged row k of member b: the torque that enters f of eq. (6) (no friction).
 
     sat clips to ±PP[0, b] where that limit is > 0, as ``np.clip`` in the single simulator.
     """
-    for k in range(LTAU.shape[0]):
-        for b in range(LTAU.shape[1]):
+    for b in range(LTAU.shape[0]):
+        for k in range(LTAU.shape[1]):
             for i in range(LTAU.shape[2]):
-                t = LTAU[k, b, i]
+                t = LTAU[b, k, i]
                 lim = PP[0, b, i]
                 if lim > 0.0:
                     if t > lim:
                         t = lim
                     elif t < -lim:
                         t = -lim
-                OUT[k, b, i] = t + LTD[k, b, i]
+                OUT[b, k, i] = t + LTD[b, k, i]

@@ -9,14 +9,25 @@ operation done for the whole batch at once:
   (:mod:`afcontrol.batch.controllers`);
 * plant: one numba kernel for sat(τ) + τ_d − τ_f, then ABA by the route of
   :class:`~afcontrol.batch.dynamics.PlantBatch`;
-* integrator and checks: numba kernels over the (B, n) state.
+* integrator, logging and checks: numba kernels over the (B, n) state;
+* the lumped uncertainty f (eq. 6): one ``abaInParallel`` over every logged
+  row of every member after the run, as the single simulator does.
 
-Each member's result equals the single simulator's to about 1e-14 (the ABA
-convention, see :mod:`afcontrol.batch.dynamics`); a member that diverges
-stops there, with the single simulator's message, while the others go on.
+Each member's result equals the single simulator's to about 1e-12 (ABA
+conventions and rounding, see :mod:`afcontrol.batch.dynamics` and
+:mod:`afcontrol.batch.kernels`); a member that diverges stops there, with the
+single simulator's message, while the others go on.
+
+Threads: ``threads`` > 1 runs the per-step Pinocchio calls on several
+OpenMP threads. Each call is short (a few hundred µs for 256 members), so
+this helps only on otherwise idle cores: on a loaded machine a descheduled
+thread stalls every call.
 
 Memory: the logs take about 8 · K · B · (6n + D) bytes (K logged rows, D the
-controller's diagnostics size); use ``timing.log_every`` for long runs.
+controller's diagnostics size); use ``timing.log_every`` for long runs. The
+results' arrays are views of these logs (one block per batch, never copied:
+on this kind of machine first-touch page faults cost about 3 µs per KB, as
+much as the simulation itself); t, q_d, v_d, a_d are shared, read-only.
 """
 
 from __future__ import annotations
@@ -115,10 +126,12 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
     pb = PlantBatch(robot, plants, dynamics, threads=threads)
     D = ctrl.DIAG.shape[1]
 
+    # logs: member-major, so that each member's result arrays are views of contiguous rows (fresh memory is
+    # expensive: first-touch page faults; the logs are written once and never copied)
     t_log = np.zeros(K)
     LR = {k: np.zeros((K, n)) for k in ("q_d", "v_d", "a_d")}
-    LM = {k: np.zeros((K, B, n)) for k in ("q", "v", "a", "tau", "tau_d", "f")}
-    LDIAG = np.zeros((K, B, D))
+    LM = {k: np.zeros((B, K, n)) for k in ("q", "v", "a", "tau", "tau_d", "f")}
+    LDIAG = np.zeros((B, K, D))
     LQ, LV, LA, LTAU, LTD, LF = (LM[k] for k in ("q", "v", "a", "tau", "tau_d", "f"))
     A1, A2, A3, A4, V2, V3, V4, QS, TT, TAUH = (np.zeros((B, n)) for _ in range(10))
     bad = np.zeros(B, dtype=np.int64)
@@ -188,25 +201,31 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
     wall = time.perf_counter() - start
     ctrl.write_back()
     rows[rows < 0] = row
+    for arr in (t_log, *LR.values()):  # shared by every member's result: read-only
+        arr.setflags(write=False)
+    versions = _versions()
     return [_result(b, rows[b], k_done[b], messages[b], t_log, LR, LM, LDIAG, ctrl, robot, plants[b],
-                    trajectory, timing, integrator, wall, B, pb.route, metas[b]) for b in range(B)]
+                    trajectory, timing, integrator, wall, B, pb.route, versions, metas[b]) for b in range(B)]
 
 
 def _lumped_uncertainty(nominal, LM, PP, K: int) -> None:
-    """Fill LM["f"][:K]: f = q̈ − ABA0(q, q̇, sat(τ) + τ_d) (eq. 6), one ``abaInParallel`` over all rows and members.
+    """Fill LM["f"][:, :K]: f = q̈ − ABA0(q, q̇, sat(τ) + τ_d) (eq. 6), one ``abaInParallel`` over every row.
 
     As the single simulator: Pinocchio's batched ABA with 2 threads, after the run.
     """
     if K == 0:
         return
-    B, n = LM["q"].shape[1], LM["q"].shape[2]
-    applied = np.zeros((K, B, n))
-    bk.applied_torque_rows(LM["tau"][:K], LM["tau_d"][:K], PP, applied)
-    acc = np.zeros((K * B, n))
+    B, n = LM["q"].shape[0], LM["q"].shape[2]
+
+    def rows(name):  # (B·K, n), a view unless the run stopped early
+        return np.ascontiguousarray(LM[name][:, :K]).reshape(B * K, n)
+
+    applied = np.zeros((B, K, n))
+    bk.applied_torque_rows(LM["tau"][:, :K], LM["tau_d"][:, :K], PP, applied)
+    acc = np.zeros((B * K, n))
     pool = pin.ModelPool(nominal, 2)
-    pin.abaInParallel(2, pool, LM["q"][:K].reshape(K * B, n).T, LM["v"][:K].reshape(K * B, n).T,
-                      applied.reshape(K * B, n).T, acc.T)
-    np.subtract(LM["a"][:K], acc.reshape(K, B, n), out=LM["f"][:K])
+    pin.abaInParallel(2, pool, rows("q").T, rows("v").T, applied.reshape(B * K, n).T, acc.T)
+    np.subtract(LM["a"][:, :K], acc.reshape(B, K, n), out=LM["f"][:, :K])
 
 
 def _diverged(bad, V, k, dtc, names, runaway_velocity, messages, active, rows, k_done, row) -> None:
@@ -226,7 +245,8 @@ def _diverged(bad, V, k, dtc, names, runaway_velocity, messages, active, rows, k
 
 
 def _result(b, r, k_done, message, t_log, LR, LM, LDIAG, ctrl, robot, plant, trajectory, timing, integrator,
-            wall, B, route, extra) -> Result:
+            wall, B, route, versions, extra) -> Result:
+    """Member b's Result: views of the logs (LM, LDIAG member-major: (B, K, ...); t and LR shared: (K, ...))."""
     c = ctrl.controllers[b]
     share = wall / B
     meta = {
@@ -239,7 +259,7 @@ def _result(b, r, k_done, message, t_log, LR, LM, LDIAG, ctrl, robot, plant, tra
         "events": [],
         "wall_time": share,
         "real_time_factor": (k_done * timing.dt_control) / share if share > 0 else float("inf"),
-        "versions": _versions(),
+        "versions": versions,
         "diag_layout": {key: [off, list(shape)] for key, (off, shape) in ctrl.diag_layout.items()},
         "batch": {"size": B, "index": b, "dynamics": route, "wall_time": wall},
     }
@@ -247,8 +267,8 @@ def _result(b, r, k_done, message, t_log, LR, LM, LDIAG, ctrl, robot, plant, tra
     diagnostics = {}
     for key, (off, shape) in ctrl.diag_layout.items():
         size = int(np.prod(shape)) if shape else 1
-        diagnostics[key] = LDIAG[:r, b, off:off + size].reshape((r, *shape)).copy()
-    arrays = {k: v[:r].copy() for k, v in LR.items()}
-    arrays.update({k: v[:r, b].copy() for k, v in LM.items()})
-    return Result(t=t_log[:r].copy(), **arrays, diagnostics=diagnostics, joint_names=robot.joint_names,
+        diagnostics[key] = LDIAG[b, :r, off:off + size].reshape((r, *shape))
+    arrays = {k: v[:r] for k, v in LR.items()}
+    arrays.update({k: v[b, :r] for k, v in LM.items()})
+    return Result(t=t_log[:r], **arrays, diagnostics=diagnostics, joint_names=robot.joint_names,
                   success=message == "completed", message=message, metadata=meta)

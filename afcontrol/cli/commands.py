@@ -14,7 +14,10 @@ from afcontrol.errors import ConfigError
 
 def parse_sets(items) -> dict:
     """``["a.b=1", "c='x'"]`` → ``{"a.b": 1, "c": "x"}``; values are TOML (bare words are strings)."""
-    import tomllib
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
 
     out = {}
     for item in items:
@@ -49,8 +52,14 @@ def cmd_inspect(args) -> int:
 class OutputDir:
     """Write files into a temporary folder, then move them into ``final`` together (nothing half-written)."""
 
+    #: Files a run may write; a stale one from an earlier run into the same folder is removed on commit.
+    ARTIFACTS = ("result.npz", "result.csv", "metrics.json", "metrics.md", "plots/tracking.png", "plots/error.png",
+                 "plots/torques.png", "plots/estimate.png", "compare_error.png", "compare_tracking.png",
+                 "compare_torque.png")
+
     def __init__(self, final: Path):
         self.final = Path(final)
+        check_out_dir(self.final)
         self.final.parent.mkdir(parents=True, exist_ok=True)
         self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.final.name}.", dir=self.final.parent))
 
@@ -61,6 +70,10 @@ class OutputDir:
 
     def commit(self) -> list[Path]:
         self.final.mkdir(parents=True, exist_ok=True)
+        for name in self.ARTIFACTS:
+            old = self.final / name
+            if old.is_file() and not (self.tmp / name).exists():
+                old.unlink()
         moved = []
         for src in sorted(self.tmp.rglob("*")):
             if src.is_file():
@@ -85,23 +98,59 @@ class OutputDir:
         return False
 
 
-def write_run(result, out: OutputDir, *, plots=True, csv=False, window=None) -> dict:
-    """result.npz, metrics.json, optional CSV and plots; returns the metrics dict."""
+def check_out_dir(path: Path) -> None:
+    """An output folder must be a folder (or not exist yet)."""
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"output folder {str(path)!r} exists and is not a folder")
+
+
+def check_file_target(path, option: str) -> Path:
+    """A file to write: its folder must exist and it must not be a folder itself."""
+    p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"{option}: {str(p)!r} is a folder, expected a file name")
+    if not p.parent.is_dir():
+        raise ConfigError(f"{option}: folder {str(p.parent)!r} does not exist")
+    return p
+
+
+def run_metrics(result, window=None):
+    """Metrics of a run; a failed run that ended before the window gets the metrics of what it computed.
+
+    Returns ``(metrics dict, note)``; ``note`` says what was done instead, or is ``""``.
+    """
     from afcontrol.metrics import compute_metrics
 
+    if result.t.size == 0:
+        return {"success": result.success, "message": result.message, "rows": 0}, "no row was logged"
+    try:
+        return compute_metrics(result, window=window).to_dict(), ""
+    except ConfigError:
+        if result.success:
+            raise
+    return compute_metrics(result).to_dict(), "the run stopped before the metrics window: metrics of its second half"
+
+
+def write_run(result, out: OutputDir, *, plots=True, csv=False, window=None) -> dict:
+    """result.npz, metrics.json, optional CSV and plots; returns the metrics dict."""
     result.save(out.path("result.npz"))
-    metrics = compute_metrics(result, window=window)
-    out.path("metrics.json").write_text(json.dumps(metrics.to_dict(), indent=2))
+    metrics, note = run_metrics(result, window)
+    if note:
+        metrics["note"] = note
+        print(f"note: {note}")
+    out.path("metrics.json").write_text(json.dumps(metrics, indent=2))
     if csv:
         result.to_csv(out.path("result.csv"))
-    if plots:
+    if plots and result.t.size >= 2:
         from afcontrol.plots import save_run_plots
 
         save_run_plots(result, out.path("plots/x").parent)
-    return metrics.to_dict()
+    return metrics
 
 
 def _print_metrics(md: dict, result) -> None:
+    if "rms_error_window" not in md:
+        return
     names = result.joint_names
     print(f"{'joint':24s} {'RMS e (window)':>17s} {'max |e|':>10s} {'RMS tau':>10s}")
     for i, j in enumerate(names):
@@ -119,10 +168,17 @@ def cmd_run(args) -> int:
     setup = build(sc, controller=args.controller)
     if not (args.fps > 0):
         raise ConfigError(f"--fps must be positive, got {args.fps:g}")
+    if args.controller and args.controller != sc.controller.name:
+        given = sorted(k for k in parse_sets(args.set) if k.startswith("controller.params."))
+        if given:
+            raise ConfigError(f"--set {given[0]} applies to the scenario's controller {sc.controller.name!r}, not to "
+                              f"--controller {args.controller}; use --set controller.baselines.{args.controller}."
+                              f"{given[0].split('.', 2)[2]}=...")
     out_dir = _default_out(sc, args.out)
-    html = Path(args.html) if args.html else None
-    if html is not None and not html.parent.is_dir():
-        raise ConfigError(f"--html: folder {str(html.parent)!r} does not exist")
+    check_out_dir(out_dir)
+    html = check_file_target(args.html, "--html") if args.html else None
+    if args.export_plant:
+        check_file_target(args.export_plant, "--export-plant")
     callback, every, server, viewer = None, 0, None, None
     if args.view:
         from afcontrol.viz import LiveViewer, LoopbackServer
@@ -144,7 +200,7 @@ def cmd_run(args) -> int:
             md = write_run(result, out, plots=not args.no_plots and sc.outputs.plots, csv=args.csv or sc.outputs.csv,
                            window=sc.outputs.window)
         _print_metrics(md, result)
-        status = "completed" if result.success else f"FAILED: {result.message}"
+        status = "completed" if result.success else f"FAILED: {result.message} (kept {result.t.size} rows)"
         print(f"{status}; wall time {result.metadata['wall_time']:.2f} s "
               f"(real-time factor {result.metadata['real_time_factor']:.1f}); wrote {out_dir}/")
         if html is not None:
@@ -187,10 +243,11 @@ def _wait_for_ctrl_c(server) -> None:
 
 def cmd_compare(args) -> int:
     from afcontrol.controllers import REGISTRY
-    from afcontrol.metrics import compute_metrics, metrics_json, metrics_table
+    from afcontrol.metrics import compute_metrics, metrics_table
     from afcontrol.scenario import build, load_scenario, run_setup
 
     sc = load_scenario(args.scenario, overrides=parse_sets(args.set))
+    check_out_dir(_default_out(sc, args.out))
     for name in args.controllers:
         if name not in REGISTRY:
             raise ConfigError(f"unknown controller {name!r}; choose from {', '.join(sorted(REGISTRY))}")
@@ -199,20 +256,32 @@ def cmd_compare(args) -> int:
     for name, setup in setups.items():
         print(f"running {sc.name} with {name} ...")
         results[name] = run_setup(setup)
-        metrics[name] = compute_metrics(results[name], window=sc.outputs.window)
+        res = results[name]
+        if not res.success:
+            print(f"  {name} FAILED: {res.message} (kept {res.t.size} rows)")
+        if res.t.size:
+            try:
+                metrics[name] = compute_metrics(res, window=sc.outputs.window)
+            except ConfigError:
+                if res.success:
+                    raise
+                metrics[name] = compute_metrics(res)
     out_dir = _default_out(sc, args.out)
     with OutputDir(out_dir) as out:
         table = metrics_table(metrics)
         out.path("metrics.md").write_text(table + "\n")
-        out.path("metrics.json").write_text(json.dumps(metrics_json(metrics), indent=2))
+        js = {k: m.to_dict() for k, m in metrics.items()}
+        js.update({k: {"success": False, "message": r.message, "rows": 0} for k, r in results.items() if k not in js})
+        out.path("metrics.json").write_text(json.dumps(js, indent=2))
         for name, res in results.items():
             res.save(out.path(f"{name}.npz"))
-        if not args.no_plots:
+        plottable = {k: r for k, r in results.items() if r.t.size >= 2}
+        if not args.no_plots and plottable:
             from afcontrol.plots import plot_compare
 
-            plot_compare(results, out.path("compare_error.png"), quantity="error")
-            plot_compare(results, out.path("compare_tracking.png"), quantity="tracking")
-            plot_compare(results, out.path("compare_torque.png"), quantity="torque")
+            plot_compare(plottable, out.path("compare_error.png"), quantity="error")
+            plot_compare(plottable, out.path("compare_tracking.png"), quantity="tracking")
+            plot_compare(plottable, out.path("compare_torque.png"), quantity="torque")
     print(table)
     print(f"wrote {out_dir}/")
     return 0 if all(r.success for r in results.values()) else 1

@@ -70,10 +70,15 @@ def _looks_like_path(text: str) -> bool:
 def build_robot(src: UrdfSource, *, name: str, joints=None, locked=None, pose=None, srdf: str = "",
                 posture: str = "", default_locked=()) -> RobotModel:
     """Build a :class:`RobotModel` from a checked :class:`UrdfSource` (see :func:`load_robot`)."""
-    try:
-        full = pin.buildModelFromXML(src.xml)
-    except (RuntimeError, ValueError) as exc:
-        raise ModelError(f"Pinocchio cannot build {src.origin}: {str(exc).strip().splitlines()[0]}") from None
+    with _captured_stderr() as said:
+        try:
+            full = pin.buildModelFromXML(src.xml)
+            error = None
+        except (RuntimeError, ValueError) as exc:
+            error = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    if error is not None:
+        detail = " ".join(line.strip() for line in said.text.splitlines() if line.strip())
+        raise ModelError(f"Pinocchio cannot build {src.origin}: {error}" + (f" (urdfdom: {detail})" if detail else ""))
     if full.nv == 0:
         raise ModelError(f"{src.origin} has no movable joint (every joint is fixed); afcontrol needs at least one")
     visual = pin.buildGeomFromUrdfString(full, src.xml, pin.GeometryType.VISUAL, package_dirs=list(src.package_dirs))
@@ -121,9 +126,50 @@ def build_robot(src: UrdfSource, *, name: str, joints=None, locked=None, pose=No
     else:
         model, q_red = full, q_ref
     model.name = name
-    return RobotModel(model, visual, name=name, origin=src.origin, urdf_xml=src.xml, q_ref=q_red,
+    robot = RobotModel(model, visual, name=name, origin=src.origin, urdf_xml=src.xml, q_ref=q_red,
                       locked=locked_values, missing_meshes=src.missing_meshes,
                       has_visual_meshes=src.has_visual_meshes, package_dirs=src.package_dirs)
+    _check_inertia_matrix(model, q_red, src.origin)
+    return robot
+
+
+def _check_inertia_matrix(model, q, origin: str) -> None:
+    """Refuse a model whose M(q_ref) is singular (a moving link with no mass, e.g. no <inertial>)."""
+    data = model.createData()
+    M = pin.crba(model, data, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    diag = np.diag(M)
+    scale = max(float(np.abs(diag).max()), 1e-300)
+    dead = [model.names[j] for j in range(1, model.njoints) if diag[model.joints[j].idx_v] <= 1e-12 * scale]
+    if dead or np.linalg.eigvalsh(M)[0] <= 1e-14 * scale:
+        which = f": joint(s) {', '.join(repr(d) for d in dead)} move no mass" if dead else ""
+        raise ModelError(f"{origin}: the mass matrix M0 is singular at the reference pose{which} "
+                         f"(a moving link without <inertial>?); every controlled joint must move some inertia")
+
+
+class _captured_stderr:
+    """Capture what C++ code writes to file descriptor 2 (urdfdom prints its complaints there)."""
+
+    def __enter__(self):
+        import tempfile
+
+        self.text = ""
+        try:
+            self._file = tempfile.TemporaryFile(mode="w+b")
+            self._saved = os.dup(2)
+            os.dup2(self._file.fileno(), 2)
+        except OSError:  # no usable fd 2: capture nothing
+            self._file = None
+        return self
+
+    def __exit__(self, *exc):
+        if self._file is not None:
+            os.dup2(self._saved, 2)
+            os.close(self._saved)
+            self._file.seek(0)
+            self.text = self._file.read().decode("utf-8", "replace")
+            self._file.close()
+        return False
 
 
 def _check_names(names, allowed, what: str) -> None:

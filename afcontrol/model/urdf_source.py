@@ -93,6 +93,7 @@ def parse_urdf(text: str, origin: str = "<string>", base_dir=None, package_dirs=
     _check_unique(root, "link", origin)
     _check_unique(root, "joint", origin)
     _check_numbers(root, origin)
+    _check_tree(root, origin)
     for link in root.findall("link"):
         _check_inertial(link, origin)
     base = Path(base_dir) if base_dir is not None else Path.cwd()
@@ -146,6 +147,56 @@ def resolve_mesh(filename: str, base_dir: Path, package_dirs: tuple[str, ...]):
         if os.path.isfile(cand):
             return os.path.realpath(cand), searched
     return None, searched
+
+
+JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
+
+
+def _check_tree(root, origin: str) -> None:
+    """Joints name existing links, joint types and limits are valid, and the links form one tree."""
+    links = [lk.get("name") for lk in root.findall("link")]
+    if not links:
+        raise ModelError(f"{origin} has no <link>: a URDF needs at least one link")
+    known = set(links)
+    parent_of: dict[str, str] = {}
+    for j in root.findall("joint"):
+        name, kind = j.get("name"), j.get("type")
+        if kind not in JOINT_TYPES:
+            raise ModelError(f"{origin}: joint {name!r} has type {kind!r}; allowed: {', '.join(JOINT_TYPES)}")
+        ends = {}
+        for end in ("parent", "child"):
+            el = j.find(end)
+            if el is None or not el.get("link"):
+                raise ModelError(f"{origin}: joint {name!r} has no <{end} link=...>")
+            if el.get("link") not in known:
+                raise ModelError(f"{origin}: joint {name!r} names {end} link {el.get('link')!r}, which does not exist")
+            ends[end] = el.get("link")
+        child = ends["child"]
+        if child in parent_of:
+            raise ModelError(f"{origin}: link {child!r} is the child of two joints ({parent_of[child]!r} and {name!r})")
+        parent_of[child] = name
+        if kind in ("revolute", "prismatic") and j.find("limit") is None:
+            raise ModelError(f"{origin}: joint {name!r} ({kind}) has no <limit>; the URDF format requires "
+                             f"lower, upper, effort and velocity for it")
+        if kind in ("revolute", "continuous", "prismatic"):
+            axis = j.find("axis")
+            if axis is not None and all(float(x) == 0.0 for x in axis.get("xyz", "1 0 0").split()):
+                raise ModelError(f"{origin}: joint {name!r} has a zero axis (xyz=\"{axis.get('xyz')}\")")
+    roots = [lk for lk in links if lk not in parent_of]
+    if len(roots) != 1:
+        if not roots:
+            raise ModelError(f"{origin}: the joints form a kinematic cycle (every link is some joint's child)")
+        raise ModelError(f"{origin}: the links form {len(roots)} separate trees (root links: "
+                         f"{', '.join(repr(r) for r in roots)}); a URDF must be one tree")
+    # a cycle not through the root: walk up from every link
+    parent_link = {j.find("child").get("link"): j.find("parent").get("link") for j in root.findall("joint")}
+    for start in links:
+        seen, link = set(), start
+        while link in parent_link:
+            if link in seen:
+                raise ModelError(f"{origin}: the joints form a kinematic cycle through link {link!r}")
+            seen.add(link)
+            link = parent_link[link]
 
 
 def _check_unique(root, tag: str, origin: str) -> None:

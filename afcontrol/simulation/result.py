@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -95,7 +96,7 @@ class Result:
                 header = json.loads(str(z["header"]))
                 fields = {name: z[name] for name in ("t", *JOINT_FIELDS)}
                 diags = {k[len("diag__"):]: z[k] for k in z.files if k.startswith("diag__")}
-        except (ValueError, KeyError, OSError) as exc:
+        except (ValueError, KeyError, OSError, EOFError, TypeError, zipfile.BadZipFile) as exc:
             raise ConfigError(f"{str(path)!r} is not an afcontrol result file: {exc}") from None
         return cls(**fields, diagnostics=diags, joint_names=tuple(header["joint_names"]),
                    success=bool(header["success"]), message=header["message"], metadata=header["metadata"])

@@ -108,7 +108,7 @@ def plot_error_vs(rows, column: str, path, metric: str = "rms_error_window") -> 
     ax.set_yscale("log")
     ax.set_xlabel(column)
     ax.set_ylabel(f"{metric} (rad)")
-    ax.set_title(f"{metric} vs {column}: median, 25–75 % and 10–90 % bands")
+    ax.set_title(f"{metric} vs {column}\nmedian over the other parameters, 25–75 % and 10–90 % bands", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

@@ -65,9 +65,16 @@ def format_cell(value) -> str:
 
 
 def parse_cell(text: str):
-    """Inverse of :func:`format_cell` for numbers (int, float); other text is returned as is ("" is None)."""
+    """Inverse of :func:`format_cell`: "" is None; numbers, True/False and JSON lists/tables are parsed; other text stays."""
     if text == "":
         return None
+    if text in ("True", "False"):
+        return text == "True"
+    if text[0] in "[{":
+        try:
+            return json.loads(text)
+        except ValueError:
+            return text
     try:
         return int(text)
     except ValueError:

@@ -79,7 +79,6 @@ def _run_one(p, setup) -> dict:
 
 def _run_batched(payloads, setups, rows) -> None:
     from afcontrol.batch import batch_key, run_setups_batched
-    from afcontrol.errors import SimulationError
 
     groups: dict[str, list[int]] = {}
     for i, s in setups.items():
@@ -90,8 +89,8 @@ def _run_batched(payloads, setups, rows) -> None:
         t0 = time.perf_counter()
         try:
             results = run_setups_batched([setups[i] for i in idx], progress=False)
-        except SimulationError:
-            continue  # not batchable (controller class, joints, payloads...): run one by one
+        except Exception:  # not batchable (controller class, joints, payloads...): run them one by one
+            continue
         share = (time.perf_counter() - t0) / len(idx)
         for i, res in zip(idx, results):
             try:
