@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -208,3 +209,44 @@ def test_paper_preset_numbers_are_unchanged(name):
 def test_paper_preset_parameters_are_the_papers():
     assert PAPER["adaptive_fuzzy"] == {"alpha": 100.0, "beta": 100.0, "Q": 1.0, "sigma1": 1.0, "sigma2": 1.0,
                                        "d0": 0.5, "eta1": 0.1, "eta2": 0.1, "layout": "full", "switching": "sign"}
+
+
+@pytest.mark.parametrize("p_true, p_design", [(0.5, 0.2), (0.2, 0.5)])
+def test_tuned_preset_with_design_bounds_other_than_the_truth(p_true, p_design):
+    from afcontrol.metrics import window_rms
+    from afcontrol.scenario import build, load_scenario, run_setup
+
+    sc = load_scenario(REPO / "scripts" / "scenarios" / "tuned_two_link_50.toml",
+                       overrides={"plant.error.p": p_true, "controller.params.error_bound": p_design,
+                                  "controller.params.disturbance_bound": 1.0, "controller.params.friction_bound": 0.0})
+    setup = build(sc)
+    assert setup.controller.params()["switching"] == "sat"
+    res = run_setup(setup, progress=False)
+    assert res.success
+    assert np.all(window_rms(res, 25.0, 30.0) < 3e-5)
+
+
+def test_tuning_reads_bounds_not_the_random_draws():
+    from afcontrol.controllers.tuning import tuned_params
+    from afcontrol.scenario import build, load_scenario
+
+    def numbers(seed):
+        sc = load_scenario(REPO / "scripts" / "scenarios" / "panda.toml",
+                           overrides={"seed": seed, "plant.error": {"kind": "random", "mass": 0.3, "inertia": 0.3}})
+        s = build(sc)
+        return tuned_params(sc, s.robot, s.trajectory, s.timing).to_dict()["numbers"]
+
+    assert numbers(1) == numbers(2)
+
+
+def test_design_bound_errors():
+    from afcontrol.errors import ConfigError
+    from afcontrol.scenario import build, load_scenario
+
+    path = REPO / "scripts" / "scenarios" / "tuned_two_link_50.toml"
+    with pytest.raises(ConfigError, match=re.escape("controller.params: tuned preset: error_bound must be in [0, 1), "
+                                                    "got 1.5")):
+        build(load_scenario(path, overrides={"controller.params.error_bound": 1.5}))
+    with pytest.raises(ConfigError, match=re.escape("controller.params.error_bound is a design bound of preset = "
+                                                    "'tuned'")):
+        build(load_scenario(path, overrides={"controller.params": {"error_bound": 0.3}}))

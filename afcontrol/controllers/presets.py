@@ -13,12 +13,14 @@ PAPER = {
 }
 
 
-def preset_params(preset: str, controller: str, scenario, robot, trajectory, timing) -> dict:
+def preset_params(preset: str, controller: str, scenario, robot, trajectory, timing, design=None) -> dict:
     """Keyword parameters of a preset for a controller on a scenario.
 
     ``"paper"``: the paper's numbers. ``"tuned"`` (adaptive fuzzy only): settings
     derived from the scenario (see :mod:`afcontrol.controllers.tuning`).
     """
+    if design and preset != "tuned":
+        raise ConfigError(f"{', '.join(sorted(design))}: design bounds belong to preset 'tuned', not {preset!r}")
     if preset == "paper":
         if controller not in PAPER:
             raise ConfigError(f"preset 'paper' exists for {', '.join(PAPER)}, not {controller!r}")
@@ -31,5 +33,5 @@ def preset_params(preset: str, controller: str, scenario, robot, trajectory, tim
             raise ConfigError(f"preset 'tuned' exists for adaptive_fuzzy only, not {controller!r}")
         from afcontrol.controllers.tuning import tuned_params
 
-        return tuned_params(scenario, robot, trajectory, timing).params
+        return tuned_params(scenario, robot, trajectory, timing, design=design).params
     raise ConfigError(f"unknown preset {preset!r}; choose from 'paper', 'tuned'")

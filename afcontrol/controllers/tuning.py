@@ -147,6 +147,19 @@ def _per_joint(value, n: int, what: str) -> np.ndarray:
     return a
 
 
+#: Design bounds the tuned preset accepts instead of the scenario's description of the uncertainty.
+DESIGN_KEYS = ("error_bound", "disturbance_bound", "friction_bound")
+
+
+def _design_vec(value, n: int, what: str) -> np.ndarray:
+    a = np.atleast_1d(np.asarray(value, dtype=float))
+    if a.shape == (1,):
+        a = np.full(n, a[0])
+    if a.shape != (n,) or not np.all(np.isfinite(a) & (a >= 0)):
+        raise ConfigError(f"tuned preset: {what} must be a number >= 0 or a list of {n}, got {value!r}")
+    return a
+
+
 def error_bound(scenario) -> tuple[float, str]:
     """The parameter-error bound p of a scenario, and where it came from.
 
@@ -206,12 +219,16 @@ def _loop_matrices(alpha, beta, lam, g, eta_phi, gamma, dt):
     return A, Ad
 
 
-def tuned_params(scenario, robot, trajectory, timing, **options) -> Tuning:
+def tuned_params(scenario, robot, trajectory, timing, design: dict | None = None, **options) -> Tuning:
     """Derive the tuned preset of the adaptive fuzzy controller from a scenario.
 
-    Only the nominal model, the reference, the scenario's stated error bound,
-    its friction coefficients (as a bound) and its external disturbance signal
-    τ_d(t) are read; never the perturbed plant's parameters.
+    Only the nominal model, the reference and BOUNDS of the uncertainty are
+    read: by default the scenario's statement of it (the error bound p of
+    [plant.error], the friction coefficients of [plant.friction] and the
+    disturbance signal of [plant.disturbance]) — the numbers a designer states
+    as bounds, as the paper picks d0 and ρ — never the perturbed plant's
+    parameters (random draws, payloads). ``design`` replaces any of them with
+    the designer's own bounds.
 
     Args:
         scenario: The :class:`~afcontrol.scenario.Scenario`; its
@@ -219,6 +236,9 @@ def tuned_params(scenario, robot, trajectory, timing, **options) -> Tuning:
         robot: Nominal :class:`~afcontrol.model.RobotModel`.
         trajectory: The reference (n = robot.nv).
         timing: :class:`~afcontrol.simulation.Timing` (dt_control, duration).
+        design: Design bounds instead of the scenario's: ``error_bound`` (p, ≥ 0),
+            ``disturbance_bound`` (|M0⁻¹τ_d| per joint, rad/s², scalar or (n,)),
+            ``friction_bound`` (|τ_f| per joint, N·m, scalar or (n,)).
         **options: Overrides of :data:`DEFAULTS` (levels, margin,
             range_margin, adapt_ratio, loop_rate, surface_rate, samples) and
             ``layout`` ("full" or "per_joint").
@@ -249,7 +269,17 @@ def tuned_params(scenario, robot, trajectory, timing, **options) -> Tuning:
     # 1. surface δ = c (ė + λ e)
     disc = alpha**2 - 4.0 * beta
     root = np.where(disc >= 0, 0.5 * (alpha + np.sqrt(np.maximum(disc, 0.0))), 0.5 * alpha)
-    p, p_source = error_bound(scenario)
+    design = dict(design or {})
+    bad = sorted(set(design) - set(DESIGN_KEYS))
+    if bad:
+        raise ConfigError(f"tuned preset: unknown design bound {bad[0]!r}; allowed: {', '.join(DESIGN_KEYS)}")
+    if "error_bound" in design:
+        p = float(design["error_bound"])
+        if not (np.isfinite(p) and 0.0 <= p < 1.0):
+            raise ConfigError(f"tuned preset: error_bound must be in [0, 1), got {design['error_bound']!r}")
+        p_source = f"design bound error_bound = {p:g}"
+    else:
+        p, p_source = error_bound(scenario)
     lam = np.minimum(np.minimum(root, o["surface_rate"] / dt), o["lambda_ratio"] * alpha / (1.0 + p))
 
     # the reference, sampled
@@ -258,20 +288,28 @@ def tuned_params(scenario, robot, trajectory, timing, **options) -> Tuning:
     qd, vd, ad = ref.qd, ref.vd, ref.ad
 
     # 2. bounds of f and d along the reference, switching gain and boundary layer
-    plant = build_plant(scenario, robot)  # read for τ_d(t) and the friction coefficients only
-    taud = plant.disturbance.sample(ts)
-    fric = plant.friction
+    described = None
+    if "disturbance_bound" not in design or "friction_bound" not in design:
+        described = build_plant(scenario, robot)  # the scenario's stated τ_d(t) and friction coefficients
+    taud = described.disturbance.sample(ts) if "disturbance_bound" not in design else None
+    fric_bound = None if "friction_bound" not in design else _design_vec(design["friction_bound"], n, "friction_bound")
     pf = min(p, 0.5)
     f_est = np.zeros_like(qd)
     d_est = np.zeros_like(qd)
     for k in range(samples):
         qk = robot.configuration(qd[k])
         Minv = np.linalg.inv(robot.mass_matrix(qk))
-        f_est[k] = -p * (ad[k] + Minv @ robot.bias(qk, vd[k])) - Minv @ fric.torque(vd[k]) / (1.0 - pf)
-        d_est[k] = Minv @ taud[k]
+        tau_f = described.friction.torque(vd[k]) if fric_bound is None else fric_bound * np.sign(vd[k])
+        f_est[k] = -p * (ad[k] + Minv @ robot.bias(qk, vd[k])) - Minv @ tau_f / (1.0 - pf)
+        if taud is not None:
+            d_est[k] = Minv @ taud[k]
     f_max = np.abs(f_est).max(axis=0)
-    d_max = np.abs(d_est).max(axis=0)
-    fd_max = np.abs(f_est + d_est).max(axis=0)
+    if taud is None:
+        d_max = _design_vec(design["disturbance_bound"], n, "disturbance_bound")
+        fd_max = f_max + d_max
+    else:
+        d_max = np.abs(d_est).max(axis=0)
+        fd_max = np.abs(f_est + d_est).max(axis=0)
     k_sl = o["margin"] * np.maximum(fd_max, 1e-3)
     K = o["loop_rate"] / dt
     g = np.maximum(K - (alpha - lam), 0.1 * K)

@@ -206,10 +206,19 @@ def build_controller(sc: Scenario, robot: RobotModel, trajectory: Trajectory, ti
     if cls is None:
         raise ConfigError(f"{o}: unknown controller {name!r}; choose from {', '.join(sorted(REGISTRY))}")
     preset = params.pop("preset", None)
+    from afcontrol.controllers.tuning import DESIGN_KEYS
+
+    design = {k: params.pop(k) for k in DESIGN_KEYS if k in params}
+    if design and preset is None:
+        raise ConfigError(f"{o}: controller.params.{sorted(design)[0]} is a design bound of preset = 'tuned'")
     if preset is not None:
         from afcontrol.controllers.presets import preset_params
 
-        params = {**preset_params(preset, name, sc, robot, trajectory, timing), **params}
+        try:
+            derived = preset_params(preset, name, sc, robot, trajectory, timing, design=design)
+        except ConfigError as exc:
+            raise ConfigError(f"{o}: controller.params: {exc}") from None
+        params = {**derived, **params}
     if any(k in params for k in SET_PARAMS):
         ranges = reference_ranges(trajectory, timing.duration)
         for key, rng in zip(SET_PARAMS, ranges[0:1] + ranges[1:2] + ranges[2:3]):
