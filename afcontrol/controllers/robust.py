@@ -15,7 +15,19 @@ from afcontrol.controllers.kernels import robust_step
 
 
 class RobustController(Controller):
-    """Args: robot, dt, alpha, beta, Q (2n×2n, default I), rho (bound of the uncertainty), gamma (> 0)."""
+    """The paper's robust controller.
+
+    Args:
+        robot: Nominal model (n = robot.nv joints).
+        dt: Control period (s).
+        alpha, beta: Positive definite gains, scalar, (n,) diagonal or (n, n); 1/s and 1/s².
+        Q: Positive definite (2n, 2n) weight of eq. (12) (scalar = s·I); default I.
+        rho: Bound of the uncertainty, rad/s² (paper: 10).
+        gamma: Small positive constant, rad/s² (paper: 0.001).
+
+    Attributes:
+        P: Lyapunov solution (2n, 2n); P21, P22 its lower blocks, so that δ = BᵀPS = P21 e + P22 ė.
+    """
 
     name = "robust"
 
