@@ -1,15 +1,15 @@
 """Benchmark sweeps and batched simulation, in one run.
 
   * sweep throughput (simulated integration steps per second) of the same
-    sweep (24 runs of 20 s of the 2-link adaptive fuzzy case, p varied) on 1 and
+    sweep (24 runs of 40 s of the 2-link adaptive fuzzy case, p varied) on 1 and
     on 2 local worker processes; target ratio >= 1.8;
   * batched simulation of 256 rollouts of the 2-link paper case (adaptive
     fuzzy, p = 0.2, paper disturbance, RK4 at 1 kHz, random initial states,
     2 s) against running them one at a time in this process, per rollout;
-    target >= 5x. Also the variant with a different p per rollout (the
-    "scaled" ABA route), and the largest difference between the two.
+    target >= 5x. Also with a different p per rollout, and the paper's robust
+    and computed-torque cases; with the largest difference between the two.
 
-    python scripts/bench_sweep.py [--members 24] [--duration 20] [--rollouts 256] [--single 32] [--threads 1 2]
+    python scripts/bench_sweep.py [--members 24] [--duration 40] [--rollouts 256] [--single 32] [--threads 1 2]
 
 Timings exclude worker start-up and model building (both done before the clock starts); every
 figure is the best of --repeat runs (the machine may be shared: other processes take cores).
@@ -31,7 +31,13 @@ from afcontrol.scenario import build, load_scenario, run_setup
 from afcontrol.sweep import load_sweep, run_sweep
 
 REPO = Path(__file__).resolve().parents[1]
-PAPER = REPO / "scripts" / "scenarios" / "paper_afc_20.toml"
+SCENARIOS = REPO / "scripts" / "scenarios"
+PAPER = SCENARIOS / "paper_afc_20.toml"
+#: Batched variants: (label, scenario, a different p per rollout?).
+VARIANTS = (("adaptive fuzzy, p = 0.2, random initial states", "paper_afc_20", False),
+            ("adaptive fuzzy, p in [0, 0.5] (one per rollout)", "paper_afc_20", True),
+            ("robust, p = 0.2, random initial states", "paper_robust_20", False),
+            ("computed torque, p = 0.2, random initial states", "paper_ct_20", False))
 
 
 def sweep_rate(members: int, duration: float, workers: int, tmp: Path, tag: str) -> float:
@@ -56,9 +62,10 @@ def best_of(fn, repeat: int):
     return best, value
 
 
-def batched_vs_single(rollouts: int, single: int, duration: float, vary_p: bool, threads: int, repeat: int):
+def batched_vs_single(scenario: str, rollouts: int, single: int, duration: float, vary_p: bool, threads: int,
+                      repeat: int):
     rng = np.random.default_rng(0)
-    base = load_scenario(PAPER, overrides={"timing.duration": duration})
+    base = load_scenario(SCENARIOS / f"{scenario}.toml", overrides={"timing.duration": duration})
     ps = np.linspace(0.0, 0.5, rollouts) if vary_p else np.full(rollouts, 0.2)
     scenarios = [base.with_overrides({"plant.error.p": float(p), "initial.q": rng.uniform(-0.1, 0.1, 2).tolist()})
                  for p in ps]
@@ -81,7 +88,7 @@ def batched_vs_single(rollouts: int, single: int, duration: float, vary_p: bool,
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--members", type=int, default=24, help="sweep members (default 24)")
-    ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds per sweep member (default 20)")
+    ap.add_argument("--duration", type=float, default=40.0, help="simulated seconds per sweep member (default 40)")
     ap.add_argument("--rollouts", type=int, default=256, help="batch size (default 256)")
     ap.add_argument("--single", type=int, default=32, help="rollouts timed one at a time (default 32)")
     ap.add_argument("--batch-duration", type=float, default=2.0, help="simulated seconds per rollout (default 2)")
@@ -98,16 +105,18 @@ def main(argv=None) -> int:
     print(f"sweep 1 worker: {r1:.4g} steps/s")
     print(f"sweep 2 workers: {r2:.4g} steps/s (ratio {r2 / r1:.2f}, target >= 1.8)")
 
-    for vary_p, what in ((False, "p = 0.2, random initial states"), (True, "p in [0, 0.5], one per rollout")):
+    steps = int(round(args.batch_duration / 0.001))
+    for what, scenario, vary_p in VARIANTS:
         for threads in args.threads:
-            tb, ts, worst, route = batched_vs_single(args.rollouts, args.single, args.batch_duration, vary_p, threads,
-                                                     args.repeat)
+            tb, ts, worst, route = batched_vs_single(scenario, args.rollouts, args.single, args.batch_duration, vary_p,
+                                                     threads, args.repeat)
             per = tb / args.rollouts
-            print(f"batched ({args.rollouts} rollouts of the 2-link paper case, {what}, {args.batch_duration:g} s, "
+            print(f"batched: {args.rollouts} rollouts of the 2-link paper case ({what}, {args.batch_duration:g} s, "
                   f"ABA route {route!r}, {threads} thread{'s' if threads > 1 else ''}): {tb:.3f} s, "
-                  f"{per * 1e3:.2f} ms per rollout")
-            print(f"one at a time: {ts * 1e3:.2f} ms per rollout (mean of {args.single}); batched is "
-                  f"{ts / per:.1f}x faster per rollout (target >= 5); max |batched - single| = {worst:.2e}")
+                  f"{per * 1e3:.2f} ms per rollout ({per / steps * 1e6:.2f} us per rollout-step)")
+            print(f"  one at a time: {ts * 1e3:.2f} ms per rollout ({ts / steps * 1e6:.2f} us per step, mean of "
+                  f"{args.single}); batched is {ts / per:.1f}x faster per rollout (target >= 5); "
+                  f"max |batched - single| = {worst:.2e}")
     return 0
 
 

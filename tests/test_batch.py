@@ -17,7 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import pinocchio as pin
+
 from afcontrol.batch import PlantBatch, run_batch, run_setups_batched, simulate_batch
+from afcontrol.batch.aba import TreeModel
 from afcontrol.controllers import ComputedTorque, PDGravity
 from afcontrol.errors import SimulationError
 from afcontrol.plant import PaperDisturbance, Payload, Plant, RandomError, ScaleError
@@ -66,7 +69,7 @@ def _members(name: str, B: int, extra=lambda i: {}):
     ("paper_robust_20", lambda i: {"controller.params.rho": 5.0 + i}),
     ("paper_ct_20", lambda i: {"controller.params.beta": 50.0 + 10 * i}),
 ], ids=["adaptive_fuzzy-gains", "adaptive_fuzzy-switching", "adaptive_fuzzy-sources", "robust", "computed_torque"])
-@pytest.mark.parametrize("dynamics", ["grouped", "scaled"])
+@pytest.mark.parametrize("dynamics", ["lanes", "grouped", "scaled"])
 def test_batched_runs_equal_single_runs(name, extra, dynamics):
     scenarios = _members(name, 11, extra)  # 11: two chunks of lanes, the second one padded
     batched = run_batch(scenarios, dynamics=dynamics, progress=False)
@@ -94,7 +97,11 @@ def test_mixed_plants_disturbances_friction_and_limits():
     scenarios = [base.with_overrides({"seed": s}) for s in range(5)]
     setups = [build(sc) for sc in scenarios]
     batched = run_setups_batched(setups, progress=False)
-    assert batched[0].metadata["batch"]["dynamics"] == "grouped"
+    assert batched[0].metadata["batch"]["dynamics"] == "lanes"
+    grouped = run_setups_batched([build(sc) for sc in scenarios], dynamics="grouped", progress=False)
+    assert grouped[0].metadata["batch"]["dynamics"] == "grouped"  # one pin.aba per member (5 models)
+    for a, b in zip(batched, grouped):
+        assert _max_diff(a, b) < TOL
     tau_d = [r.tau_d for r in batched]
     assert not np.allclose(tau_d[0], tau_d[1])  # the members' noises differ
     for sc, rb in zip(scenarios, batched):
@@ -114,12 +121,53 @@ def test_euler_substeps_and_log_decimation(name):
         assert _max_diff(rb, rs) < TOL
 
 
+#: A branching tree with prismatic and unaligned joints (joint 3 hangs from joint 1, not from joint 2).
+TREE_URDF = """<robot name="tree">
+  <link name="base"/>
+  <link name="a"><inertial><origin xyz="0.1 0.0 0.2" rpy="0.1 0.2 0.3"/><mass value="2.0"/>
+    <inertia ixx="0.05" ixy="0.001" ixz="0.002" iyy="0.04" iyz="0.003" izz="0.03"/></inertial></link>
+  <link name="b"><inertial><origin xyz="0.0 0.3 0.0" rpy="0 0 0"/><mass value="1.0"/>
+    <inertia ixx="0.02" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.02"/></inertial></link>
+  <link name="c"><inertial><origin xyz="0.2 0.0 -0.1" rpy="0.3 0 0"/><mass value="0.5"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.005"/></inertial></link>
+  <link name="d"><inertial><origin xyz="0.0 0.0 0.1" rpy="0 0 0"/><mass value="0.7"/>
+    <inertia ixx="0.003" ixy="0" ixz="0" iyy="0.004" iyz="0" izz="0.005"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="a"/><origin xyz="0 0 0.5" rpy="0 0.4 0"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="100" velocity="10"/></joint>
+  <joint name="j2" type="prismatic"><parent link="a"/><child link="b"/><origin xyz="0.3 0 0" rpy="0.2 0 0"/>
+    <axis xyz="0.6 0 0.8"/><limit lower="-1" upper="1" effort="100" velocity="10"/></joint>
+  <joint name="j3" type="revolute"><parent link="a"/><child link="c"/><origin xyz="0 0.2 0.1" rpy="0 0 0.5"/>
+    <axis xyz="0 -1 0"/><limit lower="-3" upper="3" effort="100" velocity="10"/></joint>
+  <joint name="j4" type="prismatic"><parent link="c"/><child link="d"/><origin xyz="0.1 0 0" rpy="0 0 0"/>
+    <axis xyz="1 0 0"/><limit lower="-1" upper="1" effort="100" velocity="10"/></joint>
+</robot>"""
+
+
+def test_lanes_aba_equals_pinocchio(two_link, panda):
+    """The members-innermost ABA against pin.aba, per member with its own random inertias."""
+    tree = pin.buildModelFromXML(TREE_URDF)
+    assert list(tree.parents) == [0, 0, 1, 1, 3]
+    assert {j.shortname() for j in tree.joints[1:]} == {"JointModelRZ", "JointModelPrismaticUnaligned",
+                                                        "JointModelRevoluteUnaligned", "JointModelPX"}
+    rng = np.random.default_rng(3)
+    for model in (two_link.model, panda.model, tree):
+        n, B = model.nv, 13
+        err = RandomError(0.3, 0.02, 0.3)
+        models = [err.apply(model, np.random.default_rng(b)) for b in range(B)]
+        Q, V, T = rng.uniform(-1, 1, (B, n)), rng.uniform(-2, 2, (B, n)), rng.uniform(-5, 5, (B, n))
+        A = np.zeros((B, n))
+        TreeModel(model, models).aba_into(Q, V, T, A)
+        ref = np.stack([pin.aba(m, m.createData(), Q[b], V[b], T[b]) for b, m in enumerate(models)])
+        assert np.abs(A - ref).max() <= 1e-12 * np.abs(ref).max()
+
+
 def test_identical_plants_share_one_pool(two_link):
     plants = [Plant(two_link, error=ScaleError(0.2), disturbance=PaperDisturbance()) for _ in range(3)]
-    pb = PlantBatch(two_link, plants)
+    pb = PlantBatch(two_link, plants, dynamics="grouped")
     assert (pb.route, pb.groups, pb.n_disturbances) == ("grouped", [[0, 1, 2]], 1)
-    pb = PlantBatch(two_link, [Plant(two_link, error=ScaleError(p)) for p in (0.1, 0.2)])
+    pb = PlantBatch(two_link, [Plant(two_link, error=ScaleError(p)) for p in (0.1, 0.2)], dynamics="scaled")
     assert (pb.route, pb.SCALE.tolist()) == ("scaled", [1.1, 1.2])
+    assert PlantBatch(two_link, plants).route == "lanes"
 
 
 def test_diverging_member_stops_alone():
@@ -173,5 +221,10 @@ def test_unsupported_configurations(two_link, pendulum_continuous):
                                          "ScaleError only (and no armature)"):
         simulate_batch(two_link, [Plant(two_link, error=RandomError(), rng=np.random.default_rng(0))],
                        [ComputedTorque(two_link, 0.001)], traj, timing, dynamics="scaled")
+    with raises_exactly(SimulationError, "member 1's plant differs from the nominal model in more than its inertias"):
+        TreeModel(two_link.model, [two_link.model, pin.buildModelFromXML(TREE_URDF)])
+    with raises_exactly(SimulationError, "the batched ABA handles revolute and prismatic joints only; joint "
+                                         "'joint1' is JointModelRUBX"):
+        TreeModel(pendulum_continuous.model, [pendulum_continuous.model])
     with raises_exactly(SimulationError, "q0s must be 2 x 2 finite numbers (one row per member), got shape (3,)"):
         simulate_batch(two_link, plants, lambda b: ComputedTorque(two_link, 0.001), traj, timing, q0s=[0, 0, 0])

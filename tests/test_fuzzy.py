@@ -322,6 +322,24 @@ def test_basis_into_matches_basis_and_reuses_buffers():
     np.testing.assert_allclose(scratch, np.stack([PAPER.normalized(v) for v in x]), atol=1e-15)
 
 
+@settings(max_examples=150, deadline=None)
+@given(data=st.data())
+def test_outer_basis_equals_the_kronecker_basis(data):
+    """outer_basis_into (the controllers' kernel): (first half ⊗) ⊗ (second half ⊗) = basis_into, to rounding."""
+    rb = data.draw(rule_bases())
+    x = np.array(data.draw(st.lists(st.floats(-6.0, 6.0), min_size=rb.n_inputs, max_size=rb.n_inputs)))
+    mu = rb.make_scratch()
+    kernels.normalized_into(x, rb.centres, rb.inv_widths, rb.nlev, mu)
+    out = np.full(rb.basis_shape, np.nan)
+    work = np.zeros(kernels.outer_work_size(rb.max_levels, rb.inputs_per_group))
+    kernels.outer_basis_into(mu, rb.group_inputs, work, out)
+    F = rb.basis(x)
+    if rb.inputs_per_group == 2:  # the same product of two memberships
+        np.testing.assert_array_equal(out, F)
+    else:  # the same k factors, grouped differently: a few ulps (subnormal products aside)
+        np.testing.assert_allclose(out, F, rtol=1e-15, atol=1e-300)
+
+
 def test_mixed_level_counts_are_padded_with_zero_rules():
     three = GaussianSets([-1.0, 0.0, 1.0], 0.8)
     sets = [PAPER, three, GaussianSets([0.0], 1.0), three]
@@ -472,6 +490,21 @@ def test_estimate_equals_an_explicit_loop(n, layout):
     np.testing.assert_allclose(rb.estimate(theta, F), expected, rtol=1e-13, atol=1e-14)
     if layout == "full":  # the paper's f̂ = θᵀ F with θ of shape (N, n)
         np.testing.assert_allclose(rb.estimate(theta, F), theta[0].T @ F[0], rtol=1e-13)
+
+
+@pytest.mark.parametrize(("n", "layout"), [(2, "full"), (3, "per_joint"), (1, "full"), (3, "full")])
+def test_estimate_adapt_equals_estimate_then_adapt(n, layout):
+    """The fused pass (one loop for m = 1, one for m = 2, one for any m): f̂ with the old θ, then the update."""
+    rng = np.random.default_rng(11)
+    rb = RuleBase.paper(n, layout)
+    theta0 = rng.normal(size=rb.theta_shape)
+    F = rb.basis(rng.uniform(-0.6, 0.6, size=2 * n))
+    delta, gain = rng.normal(size=n), 0.1 * 1e-3
+    theta, fhat = theta0.copy(), np.full(n, np.nan)
+    norm = kernels.estimate_adapt_into(theta, F, rb.group_outputs, delta, gain, fhat)
+    np.testing.assert_allclose(fhat, rb.estimate(theta0, F), rtol=1e-13, atol=1e-14)
+    np.testing.assert_allclose(theta, rb.adapt_into(theta0.copy(), F, delta, gain), rtol=1e-15, atol=0)
+    assert norm == pytest.approx(np.linalg.norm(theta), rel=1e-13)
 
 
 def test_adapt_full_layout_adds_gain_times_outer_F_delta():

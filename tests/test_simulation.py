@@ -25,6 +25,8 @@ from afcontrol.controllers import AdaptiveFuzzyController, ComputedTorque, Contr
 from afcontrol.errors import ConfigError, SimulationError
 from afcontrol.plant import Disturbance, PaperDisturbance, Payload, Plant, ScaleError
 from afcontrol.simulation import JOINT_FIELDS, Result, Timing, simulate
+from afcontrol.simulation import kernels as sk
+from afcontrol.simulation import simulator
 from afcontrol.trajectories import PaperTrajectory, Sinusoid
 from conftest import raises_exactly
 
@@ -77,22 +79,32 @@ class TimeDisturbance(Disturbance):
         return {"kind": "time"}
 
 
-def record_plant_calls(plant):
-    """Make the plant record (τ, τ_d) of every acceleration evaluation."""
+def record_plant_calls(monkeypatch):
+    """Record (τ, τ_d) of every plant evaluation.
+
+    The simulator evaluates the plant as ABA on the total torque
+    sat(τ) + τ_d − τ_f(q̇) that its kernels leave in the state table before
+    each evaluation, from the held torque (row TAU) and the disturbance row
+    ``trow`` of the stage-time table (``trow < 0``: no further evaluation in
+    the period). This records those τ and τ_d, in evaluation order.
+    """
     calls = []
-    inner = plant.acceleration_into
-    inner_view = plant.acceleration_view
 
-    def spy(q, v, tau, tau_d, out):
-        calls.append((tau.copy(), tau_d.copy()))
-        inner(q, v, tau, tau_d, out)
+    def spy(name, *, trow_at, done):
+        inner = getattr(simulator, name)
 
-    def spy_view(q, v, tau, tau_d):
-        calls.append((tau.copy(), tau_d.copy()))
-        return inner_view(q, v, tau, tau_d)
+        def wrapped(*args):
+            result = inner(*args)
+            S, td, trow = args[trow_at - 2], args[trow_at - 1], args[trow_at]
+            if trow >= 0 and done(result):
+                calls.append((S[sk.TAU].copy(), td[trow].copy()))
+            return result
 
-    plant.acceleration_into = spy
-    plant.acceleration_view = spy_view
+        monkeypatch.setattr(simulator, name, wrapped)
+
+    spy("begin_period", trow_at=3, done=lambda bad: bad < 0)  # (τ, S, td, trow): not after a non-finite τ
+    spy("rk4_stage", trow_at=4, done=lambda _: True)  # (stage, acc, S, td, trow)
+    spy("euler_stage", trow_at=3, done=lambda _: True)  # (acc, S, td, trow)
     return calls
 
 
@@ -145,11 +157,11 @@ def test_spy_is_called_once_per_control_period(two_link):
 
 
 @pytest.mark.parametrize("integrator, stages", [("rk4", (0.0, 0.5, 0.5, 1.0)), ("euler", (0.0,))])
-def test_zero_order_hold_and_stage_times(two_link, integrator, stages):
+def test_zero_order_hold_and_stage_times(two_link, integrator, stages, monkeypatch):
     h, substeps = 0.001, 5
     timing = Timing(0.05, h, substeps * h)
     plant = Plant(two_link, disturbance=TimeDisturbance(2))
-    calls = record_plant_calls(plant)
+    calls = record_plant_calls(monkeypatch)
     spy = Spy(two_link, timing.dt_control, mode="time")
     res = simulate(two_link, plant, spy, STILL, timing, integrator=integrator)
     N = timing.control_steps
@@ -169,10 +181,10 @@ def test_zero_order_hold_and_stage_times(two_link, integrator, stages):
     np.testing.assert_allclose(res.tau_d, res.t[:, None] * np.array([1.0, 2.0]), rtol=1e-12, atol=1e-15)
 
 
-def test_disturbance_table_across_chunks(two_link):
+def test_disturbance_table_across_chunks(two_link, monkeypatch):
     """The disturbance is tabulated 2048 control periods at a time; the stage times stay right across chunks."""
     plant = Plant(two_link, disturbance=TimeDisturbance(2))
-    calls = record_plant_calls(plant)
+    calls = record_plant_calls(monkeypatch)
     res = simulate(two_link, plant, Spy(two_link, 0.002, mode="gravity"), STILL, Timing(4.2, 0.001, 0.002))
     assert res.t.size == 2100 > 2048
     np.testing.assert_allclose(res.tau_d, res.t[:, None] * [1.0, 2.0], rtol=1e-13, atol=1e-15)

@@ -199,7 +199,7 @@ name = "long"
 
     # resuming a complete table runs nothing
     assert main(["sweep", str(path), "--out", str(out), "--resume"]) == 0
-    assert "8 already done, running 0 on nothing to run" in capsys.readouterr().out
+    assert "8 runs (grid 8); all 8 already done" in capsys.readouterr().out
     assert table.read_bytes() == after
 
 

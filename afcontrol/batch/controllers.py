@@ -161,51 +161,56 @@ class BatchAdaptiveFuzzy(BatchController):
         self.FLAGS = np.array([[SWITCHING[c.switching], QDD_SOURCES[c.qdd_source], int(c.adapt), 1,
                                 QD_SOURCES[c.qd_source]] for c in cs], dtype=np.int64)
         self.VPREV = np.zeros((self.B, self.n))
-        self.C1 = _stack([c.rules1.centres for c in cs])
-        self.IW1 = _stack([c.rules1.inv_widths for c in cs])
-        self.C2 = _stack([c.rules2.centres for c in cs])
-        self.IW2 = _stack([c.rules2.inv_widths for c in cs])
-        n = self.n
-        C1, C2, W1, W2 = self.C1, self.C2, self.IW1, self.IW2
+        n, B = self.n, self.B
+        r1, r2 = c0.rules1, c0.rules2
+        L1, L2 = r1.centres.shape[1], r2.centres.shape[1]
+        L = max(L1, L2)
+        # the four input blocks of afc_batch: q (F1), F1's velocity input, q (F2), F2's acceleration input
+        self.SETS = np.zeros((4, 2, B * n, L))
+        self.NLEV = np.zeros((4, B * n), dtype=np.int64)
+        for k, (rb, half) in enumerate(((r1, 0), (r1, 1), (r2, 0), (r2, 1))):
+            which = [c.rules1 if rb is r1 else c.rules2 for c in cs]
+            sl = slice(half * n, (half + 1) * n)
+            self.SETS[k, 0, :, :rb.centres.shape[1]] = np.concatenate([w.centres[sl] for w in which])
+            self.SETS[k, 1, :, :rb.centres.shape[1]] = np.concatenate([w.inv_widths[sl] for w in which])
+            self.NLEV[k] = np.tile(rb.nlev[sl], B)
 
-        def uniform(*arrays):  # the same on every member
-            return all(bool((a == a[:1]).all()) for a in arrays)
+        def uniform(k):  # block k has the same sets on every member
+            S = self.SETS[k].reshape(2, B, n, L)
+            return bool((S == S[:, :1]).all())
 
         # which memberships the kernel may compute once (see afcontrol.batch.kernels.afc_batch)
         self._share = np.array([
-            np.array_equal(C1[:, :n], C2[:, :n]) and np.array_equal(W1[:, :n], W2[:, :n])
-            and np.array_equal(c0.rules1.nlev[:n], c0.rules2.nlev[:n]),
-            all(c.qd_source == "reference" for c in cs) and uniform(C1[:, n:], W1[:, n:]),
-            all(c.qdd_source == "reference" for c in cs) and uniform(C2[:, n:], W2[:, n:]),
+            L1 == L2 and np.array_equal(self.SETS[0], self.SETS[2]) and np.array_equal(self.NLEV[0], self.NLEV[2]),
+            all(c.qd_source == "reference" for c in cs) and uniform(1),
+            all(c.qdd_source == "reference" for c in cs) and uniform(3),
         ], dtype=np.bool_)
-        r1, r2 = c0.rules1, c0.rules2
+        self._L = (L1, L2)
         self._struct = tuple(np.ascontiguousarray(a, dtype=np.int64) for a in (
-            r1.nlev, r1.group_inputs, r1.group_outputs, r2.nlev, r2.group_inputs, r2.group_outputs))
-        self.X1 = np.zeros((self.B, 2 * self.n))
-        self.X2 = np.zeros((self.B, 2 * self.n))
-        self.MU1 = np.zeros(self.C1.shape)
-        self.MU2 = np.zeros(self.C2.shape)
-        self.lanes = L = bk.lanes_for(self.B)
-        chunks = -(-self.B // L)
-        self.TH1 = np.zeros((chunks, *c0.theta1.shape, L))
-        self.TH2 = np.zeros((chunks, *c0.theta2.shape, L))
-        self.N2 = np.zeros((chunks, 2, L))  # ‖θ1‖², ‖θ2‖² per member
+            r1.group_inputs, r1.group_outputs, r2.group_inputs, r2.group_outputs))
+        self.X = np.zeros((4, B * n))
+        self.MUS = np.zeros((4, B * n, L))
+        self.lanes = lanes = bk.lanes_for(self.B)
+        chunks = -(-self.B // lanes)
+        self.TH1 = np.zeros((chunks, *c0.theta1.shape, lanes))
+        self.TH2 = np.zeros((chunks, *c0.theta2.shape, lanes))
+        self.N2 = np.zeros((chunks, 2, lanes))  # ‖θ1‖², ‖θ2‖² per member
         for b, c in enumerate(cs):
-            self.TH1[b // L, ..., b % L] = c.theta1
-            self.TH2[b // L, ..., b % L] = c.theta2
-            self.N2[b // L, :, b % L] = (np.sum(c.theta1 ** 2), np.sum(c.theta2 ** 2))
+            self.TH1[b // lanes, ..., b % lanes] = c.theta1
+            self.TH2[b // lanes, ..., b % lanes] = c.theta2
+            self.N2[b // lanes, :, b % lanes] = (np.sum(c.theta1 ** 2), np.sum(c.theta2 ** 2))
 
     def _law(self, Q, V, qd, vd, ad):
-        nl1, gi1, go1, nl2, gi2, go2 = self._struct
+        gi1, go1, gi2, go2 = self._struct
+        L1, L2 = self._L
         bk.afc_batch(Q, V, qd, vd, ad, self.ALPHA, self.BETA, self.P21, self.P22, self.KSL, self.MU, self.SCAL,
-                     self.FLAGS, self.VPREV, self.C1, self.IW1, self.C2, self.IW2, nl1, gi1, go1, nl2, gi2, go2,
-                     self.TH1, self.TH2, self.N2, self.X1, self.X2, self.MU1, self.MU2, self.DIAG, self.U,
-                     self._share)
+                     self.FLAGS, self.VPREV, self.SETS, self.NLEV, self._share, L1, gi1, go1, L2, gi2, go2,
+                     self.TH1, self.TH2, self.N2, self.X, self.MUS, self.DIAG, self.U)
 
     def theta(self, b: int) -> tuple[np.ndarray, np.ndarray]:
         """Copies of member b's current weights (θ1, θ2), each (G, R, m)."""
-        L = self.lanes
-        return self.TH1[b // L, ..., b % L].copy(), self.TH2[b // L, ..., b % L].copy()
+        c, lane = divmod(b, self.lanes)
+        return self.TH1[c, ..., lane].copy(), self.TH2[c, ..., lane].copy()
 
     def write_back(self):
         super().write_back()

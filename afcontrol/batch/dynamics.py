@@ -4,8 +4,14 @@ Every member's plant acceleration is the single run's
 
     q̈_b = ABA_b(q_b, q̇_b, τ_total,b),   τ_total = sat(τ) + τ_d − τ_f(q̇)      (plant eq. 1)
 
-computed by one of three routes (chosen by ``dynamics``):
+computed by one of four routes (chosen by ``dynamics``):
 
+* ``"lanes"``: :mod:`afcontrol.batch.aba`, the articulated-body algorithm in
+  numba with the members innermost (vectorized across them), each member with
+  its own inertias: one pass for the whole batch whatever the parameter
+  errors. For trees of revolute and prismatic joints (vector-space robots);
+  measured 0.21 µs per member and evaluation on the 2-link arm against 0.45
+  µs for ``abaInParallel``, 0.95 against 1.6 µs on the Panda.
 * ``"grouped"``: members whose plant models are identical share a
   ``pin.ModelPool`` and one ``pin.abaInParallel`` call; a member with a model
   of its own calls ``pin.aba`` on its plant, exactly as the single simulator.
@@ -13,15 +19,16 @@ computed by one of three routes (chosen by ``dynamics``):
   :class:`~afcontrol.plant.ScaleError` only (M = (1+p) M0, h = (1+p) h0, no
   armature), ABA_p(q, q̇, τ) = ABA_0(q, q̇, τ / (1+p)): one ``abaInParallel``
   call on the nominal model for the whole batch, whatever the p's.
-* ``"auto"`` (default): ``"scaled"`` when it applies and the plants are not all
-  the same model, else ``"grouped"``.
+* ``"auto"`` (default): ``"lanes"`` when the joints allow it, else ``"scaled"``
+  when it applies and the plants are not all the same model, else ``"grouped"``.
 
-``pin.abaInParallel`` evaluates ABA in Pinocchio's WORLD convention while
-``pin.aba`` defaults to LOCAL: the two agree to about 1e-14 (relative), so the
-batched routes are not bit-identical to the single simulator but agree far
-below 1e-9 (measured in ``tests/test_batch.py``). Pinocchio's pools hold one
-model per *thread*, not per batch column, so members with different models
-cannot share one pool call except through the scaling identity above.
+Only a "grouped" member with a model of its own is bit-identical to the
+single simulator's ``pin.aba`` (LOCAL convention): ``pin.abaInParallel`` uses
+the WORLD convention, the lanes route its own operation order; all agree to about 1e-15 relative per evaluation and
+the runs far below 1e-9 (measured in ``tests/test_batch.py``). Pinocchio's
+pools hold one model per *thread*, not per batch column, so with Pinocchio
+members with different models cannot share one pool call except through the
+scaling identity above.
 """
 
 from __future__ import annotations
@@ -35,7 +42,7 @@ from afcontrol.errors import SimulationError
 from afcontrol.plant import ScaleError
 from afcontrol.simulation.simulator import _disturbance_table
 
-DYNAMICS = ("auto", "grouped", "scaled")
+DYNAMICS = ("auto", "lanes", "grouped", "scaled")
 
 
 def _model_key(model) -> bytes:
@@ -67,7 +74,7 @@ class PlantBatch:
         threads: Threads of each ``abaInParallel`` call.
 
     Attributes:
-        route: The route in use, "grouped" or "scaled".
+        route: The route in use, "lanes", "grouped" or "scaled".
         PP: (3, B, n): torque limits (0 = none), viscous and Coulomb friction coefficients.
         SMOOTH: Coulomb smoothing (B,); SCALE: 1 + p for "scaled", else 1 (B,).
         didx: Index of each member's disturbance among the distinct ones, (B,).
@@ -107,15 +114,29 @@ class PlantBatch:
         if dynamics == "scaled" and not scalable:
             raise SimulationError("dynamics='scaled' needs plants that differ from the nominal model by a "
                                   "ScaleError only (and no armature)")
-        self.route = "scaled" if dynamics == "scaled" or (dynamics == "auto" and scalable and len(self.groups) > 1) \
-            else "grouped"
+        self._tree = None
+        if dynamics in ("auto", "lanes"):
+            from afcontrol.batch.aba import TreeModel
+
+            try:
+                self._tree = TreeModel(robot.model, [p.model for p in self.plants])
+            except SimulationError:
+                if dynamics == "lanes":
+                    raise
+        if self._tree is not None:
+            self.route = "lanes"
+        elif dynamics == "scaled" or (dynamics == "auto" and scalable and len(self.groups) > 1):
+            self.route = "scaled"
+        else:
+            self.route = "grouped"
         self.SCALE = np.ones(B)
-        if self.route == "scaled":
+        self._pools, self._singles = [], []
+        if self.route == "lanes":
+            pass
+        elif self.route == "scaled":
             self.SCALE[:] = [1.0 if p.error is None else 1.0 + p.error.p for p in self.plants]
             self._pools = [(None, pin.ModelPool(robot.model, threads))]
-            self._singles = []
         else:
-            self._pools, self._singles = [], []
             for idx in self.groups:
                 if len(idx) == 1:
                     self._singles.append(idx[0])
@@ -135,6 +156,9 @@ class PlantBatch:
 
     def aba_into(self, Q, V, TT, A) -> None:
         """A[b] = ABA_b(Q[b], V[b], TT[b]) for every member; all (B, n), TT already divided by SCALE."""
+        if self._tree is not None:
+            self._tree.aba_into(Q, V, TT, A)
+            return
         th = self.threads
         for sel, pool in self._pools:
             if sel is None:

@@ -9,6 +9,9 @@ and the transpose ``X.T`` is the column-major (n, B) array that Pinocchio's
 are recompiled from their own Python source with ``inline="always"``
 (:func:`_inlined`): the same arithmetic, without a function call and its
 array-argument marshalling per member (which cost more than the arithmetic).
+In the adaptive controller's kernel the two-line formulas of
+``pd_acceleration`` and ``filtered_error`` are written out on the batch rows
+(row views cost more than those formulas).
 
 The fuzzy part of the adaptive controller (basis, estimate, adaptation, ‖θ‖)
 is laid out member-innermost ("structure of arrays"): the weights of a chunk of
@@ -38,8 +41,6 @@ def _inlined(dispatcher):
 
 computed_torque_step = _inlined(ck.computed_torque_step)
 robust_step = _inlined(ck.robust_step)
-pd_acceleration = _inlined(ck.pd_acceleration)
-filtered_error = _inlined(ck.filtered_error)
 normalized_into = _inlined(fk.normalized_into)
 total_torque_into = _inlined(pk.total_torque_into)
 axpy_into = _inlined(sk.axpy_into)
@@ -186,33 +187,77 @@ def _estimate_adapt_lanes(TH, FP, MT, gi, go, gain, delta, acc, gd, fr, fn, fh, 
 
 
 @numba.njit(cache=True)
-def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPREV, C1, IW1, C2, IW2,
-              nl1, gi1, go1, nl2, gi2, go2, TH1, TH2, N2, X1, X2, MU1, MU2, DIAG, U, share):  # pragma: no cover
+def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPREV, SETS, NLEV, share,
+              L1, gi1, go1, L2, gi2, go2, TH1, TH2, N2, X, MUS, DIAG, U):  # pragma: no cover - compiled
     """The adaptive fuzzy controller (``afc_step``) for every member; U[b] = u, DIAG[b] as ``afc_step``.
 
-    Memberships computed once instead of per member or per estimator (each row
-    of the memberships depends only on its input and that input's sets, so
-    the values are the same): ``share[0]``: F1 and F2 have the same sets on
-    their q inputs (the controller's construction), q's memberships serve
-    both; ``share[1]``: every member feeds q̇_d to F1 and has the same q̇ sets;
-    ``share[2]``: every member feeds q̈_d to F2 and has the same q̈ sets (the
-    reference is common to the batch).
+    The estimators' inputs come in four blocks k of n values per member:
+    k = 0: q (F1), 1: F1's velocity input, 2: q (F2), 3: F2's acceleration
+    input. ``SETS[k]`` (2, B·n, Lmax) holds their centres and reciprocal
+    widths, ``NLEV[k]`` (B·n,) their level counts, ``X[k]`` (B·n,) the inputs
+    and ``MUS[k]`` (B·n, Lmax) the normalized memberships (Lmax = max(L1, L2),
+    the level axes of F1's and F2's rule bases): one
+    ``normalized_into`` call per block for the whole batch (the library's
+    kernel, row by row). Blocks computed once instead (each row of the
+    memberships depends only on its input and its sets): ``share[0]``: F2's q
+    sets are F1's (the controller's construction), block 2 is block 0;
+    ``share[1]``: every member feeds q̇_d to F1 with the same sets, one row set
+    for all; ``share[2]``: likewise for q̈_d and F2 (the reference is common).
 
     Shapes: Q, V (B, n); ALPHA, BETA, P21, P22 (B, n, n); KSL, MU, VPREV (B, n);
     SCAL (B, 3) = [η1 Δt, η2 Δt, Δt]; FLAGS (B, 5) = [switching, q̈ source,
-    adapt, first step, q̇ source]; C*, IW* (B, 2n, Lmax); TH1, TH2 (chunks, G, R, m, lanes);
+    adapt, first step, q̇ source]; TH1, TH2 (chunks, G, R, m, lanes);
     N2 (chunks, 2, lanes): ‖θ1‖², ‖θ2‖² (see :func:`_estimate_adapt_lanes`);
-    X1, X2 (B, 2n); MU1, MU2 (B, 2n, Lmax); DIAG (B, 9n + 2); U (B, n).
-    Every member is computed (lanes are independent, so a diverged member
-    cannot affect the others).
+    DIAG (B, 9n + 2); U (B, n). Every member is computed (lanes are
+    independent, so a diverged member cannot affect the others).
     """
     B, n = Q.shape
     n_in = 2 * n
     nl = TH1.shape[4]
-    MT1 = np.zeros((n_in, MU1.shape[2], nl))
-    MT2 = np.zeros((n_in, MU2.shape[2], nl))
-    F1 = np.zeros((TH1.shape[1], TH1.shape[2] // MU1.shape[2], nl))
-    F2 = np.zeros((TH2.shape[1], TH2.shape[2] // MU2.shape[2], nl))
+    # 1. per member: e, de, u_al, delta (eqs. 8, 31-32: pd_acceleration and filtered_error written on the
+    #    rows: e = q - q_d, de = v - v_d, u_al = a_d - alpha de - beta e, delta = P21 e + P22 de), inputs
+    for b in range(B):
+        for i in range(n):
+            DIAG[b, i] = Q[b, i] - qd[i]
+            DIAG[b, n + i] = V[b, i] - vd[i]
+        for i in range(n):
+            a = ad[i]
+            for j in range(n):
+                a -= ALPHA[b, i, j] * DIAG[b, n + j] + BETA[b, i, j] * DIAG[b, j]
+            DIAG[b, 6 * n + i] = a
+        for i in range(n):
+            a = 0.0
+            for j in range(n):
+                a += P21[b, i, j] * DIAG[b, j] + P22[b, i, j] * DIAG[b, n + j]
+            DIAG[b, 2 * n + i] = a
+        for i in range(n):
+            r = b * n + i
+            X[0, r] = Q[b, i]
+            X[1, r] = V[b, i] if FLAGS[b, 4] == 0 else vd[i]
+            if FLAGS[b, 1] == 0:
+                X[3, r] = ad[i]
+            elif FLAGS[b, 3] == 1:
+                X[3, r] = 0.0
+            else:
+                X[3, r] = (V[b, i] - VPREV[b, i]) / SCAL[b, 2]
+            VPREV[b, i] = V[b, i]
+        FLAGS[b, 3] = 0
+    # 2. memberships, block by block
+    normalized_into(X[0], SETS[0, 0], SETS[0, 1], NLEV[0], MUS[0])
+    if not share[0]:
+        normalized_into(X[0], SETS[2, 0], SETS[2, 1], NLEV[2], MUS[2])
+    for k in (1, 3):
+        if share[(k + 1) // 2]:
+            ref = vd if k == 1 else ad
+            normalized_into(ref, SETS[k, 0, :n], SETS[k, 1, :n], NLEV[k, :n], MUS[k, :n])
+        else:
+            normalized_into(X[k], SETS[k, 0], SETS[k, 1], NLEV[k], MUS[k])
+    kq2 = 0 if share[0] else 2
+    # 3. chunks of lanes: bases, estimates, adaptation
+    MT1 = np.zeros((n_in, L1, nl))
+    MT2 = np.zeros((n_in, L2, nl))
+    F1 = np.zeros((TH1.shape[1], TH1.shape[2] // L1, nl))
+    F2 = np.zeros((TH2.shape[1], TH2.shape[2] // L2, nl))
     fr = np.zeros(nl)
     acc = np.zeros((max(TH1.shape[3], TH2.shape[3]), nl))
     gd = np.zeros((max(TH1.shape[3], TH2.shape[3]), nl))
@@ -222,112 +267,67 @@ def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPR
     dl = np.zeros((n, nl))
     g1 = np.zeros(nl)
     g2 = np.zeros(nl)
-    if share[1]:
-        normalized_into(vd, C1[0, n:], IW1[0, n:], nl1[n:], MU1[0, n:])
-        mu_vd = MU1[0, n:].copy()
-    else:
-        mu_vd = np.zeros((n, MU1.shape[2]))
-    if share[2]:
-        normalized_into(ad, C2[0, n:], IW2[0, n:], nl2[n:], MU2[0, n:])
-        mu_ad = MU2[0, n:].copy()
-    else:
-        mu_ad = np.zeros((n, MU2.shape[2]))
     for ch in range(TH1.shape[0]):
         b0 = ch * nl
         for c in range(nl):
             b = b0 + c
-            if b >= B:
-                # padding lane: no input, no adaptation
+            if b >= B:  # padding lane: no input, no adaptation
                 for j in range(n_in):
-                    for l in range(MT1.shape[1]):
+                    for l in range(L1):
                         MT1[j, l, c] = 0.0
-                    for l in range(MT2.shape[1]):
+                    for l in range(L2):
                         MT2[j, l, c] = 0.0
                 for i in range(n):
                     dl[i, c] = 0.0
                 g1[c] = 0.0
                 g2[c] = 0.0
                 continue
-            diag = DIAG[b]
-            e = diag[0:n]
-            de = diag[n:2 * n]
-            delta = diag[2 * n:3 * n]
-            ual = diag[6 * n:7 * n]
-            flags = FLAGS[b]
-            vprev = VPREV[b]
-            x1 = X1[b]
-            x2 = X2[b]
-            pd_acceleration(Q[b], qd, V[b], vd, ad, ALPHA[b], BETA[b], e, de, ual)
-            filtered_error(P21[b], P22[b], e, de, delta)
             for i in range(n):
-                x1[i] = Q[b, i]
-                x1[n + i] = V[b, i] if flags[4] == 0 else vd[i]
-                x2[i] = Q[b, i]
-                if flags[1] == 0:
-                    x2[n + i] = ad[i]
-                elif flags[3] == 1:
-                    x2[n + i] = 0.0
-                else:
-                    x2[n + i] = (V[b, i] - vprev[i]) / SCAL[b, 2]
-                vprev[i] = V[b, i]
-            flags[3] = 0
-            normalized_into(x1[:n], C1[b, :n], IW1[b, :n], nl1[:n], MU1[b, :n])
-            if share[1]:
-                MU1[b, n:] = mu_vd
-            else:
-                normalized_into(x1[n:], C1[b, n:], IW1[b, n:], nl1[n:], MU1[b, n:])
-            if share[0]:
-                MU2[b, :n] = MU1[b, :n]
-            else:
-                normalized_into(x2[:n], C2[b, :n], IW2[b, :n], nl2[:n], MU2[b, :n])
-            if share[2]:
-                MU2[b, n:] = mu_ad
-            else:
-                normalized_into(x2[n:], C2[b, n:], IW2[b, n:], nl2[n:], MU2[b, n:])
-            for j in range(n_in):
-                for l in range(MT1.shape[1]):
-                    MT1[j, l, c] = MU1[b, j, l]
-                for l in range(MT2.shape[1]):
-                    MT2[j, l, c] = MU2[b, j, l]
-            for i in range(n):
-                dl[i, c] = delta[i]
-            g1[c] = SCAL[b, 0] if flags[2] == 1 else 0.0
-            g2[c] = SCAL[b, 1] if flags[2] == 1 else 0.0
+                r = b * n + i
+                rv = i if share[1] else r
+                ra = i if share[2] else r
+                for l in range(L1):
+                    MT1[i, l, c] = MUS[0, r, l]
+                    MT1[n + i, l, c] = MUS[1, rv, l]
+                for l in range(L2):
+                    MT2[i, l, c] = MUS[kq2, r, l]
+                    MT2[n + i, l, c] = MUS[3, ra, l]
+                dl[i, c] = DIAG[b, 2 * n + i]
+            g1[c] = SCAL[b, 0] if FLAGS[b, 2] == 1 else 0.0
+            g2[c] = SCAL[b, 1] if FLAGS[b, 2] == 1 else 0.0
         _kron_lanes(MT1, gi1, F1)
         _kron_lanes(MT2, gi2, F2)
         _estimate_adapt_lanes(TH1[ch], F1, MT1, gi1, go1, g1, dl, acc, gd, fr, fn, fh1, N2[ch, 0])
         _estimate_adapt_lanes(TH2[ch], F2, MT2, gi2, go2, g2, dl, acc, gd, fr, fn, fh2, N2[ch, 1])
+        # 4. f-hat, u_al, switching term, u (the end of afc_step)
         for c in range(nl):
             b = b0 + c
             if b >= B:
                 continue
-            diag = DIAG[b]
             sw = FLAGS[b, 0]
-            mu = MU[b]
-            ksl = KSL[b]
             for i in range(n):
-                diag[3 * n + i] = fh1[i, c]
-                diag[4 * n + i] = fh2[i, c]
+                DIAG[b, 3 * n + i] = fh1[i, c]
+                DIAG[b, 4 * n + i] = fh2[i, c]
             for i in range(n):
-                f = diag[3 * n + i] + diag[4 * n + i]
-                diag[5 * n + i] = f
-                diag[6 * n + i] -= f
-                d = diag[2 * n + i]
+                f = DIAG[b, 3 * n + i] + DIAG[b, 4 * n + i]
+                DIAG[b, 5 * n + i] = f
+                DIAG[b, 6 * n + i] -= f
+                d = DIAG[b, 2 * n + i]
                 if sw == 0:
                     s = 1.0 if d > 0.0 else (-1.0 if d < 0.0 else 0.0)
                 elif sw == 1:
-                    s = d / mu[i]
+                    s = d / MU[b, i]
                     if s > 1.0:
                         s = 1.0
                     elif s < -1.0:
                         s = -1.0
                 else:
-                    s = np.tanh(d / mu[i])
-                diag[7 * n + i] = -ksl[i] * s
-                diag[8 * n + i] = diag[6 * n + i] + diag[7 * n + i]
-                U[b, i] = diag[8 * n + i]
-            diag[9 * n] = np.sqrt(max(N2[ch, 0, c], 0.0))
-            diag[9 * n + 1] = np.sqrt(max(N2[ch, 1, c], 0.0))
+                    s = np.tanh(d / MU[b, i])
+                DIAG[b, 7 * n + i] = -KSL[b, i] * s
+                DIAG[b, 8 * n + i] = DIAG[b, 6 * n + i] + DIAG[b, 7 * n + i]
+                U[b, i] = DIAG[b, 8 * n + i]
+            DIAG[b, 9 * n] = np.sqrt(max(N2[ch, 0, c], 0.0))
+            DIAG[b, 9 * n + 1] = np.sqrt(max(N2[ch, 1, c], 0.0))
 
 
 # ------------------------------------------------------------------------------------ plant and integrator
@@ -423,6 +423,22 @@ def log_rows(row, Q, V, A, TAU, TD, didx, DIAG, LQ, LV, LA, LTAU, LTD, LDIAG):  
             LTD[b, row, i] = TD[d, i]
         for k in range(DIAG.shape[1]):
             LDIAG[b, row, k] = DIAG[b, k]
+
+
+@numba.njit(cache=True)
+def applied_torque(TAU, TD, didx, PP, OUT):  # pragma: no cover - compiled
+    """OUT[b] = sat(τ_b) + τ_d,b: the torque that enters f of eq. (6) (no friction), as ``np.clip`` + τ_d."""
+    for b in range(TAU.shape[0]):
+        d = didx[b]
+        for i in range(TAU.shape[1]):
+            t = TAU[b, i]
+            lim = PP[0, b, i]
+            if lim > 0.0:
+                if t > lim:
+                    t = lim
+                elif t < -lim:
+                    t = -lim
+            OUT[b, i] = t + TD[d, i]
 
 
 @numba.njit(cache=True)

@@ -10,8 +10,9 @@ operation done for the whole batch at once:
 * plant: one numba kernel for sat(τ) + τ_d − τ_f, then ABA by the route of
   :class:`~afcontrol.batch.dynamics.PlantBatch`;
 * integrator, logging and checks: numba kernels over the (B, n) state;
-* the lumped uncertainty f (eq. 6): one ``abaInParallel`` over every logged
-  row of every member after the run, as the single simulator does.
+* the lumped uncertainty f (eq. 6): ABA on the nominal model at each logged
+  row (lanes route), or one ``abaInParallel`` over every logged row of every
+  member after the run, as the single simulator does.
 
 Each member's result equals the single simulator's to about 1e-12 (ABA
 conventions and rounding, see :mod:`afcontrol.batch.dynamics` and
@@ -25,13 +26,14 @@ thread stalls every call.
 
 Memory: the logs take about 8 · K · B · (6n + D) bytes (K logged rows, D the
 controller's diagnostics size); use ``timing.log_every`` for long runs. The
-results' arrays are views of these logs (one block per batch, never copied:
-on this kind of machine first-touch page faults cost about 3 µs per KB, as
-much as the simulation itself); t, q_d, v_d, a_d are shared, read-only.
+results' arrays are views of these logs (one block per batch, never copied,
+mapped in one call: see :func:`prefaulted_zeros`); t, q_d, v_d, a_d are
+shared, read-only.
 """
 
 from __future__ import annotations
 
+import mmap
 import time
 
 import numpy as np
@@ -43,6 +45,23 @@ from afcontrol.batch.dynamics import PlantBatch
 from afcontrol.errors import SimulationError
 from afcontrol.simulation.result import Result
 from afcontrol.simulation.simulator import _CHUNK, INTEGRATORS, Timing, _versions
+
+
+def prefaulted_zeros(shape) -> np.ndarray:
+    """``np.zeros(shape)`` (float64) whose memory is mapped at once (``mmap`` with ``MAP_POPULATE``, Linux).
+
+    A fresh array's pages are otherwise mapped one fault at a time as they are
+    first written; in a virtual machine each fault is a trap to the
+    hypervisor, about 12 µs per 4 KB page here, and the batch's logs are
+    written once, row by row: populating them in one call is 6-8x cheaper.
+    Small arrays, and systems without ``MAP_POPULATE``, get plain ``np.zeros``.
+    """
+    size = int(np.prod(shape)) * 8
+    populate = getattr(mmap, "MAP_POPULATE", None)
+    if populate is None or size < (1 << 20):
+        return np.zeros(shape)
+    buf = mmap.mmap(-1, size, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | populate)
+    return np.frombuffer(buf, dtype=np.float64).reshape(shape)  # anonymous pages are zero
 
 
 def _initial(values, B: int, n: int, default: np.ndarray, what: str) -> np.ndarray:
@@ -130,10 +149,16 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
     # expensive: first-touch page faults; the logs are written once and never copied)
     t_log = np.zeros(K)
     LR = {k: np.zeros((K, n)) for k in ("q_d", "v_d", "a_d")}
-    LM = {k: np.zeros((B, K, n)) for k in ("q", "v", "a", "tau", "tau_d", "f")}
-    LDIAG = np.zeros((B, K, D))
+    LM = {k: prefaulted_zeros((B, K, n)) for k in ("q", "v", "a", "tau", "tau_d", "f")}
+    LDIAG = prefaulted_zeros((B, K, D))
     LQ, LV, LA, LTAU, LTD, LF = (LM[k] for k in ("q", "v", "a", "tau", "tau_d", "f"))
-    A1, A2, A3, A4, V2, V3, V4, QS, TT, TAUH = (np.zeros((B, n)) for _ in range(10))
+    A1, A2, A3, A4, V2, V3, V4, QS, TT, TAUH, APP, FA = (np.zeros((B, n)) for _ in range(12))
+    # f (eq. 6) needs ABA0 at each logged row: in the loop on the lanes route, else after the run (Pinocchio)
+    f_tree = None
+    if pb.route == "lanes":
+        from afcontrol.batch.aba import TreeModel
+
+        f_tree = TreeModel(robot.model, [robot.model] * B)
     bad = np.zeros(B, dtype=np.int64)
     active = np.ones(B, dtype=np.bool_)
     rows = np.full(B, -1)
@@ -170,6 +195,11 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
                 t_log[row] = t
                 LR["q_d"][row], LR["v_d"][row], LR["a_d"][row] = qd_c, vd, ad
                 bk.log_rows(row, Q, V, A1, TAUH, ts[0], didx, diag, LQ, LV, LA, LTAU, LTD, LDIAG)
+                if f_tree is not None:
+                    # f = q̈ − ABA0(q, q̇, sat(τ) + τ_d)   (eq. 6)
+                    bk.applied_torque(TAUH, ts[0], didx, PP, APP)
+                    f_tree.aba_into(Q, V, APP, FA)
+                    np.subtract(A1, FA, out=LF[:, row])
                 row += 1
             if rk4:
                 bk.rk4_stage(Q, V, A1, V, hh, hh, QS, V2, TAUH, ts[1], didx, PP, SM, SC, TT)
@@ -197,7 +227,8 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
             bar.update(k + 1 - bar.n)
     if bar is not None:
         bar.close()
-    _lumped_uncertainty(robot.model, LM, pb.PP, row)
+    if f_tree is None:
+        _lumped_uncertainty(robot.model, LM, pb.PP, row)
     wall = time.perf_counter() - start
     ctrl.write_back()
     rows[rows < 0] = row
@@ -220,9 +251,9 @@ def _lumped_uncertainty(nominal, LM, PP, K: int) -> None:
     def rows(name):  # (B·K, n), a view unless the run stopped early
         return np.ascontiguousarray(LM[name][:, :K]).reshape(B * K, n)
 
-    applied = np.zeros((B, K, n))
+    applied = prefaulted_zeros((B, K, n))
     bk.applied_torque_rows(LM["tau"][:, :K], LM["tau_d"][:, :K], PP, applied)
-    acc = np.zeros((B * K, n))
+    acc = prefaulted_zeros((B * K, n))
     pool = pin.ModelPool(nominal, 2)
     pin.abaInParallel(2, pool, rows("q").T, rows("v").T, applied.reshape(B * K, n).T, acc.T)
     np.subtract(LM["a"][:, :K], acc.reshape(B, K, n), out=LM["f"][:, :K])

@@ -20,7 +20,10 @@ explicit Euler over the control period: the torque at t_k uses θ(t_k), then
 θ(t_{k+1}) = θ(t_k) + η Δt F δᵀ.
 
 The whole step except the RNEA call is one numba kernel over a packed
-workspace (see :mod:`afcontrol.controllers.workspace`).
+workspace (see :mod:`afcontrol.controllers.workspace`). F1 and F2 take the
+same q with the same sets, so the kernel computes those normalized
+memberships once; each basis is then an outer product of Kronecker factors
+(:func:`afcontrol.fuzzy.kernels.outer_basis_into`).
 """
 
 from __future__ import annotations
@@ -32,10 +35,10 @@ import pinocchio as pin
 from afcontrol.controllers.base import Controller
 from afcontrol.controllers.gains import error_gains, positive_scalar
 from afcontrol.controllers.kernels import filtered_error, pd_acceleration
-from afcontrol.controllers.workspace import Workspace, f1, f2, f3, i1, i2
+from afcontrol.controllers.workspace import Workspace, f1, f2, f3, header, i1, i2
 from afcontrol.errors import GainError
 from afcontrol.fuzzy import GaussianSets, RuleBase
-from afcontrol.fuzzy.kernels import basis_into, estimate_adapt_into
+from afcontrol.fuzzy.kernels import estimate_adapt_into, normalized_into, outer_basis_into, outer_work_size
 
 SWITCHING = {"sign": 0, "sat": 1, "tanh": 2}
 QDD_SOURCES = {"reference": 0, "backward_difference": 1}
@@ -43,16 +46,21 @@ QD_SOURCES = {"measured": 0, "reference": 1}
 
 # float slots
 _ALPHA, _BETA, _P21, _P22, _KSL, _MU, _VPREV, _SCAL = range(8)
-_C1, _IW1, _C2, _IW2, _X1, _X2, _MU1, _MU2, _F1, _F2, _TH1, _TH2 = range(8, 20)
-_NF = 20
+_C1, _IW1, _C2, _IW2, _X1, _X2, _MU1, _MU2, _F1, _F2, _TH1, _TH2, _WORK, _DIAG = range(8, 22)
+_NF = 22
 # int slots (after the float slots)
-_NL1, _GI1, _GO1, _NL2, _GI2, _GO2, _FLAGS = range(_NF, _NF + 7)
+_NL1, _GI1, _GO1, _NL2, _GI2, _GO2, _FLAGS, _SHARE_Q = range(_NF, _NF + 8)
 
 
 @numba.njit(cache=True)
-def afc_step(qc, qdc, v, vd, ad, ws, iws, diag):
-    """One control step; writes diag = [e, ė, δ, f̂1, f̂2, f̂, u_al, u_sl, u, ‖θ1‖, ‖θ2‖]."""
+def afc_step(qc, qdc, v, vd, ad, ws):
+    """One control step on the packed workspace ws.
+
+    Writes diag = [e, ė, δ, f̂1, f̂2, f̂, u_al, u_sl, u, ‖θ1‖, ‖θ2‖] (a piece of ws) and updates θ1, θ2.
+    """
     n = qc.shape[0]
+    iws = header(ws)
+    diag = f1(ws, iws, _DIAG)
     e = diag[0:n]
     de = diag[n:2 * n]
     delta = diag[2 * n:3 * n]
@@ -92,8 +100,21 @@ def afc_step(qc, qdc, v, vd, ad, ws, iws, diag):
             x2[n + i] = (v[i] - vprev[i]) / scal[2]
         vprev[i] = v[i]
     flags[3] = 0
-    basis_into(x1, f2(ws, iws, _C1), f2(ws, iws, _IW1), i1(iws, _NL1), i2(iws, _GI1), f2(ws, iws, _MU1), F1)
-    basis_into(x2, f2(ws, iws, _C2), f2(ws, iws, _IW2), i1(iws, _NL2), i2(iws, _GI2), f2(ws, iws, _MU2), F2)
+    # normalized memberships (eq. 47); F1 and F2 see the same q: with the same q sets, computed once
+    c1, iw1, nl1, mu1 = f2(ws, iws, _C1), f2(ws, iws, _IW1), i1(iws, _NL1), f2(ws, iws, _MU1)
+    c2, iw2, nl2, mu2 = f2(ws, iws, _C2), f2(ws, iws, _IW2), i1(iws, _NL2), f2(ws, iws, _MU2)
+    normalized_into(x1, c1, iw1, nl1, mu1)
+    if i1(iws, _SHARE_Q)[0] == 1:
+        normalized_into(x2[n:], c2[n:], iw2[n:], nl2[n:], mu2[n:])
+        for j in range(n):
+            for l in range(mu1.shape[1]):
+                mu2[j, l] = mu1[j, l]
+    else:
+        normalized_into(x2, c2, iw2, nl2, mu2)
+    # the bases of eq. (17), a Kronecker product of the memberships
+    work = f1(ws, iws, _WORK)
+    outer_basis_into(mu1, i2(iws, _GI1), work, F1)
+    outer_basis_into(mu2, i2(iws, _GI2), work, F2)
     g1 = scal[0] if flags[2] == 1 else 0.0
     g2 = scal[1] if flags[2] == 1 else 0.0
     # f̂ with θ(t_k), then θ(t_{k+1}) = θ(t_k) + η Δt F δᵀ (eq. 37, explicit Euler), in one pass
@@ -217,6 +238,8 @@ class AdaptiveFuzzyController(Controller):
         self.P21 = self.P[n:, :n].copy()
         self.P22 = self.P[n:, n:].copy()
 
+        self._set_layout({"e": (n,), "de": (n,), "delta": (n,), "fhat1": (n,), "fhat2": (n,), "fhat": (n,),
+                          "u_al": (n,), "u_sl": (n,), "u": (n,), "theta1_norm": (), "theta2_norm": ()})
         w = Workspace()
         for name, val in (("alpha", self.alpha), ("beta", self.beta), ("P21", self.P21), ("P22", self.P22),
                           ("k_sl", self.k_sl), ("mu", mu_v), ("v_prev", np.zeros(n)),
@@ -226,23 +249,36 @@ class AdaptiveFuzzyController(Controller):
                           ("x1", np.zeros(2 * n)), ("x2", np.zeros(2 * n)),
                           ("mu1", self.rules1.make_scratch()), ("mu2", self.rules2.make_scratch()),
                           ("F1", self.rules1.zeros_basis()), ("F2", self.rules2.zeros_basis()),
-                          ("theta1", self.rules1.zeros_theta()), ("theta2", self.rules2.zeros_theta())):
+                          ("theta1", self.rules1.zeros_theta()), ("theta2", self.rules2.zeros_theta()),
+                          ("work", np.zeros(max(outer_work_size(r.max_levels, r.inputs_per_group)
+                                                for r in (self.rules1, self.rules2)))),
+                          ("diag", self.diag)):
             w.add_float(name, val)
         for name, val in (("nl1", self.rules1.nlev), ("gi1", self.rules1.group_inputs),
                           ("go1", self.rules1.group_outputs), ("nl2", self.rules2.nlev),
                           ("gi2", self.rules2.group_inputs), ("go2", self.rules2.group_outputs),
                           ("flags", [SWITCHING[switching], QDD_SOURCES[qdd_source], int(self.adapt), 1,
-                                     QD_SOURCES[qd_source]])):
+                                     QD_SOURCES[qd_source]]),
+                          ("share_q", [int(self._same_q_sets())])):
             w.add_int(name, val)
         self._w = w.build()
+        self._ws = w.ws  # the kernel's only buffer argument
         self.theta1 = w.view("theta1")
         self.theta2 = w.view("theta2")
         self.F1 = w.view("F1")
         self.F2 = w.view("F2")
         self._flags = w.view("flags")
-        self._set_layout({"e": (n,), "de": (n,), "delta": (n,), "fhat1": (n,), "fhat2": (n,), "fhat": (n,),
-                          "u_al": (n,), "u_sl": (n,), "u": (n,), "theta1_norm": (), "theta2_norm": ()})
+        self.diag = w.view("diag")  # written by the kernel in place
         self._u = self.diag[8 * n:9 * n]
+        self._model = robot.model
+        self._vs = robot.is_vector_space
+
+    def _same_q_sets(self) -> bool:
+        """Whether F1 and F2 use the same sets on their q half (then the kernel computes those memberships once)."""
+        n, r1, r2 = self.n, self.rules1, self.rules2
+        return (r1.max_levels == r2.max_levels and np.array_equal(r1.nlev[:n], r2.nlev[:n])
+                and np.array_equal(r1.centres[:n], r2.centres[:n])
+                and np.array_equal(r1.inv_widths[:n], r2.inv_widths[:n]))
 
     def reset(self) -> None:
         """θ(0) = 0 (the paper), no previous velocity."""
@@ -253,10 +289,13 @@ class AdaptiveFuzzyController(Controller):
         self.diag[:] = 0.0
 
     def compute(self, t, q, v, q_d, v_d, a_d):
-        qc, qdc = self._coords(q, q_d)
-        afc_step(qc, qdc, v, v_d, a_d, self._w.ws, self._w.iws, self.diag)
-        self.tau = pin.rnea(self.robot.model, self._data, q, v, self._u)
-        return self.tau
+        if self._vs:  # joint coordinates are q itself
+            afc_step(q, q_d, v, v_d, a_d, self._ws)
+        else:
+            qc, qdc = self._coords(q, q_d)
+            afc_step(qc, qdc, v, v_d, a_d, self._ws)
+        tau = self.tau = pin.rnea(self._model, self._data, q, v, self._u)  # τ = h0 + M0 u, the one RNEA
+        return tau
 
     def params(self) -> dict:
         return {"alpha": self.alpha.tolist(), "beta": self.beta.tolist(), "Q": self.Q.tolist(),

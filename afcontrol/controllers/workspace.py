@@ -1,25 +1,34 @@
-"""Pack many small arrays into one float and one int buffer for a numba kernel.
+"""Pack many small arrays into one buffer for a numba kernel.
 
-Calling a numba function costs about 55 ns per array argument; a controller
-step that needs twenty arrays would spend more on the call than on the
-arithmetic. :class:`Workspace` lays every array out in one float64 buffer
-(``ws``) and one int64 buffer (``iws``) whose header holds each piece's
-(offset, d0, d1, d2). The kernel fetches pieces with :func:`f1`, :func:`f2`,
-:func:`f3`, :func:`i1`, :func:`i2` (slot k = order of addition), and Python
-keeps writable views of the same memory.
+Calling a numba function costs about 60-80 ns per array argument; a
+controller step that needs twenty arrays would spend more on the call than on
+the arithmetic. :class:`Workspace` lays every array out in ONE 8-byte-word
+buffer, seen as float64 (``ws``) and as int64 (``iws``, the same memory),
+whose header holds each piece's (offset, d0, d1, d2) in words. The kernel
+takes ``ws`` alone, gets ``iws = header(ws)``, and fetches pieces
+with :func:`f1`, :func:`f2`, :func:`f3` (float) and :func:`i1`, :func:`i2`
+(int) by slot (k = order of addition, float pieces first, then int pieces);
+Python keeps writable views of the same memory.
+
+The pieces are :func:`borrowed_view` s of the buffer, not slices and
+reshapes of it, which would each cost an atomic reference count (see there).
 """
 
 from __future__ import annotations
 
 import numba
 import numpy as np
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
+from numba.np.arrayobj import make_array, populate_array
 
 
 class Workspace:
-    """Builder of the packed buffers.
+    """Builder of the packed buffer.
 
     Usage: ``w = Workspace(); w.add_float("alpha", a); ...; w.build()``; then
-    ``w.ws``, ``w.iws`` and ``w.view(name)``.
+    ``w.ws`` (pass it to the kernel), ``w.iws`` and ``w.view(name)``.
     """
 
     def __init__(self):
@@ -33,31 +42,24 @@ class Workspace:
         return len(self._floats) - 1
 
     def add_int(self, name: str, value) -> int:
-        """Add an int piece (up to 2-D); returns its slot."""
+        """Add an int piece (up to 2-D); its slot is the number of float pieces plus the returned index."""
         self._ints.append((name, np.asarray(value, dtype=np.int64)))
         return len(self._ints) - 1
 
     def build(self) -> "Workspace":
+        """Allocate the buffer and copy every piece in: header, float pieces, int pieces."""
         nf, ni = len(self._floats), len(self._ints)
-        header = 4 * (nf + ni)
-        sizes_f = [a.size for _, a in self._floats]
-        sizes_i = [a.size for _, a in self._ints]
-        self.ws = np.zeros(max(1, sum(sizes_f)))
-        self.iws = np.zeros(header + sum(sizes_i), dtype=np.int64)
-        off = 0
-        for k, (name, a) in enumerate(self._floats):
-            dims = (list(a.shape) + [1, 1, 1])[:3] if a.ndim else [1, 1, 1]
-            self.iws[4 * k: 4 * k + 4] = [off, *dims]
-            self.ws[off:off + a.size] = a.ravel()
-            self._views[name] = self.ws[off:off + a.size].reshape(a.shape)
-            off += a.size
-        off = header
-        for k, (name, a) in enumerate(self._ints):
-            slot = nf + k
+        pieces = [(k, name, a, np.float64) for k, (name, a) in enumerate(self._floats)]
+        pieces += [(nf + k, name, a, np.int64) for k, (name, a) in enumerate(self._ints)]
+        self.iws = np.zeros(4 * (nf + ni) + sum(a.size for _, _, a, _ in pieces), dtype=np.int64)
+        self.ws = self.iws.view(np.float64)
+        off = 4 * (nf + ni)
+        for slot, name, a, dtype in pieces:
             dims = (list(a.shape) + [1, 1, 1])[:3] if a.ndim else [1, 1, 1]
             self.iws[4 * slot: 4 * slot + 4] = [off, *dims]
-            self.iws[off:off + a.size] = a.ravel()
-            self._views[name] = self.iws[off:off + a.size].reshape(a.shape)
+            buf = self.ws if dtype is np.float64 else self.iws
+            buf[off:off + a.size] = a.ravel()
+            self._views[name] = buf[off:off + a.size].reshape(a.shape)
             off += a.size
         self.n_float_slots = nf
         return self
@@ -67,38 +69,68 @@ class Workspace:
         return self._views[name]
 
 
+@intrinsic
+def borrowed_view(typingctx, buf, offset, shape, dtype):
+    """The words ``buf[offset : offset + prod(shape)]`` as a C-contiguous ``shape`` array of ``dtype``.
+
+    For numba code only. ``buf`` is a 1-D C-contiguous array of 8-byte words, ``dtype`` an 8-byte
+    numba/numpy scalar type (float64 or int64). The view holds NO reference
+    to ``buf`` (its meminfo is null): it is valid while ``buf`` is, i.e. inside
+    the kernel that received ``buf``, and must not be returned or stored. In
+    exchange it costs nothing: numba's slices and reshapes of ``buf`` would
+    each take an atomic reference count (and reshape a C helper call), about
+    a third of the adaptive fuzzy step on the 2-link arm. No bounds check.
+    """
+    if not (isinstance(buf, types.Array) and buf.ndim == 1 and buf.layout == "C" and buf.dtype.bitwidth == 64
+            and isinstance(offset, types.Integer) and isinstance(shape, types.UniTuple)
+            and isinstance(shape.dtype, types.Integer) and isinstance(dtype, types.NumberClass)
+            and dtype.instance_type.bitwidth == 64):
+        return None
+    nd = shape.count
+    retty = types.Array(dtype.instance_type, nd, "C")
+
+    def codegen(context, builder, sig, args):
+        src = make_array(sig.args[0])(context, builder, args[0])
+        out = make_array(sig.return_type)(context, builder)
+        start = builder.gep(src.data, [context.cast(builder, args[1], sig.args[1], types.intp)])
+        dims = [context.cast(builder, d, sig.args[2].dtype, types.intp)
+                for d in cgutils.unpack_tuple(builder, args[2], nd)]
+        strides = [src.itemsize]  # C order: the last axis moves by one word
+        for d in dims[:0:-1]:
+            strides.insert(0, builder.mul(strides[0], d))
+        populate_array(out, data=builder.bitcast(start, out.data.type), shape=dims, strides=strides,
+                       itemsize=src.itemsize, meminfo=None, parent=None)
+        return out._getvalue()
+
+    return retty(buf, offset, shape, dtype), codegen
+
+
+@numba.njit(cache=True, inline="always")
+def header(ws):
+    """The whole buffer as int64 words (the header and the int pieces), a borrowed view."""
+    return borrowed_view(ws, 0, (ws.shape[0],), np.int64)
+
+
 @numba.njit(cache=True, inline="always")
 def f1(ws, iws, k):
-    o = iws[4 * k]
-    return ws[o:o + iws[4 * k + 1]]
+    return borrowed_view(ws, iws[4 * k], (iws[4 * k + 1],), np.float64)
 
 
 @numba.njit(cache=True, inline="always")
 def f2(ws, iws, k):
-    o = iws[4 * k]
-    d0 = iws[4 * k + 1]
-    d1 = iws[4 * k + 2]
-    return ws[o:o + d0 * d1].reshape((d0, d1))
+    return borrowed_view(ws, iws[4 * k], (iws[4 * k + 1], iws[4 * k + 2]), np.float64)
 
 
 @numba.njit(cache=True, inline="always")
 def f3(ws, iws, k):
-    o = iws[4 * k]
-    d0 = iws[4 * k + 1]
-    d1 = iws[4 * k + 2]
-    d2 = iws[4 * k + 3]
-    return ws[o:o + d0 * d1 * d2].reshape((d0, d1, d2))
+    return borrowed_view(ws, iws[4 * k], (iws[4 * k + 1], iws[4 * k + 2], iws[4 * k + 3]), np.float64)
 
 
 @numba.njit(cache=True, inline="always")
 def i1(iws, k):
-    o = iws[4 * k]
-    return iws[o:o + iws[4 * k + 1]]
+    return borrowed_view(iws, iws[4 * k], (iws[4 * k + 1],), np.int64)
 
 
 @numba.njit(cache=True, inline="always")
 def i2(iws, k):
-    o = iws[4 * k]
-    d0 = iws[4 * k + 1]
-    d1 = iws[4 * k + 2]
-    return iws[o:o + d0 * d1].reshape((d0, d1))
+    return borrowed_view(iws, iws[4 * k], (iws[4 * k + 1], iws[4 * k + 2]), np.int64)

@@ -1,9 +1,11 @@
 """Numba kernels of the fuzzy approximators (paper eqs. 17, 20, 37, 47).
 
-Every function is ``@numba.njit(cache=True)``, works on preallocated arrays and
-allocates nothing, so it can be called from Python and from inside another
-njit function (a controller's step). The array arguments are the padded
-rule-base layout of :class:`afcontrol.fuzzy.rulebase.RuleBase`:
+Every kernel is ``@numba.njit(cache=True)``, works on preallocated arrays and
+allocates nothing (except :func:`estimate_adapt_into` for more than two weight
+columns), so it can be called from Python and from inside another njit
+function (a controller's step); :func:`outer_work_size` is a plain helper. The
+array arguments are the padded rule-base layout of
+:class:`afcontrol.fuzzy.rulebase.RuleBase`:
 
 * ``centres``, ``inv_widths``: (J, Lmax) float64, input j's sets in the first
   ``nlev[j]`` columns (the padding is never read);
@@ -24,7 +26,8 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["adapt_into", "basis_into", "estimate_adapt_into", "estimate_into", "normalized_into"]
+__all__ = ["adapt_into", "basis_into", "estimate_adapt_into", "estimate_into", "kron_into", "normalized_into",
+           "outer_basis_into", "outer_work_size"]
 
 
 @numba.njit(cache=True)
@@ -87,6 +90,33 @@ def normalized_into(x, centres, inv_widths, nlev, mu):  # pragma: no cover - com
             mu[j, l] = 0.0
 
 
+@numba.njit(cache=True, inline="always")
+def kron_into(mu, inputs, out):  # pragma: no cover - compiled
+    """``out[:Lmax**k] = μ̄_{inputs[0]} ⊗ ... ⊗ μ̄_{inputs[k-1]}`` (np.kron order) over the padded level axis.
+
+    Args:
+        mu: Normalized memberships, shape (J, Lmax) (see :func:`normalized_into`).
+        inputs: The k inputs, shape (k,), int64 (k = 0 gives ``out[0] = 1``).
+        out: Output, at least Lmax**k entries; the first Lmax**k are overwritten.
+
+    Returns:
+        Lmax**k, the number of entries written.
+    """
+    lmax = mu.shape[1]
+    out[0] = 1.0
+    size = 1
+    for t in range(inputs.shape[0]):
+        j = inputs[t]
+        # Expand in place, from the back: entry idx moves to idx*lmax + l >= idx.
+        for idx in range(size - 1, -1, -1):
+            val = out[idx]
+            base = idx * lmax
+            for l in range(lmax - 1, -1, -1):
+                out[base + l] = val * mu[j, l]
+        size *= lmax
+    return size
+
+
 @numba.njit(cache=True)
 def basis_into(x, centres, inv_widths, nlev, group_inputs, mu_scratch, out):  # pragma: no cover
     """Fuzzy basis of every rule group, eq. (17), as a Kronecker product.
@@ -106,21 +136,55 @@ def basis_into(x, centres, inv_widths, nlev, group_inputs, mu_scratch, out):  # 
         out: Output, shape (G, Lmax**k), overwritten.
     """
     normalized_into(x, centres, inv_widths, nlev, mu_scratch)
-    lmax = mu_scratch.shape[1]
-    n_groups = group_inputs.shape[0]
+    for g in range(group_inputs.shape[0]):
+        kron_into(mu_scratch, group_inputs[g], out[g])
+
+
+def outer_work_size(lmax: int, k: int) -> int:
+    """Length of the ``work`` scratch of :func:`outer_basis_into` for groups of k inputs with Lmax levels."""
+    return lmax ** (k // 2) + lmax ** (k - k // 2)
+
+
+@numba.njit(cache=True, inline="always")
+def _outer_into(a, na, b, nb, row):  # pragma: no cover - compiled
+    """``row[ia·nb + ib] = a[ia] · b[ib]``: the Kronecker product of two vectors, the inner loop contiguous."""
+    for ia in range(na):
+        fa = a[ia]
+        base = ia * nb
+        for ib in range(nb):
+            row[base + ib] = fa * b[ib]
+
+
+@numba.njit(cache=True)
+def outer_basis_into(mu, group_inputs, work, out):  # pragma: no cover - compiled
+    """Fuzzy basis of every rule group, eq. (17), from the normalized memberships, as an outer product.
+
+    With ``h = k // 2``, ``a = μ̄_{j_1} ⊗ ... ⊗ μ̄_{j_h}`` and
+    ``b = μ̄_{j_{h+1}} ⊗ ... ⊗ μ̄_{j_k}``, ``out[g] = a ⊗ b``: the entries of
+    :func:`basis_into` (np.kron order), each the product of the same k
+    memberships, grouped as (first h)·(last k − h); for k = 2 (per_joint) that
+    is the same product, for larger k it may differ in the last bit. The
+    inner loop runs over the Lmax**(k−h) entries of b, contiguously (25 for the
+    paper's full grid).
+
+    Args:
+        mu: Normalized memberships, shape (J, Lmax), from :func:`normalized_into`.
+        group_inputs: Shape (G, k), int64.
+        work: Scratch, at least :func:`outer_work_size` (Lmax, k) entries
+            (unused when k = 2).
+        out: Output, shape (G, Lmax**k), overwritten.
+    """
     k = group_inputs.shape[1]
-    for g in range(n_groups):
-        out[g, 0] = 1.0
-        size = 1
-        for t in range(k):
-            j = group_inputs[g, t]
-            # Expand in place, from the back: entry idx moves to idx*lmax + l >= idx.
-            for idx in range(size - 1, -1, -1):
-                val = out[g, idx]
-                base = idx * lmax
-                for l in range(lmax - 1, -1, -1):
-                    out[g, base + l] = val * mu_scratch[j, l]
-            size *= lmax
+    h = k // 2
+    lmax = mu.shape[1]
+    for g in range(group_inputs.shape[0]):
+        if k == 2:  # per_joint: a and b are two rows of mu
+            _outer_into(mu[group_inputs[g, 0]], lmax, mu[group_inputs[g, 1]], lmax, out[g])
+        else:
+            na = kron_into(mu, group_inputs[g, :h], work)
+            b = work[na:]
+            nb = kron_into(mu, group_inputs[g, h:], b)
+            _outer_into(work, na, b, nb, out[g])
 
 
 @numba.njit(cache=True)
@@ -180,7 +244,9 @@ def estimate_adapt_into(theta, F, group_outputs, delta, gain, fhat):  # pragma: 
     Equivalent to :func:`estimate_into` followed by :func:`adapt_into`, but θ is
     read once, in memory order. The sums may be reassociated (vectorized), so
     f̂ can differ from the plain loop in the last bits; the update of each θ
-    entry is exact. ``gain = 0`` leaves θ unchanged.
+    entry is exact. ``gain = 0`` leaves θ unchanged. Weights with m = 1 column
+    (per_joint) or m = 2 (the paper's two-joint full grid) have their own
+    loops, the accumulators in registers; other m use two small scratch arrays.
 
     Args:
         theta: Weights, shape (G, R, m), updated in place.
@@ -196,6 +262,42 @@ def estimate_adapt_into(theta, F, group_outputs, delta, gain, fhat):  # pragma: 
     n_rules = theta.shape[1]
     m = theta.shape[2]
     sq = 0.0
+    if m == 1:
+        for g in range(n_groups):
+            o = group_outputs[g, 0]
+            gd = gain * delta[o]
+            acc = 0.0
+            for r in range(n_rules):
+                f = F[g, r]
+                th = theta[g, r, 0]
+                acc += th * f
+                th += gd * f
+                theta[g, r, 0] = th
+                sq += th * th
+            fhat[o] += acc
+        return np.sqrt(sq)
+    if m == 2:
+        for g in range(n_groups):
+            o0 = group_outputs[g, 0]
+            o1 = group_outputs[g, 1]
+            gd0 = gain * delta[o0]
+            gd1 = gain * delta[o1]
+            acc0 = 0.0
+            acc1 = 0.0
+            for r in range(n_rules):
+                f = F[g, r]
+                th0 = theta[g, r, 0]
+                th1 = theta[g, r, 1]
+                acc0 += th0 * f
+                acc1 += th1 * f
+                th0 += gd0 * f
+                th1 += gd1 * f
+                theta[g, r, 0] = th0
+                theta[g, r, 1] = th1
+                sq += th0 * th0 + th1 * th1
+            fhat[o0] += acc0
+            fhat[o1] += acc1
+        return np.sqrt(sq)
     gd = np.empty(m)
     acc = np.empty(m)
     for g in range(n_groups):

@@ -5,7 +5,10 @@ mutated) and owns its own ``pin.Data``. Its forward dynamics is
 
     q̈ = M(q)⁻¹ (sat(τ) + τ_d − h(q, q̇) − τ_f(q̇))      (paper eq. 1, with friction)
 
-computed by Pinocchio's ABA.
+computed by Pinocchio's ABA: the total torque sat(τ) + τ_d − τ_f(q̇) joint by
+joint (:func:`joint_torque`), then ``pin.aba(plant.model, plant.data, q, q̇,
+total)``. The simulator does exactly that in its own fused kernels, with the
+parameters :attr:`Plant.torque_limit` and :attr:`Plant.friction`.
 """
 
 from __future__ import annotations
@@ -20,23 +23,27 @@ from afcontrol.plant.friction import Friction
 from afcontrol.plant.parameters import Payload, check_physical
 
 
+@numba.njit(cache=True, inline="always")
+def joint_torque(tau, tau_d, v, limit, viscous, coulomb, smoothing):
+    """sat(τ) + τ_d − b q̇ − c s(q̇) for one joint (N·m); ``limit <= 0`` means no limit."""
+    t = tau
+    if limit > 0.0:
+        if t > limit:
+            t = limit
+        elif t < -limit:
+            t = -limit
+    if smoothing > 0.0:
+        s = np.tanh(v / smoothing)
+    else:
+        s = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+    return t + tau_d - viscous * v - coulomb * s
+
+
 @numba.njit(cache=True)
 def total_torque_into(tau, tau_d, v, limit, viscous, coulomb, smoothing, out):
     """out = sat(τ) + τ_d − b q̇ − c s(q̇) (all (n,), N·m); limit <= 0 entries mean no limit."""
     for i in range(tau.shape[0]):
-        t = tau[i]
-        lim = limit[i]
-        if lim > 0.0:
-            if t > lim:
-                t = lim
-            elif t < -lim:
-                t = -lim
-        vi = v[i]
-        if smoothing > 0.0:
-            s = np.tanh(vi / smoothing)
-        else:
-            s = 1.0 if vi > 0.0 else (-1.0 if vi < 0.0 else 0.0)
-        out[i] = t + tau_d[i] - viscous[i] * vi - coulomb[i] * s
+        out[i] = joint_torque(tau[i], tau_d[i], v[i], limit[i], viscous[i], coulomb[i], smoothing)
 
 
 class Plant:

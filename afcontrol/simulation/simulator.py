@@ -5,6 +5,11 @@ controller runs every ``dt_control`` (an integer multiple of ``dt_sim``) and
 its torque is held in between. The disturbance is evaluated at the
 integrator's stage times. The run returns a :class:`Result`; a non-finite or
 runaway state stops it with a message, keeping what was computed.
+
+Each plant evaluation is one ``pin.aba`` call on the plant's own model and
+data plus one numba kernel (:mod:`afcontrol.simulation.kernels`) that takes
+the acceleration, advances the integrator and leaves the plant's total torque
+sat(τ) + τ_d − τ_f(q̇) for the next evaluation.
 """
 
 from __future__ import annotations
@@ -18,12 +23,13 @@ import numpy as np
 import pinocchio as pin
 
 from afcontrol.errors import SimulationError
-from afcontrol.simulation.kernels import (axpy_into, copy_checked, euler_update_checked, log_row, rk4_combine,
-                                          rk4_increment, state_bad)
+from afcontrol.simulation import kernels as sk
+from afcontrol.simulation.kernels import begin_period, euler_stage, log_step, rk4_stage, state_bad
 from afcontrol.simulation.result import JOINT_FIELDS, Result
 
 INTEGRATORS = ("rk4", "euler")
 _CHUNK = 2048  # control steps per disturbance table
+_Q_LIMIT = 1e6  # a configuration entry beyond ±1e6 counts as diverged ("not finite")
 
 
 def _is_real(x) -> bool:
@@ -129,24 +135,31 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
     if v.shape != (n,) or not np.all(np.isfinite(v)):
         raise SimulationError(f"v0 must be {n} finite joint velocities, got {np.asarray(v0).tolist()}")
 
-    # logs: one (K, 9n) table in JOINT_FIELDS order (f is filled after the run)
-    LOG = np.zeros((K, 9 * n))
+    # state: the velocity-sized rows of S (see afcontrol.simulation.kernels), q in S on a vector space
+    S = np.zeros((sk.N_ROWS, n))
+    qd_c, vd, ad = S[sk.QD], S[sk.VD], S[sk.AD]
+    S[sk.V] = v
+    v, v2, v3, v4, tot, dq = S[sk.V], S[sk.V2], S[sk.V3], S[sk.V4], S[sk.TOT], S[sk.DQ]
+    if vs:
+        S[sk.Q] = q
+        q, qs = S[sk.Q], S[sk.QS]
+    else:
+        qs = q.copy()
+    S[sk.LIMIT], S[sk.VISCOUS], S[sk.COULOMB] = plant.torque_limit, plant.friction.viscous, plant.friction.coulomb
+    S[sk.SMOOTHING], S[sk.H], S[sk.VECTOR_SPACE] = plant.friction.smoothing, h, float(vs)
+    S[sk.V_LIMIT], S[sk.Q_LIMIT] = runaway_velocity, _Q_LIMIT
+    # logs: one (K, 9n + D + 1) table: JOINT_FIELDS (f is filled after the run), the controller's diag, t
+    D = controller.diag.size
+    LOG = np.zeros((K, 9 * n + D + 1))
     QCFG = None if vs else np.zeros((K, nq))
-    t_log = np.zeros(K)
-    diag_log = np.zeros((K, controller.diag.size))
-    # scratch
-    a1, a2, a3, a4 = (np.zeros(n) for _ in range(4))
-    v2, v3, v4 = (np.zeros(n) for _ in range(3))
-    qs = np.zeros(nq)
-    dq = np.zeros(n)
-    tau_hold = np.zeros(n)
     nominal = robot.model
     events: list[str] = []
 
     plant.reset()
     controller.reset()
-    accel = plant.acceleration_into
-    accel_view = plant.acceleration_view
+    # each plant evaluation: its ABA on the total torque the previous kernel left in S[TOT]
+    aba, pmodel, pdata = pin.aba, plant.model, plant.data
+    integrate = pin.integrate
     compute = controller.compute
     evaluate = trajectory.evaluate_into
     cdiag = controller.diag
@@ -161,61 +174,53 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
     for k in range(N):
         t = k * dtc
         kk = k % _CHUNK
-        if kk == 0:
-            table = _disturbance_table(plant, t, min(_CHUNK, N - k), n_sub, h)
+        if kk == 0:  # τ_d at the stage times, row 3 (kk n_sub + s) + c for times t + (s + c/2) h
+            table = _disturbance_table(plant, t, min(_CHUNK, N - k), n_sub, h).reshape(-1, n)
         if next_event <= t + 1e-12:
             events.extend(plant.apply_events(t + 1e-12))
             next_event = plant.next_event_time
         evaluate(t, qd_c, vd, ad)
         qd = qd_c if vs else robot.configuration(qd_c)
-        bad = copy_checked(compute(t, q, v, qd, vd, ad), tau_hold)
+        r = 3 * n_sub * kk
+        bad = begin_period(compute(t, q, v, qd, vd, ad), S, table, r)
         if bad >= 0:
             message = f"controller returned a non-finite torque at t = {t:.4f} s on joint {names[bad]!r}"
             success = False
             break
-        bad = -1
         for s in range(n_sub):
-            td = table[kk, s]
-            if rk4 or not vs:
-                accel(q, v, tau_hold, td[0], a1)
-                acc = a1
-            else:
-                acc = accel_view(q, v, tau_hold, td[0])
+            r = 3 * (n_sub * kk + s)
+            r_next = r + 3 if s + 1 < n_sub else -1
+            acc = aba(pmodel, pdata, q, v, tot)
             if s == 0 and k % log_every == 0:
                 if vs:
-                    log_row(LOG, row, q, v, acc, qd_c, vd, ad, tau_hold, td[0])
+                    log_step(LOG, row, t, q, acc, S, table, r, cdiag)
                 else:
                     # coordinates q_d + (q ⊖ q_d): q stays next to q_d across the ±π wrap of continuous joints
-                    log_row(LOG, row, qd_c + pin.difference(nominal, qd, q), v, acc, qd_c, vd, ad, tau_hold, td[0])
+                    log_step(LOG, row, t, qd_c + pin.difference(nominal, qd, q), acc, S, table, r, cdiag)
                     QCFG[row] = q
-                t_log[row] = t
-                diag_log[row] = cdiag
                 row += 1
             if rk4:
-                axpy_into(v, 0.5 * h, a1, v2)
-                _stage(q, 0.5 * h, v, qs, nominal, vs)
-                accel(qs, v2, tau_hold, td[1], a2)
-                axpy_into(v, 0.5 * h, a2, v3)
-                _stage(q, 0.5 * h, v2, qs, nominal, vs)
-                accel(qs, v3, tau_hold, td[1], a3)
-                axpy_into(v, h, a3, v4)
-                _stage(q, h, v3, qs, nominal, vs)
-                accel(qs, v4, tau_hold, td[2], a4)
-                if vs:
-                    rk4_combine(q, v, v2, v3, v4, a1, a2, a3, a4, h)
-                else:
-                    rk4_increment(v, v2, v3, v4, a1, a2, a3, a4, h, dq)
-                    q[:] = pin.integrate(nominal, q, dq)
-            elif vs:
-                bad = euler_update_checked(q, v, acc, h, runaway_velocity, 1e6)
+                rk4_stage(1, acc, S, table, r + 1)
+                if not vs:
+                    qs[:] = integrate(nominal, q, dq)
+                rk4_stage(2, aba(pmodel, pdata, qs, v2, tot), S, table, r + 1)
+                if not vs:
+                    qs[:] = integrate(nominal, q, dq)
+                rk4_stage(3, aba(pmodel, pdata, qs, v3, tot), S, table, r + 2)
+                if not vs:
+                    qs[:] = integrate(nominal, q, dq)
+                bad = rk4_stage(4, aba(pmodel, pdata, qs, v4, tot), S, table, r_next)
+                if not vs:
+                    q[:] = integrate(nominal, q, dq)
+            else:
+                bad = euler_stage(acc, S, table, r_next)
                 if bad >= 0:
                     break
-            else:
-                axpy_into(v, h, a1, v)
-                q[:] = pin.integrate(nominal, q, h * v)
+                if not vs:
+                    q[:] = integrate(nominal, q, dq)
         k_done = k + 1
-        if rk4 or not vs:
-            bad = state_bad(q, v, runaway_velocity, 1e6)
+        if not vs:
+            bad = state_bad(q, v, runaway_velocity, _Q_LIMIT)
         if bad >= 0:
             t_end = (k + 1) * dtc
             if bad < n:
@@ -259,12 +264,13 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
         "diag_layout": {key: [off, list(shape)] for key, (off, shape) in controller.diag_layout.items()},
     }
     meta.update(metadata or {})
+    diag_log = LOG[:, 9 * n:9 * n + D].copy()  # row blocks: one pass; the diagnostics are views of it
     diagnostics = {}
     for key, (off, shape) in controller.diag_layout.items():
         size = int(np.prod(shape)) if shape else 1
-        diagnostics[key] = diag_log[:row, off:off + size].reshape((row, *shape))
+        diagnostics[key] = diag_log[:, off:off + size].reshape((row, *shape))
     fields = {name: np.ascontiguousarray(LOG[:, i * n:(i + 1) * n]) for i, name in enumerate(JOINT_FIELDS)}
-    return Result(t=t_log[:row].copy(), **fields, diagnostics=diagnostics,
+    return Result(t=LOG[:, 9 * n + D].copy(), **fields, diagnostics=diagnostics,
                   joint_names=names, success=success, message=message, metadata=meta)
 
 
@@ -275,13 +281,6 @@ def _joint_of_q(model, iq: int) -> int:
         if jm.idx_q <= iq < jm.idx_q + jm.nq:
             return j - 1
     return model.njoints - 2
-
-
-def _stage(q, c, vel, out, model, vs):
-    if vs:
-        axpy_into(q, c, vel, out)
-    else:
-        out[:] = pin.integrate(model, q, c * vel)
 
 
 def _lumped_uncertainty(LOG, qcfg, plant, nominal, n) -> None:

@@ -12,8 +12,9 @@ Both yield ``(task index, result)`` as tasks finish, in completion order.
 from __future__ import annotations
 
 import os
+import time
 
-from afcontrol.errors import ConfigError
+from afcontrol.errors import ConfigError, SimulationError
 
 
 class LocalEngine:
@@ -44,14 +45,22 @@ class LocalEngine:
         self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=warm_up,
                                             initargs=(warm, ready))
         self.description = f"{self.workers} local worker process{'es' if self.workers != 1 else ''}"
-        try:
-            for _ in range(self.workers):  # the pool starts a process per submission, up to max_workers
-                self._pool.submit(idle)
-            for _ in range(self.workers):
-                ready.get(timeout=timeout)
-        except queue.Empty:
-            self._pool.shutdown(wait=False, cancel_futures=True)
-            raise ConfigError(f"the {self.description} did not start within {timeout:g} s") from None
+        # the pool starts a process per submission, up to max_workers; each reports once warmed up
+        probes = [self._pool.submit(idle) for _ in range(self.workers)]
+        started, deadline = 0, time.monotonic() + timeout
+        while started < self.workers:
+            try:
+                ready.get(timeout=0.2)
+                started += 1
+                continue
+            except queue.Empty:
+                pass
+            failed = [f for f in probes if f.done() and f.exception() is not None]
+            if failed or time.monotonic() > deadline:
+                self._pool.shutdown(wait=False, cancel_futures=True)
+                why = f": {type(failed[0].exception()).__name__}: {failed[0].exception()}" if failed else \
+                    f" within {timeout:g} s"
+                raise SimulationError(f"the {self.description} did not start{why}") from None
 
     def run(self, fn, tasks):
         """Submit ``fn(*args)`` for each args tuple; yield (index, result) as they finish."""

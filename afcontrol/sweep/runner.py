@@ -108,9 +108,12 @@ def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | N
         if engine is not None:
             engine.close(cancel=True)
         raise ConfigError(f"cannot write the sweep's output folder {str(out)!r}: {exc}") from None
-    where = engine.description if engine else "nothing to run"
-    echo(f"sweep {sweep.name}: {total} runs ({sweep.shape()}); {done_before} already done, running "
-         f"{len(pending)} on {where}")
+    where = engine.description if engine else ""
+    if pending:
+        echo(f"sweep {sweep.name}: {total} runs ({sweep.shape()}); {done_before} already done, running "
+             f"{len(pending)} on {where}")
+    else:
+        echo(f"sweep {sweep.name}: {total} runs ({sweep.shape()}); all {total} already done")
 
     ran = failed = steps = 0
     start = time.perf_counter()

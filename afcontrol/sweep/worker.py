@@ -165,15 +165,15 @@ def warm_up(p: dict | None = None, ready=None) -> None:
     """
     import copy
 
-    from afcontrol.scenario import build, run_setup, scenario_from_dict
-
     if p is not None:
         try:
+            from afcontrol.scenario import build, run_setup, scenario_from_dict
+
             data = copy.deepcopy(p["scenario"])
             timing = data.setdefault("timing", {})
             timing["duration"] = 2 * (timing.get("dt_control") or timing.get("dt_sim", 0.001))
             run_setup(build(scenario_from_dict(data, path=p["path"])), progress=False)
-        except Exception:
+        except Exception:  # the tasks will report it
             pass
     if ready is not None:
         ready.put(os.getpid())
