@@ -57,3 +57,17 @@ def robust_step(qc, qdc, v, vd, ad, alpha, beta, P21, P22, rho, gamma, diag):
     for i in range(n):
         ur[i] = -delta[i] * scale
         u[i] += ur[i]
+
+
+@numba.njit(cache=True)
+def pd_gravity_torque(qc, qdc, v, vd, g, kp, kd, diag, tau):
+    """diag = [e, ė]; τ = g − Kp e − Kd ė (all (n,), Kp, Kd (n, n))."""
+    n = qc.shape[0]
+    for i in range(n):
+        diag[i] = qc[i] - qdc[i]
+        diag[n + i] = v[i] - vd[i]
+    for i in range(n):
+        acc = g[i]
+        for j in range(n):
+            acc -= kp[i, j] * diag[j] + kd[i, j] * diag[n + j]
+        tau[i] = acc

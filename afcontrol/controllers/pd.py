@@ -7,6 +7,7 @@ import pinocchio as pin
 
 from afcontrol.controllers.base import Controller
 from afcontrol.controllers.gains import as_matrix, check_positive_definite
+from afcontrol.controllers.kernels import pd_gravity_torque
 
 
 class PDGravity(Controller):
@@ -37,11 +38,9 @@ class PDGravity(Controller):
         self.diag[:] = 0.0
 
     def compute(self, t, q, v, q_d, v_d, a_d):
-        qc, qdc = self._coords(q, q_d)
-        np.subtract(qc, qdc, out=self._ev)
-        np.subtract(v, v_d, out=self._dev)
+        qc, qdc = (q, q_d) if self.robot.is_vector_space else self._coords(q, q_d)
         g = pin.computeGeneralizedGravity(self.robot.model, self._data, q)
-        self.tau[:] = g - self.kp @ self._ev - self.kd @ self._dev
+        pd_gravity_torque(qc, qdc, v, v_d, g, self.kp, self.kd, self.diag, self.tau)
         return self.tau
 
     def params(self) -> dict:
