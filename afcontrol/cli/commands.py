@@ -290,7 +290,7 @@ def cmd_compare(args) -> int:
 def cmd_paper(args) -> int:
     from afcontrol.reproduce.paper import reproduce
 
-    report = reproduce(Path(args.out), beyond=not args.no_beyond, html=args.html, echo=print)
+    report = reproduce(Path(args.out), beyond=not args.no_beyond, arms=args.arms, html=args.html, echo=print)
     return 0 if report["all_ran"] else 1
 
 

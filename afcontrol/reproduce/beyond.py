@@ -349,12 +349,13 @@ def measure(echo=print, arms: bool = True) -> dict:
             "wall_time": time.perf_counter() - t0}
 
 
-def beyond_the_paper(od, echo=print) -> dict:
+def beyond_the_paper(od, echo=print, arms: bool = False) -> dict:
     """Run :func:`measure`, write ``beyond.md``, ``beyond_estimate.png``, ``beyond_error.png`` into ``od``.
 
     Args:
         od: An output folder with ``path(name)`` (:class:`afcontrol.cli.commands.OutputDir`).
         echo: Progress printer (None for silence).
+        arms: Also run the tuned preset on every shipped larger arm (about 5 s more).
 
     Returns:
         JSON-able ``{"markdown", "two_link", "arms", "targets", "tuning_2link_50", "wall_time"}``.
@@ -364,7 +365,7 @@ def beyond_the_paper(od, echo=print) -> dict:
     if echo:
         echo("beyond the paper: tuned adaptive fuzzy preset ...")
     t0 = time.perf_counter()
-    m = measure(echo)
+    m = measure(echo, arms=arms)
     r50 = m["two_link"][0.5]
     plot_estimate_comparison(r50, od.path("beyond_estimate.png"), "2-link arm, 50 % error")
     plot_compare({k: r50[k].result for k in ("paper AFC", "tuned AFC", "robust", "computed torque")},

@@ -82,7 +82,7 @@ def claims(results: dict) -> list[dict]:
     return out
 
 
-def reproduce(out: Path, *, beyond: bool = True, html: str | None = None, echo=print) -> dict:
+def reproduce(out: Path, *, beyond: bool = True, arms: bool = False, html: str | None = None, echo=print) -> dict:
     """Run everything, write the figures, tables and report into ``out``; returns the report dict."""
     from afcontrol.cli.commands import OutputDir
     from afcontrol.metrics import compute_metrics, metrics_json, metrics_table
@@ -108,7 +108,7 @@ def reproduce(out: Path, *, beyond: bool = True, html: str | None = None, echo=p
         if beyond:
             from afcontrol.reproduce.beyond import beyond_the_paper
 
-            beyond_report = beyond_the_paper(od, echo=echo)
+            beyond_report = beyond_the_paper(od, echo=echo, arms=arms)
         wall = time.perf_counter() - t0
         report = {"window": list(WINDOW), "claims": verdicts, "wall_time": wall,
                   "all_ran": all(r.success for r in results.values()),
