@@ -350,7 +350,7 @@ def _describe(value) -> str:
     if isinstance(value, (int, float)):
         return f"{value!r} (a number)"
     if isinstance(value, list):
-        return "a list"
+        return f"{value!r} (a list)" if len(repr(value)) <= 40 else "a list"
     if isinstance(value, dict):
         return "a table"
     return type(value).__name__

@@ -69,6 +69,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from afcontrol.errors import ConfigError
+from afcontrol.scenario.schema import _describe
 
 #: Allowed top-level keys of a sweep file.
 TOP_KEYS = ("name", "description", "scenario", "seed", "overrides", "grid", "random", "execution", "outputs")
@@ -448,20 +449,6 @@ def _is_table_type(tp) -> bool:
     if tp is dict or typing.get_origin(tp) is dict:
         return True
     return any(_is_table_type(a) for a in typing.get_args(tp))
-
-
-def _describe(value) -> str:
-    if isinstance(value, bool):
-        return f"{str(value).lower()} (a boolean)"
-    if isinstance(value, str):
-        return f"{value!r} (a string)"
-    if isinstance(value, (int, float)):
-        return f"{value!r} (a number)"
-    if isinstance(value, list):
-        return f"{value!r} (a list)" if len(repr(value)) <= 40 else "a list"
-    if isinstance(value, dict):
-        return "a table"
-    return type(value).__name__
 
 
 def _short(value) -> str:
