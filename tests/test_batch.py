@@ -19,7 +19,7 @@ import pytest
 
 import pinocchio as pin
 
-from afcontrol.batch import PlantBatch, run_batch, run_setups_batched, simulate_batch
+from afcontrol.batch import PlantBatch, fused, run_batch, run_setups_batched, simulate_batch
 from afcontrol.batch.aba import TreeModel
 from afcontrol.controllers import ComputedTorque, PDGravity
 from afcontrol.errors import SimulationError
@@ -159,6 +159,52 @@ def test_lanes_aba_equals_pinocchio(two_link, panda):
         TreeModel(model, models).aba_into(Q, V, T, A)
         ref = np.stack([pin.aba(m, m.createData(), Q[b], V[b], T[b]) for b, m in enumerate(models)])
         assert np.abs(A - ref).max() <= 1e-12 * np.abs(ref).max()
+
+
+def test_lanes_rnea_equals_pinocchio(two_link, panda):
+    """τ = M q̈ + h by the members-innermost RNEA against pin.rnea, armature included."""
+    tree = pin.buildModelFromXML(TREE_URDF)
+    rng = np.random.default_rng(5)
+    for model in (two_link.model, panda.model, tree):
+        model = model.copy()
+        model.armature[:] = np.linspace(0.1, 0.4, model.nv)
+        n, B = model.nv, 9
+        Q, V, A = rng.uniform(-1, 1, (B, n)), rng.uniform(-2, 2, (B, n)), rng.uniform(-5, 5, (B, n))
+        T = np.zeros((B, n))
+        TreeModel(model, [model] * B).rnea_into(Q, V, A, T)
+        data = model.createData()
+        ref = np.stack([pin.rnea(model, data, Q[b], V[b], A[b]) for b in range(B)])
+        assert np.abs(T - ref).max() <= 1e-12 * np.abs(ref).max()
+
+
+@pytest.mark.parametrize("name", ["paper_afc_20", "paper_robust_20"])
+def test_tiles_and_threads_do_not_change_results(name, monkeypatch):
+    """Tiles of 4 members (the last one of 3), advanced in blocks of 64 steps, on 1 and 2 threads: the same numbers."""
+    scenarios = _members(name, 11)
+    whole = run_batch(scenarios, progress=False)
+    monkeypatch.setattr(fused, "TILE", 4)
+    monkeypatch.setattr(fused, "BLOCK", 64)
+    for threads in (1, 2):
+        tiled = run_batch(scenarios, threads=threads, progress=False)
+        for a, b in zip(tiled, whole):
+            for field in JOINT_FIELDS:
+                assert np.array_equal(getattr(a, field), getattr(b, field))
+            for key in a.diagnostics:
+                assert np.array_equal(a.diagnostics[key], b.diagnostics[key])
+    rs = run_setup(build(scenarios[-1]), progress=False)
+    assert _max_diff(tiled[-1], rs) < TOL
+
+
+def test_non_finite_torque_stops_the_member_with_the_single_runs_message():
+    scenarios = _members("paper_ct_20", 3, lambda i: {"controller.params.beta": 1e308 if i == 1 else 100.0,
+                                                      "initial.q": [1.0, -1.0] if i == 1 else [0.05, 0.0]})
+    for dynamics in ("lanes", "grouped"):
+        batched = run_batch(scenarios, dynamics=dynamics, progress=False)
+        for i, (sc, rb) in enumerate(zip(scenarios, batched)):
+            rs = run_setup(build(sc), progress=False)
+            assert (rb.success, rb.message, rb.t.size) == (rs.success, rs.message, rs.t.size)
+        assert batched[1].message == "controller returned a non-finite torque at t = 0.0000 s on joint 'joint1'"
+        assert batched[1].t.size == 0 and batched[0].t.size == 400
 
 
 def test_identical_plants_share_one_pool(two_link):

@@ -89,10 +89,19 @@ class TreeModel:
         self.B = B
         self._scratch = _scratch(nj, B)
 
+    @property
+    def arrays(self) -> tuple:
+        """The tree and scratch arrays, in the order :func:`aba_lanes` and :func:`rnea_lanes` take them."""
+        return (self.parent, self.kind, self.axis, self.idx, self.Rp, self.pp, self.Y0, self.armature,
+                self.gravity, *self._scratch)
+
     def aba_into(self, Q, V, TAU, A) -> None:
         """A[b] = ABA_b(Q[b], V[b], TAU[b]) for every member; all (B, n), rad/s²."""
-        aba_lanes(Q, V, TAU, A, self.parent, self.kind, self.axis, self.idx, self.Rp, self.pp, self.Y0,
-                  self.armature, self.gravity, *self._scratch)
+        aba_lanes(Q, V, TAU, A, *self.arrays)
+
+    def rnea_into(self, Q, V, QDD, TAU) -> None:
+        """TAU[b] = RNEA_b(Q[b], V[b], QDD[b]) = M_b(q) q̈ + h_b(q, q̇) for every member; all (B, n), N·m."""
+        rnea_lanes(Q, V, QDD, TAU, *self.arrays)
 
 
 def _scratch(nj: int, B: int):
@@ -210,13 +219,11 @@ def _transform_inertia(R, p, Ia, Yp, S, B):  # pragma: no cover - compiled
                 Yp[3 + i, 3 + j, b] += W[i, j, b] + pQ[i, j, b] - Qtp[i, j, b] - pPp[i, j, b]
 
 
-@numba.njit(cache=True)
-def aba_lanes(Q, V, TAU, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, gravity,
-              R, p, v, c, Y, pa, U, dinv, u, acc, m6, f6, S33):  # pragma: no cover - compiled
-    """OUT[b] = ABA_b(Q[b], V[b], TAU[b]) (see the module docstring); Q, V, TAU, OUT (B, n)."""
+@numba.njit(cache=True, inline="always")
+def _velocity_pass(Q, V, parent, kind, axis, idx, Rp, pp, Y0, R, p, v, c, pa, m6):  # pragma: no cover
+    """Pass 1 of ABA and RNEA: placements (R, p), velocities v, c = v × S q̇ and bias forces pa = v ×* I v."""
     B = Q.shape[0]
     nj = parent.shape[0] - 1
-    # 1. forward: placements, velocities, bias terms
     for i in range(1, nj + 1):
         ax0, ax1, ax2 = axis[i, 0], axis[i, 1], axis[i, 2]
         k = idx[i]
@@ -277,11 +284,6 @@ def aba_lanes(Q, V, TAU, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, gra
                 ci[3, b] = 0.0
                 ci[4, b] = 0.0
                 ci[5, b] = 0.0
-        Yi = Y[i]
-        for r in range(6):
-            for s in range(6):
-                for b in range(B):
-                    Yi[r, s, b] = Y0[i, r, s, b]
         # p = v ×* (I v): with h = I v = (f, n), v ×* h = (ω × f, ω × n + v_lin × f)
         for r in range(6):
             for b in range(B):
@@ -289,7 +291,7 @@ def aba_lanes(Q, V, TAU, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, gra
         for r in range(6):
             for s in range(6):
                 for b in range(B):
-                    m6[r, b] += Yi[r, s, b] * vi[s, b]
+                    m6[r, b] += Y0[i, r, s, b] * vi[s, b]
         pai = pa[i]
         for b in range(B):
             w0, w1, w2 = vi[3, b], vi[4, b], vi[5, b]
@@ -302,6 +304,22 @@ def aba_lanes(Q, V, TAU, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, gra
             pai[3, b] = w1 * n2 - w2 * n1 + l1 * f2 - l2 * f1
             pai[4, b] = w2 * n0 - w0 * n2 + l2 * f0 - l0 * f2
             pai[5, b] = w0 * n1 - w1 * n0 + l0 * f1 - l1 * f0
+
+
+@numba.njit(cache=True)
+def aba_lanes(Q, V, TAU, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, gravity,
+              R, p, v, c, Y, pa, U, dinv, u, acc, m6, f6, S33):  # pragma: no cover - compiled
+    """OUT[b] = ABA_b(Q[b], V[b], TAU[b]) (see the module docstring); Q, V, TAU, OUT (B, n)."""
+    B = Q.shape[0]
+    nj = parent.shape[0] - 1
+    # 1. forward: placements, velocities, bias terms
+    _velocity_pass(Q, V, parent, kind, axis, idx, Rp, pp, Y0, R, p, v, c, pa, m6)
+    for i in range(1, nj + 1):
+        Yi = Y[i]
+        for r in range(6):
+            for s in range(6):
+                for b in range(B):
+                    Yi[r, s, b] = Y0[i, r, s, b]
     # 2. backward: articulated inertias and bias forces
     for i in range(nj, 0, -1):
         ax0, ax1, ax2 = axis[i, 0], axis[i, 1], axis[i, 2]
@@ -367,3 +385,61 @@ def aba_lanes(Q, V, TAU, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, gra
             ai[off, b] += ax0 * qdd
             ai[off + 1, b] += ax1 * qdd
             ai[off + 2, b] += ax2 * qdd
+
+
+@numba.njit(cache=True)
+def rnea_lanes(Q, V, QDD, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, gravity,
+               R, p, v, c, Y, pa, U, dinv, u, acc, m6, f6, S33):  # pragma: no cover - compiled
+    """OUT[b] = RNEA_b(Q[b], V[b], QDD[b]) = M_b q̈ + h_b, N·m (Featherstone Table 5.1); all (B, n).
+
+    1. v_i = ⁱXₚ v_p + S_i q̇_i,  a_i = ⁱXₚ a_p + S_i q̈_i + v_i × S_i q̇_i (a_0 = −g),
+       f_i = I_i a_i + v_i ×* I_i v_i;
+    2. (i = n..1) τ_i = S_iᵀ f_i + armature_i q̈_i,  f_p += ⁱXₚᵀ f_i.
+    Same arguments as :func:`aba_lanes` (Y, U, dinv, u, S33 unused).
+    """
+    B = Q.shape[0]
+    nj = parent.shape[0] - 1
+    _velocity_pass(Q, V, parent, kind, axis, idx, Rp, pp, Y0, R, p, v, c, pa, m6)
+    for i in range(1, nj + 1):
+        ax0, ax1, ax2 = axis[i, 0], axis[i, 1], axis[i, 2]
+        off = 3 if kind[i] == 0 else 0
+        k = idx[i]
+        par = parent[i]
+        ai, ci, fi = acc[i], c[i], pa[i]
+        if par > 0:
+            _act_inv_motion(R[i], p[i], acc[par], ai, B)
+        else:
+            for b in range(B):
+                m6[0, b] = -gravity[0]
+                m6[1, b] = -gravity[1]
+                m6[2, b] = -gravity[2]
+                m6[3, b] = 0.0
+                m6[4, b] = 0.0
+                m6[5, b] = 0.0
+            _act_inv_motion(R[i], p[i], m6, ai, B)
+        for b in range(B):
+            qdd = QDD[b, k]
+            ai[off, b] += ax0 * qdd
+            ai[off + 1, b] += ax1 * qdd
+            ai[off + 2, b] += ax2 * qdd
+        for r in range(6):
+            for b in range(B):
+                ai[r, b] += ci[r, b]
+        # f = I a + v ×* I v  (pa holds the second term)
+        for r in range(6):
+            for s in range(6):
+                for b in range(B):
+                    fi[r, b] += Y0[i, r, s, b] * ai[s, b]
+    for i in range(nj, 0, -1):
+        ax0, ax1, ax2 = axis[i, 0], axis[i, 1], axis[i, 2]
+        off = 3 if kind[i] == 0 else 0
+        k = idx[i]
+        fi = pa[i]
+        for b in range(B):
+            OUT[b, k] = ax0 * fi[off, b] + ax1 * fi[off + 1, b] + ax2 * fi[off + 2, b] + armature[k] * QDD[b, k]
+        par = parent[i]
+        if par > 0:
+            _act_force(R[i], p[i], fi, f6, B)
+            for r in range(6):
+                for b in range(B):
+                    pa[par, r, b] += f6[r, b]

@@ -66,9 +66,16 @@ class BatchController(ABC):
     def _pack(self) -> None:
         """Copy the members' parameters and state into batch arrays."""
 
+    #: The law's numba kernel: LAW(Q, V, q_d, q̇_d, q̈_d, *law_args(), DIAG, U).
+    LAW = None
+
     @abstractmethod
+    def law_args(self) -> tuple:
+        """The batch arrays the law's kernel takes between the reference and (DIAG, U)."""
+
     def _law(self, Q, V, qd, vd, ad) -> None:
         """Fill U and DIAG for states Q, V (B, n) and the shared reference (n,)."""
+        type(self).LAW(Q, V, qd, vd, ad, *self.law_args(), self.DIAG, self.U)
 
     def compute(self, Q, V, qd, vd, ad) -> np.ndarray:
         """τ (B, n), N·m, for measured Q, V (B, n) and the reference q_d, q̇_d, q̈_d (n,).
@@ -97,20 +104,22 @@ class BatchComputedTorque(BatchController):
     """:class:`~afcontrol.controllers.ComputedTorque` for B members (α, β may differ)."""
 
     kind = ComputedTorque
+    LAW = bk.computed_torque_batch
 
     def _pack(self):
         cs = self.controllers
         self.ALPHA = _stack([c.alpha for c in cs])
         self.BETA = _stack([c.beta for c in cs])
 
-    def _law(self, Q, V, qd, vd, ad):
-        bk.computed_torque_batch(Q, V, qd, vd, ad, self.ALPHA, self.BETA, self.DIAG, self.U)
+    def law_args(self):
+        return self.ALPHA, self.BETA
 
 
 class BatchRobust(BatchController):
     """:class:`~afcontrol.controllers.RobustController` for B members (α, β, Q, ρ, γ may differ)."""
 
     kind = RobustController
+    LAW = bk.robust_batch
 
     def _pack(self):
         cs = self.controllers
@@ -121,9 +130,8 @@ class BatchRobust(BatchController):
         self.RHO = np.array([c.rho for c in cs], dtype=float)
         self.GAMMA = np.array([c.gamma for c in cs], dtype=float)
 
-    def _law(self, Q, V, qd, vd, ad):
-        bk.robust_batch(Q, V, qd, vd, ad, self.ALPHA, self.BETA, self.P21, self.P22, self.RHO, self.GAMMA,
-                        self.DIAG, self.U)
+    def law_args(self):
+        return self.ALPHA, self.BETA, self.P21, self.P22, self.RHO, self.GAMMA
 
 
 class BatchAdaptiveFuzzy(BatchController):
@@ -131,12 +139,12 @@ class BatchAdaptiveFuzzy(BatchController):
 
     Gains, switching function, μ, adaptation rates and membership sets may
     differ between members; the rule-base structure (layout, level counts)
-    must be the same. The weights are stored member-innermost,
-    θ[chunk, g, r, j, lane] with :func:`afcontrol.batch.kernels.lanes_for` lanes per
-    chunk (see :mod:`afcontrol.batch.kernels`).
+    must be the same. The weights are stored member-major and transposed,
+    TH1[b, g, j, r] = θ1[g, r, j] of member b (see :func:`afcontrol.batch.kernels.afc_batch`).
     """
 
     kind = AdaptiveFuzzyController
+    LAW = bk.afc_batch
 
     def _pack(self):
         cs = self.controllers
@@ -190,27 +198,20 @@ class BatchAdaptiveFuzzy(BatchController):
             r1.group_inputs, r1.group_outputs, r2.group_inputs, r2.group_outputs))
         self.X = np.zeros((4, B * n))
         self.MUS = np.zeros((4, B * n, L))
-        self.lanes = lanes = bk.lanes_for(self.B)
-        chunks = -(-self.B // lanes)
-        self.TH1 = np.zeros((chunks, *c0.theta1.shape, lanes))
-        self.TH2 = np.zeros((chunks, *c0.theta2.shape, lanes))
-        self.N2 = np.zeros((chunks, 2, lanes))  # ‖θ1‖², ‖θ2‖² per member
-        for b, c in enumerate(cs):
-            self.TH1[b // lanes, ..., b % lanes] = c.theta1
-            self.TH2[b // lanes, ..., b % lanes] = c.theta2
-            self.N2[b // lanes, :, b % lanes] = (np.sum(c.theta1 ** 2), np.sum(c.theta2 ** 2))
+        # weights member-major and transposed: TH[b, g, j, r] = θ[g, r, j] of member b
+        self.TH1 = np.ascontiguousarray(np.stack([c.theta1.transpose(0, 2, 1) for c in cs]))
+        self.TH2 = np.ascontiguousarray(np.stack([c.theta2.transpose(0, 2, 1) for c in cs]))
 
-    def _law(self, Q, V, qd, vd, ad):
+    def law_args(self):
         gi1, go1, gi2, go2 = self._struct
         L1, L2 = self._L
-        bk.afc_batch(Q, V, qd, vd, ad, self.ALPHA, self.BETA, self.P21, self.P22, self.KSL, self.MU, self.SCAL,
-                     self.FLAGS, self.VPREV, self.SETS, self.NLEV, self._share, L1, gi1, go1, L2, gi2, go2,
-                     self.TH1, self.TH2, self.N2, self.X, self.MUS, self.DIAG, self.U)
+        return (self.ALPHA, self.BETA, self.P21, self.P22, self.KSL, self.MU, self.SCAL, self.FLAGS, self.VPREV,
+                self.SETS, self.NLEV, self._share, L1, gi1, go1, L2, gi2, go2, self.TH1, self.TH2, self.X,
+                self.MUS)
 
     def theta(self, b: int) -> tuple[np.ndarray, np.ndarray]:
         """Copies of member b's current weights (θ1, θ2), each (G, R, m)."""
-        c, lane = divmod(b, self.lanes)
-        return self.TH1[c, ..., lane].copy(), self.TH2[c, ..., lane].copy()
+        return self.TH1[b].transpose(0, 2, 1).copy(), self.TH2[b].transpose(0, 2, 1).copy()
 
     def write_back(self):
         super().write_back()
@@ -227,8 +228,8 @@ BATCH_CONTROLLERS: dict[type, type[BatchController]] = {
     cls.kind: cls for cls in (BatchAdaptiveFuzzy, BatchRobust, BatchComputedTorque)}
 
 
-def batch_controller(controllers, robot, threads: int = 1) -> BatchController:
-    """Pack B controllers of one supported class (checked) into a :class:`BatchController`."""
+def batch_class(controllers, robot) -> type[BatchController]:
+    """The batch class for B controllers of one supported class built on ``robot`` (checked)."""
     controllers = list(controllers)
     if not controllers:
         raise SimulationError("a batch needs at least one controller")
@@ -244,4 +245,10 @@ def batch_controller(controllers, robot, threads: int = 1) -> BatchController:
     for b, c in enumerate(controllers):
         if c.n != robot.nv or not (c.robot.model == robot.model):
             raise SimulationError(f"controller {b} is not built on the batch's nominal model ({robot.name})")
-    return cls(controllers, robot, threads)
+    return cls
+
+
+def batch_controller(controllers, robot, threads: int = 1) -> BatchController:
+    """Pack B controllers of one supported class (checked by :func:`batch_class`) into a :class:`BatchController`."""
+    controllers = list(controllers)
+    return batch_class(controllers, robot)(controllers, robot, threads)

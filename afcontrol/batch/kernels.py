@@ -42,20 +42,12 @@ def _inlined(dispatcher):
 computed_torque_step = _inlined(ck.computed_torque_step)
 robust_step = _inlined(ck.robust_step)
 normalized_into = _inlined(fk.normalized_into)
+outer_basis_into = _inlined(fk.outer_basis_into)
 total_torque_into = _inlined(pk.total_torque_into)
 axpy_into = _inlined(sk.axpy_into)
 rk4_combine = _inlined(sk.rk4_combine)
 euler_update = _inlined(sk.euler_update)
 state_bad = _inlined(sk.state_bad)
-
-#: Most members per chunk of the fuzzy kernels (the innermost, vectorized axis).
-MAX_LANES = 64
-
-
-def lanes_for(B: int) -> int:
-    """Lanes per chunk for a batch of B: B rounded up to a multiple of 8, at most :data:`MAX_LANES`."""
-    return min(MAX_LANES, -(-B // 8) * 8)
-
 
 # ------------------------------------------------------------------------------------ controllers
 
@@ -81,114 +73,8 @@ def robust_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, RHO, GAMMA, DIAG, U): 
 
 
 @numba.njit(cache=True)
-def _kron_lanes(MT, gi, F):  # pragma: no cover - compiled
-    """F[g, :, lane] = ⊗_t MT[gi[g, t], :, lane] over the group's inputs but the LAST one (np.kron order).
-
-    These are the partial products of ``basis_into``'s in-place expansion; the
-    last factor is applied on the fly by :func:`_estimate_adapt_lanes`, so the
-    full basis (Lmax times larger) is never stored. F is (G, Lmax^(k-1), lanes).
-    """
-    lmax = MT.shape[1]
-    nl = MT.shape[2]
-    for g in range(gi.shape[0]):
-        Fg = F[g]
-        for c in range(nl):
-            Fg[0, c] = 1.0
-        size = 1
-        for t in range(gi.shape[1] - 1):
-            M = MT[gi[g, t]]
-            for idx in range(size - 1, -1, -1):
-                base = idx * lmax
-                src = Fg[idx]
-                for l in range(lmax - 1, -1, -1):
-                    dst = Fg[base + l]
-                    ml = M[l]
-                    for c in range(nl):
-                        dst[c] = src[c] * ml[c]
-            size *= lmax
-
-
-@numba.njit(cache=True)
-def _estimate_adapt_lanes(TH, FP, MT, gi, go, gain, delta, acc, gd, fr, fn, fh, N2):  # pragma: no cover
-    """One pass over θ of a chunk, per lane: f̂ = θᵀF with θ(t_k) (eq. 20), then θ += (η Δt δ) F (eq. 37).
-
-    F[g, r] = FP[g, r // Lmax] · MT[last input of g, r % Lmax]: the last step
-    of ``basis_into``'s expansion, done here (same product, same rounding).
-    The per-lane algebra is that of :func:`afcontrol.fuzzy.kernels.estimate_adapt_into`
-    (which may reassociate its sums: the two agree to rounding); gain = 0
-    leaves θ unchanged. The lane loop is innermost, so it vectorizes across
-    members without reassociating anything: a member's arithmetic does not
-    depend on its lane or on the other members.
-
-    N2 (lanes,) holds ‖θ‖² and is advanced by the exact identity, per group g
-    with update ΔΘ_g = F_g d_gᵀ (d_g = η Δt δ of the group's outputs):
-
-        ‖Θ_g + ΔΘ_g‖² = ‖Θ_g‖² + 2 d_gᵀ (Θ_gᵀ F_g) + ‖F_g‖² ‖d_g‖²,   ‖F_g‖² = Π_t ‖μ̄_t‖²
-
-    (Θ_gᵀ F_g is the estimate just accumulated, F_g the Kronecker product of
-    the normalized memberships μ̄_t), instead of summing θ² over every rule.
-    """
-    n_groups, m = TH.shape[0], TH.shape[2]
-    nl = TH.shape[3]
-    lmax = MT.shape[1]
-    last = gi.shape[1] - 1
-    for i in range(fh.shape[0]):
-        for c in range(nl):
-            fh[i, c] = 0.0
-    for g in range(n_groups):
-        for j in range(m):
-            D = delta[go[g, j]]
-            G = gd[j]
-            A = acc[j]
-            for c in range(nl):
-                G[c] = gain[c] * D[c]
-                A[c] = 0.0
-        M = MT[gi[g, last]]
-        Fg = FP[g]
-        for rp in range(TH.shape[1] // lmax):
-            P = Fg[rp]
-            for l in range(lmax):
-                ml = M[l]
-                for c in range(nl):
-                    fr[c] = P[c] * ml[c]
-                r = rp * lmax + l
-                for j in range(m):
-                    T = TH[g, r, j]
-                    A = acc[j]
-                    G = gd[j]
-                    for c in range(nl):
-                        th = T[c]
-                        f = fr[c]
-                        A[c] += th * f
-                        T[c] = th + G[c] * f
-        for j in range(m):
-            H = fh[go[g, j]]
-            A = acc[j]
-            for c in range(nl):
-                H[c] += A[c]
-        # ‖θ‖² after the update
-        for c in range(nl):
-            fn[c] = 1.0
-        for t in range(gi.shape[1]):
-            Mt = MT[gi[g, t]]
-            for c in range(nl):
-                fr[c] = 0.0
-            for l in range(lmax):
-                ml = Mt[l]
-                for c in range(nl):
-                    fr[c] += ml[c] * ml[c]
-            for c in range(nl):
-                fn[c] *= fr[c]
-        for j in range(m):
-            A = acc[j]
-            G = gd[j]
-            for c in range(nl):
-                N2[c] += 2.0 * G[c] * A[c] + fn[c] * (G[c] * G[c])
-
-
-@numba.njit(cache=True)
 def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPREV, SETS, NLEV, share,
-              L1, gi1, go1, L2, gi2, go2, TH1, TH2, N2, X, MUS, DIAG, U):  # pragma: no cover - compiled
+              L1, gi1, go1, L2, gi2, go2, TH1, TH2, X, MUS, DIAG, U):  # pragma: no cover - compiled
     """The adaptive fuzzy controller (``afc_step``) for every member; U[b] = u, DIAG[b] as ``afc_step``.
 
     The estimators' inputs come in four blocks k of n values per member:
@@ -204,16 +90,19 @@ def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPR
     ``share[1]``: every member feeds q̇_d to F1 with the same sets, one row set
     for all; ``share[2]``: likewise for q̈_d and F2 (the reference is common).
 
+    Then, member by member, the bases (the library's ``outer_basis_into``) and
+    one pass over each member's weights (``estimate_adapt_t_into``): the
+    weights are stored transposed, TH1[b, g, j, r] = θ1[g, r, j] of member b,
+    so that pass streams contiguous rows.
+
     Shapes: Q, V (B, n); ALPHA, BETA, P21, P22 (B, n, n); KSL, MU, VPREV (B, n);
     SCAL (B, 3) = [η1 Δt, η2 Δt, Δt]; FLAGS (B, 5) = [switching, q̈ source,
-    adapt, first step, q̇ source]; TH1, TH2 (chunks, G, R, m, lanes);
-    N2 (chunks, 2, lanes): ‖θ1‖², ‖θ2‖² (see :func:`_estimate_adapt_lanes`);
-    DIAG (B, 9n + 2); U (B, n). Every member is computed (lanes are
-    independent, so a diverged member cannot affect the others).
+    adapt, first step, q̇ source]; TH1, TH2 (B, G, m, R); DIAG (B, 9n + 2);
+    U (B, n). Every member is computed (members are independent, so a
+    diverged member cannot affect the others).
     """
     B, n = Q.shape
     n_in = 2 * n
-    nl = TH1.shape[4]
     # 1. per member: e, de, u_al, delta (eqs. 8, 31-32: pd_acceleration and filtered_error written on the
     #    rows: e = q - q_d, de = v - v_d, u_al = a_d - alpha de - beta e, delta = P21 e + P22 de), inputs
     for b in range(B):
@@ -253,81 +142,55 @@ def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPR
         else:
             normalized_into(X[k], SETS[k, 0], SETS[k, 1], NLEV[k], MUS[k])
     kq2 = 0 if share[0] else 2
-    # 3. chunks of lanes: bases, estimates, adaptation
-    MT1 = np.zeros((n_in, L1, nl))
-    MT2 = np.zeros((n_in, L2, nl))
-    F1 = np.zeros((TH1.shape[1], TH1.shape[2] // L1, nl))
-    F2 = np.zeros((TH2.shape[1], TH2.shape[2] // L2, nl))
-    fr = np.zeros(nl)
-    acc = np.zeros((max(TH1.shape[3], TH2.shape[3]), nl))
-    gd = np.zeros((max(TH1.shape[3], TH2.shape[3]), nl))
-    fh1 = np.zeros((n, nl))
-    fh2 = np.zeros((n, nl))
-    fn = np.zeros(nl)
-    dl = np.zeros((n, nl))
-    g1 = np.zeros(nl)
-    g2 = np.zeros(nl)
-    for ch in range(TH1.shape[0]):
-        b0 = ch * nl
-        for c in range(nl):
-            b = b0 + c
-            if b >= B:  # padding lane: no input, no adaptation
-                for j in range(n_in):
-                    for l in range(L1):
-                        MT1[j, l, c] = 0.0
-                    for l in range(L2):
-                        MT2[j, l, c] = 0.0
-                for i in range(n):
-                    dl[i, c] = 0.0
-                g1[c] = 0.0
-                g2[c] = 0.0
-                continue
-            for i in range(n):
-                r = b * n + i
-                rv = i if share[1] else r
-                ra = i if share[2] else r
-                for l in range(L1):
-                    MT1[i, l, c] = MUS[0, r, l]
-                    MT1[n + i, l, c] = MUS[1, rv, l]
-                for l in range(L2):
-                    MT2[i, l, c] = MUS[kq2, r, l]
-                    MT2[n + i, l, c] = MUS[3, ra, l]
-                dl[i, c] = DIAG[b, 2 * n + i]
-            g1[c] = SCAL[b, 0] if FLAGS[b, 2] == 1 else 0.0
-            g2[c] = SCAL[b, 1] if FLAGS[b, 2] == 1 else 0.0
-        _kron_lanes(MT1, gi1, F1)
-        _kron_lanes(MT2, gi2, F2)
-        _estimate_adapt_lanes(TH1[ch], F1, MT1, gi1, go1, g1, dl, acc, gd, fr, fn, fh1, N2[ch, 0])
-        _estimate_adapt_lanes(TH2[ch], F2, MT2, gi2, go2, g2, dl, acc, gd, fr, fn, fh2, N2[ch, 1])
-        # 4. f-hat, u_al, switching term, u (the end of afc_step)
-        for c in range(nl):
-            b = b0 + c
-            if b >= B:
-                continue
-            sw = FLAGS[b, 0]
-            for i in range(n):
-                DIAG[b, 3 * n + i] = fh1[i, c]
-                DIAG[b, 4 * n + i] = fh2[i, c]
-            for i in range(n):
-                f = DIAG[b, 3 * n + i] + DIAG[b, 4 * n + i]
-                DIAG[b, 5 * n + i] = f
-                DIAG[b, 6 * n + i] -= f
-                d = DIAG[b, 2 * n + i]
-                if sw == 0:
-                    s = 1.0 if d > 0.0 else (-1.0 if d < 0.0 else 0.0)
-                elif sw == 1:
-                    s = d / MU[b, i]
-                    if s > 1.0:
-                        s = 1.0
-                    elif s < -1.0:
-                        s = -1.0
-                else:
-                    s = np.tanh(d / MU[b, i])
-                DIAG[b, 7 * n + i] = -KSL[b, i] * s
-                DIAG[b, 8 * n + i] = DIAG[b, 6 * n + i] + DIAG[b, 7 * n + i]
-                U[b, i] = DIAG[b, 8 * n + i]
-            DIAG[b, 9 * n] = np.sqrt(max(N2[ch, 0, c], 0.0))
-            DIAG[b, 9 * n + 1] = np.sqrt(max(N2[ch, 1, c], 0.0))
+    # 3. member by member: bases, estimates and adaptation (eqs. 17, 20, 37), then u (the end of afc_step)
+    mu1 = np.zeros((n_in, L1))
+    mu2 = np.zeros((n_in, L2))
+    F1 = np.zeros((TH1.shape[1], TH1.shape[3]))
+    F2 = np.zeros((TH2.shape[1], TH2.shape[3]))
+    k_in = max(gi1.shape[1], gi2.shape[1])
+    lmax = max(L1, L2)
+    work = np.zeros(lmax ** (k_in // 2) + lmax ** (k_in - k_in // 2))
+    fh1 = np.zeros(n)
+    fh2 = np.zeros(n)
+    for b in range(B):
+        for i in range(n):
+            r = b * n + i
+            rv = i if share[1] else r
+            ra = i if share[2] else r
+            for l in range(L1):
+                mu1[i, l] = MUS[0, r, l]
+                mu1[n + i, l] = MUS[1, rv, l]
+            for l in range(L2):
+                mu2[i, l] = MUS[kq2, r, l]
+                mu2[n + i, l] = MUS[3, ra, l]
+        g1 = SCAL[b, 0] if FLAGS[b, 2] == 1 else 0.0
+        g2 = SCAL[b, 1] if FLAGS[b, 2] == 1 else 0.0
+        delta = DIAG[b, 2 * n:3 * n]
+        outer_basis_into(mu1, gi1, work, F1)
+        outer_basis_into(mu2, gi2, work, F2)
+        DIAG[b, 9 * n] = fk.estimate_adapt_t_into(TH1[b], F1, go1, delta, g1, fh1)
+        DIAG[b, 9 * n + 1] = fk.estimate_adapt_t_into(TH2[b], F2, go2, delta, g2, fh2)
+        sw = FLAGS[b, 0]
+        for i in range(n):
+            DIAG[b, 3 * n + i] = fh1[i]
+            DIAG[b, 4 * n + i] = fh2[i]
+            f = fh1[i] + fh2[i]
+            DIAG[b, 5 * n + i] = f
+            DIAG[b, 6 * n + i] -= f
+            d = DIAG[b, 2 * n + i]
+            if sw == 0:
+                s = 1.0 if d > 0.0 else (-1.0 if d < 0.0 else 0.0)
+            elif sw == 1:
+                s = d / MU[b, i]
+                if s > 1.0:
+                    s = 1.0
+                elif s < -1.0:
+                    s = -1.0
+            else:
+                s = np.tanh(d / MU[b, i])
+            DIAG[b, 7 * n + i] = -KSL[b, i] * s
+            DIAG[b, 8 * n + i] = DIAG[b, 6 * n + i] + DIAG[b, 7 * n + i]
+            U[b, i] = DIAG[b, 8 * n + i]
 
 
 # ------------------------------------------------------------------------------------ plant and integrator

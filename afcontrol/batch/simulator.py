@@ -40,11 +40,11 @@ import numpy as np
 import pinocchio as pin
 
 from afcontrol.batch import kernels as bk
-from afcontrol.batch.controllers import batch_controller
+from afcontrol.batch.controllers import batch_class, batch_controller
 from afcontrol.batch.dynamics import PlantBatch
 from afcontrol.errors import SimulationError
 from afcontrol.simulation.result import Result
-from afcontrol.simulation.simulator import _CHUNK, INTEGRATORS, Timing, _versions
+from afcontrol.simulation.simulator import _CHUNK, _Q_LIMIT, INTEGRATORS, Timing, _versions
 
 
 def prefaulted_zeros(shape) -> np.ndarray:
@@ -127,7 +127,7 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
         else [dict(m or {}) for m in metadata]
     if len(metas) != B:
         raise SimulationError(f"metadata must be one dict or {B} dicts, got {len(metas)}")
-    h, dtc, n_sub = timing.dt_sim, timing.dt_control, timing.substeps
+    dtc = timing.dt_control
     N = timing.control_steps
     K = (N + timing.log_every - 1) // timing.log_every
     names = robot.joint_names
@@ -141,9 +141,9 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
         raise SimulationError(f"threads must be an integer >= 1, got {threads!r}")
     for p in plants:
         p.reset()
-    ctrl = batch_controller(controllers, robot, threads=threads)
+    batch_class(controllers, robot)  # checked before any work
     pb = PlantBatch(robot, plants, dynamics, threads=threads)
-    D = ctrl.DIAG.shape[1]
+    D = len(controllers[0].diag)
 
     # logs: member-major, so that each member's result arrays are views of contiguous rows (fresh memory is
     # expensive: first-touch page faults; the logs are written once and never copied)
@@ -151,19 +151,62 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
     LR = {k: np.zeros((K, n)) for k in ("q_d", "v_d", "a_d")}
     LM = {k: prefaulted_zeros((B, K, n)) for k in ("q", "v", "a", "tau", "tau_d", "f")}
     LDIAG = prefaulted_zeros((B, K, D))
-    LQ, LV, LA, LTAU, LTD, LF = (LM[k] for k in ("q", "v", "a", "tau", "tau_d", "f"))
-    A1, A2, A3, A4, V2, V3, V4, QS, TT, TAUH, APP, FA = (np.zeros((B, n)) for _ in range(12))
-    # f (eq. 6) needs ABA0 at each logged row: in the loop on the lanes route, else after the run (Pinocchio)
-    f_tree = None
-    if pb.route == "lanes":
-        from afcontrol.batch.aba import TreeModel
-
-        f_tree = TreeModel(robot.model, [robot.model] * B)
-    bad = np.zeros(B, dtype=np.int64)
-    active = np.ones(B, dtype=np.bool_)
     rows = np.full(B, -1)
     k_done = np.full(B, N)
     messages = ["completed"] * B
+    if pb.route == "lanes":
+        from afcontrol.batch.fused import run_lanes
+
+        tiles, row, wall = run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, LM, LDIAG, t_log, LR,
+                                     integrator, runaway_velocity, threads, progress, _Q_LIMIT)
+        for tile in tiles:
+            tile.ctrl.write_back()
+            STI, STV = tile.ST
+            for j in np.flatnonzero(STI[:, 2] >= 0):
+                b = tile.b0 + j
+                rows[b], k_done[b] = STI[j, 0], STI[j, 1]
+                messages[b] = _message(STI[j, 2], STI[j, 3], STV[j], STI[j, 1], dtc, names, n, runaway_velocity)
+        layout = tiles[0].ctrl.diag_layout
+    else:
+        ctrl = batch_controller(controllers, robot, threads=threads)
+        row, wall = _run_steps(robot, ctrl, pb, trajectory, timing, Q, V, LM, LDIAG, t_log, LR, integrator,
+                               runaway_velocity, progress, rows, k_done, messages)
+        _lumped_uncertainty(robot.model, LM, pb.PP, row)
+        ctrl.write_back()
+        layout = ctrl.diag_layout
+    rows[rows < 0] = row
+    for arr in (t_log, *LR.values()):  # shared by every member's result: read-only
+        arr.setflags(write=False)
+    versions = _versions()
+    return [_result(b, rows[b], k_done[b], messages[b], t_log, LR, LM, LDIAG, controllers[b], layout, robot,
+                    plants[b], trajectory, timing, integrator, wall, B, pb.route, versions, metas[b])
+            for b in range(B)]
+
+
+def _message(code, joint, value, k_done, dtc, names, n, runaway_velocity) -> str:
+    """The single simulator's message for a member stopped with ``code`` (see :mod:`afcontrol.batch.fused`)."""
+    if code == 0:
+        return f"controller returned a non-finite torque at t = {k_done * dtc:.4f} s on joint {names[joint]!r}"
+    t_end = k_done * dtc
+    if joint < n:
+        what = "is not finite" if not np.isfinite(value) else f"reached {value:.3g} rad/s"
+        return (f"simulation diverged at t = {t_end:.4f} s: joint {names[joint]!r} velocity {what} "
+                f"(runaway limit {runaway_velocity:g} rad/s)")
+    return f"simulation diverged at t = {t_end:.4f} s: joint {names[min(joint - n, n - 1)]!r} position is not finite"
+
+
+def _run_steps(robot, ctrl, pb, trajectory, timing, Q, V, LM, LDIAG, t_log, LR, integrator, runaway_velocity,
+               progress, rows, k_done, messages):
+    """The step-by-step loop (routes "grouped" and "scaled": Pinocchio calls per step); returns (rows, wall time)."""
+    B, n = Q.shape
+    h, dtc, n_sub = timing.dt_sim, timing.dt_control, timing.substeps
+    N = timing.control_steps
+    names = robot.joint_names
+    qd_c, vd, ad = np.zeros(n), np.zeros(n), np.zeros(n)
+    LQ, LV, LA, LTAU, LTD = (LM[k] for k in ("q", "v", "a", "tau", "tau_d"))
+    A1, A2, A3, A4, V2, V3, V4, QS, TT, TAUH = (np.zeros((B, n)) for _ in range(10))
+    bad = np.zeros(B, dtype=np.int64)
+    active = np.ones(B, dtype=np.bool_)
     PP, SM, SC, didx = pb.PP, pb.SMOOTH, pb.SCALE, pb.didx
     aba = pb.aba_into
     rk4 = integrator == "rk4"
@@ -195,11 +238,6 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
                 t_log[row] = t
                 LR["q_d"][row], LR["v_d"][row], LR["a_d"][row] = qd_c, vd, ad
                 bk.log_rows(row, Q, V, A1, TAUH, ts[0], didx, diag, LQ, LV, LA, LTAU, LTD, LDIAG)
-                if f_tree is not None:
-                    # f = q̈ − ABA0(q, q̇, sat(τ) + τ_d)   (eq. 6)
-                    bk.applied_torque(TAUH, ts[0], didx, PP, APP)
-                    f_tree.aba_into(Q, V, APP, FA)
-                    np.subtract(A1, FA, out=LF[:, row])
                 row += 1
             if rk4:
                 bk.rk4_stage(Q, V, A1, V, hh, hh, QS, V2, TAUH, ts[1], didx, PP, SM, SC, TT)
@@ -227,16 +265,7 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
             bar.update(k + 1 - bar.n)
     if bar is not None:
         bar.close()
-    if f_tree is None:
-        _lumped_uncertainty(robot.model, LM, pb.PP, row)
-    wall = time.perf_counter() - start
-    ctrl.write_back()
-    rows[rows < 0] = row
-    for arr in (t_log, *LR.values()):  # shared by every member's result: read-only
-        arr.setflags(write=False)
-    versions = _versions()
-    return [_result(b, rows[b], k_done[b], messages[b], t_log, LR, LM, LDIAG, ctrl, robot, plants[b],
-                    trajectory, timing, integrator, wall, B, pb.route, versions, metas[b]) for b in range(B)]
+    return row, time.perf_counter() - start
 
 
 def _lumped_uncertainty(nominal, LM, PP, K: int) -> None:
@@ -275,10 +304,9 @@ def _diverged(bad, V, k, dtc, names, runaway_velocity, messages, active, rows, k
         active[b], rows[b], k_done[b] = False, row, k + 1
 
 
-def _result(b, r, k_done, message, t_log, LR, LM, LDIAG, ctrl, robot, plant, trajectory, timing, integrator,
+def _result(b, r, k_done, message, t_log, LR, LM, LDIAG, c, layout, robot, plant, trajectory, timing, integrator,
             wall, B, route, versions, extra) -> Result:
     """Member b's Result: views of the logs (LM, LDIAG member-major: (B, K, ...); t and LR shared: (K, ...))."""
-    c = ctrl.controllers[b]
     share = wall / B
     meta = {
         "robot": {"name": robot.name, "origin": robot.origin, "nq": robot.nq, "nv": robot.nv, "locked": robot.locked},
@@ -291,12 +319,12 @@ def _result(b, r, k_done, message, t_log, LR, LM, LDIAG, ctrl, robot, plant, tra
         "wall_time": share,
         "real_time_factor": (k_done * timing.dt_control) / share if share > 0 else float("inf"),
         "versions": versions,
-        "diag_layout": {key: [off, list(shape)] for key, (off, shape) in ctrl.diag_layout.items()},
+        "diag_layout": {key: [off, list(shape)] for key, (off, shape) in layout.items()},
         "batch": {"size": B, "index": b, "dynamics": route, "wall_time": wall},
     }
     meta.update(extra)
     diagnostics = {}
-    for key, (off, shape) in ctrl.diag_layout.items():
+    for key, (off, shape) in layout.items():
         size = int(np.prod(shape)) if shape else 1
         diagnostics[key] = LDIAG[b, :r, off:off + size].reshape((r, *shape))
     arrays = {k: v[:r] for k, v in LR.items()}

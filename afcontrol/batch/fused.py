@@ -1,0 +1,247 @@
+"""The batch on the "lanes" route, fused: one numba call advances a tile of members over a block of steps.
+
+On the lanes route every per-step operation is a numba kernel: the
+controller's law (:mod:`afcontrol.batch.kernels`), τ = h0 + M0 u (eq. 4) by
+:func:`~afcontrol.batch.aba.rnea_lanes` on the nominal tree, the plant torque
+and :func:`~afcontrol.batch.aba.aba_lanes` on the plants' trees, the
+integrator, the checks and the logs. So one call (:func:`advance_afc`,
+:func:`advance_robust`, :func:`advance_ct`, which share :func:`_plant_step`)
+runs a whole block of control steps without returning to Python.
+
+The members are split into tiles of at most :data:`TILE`; each tile is
+advanced over a block of :data:`BLOCK` steps before the next: the adaptive
+controller's weights of a tile (20 KB per member for the paper's 2-link grid)
+then stay in the core's cache across the block instead of streaming through
+it at every step. Tiles are independent, so ``threads`` > 1 advances them on
+worker threads (the kernels release the GIL).
+
+Each member's arithmetic is that of the step-by-step loop of
+:func:`afcontrol.batch.simulate_batch` (the same kernels, in the same order)
+except RNEA, which here is the lanes version of ``pin.rneaInParallel``
+(agreeing to rounding, tested).
+"""
+
+from __future__ import annotations
+
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import numba
+import numpy as np
+
+from afcontrol.batch import kernels as bk
+from afcontrol.batch.aba import TreeModel, aba_lanes, rnea_lanes
+from afcontrol.batch.controllers import BatchAdaptiveFuzzy, BatchComputedTorque, BatchRobust, batch_controller
+from afcontrol.simulation.simulator import _CHUNK
+
+#: Most members per tile.
+TILE = 64
+
+#: Control steps per call of an advance kernel.
+BLOCK = 256
+
+# Stop codes in ST[b, 2]: why member b stopped.
+_RUNNING, _TORQUE, _DIVERGED = -1, 0, 1
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _stop(b, row, k, code, joint, value, ST):  # pragma: no cover - compiled
+    """Record member b's stop: ST[0][b] = [row, steps done, code, joint], ST[1][b] = the value at fault."""
+    STI, STV = ST
+    STI[b, 0] = row
+    STI[b, 1] = k
+    STI[b, 2] = code
+    STI[b, 3] = joint
+    STV[b] = value
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST):  # pragma: no cover - compiled
+    """Everything of control step k after the law: τ, the hold, the plant over n_sub steps, logs, checks.
+
+    Returns (row, active members). See :func:`advance_ct` for the arguments.
+    """
+    n_sub, log_every, rk4 = int(cfg[0]), int(cfg[1]), cfg[2] == 1.0
+    h, v_limit, q_limit = cfg[3], cfg[4], cfg[5]
+    hh = 0.5 * h
+    Q, V, DIAG, U, TAU, TAUH, A1, A2, A3, A4, V2, V3, V4, QS, TT, APP, FA, active, bad = S
+    PP, SM, SC, didx = P
+    LQ, LV, LA, LTAU, LTD, LDIAG, LF = L
+    B, n = Q.shape
+    # τ = rnea0(q, q̇, u) = h0 + M0 u  (eq. 4)
+    rnea_lanes(Q, V, U, TAU, *N)
+    if bk.hold_torque(TAU, TAUH, active, bad):
+        for b in range(B):
+            if bad[b] >= 0:
+                _stop(b, row, k, _TORQUE, bad[b], TAU[b, bad[b]], ST)
+                active[b] = False
+        if not active.any():
+            return row, 0
+    for s in range(n_sub):
+        ts = table[kk, s]
+        bk.plant_torque(TAUH, ts[0], didx, V, PP, SM, SC, TT)
+        aba_lanes(Q, V, TT, A1, *T)
+        if s == 0 and k % log_every == 0:
+            bk.log_rows(row, Q, V, A1, TAUH, ts[0], didx, DIAG, LQ, LV, LA, LTAU, LTD, LDIAG)
+            # f = q̈ − ABA0(q, q̇, sat(τ) + τ_d)   (eq. 6)
+            bk.applied_torque(TAUH, ts[0], didx, PP, APP)
+            aba_lanes(Q, V, APP, FA, *N)
+            for b in range(B):
+                for i in range(n):
+                    LF[b, row, i] = A1[b, i] - FA[b, i]
+            row += 1
+        if rk4:
+            bk.rk4_stage(Q, V, A1, V, hh, hh, QS, V2, TAUH, ts[1], didx, PP, SM, SC, TT)
+            aba_lanes(QS, V2, TT, A2, *T)
+            bk.rk4_stage(Q, V, A2, V2, hh, hh, QS, V3, TAUH, ts[1], didx, PP, SM, SC, TT)
+            aba_lanes(QS, V3, TT, A3, *T)
+            bk.rk4_stage(Q, V, A3, V3, h, h, QS, V4, TAUH, ts[2], didx, PP, SM, SC, TT)
+            aba_lanes(QS, V4, TT, A4, *T)
+            count = bk.rk4_update(Q, V, V2, V3, V4, A1, A2, A3, A4, h, v_limit, q_limit, active, bad)
+            check = s == n_sub - 1
+        else:
+            count = bk.euler_update_rows(Q, V, A1, h, v_limit, q_limit, active, bad)
+            check = True
+        if count and check:
+            for b in range(B):
+                if bad[b] >= 0:
+                    i = bad[b]
+                    _stop(b, row, k + 1, _DIVERGED, i, V[b, i] if i < n else np.nan, ST)
+                    active[b] = False
+    return row, int(active.sum())
+
+
+@numba.njit(cache=True, nogil=True)
+def advance_ct(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pragma: no cover - compiled
+    """Control steps k0 .. k1 − 1 of a tile with the computed-torque law; returns (row, next step).
+
+    REF (k1 − k0, 3, n): q_d, q̇_d, q̈_d at each step; table: the disturbance
+    table of :meth:`~afcontrol.batch.PlantBatch.disturbance_table`, row kk =
+    k − k0; cfg: [n_sub, log_every, rk4 (1/0), h, runaway velocity, q limit];
+    S: the tile's state and scratch (Q, V, DIAG, U, τ, held τ, 4 accelerations,
+    3 stage velocities, stage q, plant torque, applied torque, ABA0, active,
+    bad); P: plant constants (PP, smoothing, scale, disturbance index); T, N:
+    the plants' and the nominal tree arrays (:attr:`TreeModel.arrays`); L:
+    the tile's logs (q, q̇, q̈, τ, τ_d, diagnostics, f); ST: stop records,
+    (B, 4) [row, steps done, code, joint] (code −1: running) and (B,) the
+    faulty value; law: the law's arrays
+    (:meth:`BatchController.law_args`). Stops early when no member is active.
+    """
+    Q, V, DIAG, U = S[0], S[1], S[2], S[3]
+    for k in range(k0, k1):
+        ref = REF[k - k0]
+        bk.computed_torque_batch(Q, V, ref[0], ref[1], ref[2], *law, DIAG, U)
+        row, alive = _plant_step(k, k - k0, row, table, cfg, S, P, T, N, L, ST)
+        if alive == 0:
+            return row, k + 1
+    return row, k1
+
+
+@numba.njit(cache=True, nogil=True)
+def advance_robust(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pragma: no cover - compiled
+    """:func:`advance_ct` with the robust controller's law."""
+    Q, V, DIAG, U = S[0], S[1], S[2], S[3]
+    for k in range(k0, k1):
+        ref = REF[k - k0]
+        bk.robust_batch(Q, V, ref[0], ref[1], ref[2], *law, DIAG, U)
+        row, alive = _plant_step(k, k - k0, row, table, cfg, S, P, T, N, L, ST)
+        if alive == 0:
+            return row, k + 1
+    return row, k1
+
+
+@numba.njit(cache=True, nogil=True)
+def advance_afc(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pragma: no cover - compiled
+    """:func:`advance_ct` with the adaptive fuzzy controller's law."""
+    Q, V, DIAG, U = S[0], S[1], S[2], S[3]
+    for k in range(k0, k1):
+        ref = REF[k - k0]
+        bk.afc_batch(Q, V, ref[0], ref[1], ref[2], *law, DIAG, U)
+        row, alive = _plant_step(k, k - k0, row, table, cfg, S, P, T, N, L, ST)
+        if alive == 0:
+            return row, k + 1
+    return row, k1
+
+
+ADVANCE = {BatchComputedTorque: advance_ct, BatchRobust: advance_robust, BatchAdaptiveFuzzy: advance_afc}
+
+
+class Tile:
+    """Members b0 .. b1 − 1 of a batch on the lanes route: their controllers, trees, state and logs (views)."""
+
+    def __init__(self, b0, b1, robot, plants, controllers, pb, Q, V, logs, LDIAG):
+        self.b0, self.b1 = b0, b1
+        B, n = b1 - b0, robot.nv
+        self.ctrl = batch_controller(controllers[b0:b1], robot)
+        self.advance = ADVANCE[type(self.ctrl)]
+        self.tree = TreeModel(robot.model, [p.model for p in plants[b0:b1]])
+        self.nominal = TreeModel(robot.model, [robot.model] * B)
+        sl = slice(b0, b1)
+        scratch = tuple(np.zeros((B, n)) for _ in range(13))  # τ, held τ, A1-A4, V2-V4, QS, TT, APP, FA
+        self.active = np.ones(B, dtype=np.bool_)
+        self.S = (Q[sl], V[sl], self.ctrl.DIAG, self.ctrl.U, *scratch, self.active, np.zeros(B, dtype=np.int64))
+        self.P = (np.ascontiguousarray(pb.PP[:, sl]), pb.SMOOTH[sl].copy(), pb.SCALE[sl].copy(), pb.didx[sl].copy())
+        self.L = (*(logs[k][sl] for k in ("q", "v", "a", "tau", "tau_d")), LDIAG[sl], logs["f"][sl])
+        self.ST = (np.full((B, 4), _RUNNING, dtype=np.int64), np.zeros(B))
+        self.law = self.ctrl.law_args()
+        self.row, self.done = 0, False
+
+    def run(self, k0, k1, REF, table, cfg) -> None:
+        if self.done:
+            return
+        self.row, k_next = self.advance(k0, k1, self.row, REF, table, cfg, self.S, self.P, self.tree.arrays,
+                                        self.nominal.arrays, self.L, self.ST, self.law)
+        self.done = k_next < k1 or not self.active.any()
+
+
+def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LDIAG, t_log, LR, integrator,
+              runaway_velocity, threads, progress, q_limit):
+    """Advance the whole batch on the lanes route; returns (tiles, rows logged, wall time).
+
+    The logs, Q and V are filled in place; each tile's ST holds its members' stop records.
+    """
+    B, n = len(plants), robot.nv
+    h, dtc, n_sub, N = timing.dt_sim, timing.dt_control, timing.substeps, timing.control_steps
+    tiles = [Tile(b0, min(b0 + TILE, B), robot, plants, controllers, pb, Q, V, logs, LDIAG)
+             for b0 in range(0, B, TILE)]
+    cfg = np.array([n_sub, timing.log_every, 1.0 if integrator == "rk4" else 0.0, h, runaway_velocity, q_limit])
+    pool = ThreadPoolExecutor(threads) if threads > 1 and len(tiles) > 1 else None
+    qd, vd, ad = np.zeros(n), np.zeros(n), np.zeros(n)
+    start = time.perf_counter()
+    bar, k0 = None, 0
+    try:
+        table, c0 = None, 0
+        while k0 < N and not all(t.done for t in tiles):
+            if k0 % _CHUNK == 0:  # the single simulator's disturbance tables: the same stage times, bit for bit
+                table, c0 = pb.disturbance_table(k0 * dtc, min(_CHUNK, N - k0), n_sub, h), k0
+            k1 = min(N, k0 + BLOCK, c0 + _CHUNK)
+            REF = np.zeros((k1 - k0, 3, n))
+            for k in range(k0, k1):
+                trajectory.evaluate_into(k * dtc, qd, vd, ad)
+                REF[k - k0, 0], REF[k - k0, 1], REF[k - k0, 2] = qd, vd, ad
+            logged = np.arange(k0, k1)
+            logged = logged[logged % timing.log_every == 0]
+            r0 = -(-k0 // timing.log_every)
+            t_log[r0:r0 + logged.size] = logged * dtc
+            for j, key in enumerate(("q_d", "v_d", "a_d")):
+                LR[key][r0:r0 + logged.size] = REF[logged - k0, j]
+            block = table[k0 - c0:]
+            if pool is None:
+                for t in tiles:
+                    t.run(k0, k1, REF, block, cfg)
+            else:
+                list(pool.map(lambda t: t.run(k0, k1, REF, block, cfg), tiles))
+            k0 = k1
+            elapsed = time.perf_counter() - start
+            if bar is None and (progress is True or (progress and elapsed / k0 * N > 3.0)) and k0 < N:
+                from tqdm import tqdm
+
+                bar = tqdm(total=N, initial=k0, unit="step", desc=f"simulating x{B}", leave=False, mininterval=0.5)
+            elif bar is not None:
+                bar.update(k0 - bar.n)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+        if bar is not None:
+            bar.close()
+    return tiles, max(t.row for t in tiles), time.perf_counter() - start
