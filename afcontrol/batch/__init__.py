@@ -7,9 +7,10 @@ returns one :class:`~afcontrol.simulation.Result` per member, equal to what
 
 The pieces: :mod:`~afcontrol.batch.controllers` (the controllers' laws for the
 whole batch), :mod:`~afcontrol.batch.dynamics` (the plants and the ABA route),
-:mod:`~afcontrol.batch.aba` (the articulated-body algorithm, members
+:mod:`~afcontrol.batch.aba` (the articulated-body algorithm and RNEA, members
 innermost), :mod:`~afcontrol.batch.kernels` (numba kernels),
-:mod:`~afcontrol.batch.simulator` (the loop).
+:mod:`~afcontrol.batch.fused` (the lanes route: tiles of members advanced over
+blocks of steps in one numba call), :mod:`~afcontrol.batch.simulator` (the run).
 """
 
 from afcontrol.batch.aba import TreeModel

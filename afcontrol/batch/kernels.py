@@ -14,13 +14,16 @@ In the adaptive controller's kernel the two-line formulas of
 (row views cost more than those formulas).
 
 The fuzzy part of the adaptive controller (basis, estimate, adaptation, ‖θ‖)
-is laid out member-innermost ("structure of arrays"): the weights of a chunk of
-up to :data:`MAX_LANES` members are stored as θ[g, r, j, lane], so the inner
-loops run across members and vectorize. Each member follows the algebra of
-:func:`afcontrol.controllers.adaptive_fuzzy.afc_step` step for step; the
-single-run kernel reassociates its θᵀF sums (fast-math), so the two agree to
-rounding, not bit for bit. These kernels do not reassociate: a member's
-arithmetic is the same whatever its lane and whatever the other members.
+runs member by member with the library's kernels (``outer_basis_into``,
+``estimate_adapt_t_into``), the weights stored member-major and transposed,
+θ[b, g, j, r], so that the pass over a member's weights streams contiguous
+rows. (A members-innermost layout, θ[g, r, j, lane], vectorizes across
+members but was 1.6x slower: its inner loops are as short as the lane count.)
+Each member follows the algebra of
+:func:`afcontrol.controllers.adaptive_fuzzy.afc_step` step for step; both
+reassociate their θᵀF sums (fast-math) in different orders, so the two agree
+to rounding, not bit for bit. A member's arithmetic is the same whatever its
+place in the batch and whatever the other members.
 """
 
 from __future__ import annotations

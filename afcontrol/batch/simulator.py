@@ -5,8 +5,8 @@ Same scheme as :func:`afcontrol.simulation.simulate` (zero-order hold over
 tabulated at the stage times, divergence detection), with every per-member
 operation done for the whole batch at once:
 
-* controller: one batched numba kernel + one ``pin.rneaInParallel``
-  (:mod:`afcontrol.batch.controllers`);
+* controller: one batched numba kernel (:mod:`afcontrol.batch.controllers`)
+  and τ = rnea0(q, q̇, u) (eq. 4) for the batch;
 * plant: one numba kernel for sat(τ) + τ_d − τ_f, then ABA by the route of
   :class:`~afcontrol.batch.dynamics.PlantBatch`;
 * integrator, logging and checks: numba kernels over the (B, n) state;
@@ -14,15 +14,19 @@ operation done for the whole batch at once:
   row (lanes route), or one ``abaInParallel`` over every logged row of every
   member after the run, as the single simulator does.
 
+On the "lanes" route (the default for revolute/prismatic robots) all of this
+is numba, so :mod:`afcontrol.batch.fused` runs it without returning to
+Python: one call advances a tile of up to 64 members over up to 256 control
+steps, RNEA and ABA in lanes (:mod:`afcontrol.batch.aba`). ``threads`` > 1
+advances the tiles on that many threads. On the Pinocchio routes
+("grouped", "scaled") a Python loop calls ``pin.rneaInParallel`` and
+``pin.abaInParallel`` at every step, with ``threads`` OpenMP threads.
+
 Each member's result equals the single simulator's to about 1e-12 (ABA
 conventions and rounding, see :mod:`afcontrol.batch.dynamics` and
-:mod:`afcontrol.batch.kernels`); a member that diverges stops there, with the
+:mod:`afcontrol.batch.kernels`), whatever the tiles, blocks and threads
+(those change no number); a member that diverges stops there, with the
 single simulator's message, while the others go on.
-
-Threads: ``threads`` > 1 runs the per-step Pinocchio calls on several
-OpenMP threads. Each call is short (a few hundred µs for 256 members), so
-this helps only on otherwise idle cores: on a loaded machine a descheduled
-thread stalls every call.
 
 Memory: the logs take about 8 · K · B · (6n + D) bytes (K logged rows, D the
 controller's diagnostics size); use ``timing.log_every`` for long runs. The
@@ -96,9 +100,11 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
         integrator: "rk4" or "euler".
         runaway_velocity: |q̇| (rad/s) beyond which a member is declared diverged.
         dynamics: ABA route, "auto", "grouped" or "scaled" (:mod:`afcontrol.batch.dynamics`).
-        threads: Threads of the per-step Pinocchio calls (``rneaInParallel``,
-            ``abaInParallel``); the lumped uncertainty f is computed after the
-            run with 2 threads, as the single simulator does.
+        threads: Threads: on the lanes route, of the tiles advanced in
+            parallel; on the Pinocchio routes, of the per-step calls
+            (``rneaInParallel``, ``abaInParallel``; there the lumped
+            uncertainty f is computed after the run with 2 threads, as the
+            single simulator does).
         progress: True, False or "auto" (a bar when the batch takes more than ~3 s).
         metadata: None, one dict for all, or a list of B dicts, merged into each result's metadata.
 
