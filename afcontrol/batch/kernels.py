@@ -19,11 +19,11 @@ runs member by member with the library's kernels (``outer_basis_into``,
 θ[b, g, j, r], so that the pass over a member's weights streams contiguous
 rows. (A members-innermost layout, θ[g, r, j, lane], vectorizes across
 members but was 1.6x slower: its inner loops are as short as the lane count.)
-Each member follows the algebra of
-:func:`afcontrol.controllers.adaptive_fuzzy.afc_step` step for step; both
-reassociate their θᵀF sums (fast-math) in different orders, so the two agree
-to rounding, not bit for bit. A member's arithmetic is the same whatever its
-place in the batch and whatever the other members.
+Each member follows :func:`afcontrol.controllers.adaptive_fuzzy.afc_step`
+step for step, with the same fuzzy kernels and the same weight layout as the
+single-run controller, so given the same inputs it computes the same
+numbers. A member's arithmetic is the same whatever its place in the batch
+and whatever the other members.
 """
 
 from __future__ import annotations

@@ -38,7 +38,7 @@ from afcontrol.controllers.kernels import filtered_error, pd_acceleration
 from afcontrol.controllers.workspace import Workspace, f1, f2, f3, header, i1, i2
 from afcontrol.errors import GainError
 from afcontrol.fuzzy import GaussianSets, RuleBase
-from afcontrol.fuzzy.kernels import estimate_adapt_into, normalized_into, outer_basis_into, outer_work_size
+from afcontrol.fuzzy.kernels import estimate_adapt_t_into, normalized_into, outer_basis_into, outer_work_size
 
 SWITCHING = {"sign": 0, "sat": 1, "tanh": 2}
 QDD_SOURCES = {"reference": 0, "backward_difference": 1}
@@ -118,8 +118,8 @@ def afc_step(qc, qdc, v, vd, ad, ws):
     g1 = scal[0] if flags[2] == 1 else 0.0
     g2 = scal[1] if flags[2] == 1 else 0.0
     # f̂ with θ(t_k), then θ(t_{k+1}) = θ(t_k) + η Δt F δᵀ (eq. 37, explicit Euler), in one pass
-    diag[9 * n] = estimate_adapt_into(th1, F1, go1, delta, g1, fh1)
-    diag[9 * n + 1] = estimate_adapt_into(th2, F2, go2, delta, g2, fh2)
+    diag[9 * n] = estimate_adapt_t_into(th1, F1, go1, delta, g1, fh1)
+    diag[9 * n + 1] = estimate_adapt_t_into(th2, F2, go2, delta, g2, fh2)
     sw = flags[0]
     for i in range(n):
         fh[i] = fh1[i] + fh2[i]
@@ -177,7 +177,9 @@ class AdaptiveFuzzyController(Controller):
 
     Attributes:
         theta1, theta2: Fuzzy weights, views of shape (G, R, m) into the
-            workspace; changed only by :meth:`compute` and :meth:`reset`.
+            workspace (stored transposed, (G, m, R), so that each output's
+            weights are contiguous for the kernel; the views are therefore
+            not C-contiguous); changed only by :meth:`compute` and :meth:`reset`.
         P: Lyapunov solution (2n, 2n); P21, P22 its lower blocks.
         rules1, rules2: The two :class:`~afcontrol.fuzzy.RuleBase` layouts.
     """
@@ -249,7 +251,9 @@ class AdaptiveFuzzyController(Controller):
                           ("x1", np.zeros(2 * n)), ("x2", np.zeros(2 * n)),
                           ("mu1", self.rules1.make_scratch()), ("mu2", self.rules2.make_scratch()),
                           ("F1", self.rules1.zeros_basis()), ("F2", self.rules2.zeros_basis()),
-                          ("theta1", self.rules1.zeros_theta()), ("theta2", self.rules2.zeros_theta()),
+                          # stored transposed, (G, m, R): each output's weights contiguous (estimate_adapt_t_into)
+                          ("theta1", self.rules1.zeros_theta().transpose(0, 2, 1)),
+                          ("theta2", self.rules2.zeros_theta().transpose(0, 2, 1)),
                           ("work", np.zeros(max(outer_work_size(r.max_levels, r.inputs_per_group)
                                                 for r in (self.rules1, self.rules2)))),
                           ("diag", self.diag)):
@@ -263,8 +267,8 @@ class AdaptiveFuzzyController(Controller):
             w.add_int(name, val)
         self._w = w.build()
         self._ws = w.ws  # the kernel's only buffer argument
-        self.theta1 = w.view("theta1")
-        self.theta2 = w.view("theta2")
+        self.theta1 = w.view("theta1").transpose(0, 2, 1)  # (G, R, m) views of the (G, m, R) storage
+        self.theta2 = w.view("theta2").transpose(0, 2, 1)
         self.F1 = w.view("F1")
         self.F2 = w.view("F2")
         self._flags = w.view("flags")
