@@ -13,8 +13,9 @@
 
 Timings exclude worker start-up and model building (both done before the clock starts); every
 figure is the best of --repeat runs (the machine may be shared: other processes take cores).
-"threads" is the thread count of the batched Pinocchio calls (the single simulator computes its
-lumped uncertainty f with 2 threads, and so does the batch).
+"threads" is the batch's thread count: on the default "lanes" route, the threads that advance the
+tiles of members (afcontrol.batch.fused); the one-at-a-time runs use one core (their Python loop
+holds the GIL; only their lumped uncertainty f is computed after the run on 2 threads).
 """
 
 from __future__ import annotations
@@ -92,8 +93,8 @@ def main(argv=None) -> int:
     ap.add_argument("--rollouts", type=int, default=256, help="batch size (default 256)")
     ap.add_argument("--single", type=int, default=32, help="rollouts timed one at a time (default 32)")
     ap.add_argument("--batch-duration", type=float, default=2.0, help="simulated seconds per rollout (default 2)")
-    ap.add_argument("--threads", type=int, nargs="+", default=[1],
-                    help="threads of the batched Pinocchio calls to try (default 1)")
+    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2],
+                    help="batch thread counts to try (default 1 2)")
     ap.add_argument("--repeat", type=int, default=3, help="timings are the best of this many (default 3)")
     args = ap.parse_args(argv)
 
