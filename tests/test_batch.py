@@ -71,7 +71,7 @@ def _members(name: str, B: int, extra=lambda i: {}):
 ], ids=["adaptive_fuzzy-gains", "adaptive_fuzzy-switching", "adaptive_fuzzy-sources", "robust", "computed_torque"])
 @pytest.mark.parametrize("dynamics", ["lanes", "grouped", "scaled"])
 def test_batched_runs_equal_single_runs(name, extra, dynamics):
-    scenarios = _members(name, 11, extra)  # 11: two chunks of lanes, the second one padded
+    scenarios = _members(name, 11, extra)
     batched = run_batch(scenarios, dynamics=dynamics, progress=False)
     assert len(batched) == 11
     worst = 0.0
@@ -229,17 +229,31 @@ def test_diverging_member_stops_alone():
     assert batched[2].t.size == 2 and batched[0].t.size == 400
 
 
-def test_controllers_hold_their_final_state():
-    scenarios = _members("paper_afc_20", 3)
+@pytest.mark.parametrize("tile", [64, 1])
+def test_controllers_hold_their_final_state(tile, monkeypatch):
+    """θ, τ and diagnostics after the batch are the single runs' final ones, for a member that diverged too."""
+    monkeypatch.setattr(fused, "TILE", tile)
+    scenarios = _members("paper_afc_20", 3, lambda i: {"controller.params.alpha": 1e5 if i == 1 else 100.0})
     setups = [build(sc) for sc in scenarios]
-    run_setups_batched(setups, progress=False)
+    batched = run_setups_batched(setups, progress=False)
+    assert [r.success for r in batched] == [True, False, True]
     singles = [build(sc) for sc in scenarios]
     for s in singles:
         run_setup(s, progress=False)
     for a, b in zip(setups, singles):
-        assert np.abs(a.controller.theta1 - b.controller.theta1).max() < TOL
-        assert np.abs(a.controller.theta2 - b.controller.theta2).max() < TOL
+        for name in ("theta1", "theta2", "tau", "diag"):
+            x, y = getattr(a.controller, name), getattr(b.controller, name)
+            assert np.all(np.isfinite(x)) and np.abs(x - y).max() <= TOL * max(1.0, np.abs(y).max())
         assert np.abs(a.controller.theta1).max() > 0
+
+
+def test_rule_bases_are_checked_over_the_whole_batch_not_per_tile(monkeypatch):
+    monkeypatch.setattr(fused, "TILE", 2)
+    scenarios = _members("paper_afc_20", 4, lambda i: {"controller.params.layout": "per_joint" if i == 3 else "full"})
+    with raises_exactly(SimulationError, "batched adaptive fuzzy controllers need the same rule-base structure; "
+                                         "member 3 has F1 layout 'per_joint' with levels [5, 5, 5, 5], member 0 "
+                                         "has 'full' with [5, 5, 5, 5]"):
+        run_batch(scenarios, progress=False)
 
 
 def test_unsupported_configurations(two_link, pendulum_continuous):

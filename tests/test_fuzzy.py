@@ -457,6 +457,11 @@ def test_wrong_shapes_are_refused():
             "got dtype float32",
         ),
         (
+            lambda: rb.adapt_into(rb.zeros_theta().transpose(0, 2, 1).copy().transpose(0, 2, 1), rb.zeros_basis(),
+                                  np.zeros(2), 0.1),
+            "RuleBase.adapt_into: theta must be a writeable C-contiguous float64 array, got not C-contiguous",
+        ),
+        (
             lambda: rb.estimate(np.zeros((625, 2)), rb.zeros_basis()),
             "RuleBase.estimate: expected theta of shape (1, 625, 2), got (625, 2)",
         ),
@@ -505,6 +510,12 @@ def test_estimate_adapt_equals_estimate_then_adapt(n, layout):
     np.testing.assert_allclose(fhat, rb.estimate(theta0, F), rtol=1e-13, atol=1e-14)
     np.testing.assert_allclose(theta, rb.adapt_into(theta0.copy(), F, delta, gain), rtol=1e-15, atol=0)
     assert norm == pytest.approx(np.linalg.norm(theta), rel=1e-13)
+    # the same pass on the transposed storage θᵀ[g, j, r] = θ[g, r, j]: every update exact, sums to rounding
+    theta_t, fhat_t = np.ascontiguousarray(theta0.transpose(0, 2, 1)), np.full(n, np.nan)
+    norm_t = kernels.estimate_adapt_t_into(theta_t, F, rb.group_outputs, delta, gain, fhat_t)
+    np.testing.assert_allclose(fhat_t, fhat, rtol=1e-13, atol=1e-14)
+    np.testing.assert_array_equal(theta_t.transpose(0, 2, 1), theta)
+    assert norm_t == pytest.approx(norm, rel=1e-13)
 
 
 def test_adapt_full_layout_adds_gain_times_outer_F_delta():

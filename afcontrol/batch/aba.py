@@ -1,4 +1,4 @@
-"""Featherstone's articulated-body algorithm for B members at once, members innermost (numba).
+"""Featherstone's articulated-body algorithm and RNEA for B members at once, members innermost (numba).
 
 Pinocchio evaluates one configuration per call (``abaInParallel`` loops over
 columns, one model per *thread*); for small arms its per-column cost is about
@@ -6,6 +6,7 @@ the whole budget of a batched step. This module evaluates
 
     q̈_b = ABA_b(q_b, q̇_b, τ_b) = M_b(q_b)⁻¹ (τ_b − h_b(q_b, q̇_b)),   b = 1..B
 
+and (:func:`rnea_lanes`) τ_b = RNEA_b(q_b, q̇_b, q̈_b) = M_b q̈_b + h_b,
 with every spatial quantity stored as (..., B) so the innermost loops run
 across members and vectorize, and each member may have its own inertias
 (parameter errors): one pass serves a whole batch of different plants.

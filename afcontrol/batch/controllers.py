@@ -4,14 +4,18 @@ A :class:`BatchController` takes B built controllers (same class, same nominal
 robot, possibly different gains), resets them, copies their parameters and
 state into batch arrays, and computes all B torques per control step:
 
-    u_b = (controller law of member b)           one numba kernel for the batch
+    u_b = (controller law of member b)           one numba kernel for the batch (:attr:`LAW`)
     τ_b = rnea0(q_b, q̇_b, u_b) = h0 + M0 u_b      (eq. 4) one ``pin.rneaInParallel`` call
+                                                   (:meth:`compute`), or the lanes RNEA of
+                                                   :mod:`afcontrol.batch.fused`
 
-Each member's arithmetic is that of its controller's ``compute``, so the
-torques equal the single-run controllers' (bit for bit for computed torque
-and robust; to rounding for the adaptive fuzzy one, whose single-run kernel
-reassociates its sums). :meth:`write_back`
-stores the final state (θ, diagnostics) into the original controllers.
+Each member's arithmetic is that of its controller's ``compute`` (the same
+kernels; the adaptive fuzzy law uses the single-run controller's fuzzy
+kernels and weight layout), so the laws' outputs equal the single-run
+controllers' bit for bit given the same inputs; τ agrees to rounding (RNEA
+conventions). Stopped members are skipped, so they keep the state of the
+step where they stopped. :meth:`write_back` stores the final state (θ,
+diagnostics, τ) into the original controllers.
 """
 
 from __future__ import annotations
@@ -60,30 +64,43 @@ class BatchController(ABC):
         self.TAU = np.zeros((self.B, self.n))
         self._threads = threads
         self._pool = pin.ModelPool(robot.model, threads)
+        type(self).check_members(self.controllers)
         self._pack()
 
     @abstractmethod
     def _pack(self) -> None:
         """Copy the members' parameters and state into batch arrays."""
 
-    #: The law's numba kernel: LAW(Q, V, q_d, q̇_d, q̈_d, *law_args(), DIAG, U).
+    #: The law's numba kernel: LAW(Q, V, q_d, q̇_d, q̈_d, *law_args(), active, DIAG, U).
     LAW = None
 
     @abstractmethod
     def law_args(self) -> tuple:
         """The batch arrays the law's kernel takes between the reference and (DIAG, U)."""
 
-    def _law(self, Q, V, qd, vd, ad) -> None:
-        """Fill U and DIAG for states Q, V (B, n) and the shared reference (n,)."""
-        type(self).LAW(Q, V, qd, vd, ad, *self.law_args(), self.DIAG, self.U)
+    @classmethod
+    def check_members(cls, controllers) -> None:
+        """Refuse members that cannot share one batch (beyond being of :attr:`kind`); nothing by default."""
 
-    def compute(self, Q, V, qd, vd, ad) -> np.ndarray:
+    def _law(self, Q, V, qd, vd, ad, active) -> None:
+        """Fill U and DIAG of the active members for states Q, V (B, n) and the shared reference (n,)."""
+        type(self).LAW(Q, V, qd, vd, ad, *self.law_args(), active, self.DIAG, self.U)
+
+    def compute(self, Q, V, qd, vd, ad, active=None) -> np.ndarray:
         """τ (B, n), N·m, for measured Q, V (B, n) and the reference q_d, q̇_d, q̈_d (n,).
 
-        Returns the internal buffer :attr:`TAU`, overwritten by the next call.
+        ``active`` (B,) bool (default all): the members to compute; the others
+        keep their state and their last τ. Returns the internal buffer
+        :attr:`TAU`, overwritten by the next call.
         """
-        self._law(Q, V, qd, vd, ad)
+        if active is None:
+            active = np.ones(self.B, dtype=np.bool_)
+        stopped = None if active.all() else ~active
+        held = None if stopped is None else self.TAU[stopped]
+        self._law(Q, V, qd, vd, ad, active)
         pin.rneaInParallel(self._threads, self._pool, Q.T, V.T, self.U.T, self.TAU.T)
+        if stopped is not None:
+            self.TAU[stopped] = held
         return self.TAU
 
     def write_back(self) -> None:
@@ -146,8 +163,9 @@ class BatchAdaptiveFuzzy(BatchController):
     kind = AdaptiveFuzzyController
     LAW = bk.afc_batch
 
-    def _pack(self):
-        cs = self.controllers
+    @classmethod
+    def check_members(cls, controllers):
+        cs = list(controllers)
         c0 = cs[0]
         for b, c in enumerate(cs):
             for rb, rb0, which in ((c.rules1, c0.rules1, "F1"), (c.rules2, c0.rules2, "F2")):
@@ -159,6 +177,10 @@ class BatchAdaptiveFuzzy(BatchController):
                         f"batched adaptive fuzzy controllers need the same rule-base structure; member {b} "
                         f"has {which} layout {rb.layout!r} with levels {rb.nlev.tolist()}, member 0 has "
                         f"{rb0.layout!r} with {rb0.nlev.tolist()}")
+
+    def _pack(self):
+        cs = self.controllers
+        c0 = cs[0]
         self.ALPHA = _stack([c.alpha for c in cs])
         self.BETA = _stack([c.beta for c in cs])
         self.P21 = _stack([c.P21 for c in cs])
@@ -245,6 +267,7 @@ def batch_class(controllers, robot) -> type[BatchController]:
     for b, c in enumerate(controllers):
         if c.n != robot.nv or not (c.robot.model == robot.model):
             raise SimulationError(f"controller {b} is not built on the batch's nominal model ({robot.name})")
+    cls.check_members(controllers)
     return cls
 
 

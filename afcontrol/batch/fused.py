@@ -8,17 +8,21 @@ integrator, the checks and the logs. So one call (:func:`advance_afc`,
 :func:`advance_robust`, :func:`advance_ct`, which share :func:`_plant_step`)
 runs a whole block of control steps without returning to Python.
 
-The members are split into tiles of at most :data:`TILE`; each tile is
+The members are split into tiles of at most :data:`TILE` (at least one tile
+per thread, the tiles of equal size to one member); each tile is
 advanced over a block of :data:`BLOCK` steps before the next: the adaptive
 controller's weights of a tile (20 KB per member for the paper's 2-link grid)
 then stay in the core's cache across the block instead of streaming through
 it at every step. Tiles are independent, so ``threads`` > 1 advances them on
 worker threads (the kernels release the GIL).
 
-Each member's arithmetic is that of the step-by-step loop of
-:func:`afcontrol.batch.simulate_batch` (the same kernels, in the same order)
-except RNEA, which here is the lanes version of ``pin.rneaInParallel``
-(agreeing to rounding, tested).
+Each member's arithmetic is that of the single simulator's step (the same
+order of operations; the same law and plant-torque kernels), with RNEA and
+ABA in lanes instead of ``pin.rnea`` / ``pin.aba`` (agreeing to rounding,
+tested) and f computed at each logged row instead of after the run. A
+stopped member is skipped by the law and keeps its last τ, so its final
+controller state is the single run's; its plant state goes on being
+integrated (unused: its results end at its stop).
 """
 
 from __future__ import annotations
@@ -68,8 +72,12 @@ def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST):  # pragma: no cover 
     PP, SM, SC, didx = P
     LQ, LV, LA, LTAU, LTD, LDIAG, LF = L
     B, n = Q.shape
-    # τ = rnea0(q, q̇, u) = h0 + M0 u  (eq. 4)
+    # τ = rnea0(q, q̇, u) = h0 + M0 u  (eq. 4); a stopped member keeps its last τ (its law is skipped too)
     rnea_lanes(Q, V, U, TAU, *N)
+    for b in range(B):
+        if not active[b]:
+            for i in range(n):
+                TAU[b, i] = TAUH[b, i]
     if bk.hold_torque(TAU, TAUH, active, bad):
         for b in range(B):
             if bad[b] >= 0:
@@ -130,7 +138,7 @@ def advance_ct(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pragma:
     Q, V, DIAG, U = S[0], S[1], S[2], S[3]
     for k in range(k0, k1):
         ref = REF[k - k0]
-        bk.computed_torque_batch(Q, V, ref[0], ref[1], ref[2], *law, DIAG, U)
+        bk.computed_torque_batch(Q, V, ref[0], ref[1], ref[2], *law, S[17], DIAG, U)
         row, alive = _plant_step(k, k - k0, row, table, cfg, S, P, T, N, L, ST)
         if alive == 0:
             return row, k + 1
@@ -143,7 +151,7 @@ def advance_robust(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pra
     Q, V, DIAG, U = S[0], S[1], S[2], S[3]
     for k in range(k0, k1):
         ref = REF[k - k0]
-        bk.robust_batch(Q, V, ref[0], ref[1], ref[2], *law, DIAG, U)
+        bk.robust_batch(Q, V, ref[0], ref[1], ref[2], *law, S[17], DIAG, U)
         row, alive = _plant_step(k, k - k0, row, table, cfg, S, P, T, N, L, ST)
         if alive == 0:
             return row, k + 1
@@ -156,7 +164,7 @@ def advance_afc(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pragma
     Q, V, DIAG, U = S[0], S[1], S[2], S[3]
     for k in range(k0, k1):
         ref = REF[k - k0]
-        bk.afc_batch(Q, V, ref[0], ref[1], ref[2], *law, DIAG, U)
+        bk.afc_batch(Q, V, ref[0], ref[1], ref[2], *law, S[17], DIAG, U)
         row, alive = _plant_step(k, k - k0, row, table, cfg, S, P, T, N, L, ST)
         if alive == 0:
             return row, k + 1
@@ -177,9 +185,10 @@ class Tile:
         self.tree = TreeModel(robot.model, [p.model for p in plants[b0:b1]])
         self.nominal = TreeModel(robot.model, [robot.model] * B)
         sl = slice(b0, b1)
-        scratch = tuple(np.zeros((B, n)) for _ in range(13))  # τ, held τ, A1-A4, V2-V4, QS, TT, APP, FA
+        scratch = tuple(np.zeros((B, n)) for _ in range(12))  # held τ, A1-A4, V2-V4, QS, TT, APP, FA
         self.active = np.ones(B, dtype=np.bool_)
-        self.S = (Q[sl], V[sl], self.ctrl.DIAG, self.ctrl.U, *scratch, self.active, np.zeros(B, dtype=np.int64))
+        self.S = (Q[sl], V[sl], self.ctrl.DIAG, self.ctrl.U, self.ctrl.TAU, *scratch, self.active,
+                  np.zeros(B, dtype=np.int64))
         self.P = (np.ascontiguousarray(pb.PP[:, sl]), pb.SMOOTH[sl].copy(), pb.SCALE[sl].copy(), pb.didx[sl].copy())
         self.L = (*(logs[k][sl] for k in ("q", "v", "a", "tau", "tau_d")), LDIAG[sl], logs["f"][sl])
         self.ST = (np.full((B, 4), _RUNNING, dtype=np.int64), np.zeros(B))
@@ -202,8 +211,10 @@ def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LD
     """
     B, n = len(plants), robot.nv
     h, dtc, n_sub, N = timing.dt_sim, timing.dt_control, timing.substeps, timing.control_steps
-    tiles = [Tile(b0, min(b0 + TILE, B), robot, plants, controllers, pb, Q, V, logs, LDIAG)
-             for b0 in range(0, B, TILE)]
+    count = max(-(-B // TILE), min(threads, B))  # at least one tile per thread, tiles of equal size
+    size = -(-B // count)
+    tiles = [Tile(b0, min(b0 + size, B), robot, plants, controllers, pb, Q, V, logs, LDIAG)
+             for b0 in range(0, B, size)]
     cfg = np.array([n_sub, timing.log_every, 1.0 if integrator == "rk4" else 0.0, h, runaway_velocity, q_limit])
     pool = ThreadPoolExecutor(threads) if threads > 1 and len(tiles) > 1 else None
     qd, vd, ad = np.zeros(n), np.zeros(n), np.zeros(n)
@@ -231,12 +242,14 @@ def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LD
                     t.run(k0, k1, REF, block, cfg)
             else:
                 list(pool.map(lambda t: t.run(k0, k1, REF, block, cfg), tiles))
-            k0 = k1
-            elapsed = time.perf_counter() - start
-            if bar is None and (progress is True or (progress and elapsed / k0 * N > 3.0)) and k0 < N:
-                from tqdm import tqdm
+            first, k0 = k0 == 0, k1
+            if first and k0 < N:  # decide once, from the first block, whether the run deserves a bar
+                elapsed = time.perf_counter() - start
+                if progress is True or (progress and elapsed / k0 * N > 3.0):
+                    from tqdm import tqdm
 
-                bar = tqdm(total=N, initial=k0, unit="step", desc=f"simulating x{B}", leave=False, mininterval=0.5)
+                    bar = tqdm(total=N, initial=k0, unit="step", desc=f"simulating x{B}", leave=False,
+                               mininterval=0.5)
             elif bar is not None:
                 bar.update(k0 - bar.n)
     finally:

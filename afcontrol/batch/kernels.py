@@ -56,20 +56,27 @@ state_bad = _inlined(sk.state_bad)
 
 
 @numba.njit(cache=True)
-def computed_torque_batch(Q, V, qd, vd, ad, ALPHA, BETA, DIAG, U):  # pragma: no cover - compiled
-    """Computed torque for every member: DIAG[b] = [e, ė, u], U[b] = u (eq. 8)."""
+def computed_torque_batch(Q, V, qd, vd, ad, ALPHA, BETA, active, DIAG, U):  # pragma: no cover - compiled
+    """Computed torque for every active member: DIAG[b] = [e, ė, u], U[b] = u (eq. 8).
+
+    A stopped member (active[b] False) is skipped: it keeps the state of the step where it stopped.
+    """
     n = Q.shape[1]
     for b in range(Q.shape[0]):
+        if not active[b]:
+            continue
         computed_torque_step(Q[b], qd, V[b], vd, ad, ALPHA[b], BETA[b], DIAG[b])
         for i in range(n):
             U[b, i] = DIAG[b, 2 * n + i]
 
 
 @numba.njit(cache=True)
-def robust_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, RHO, GAMMA, DIAG, U):  # pragma: no cover
-    """The robust controller for every member: DIAG[b] = [e, ė, δ, u_r, u], U[b] = u."""
+def robust_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, RHO, GAMMA, active, DIAG, U):  # pragma: no cover
+    """The robust controller for every active member: DIAG[b] = [e, ė, δ, u_r, u], U[b] = u."""
     n = Q.shape[1]
     for b in range(Q.shape[0]):
+        if not active[b]:
+            continue
         robust_step(Q[b], qd, V[b], vd, ad, ALPHA[b], BETA[b], P21[b], P22[b], RHO[b], GAMMA[b], DIAG[b])
         for i in range(n):
             U[b, i] = DIAG[b, 4 * n + i]
@@ -77,7 +84,7 @@ def robust_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, RHO, GAMMA, DIAG, U): 
 
 @numba.njit(cache=True)
 def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPREV, SETS, NLEV, share,
-              L1, gi1, go1, L2, gi2, go2, TH1, TH2, X, MUS, DIAG, U):  # pragma: no cover - compiled
+              L1, gi1, go1, L2, gi2, go2, TH1, TH2, X, MUS, active, DIAG, U):  # pragma: no cover - compiled
     """The adaptive fuzzy controller (``afc_step``) for every member; U[b] = u, DIAG[b] as ``afc_step``.
 
     The estimators' inputs come in four blocks k of n values per member:
@@ -100,15 +107,19 @@ def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPR
 
     Shapes: Q, V (B, n); ALPHA, BETA, P21, P22 (B, n, n); KSL, MU, VPREV (B, n);
     SCAL (B, 3) = [η1 Δt, η2 Δt, Δt]; FLAGS (B, 5) = [switching, q̈ source,
-    adapt, first step, q̇ source]; TH1, TH2 (B, G, m, R); DIAG (B, 9n + 2);
-    U (B, n). Every member is computed (members are independent, so a
-    diverged member cannot affect the others).
+    adapt, first step, q̇ source]; TH1, TH2 (B, G, m, R); active (B,) bool;
+    DIAG (B, 9n + 2); U (B, n). A stopped member (active[b] False) is skipped,
+    so it keeps the state (θ, diagnostics, u) of the step where it stopped, as
+    a single run does; members are independent, so a diverged member cannot
+    affect the others (its memberships are still formed, and not used).
     """
     B, n = Q.shape
     n_in = 2 * n
     # 1. per member: e, de, u_al, delta (eqs. 8, 31-32: pd_acceleration and filtered_error written on the
     #    rows: e = q - q_d, de = v - v_d, u_al = a_d - alpha de - beta e, delta = P21 e + P22 de), inputs
     for b in range(B):
+        if not active[b]:
+            continue
         for i in range(n):
             DIAG[b, i] = Q[b, i] - qd[i]
             DIAG[b, n + i] = V[b, i] - vd[i]
@@ -156,6 +167,8 @@ def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPR
     fh1 = np.zeros(n)
     fh2 = np.zeros(n)
     for b in range(B):
+        if not active[b]:
+            continue
         for i in range(n):
             r = b * n + i
             rv = i if share[1] else r

@@ -230,7 +230,7 @@ def _run_steps(robot, ctrl, pb, trajectory, timing, Q, V, LM, LDIAG, t_log, LR, 
         if kk == 0:
             table = pb.disturbance_table(t, min(_CHUNK, N - k), n_sub, h)
         trajectory.evaluate_into(t, qd_c, vd, ad)
-        if bk.hold_torque(ctrl.compute(Q, V, qd_c, vd, ad), TAUH, active, bad):
+        if bk.hold_torque(ctrl.compute(Q, V, qd_c, vd, ad, active), TAUH, active, bad):
             for b in np.flatnonzero(bad >= 0):
                 messages[b] = f"controller returned a non-finite torque at t = {t:.4f} s on joint {names[bad[b]]!r}"
                 active[b], rows[b], k_done[b] = False, row, k

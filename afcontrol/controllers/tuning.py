@@ -191,7 +191,6 @@ def _position_sets(robot, qd, margin: float, levels: int) -> tuple[list[Gaussian
     coordinate jumps by 2π and no universe on a line fits it: that input then
     gets a single set (its normalized membership is 1, the input is ignored).
     """
-    n = robot.nv
     lo, hi = qd.min(0).copy(), qd.max(0).copy()
     single = []
     for i, joint in enumerate(robot.joints):
@@ -397,7 +396,7 @@ def tuned_params(scenario, robot, trajectory, timing, design: dict | None = None
         "rules": "rules of F1 and F2",
         "q_universe": f"[first centre, last centre, width] over q_d's range +-{rm:g} span, within joint limits, rad",
         "q_input_ignored": "continuous joints whose wrapped angle crosses +-pi along the reference (one set on q)",
-        "qd_universe": f"same for dq_d (0 included), within velocity limits, rad/s",
+        "qd_universe": "same for dq_d (0 included), within velocity limits, rad/s",
         "qdd_universe": "same for ddq_d (F2's second input is ddq_d), rad/s^2",
         "phi_mean": "mean along the reference of ||F1||^2 + ||F2||^2 per output",
         "phi_range": "its smallest and largest sampled value",

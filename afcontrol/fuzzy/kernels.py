@@ -13,7 +13,9 @@ array arguments are the padded rule-base layout of
 * ``group_inputs``: (G, k) int64, the inputs of each rule group;
 * ``group_outputs``: (G, m) int64, the estimator output fed by column j of
   each group's weights;
-* ``theta``: (G, R, m) float64 weights, ``R = Lmax**k``;
+* ``theta``: (G, R, m) float64 weights, ``R = Lmax**k`` (``theta_t`` of
+  :func:`estimate_adapt_t_into`: the same weights stored transposed, (G, m, R),
+  the layout the adaptive controller keeps);
 * ``F``: (G, R) float64 basis.
 
 The kernels do not check shapes; :class:`RuleBase` does.

@@ -339,9 +339,11 @@ class RuleBase:
             got = a.shape if isinstance(a, np.ndarray) else type(a).__name__
             raise DimensionError(f"{where}: expected {name} of shape {shape}, got {got}")
         if a.dtype != np.float64 or not a.flags.c_contiguous or not a.flags.writeable:
+            what = [w for w, bad in (("dtype " + str(a.dtype), a.dtype != np.float64),
+                                     ("not C-contiguous", not a.flags.c_contiguous),
+                                     ("read-only", not a.flags.writeable)) if bad]
             raise DimensionError(
-                f"{where}: {name} must be a writeable C-contiguous float64 array, "
-                f"got dtype {a.dtype}"
+                f"{where}: {name} must be a writeable C-contiguous float64 array, got {', '.join(what)}"
             )
 
     def _array(self, a: ArrayLike, shape: tuple[int, ...], name: str, where: str) -> NDArray:
