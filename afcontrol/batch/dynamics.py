@@ -40,7 +40,7 @@ import pinocchio as pin
 
 from afcontrol.errors import SimulationError
 from afcontrol.plant import ScaleError
-from afcontrol.simulation.simulator import _disturbance_table
+from afcontrol.simulation.simulator import disturbance_table as plant_disturbance_table
 
 DYNAMICS = ("auto", "lanes", "grouped", "scaled")
 
@@ -151,7 +151,7 @@ class PlantBatch:
 
     def disturbance_table(self, t0: float, steps: int, n_sub: int, h: float) -> np.ndarray:
         """τ_d at every stage time of the next ``steps`` control periods: (steps, n_sub, 3, U, n), N·m."""
-        tabs = [_disturbance_table(p, t0, steps, n_sub, h) for p in self._dist_plants]
+        tabs = [plant_disturbance_table(p, t0, steps, n_sub, h) for p in self._dist_plants]
         return np.ascontiguousarray(np.stack(tabs, axis=3))
 
     def aba_into(self, Q, V, TT, A) -> None:

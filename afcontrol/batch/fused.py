@@ -36,7 +36,7 @@ import numpy as np
 from afcontrol.batch import kernels as bk
 from afcontrol.batch.aba import TreeModel, aba_lanes, rnea_lanes
 from afcontrol.batch.controllers import BatchAdaptiveFuzzy, BatchComputedTorque, BatchRobust, batch_controller
-from afcontrol.simulation.simulator import _CHUNK
+from afcontrol.simulation.simulator import TABLE_STEPS
 
 #: Most members per tile.
 TILE = 64
@@ -223,9 +223,9 @@ def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LD
     try:
         table, c0 = None, 0
         while k0 < N and not all(t.done for t in tiles):
-            if k0 % _CHUNK == 0:  # the single simulator's disturbance tables: the same stage times, bit for bit
-                table, c0 = pb.disturbance_table(k0 * dtc, min(_CHUNK, N - k0), n_sub, h), k0
-            k1 = min(N, k0 + BLOCK, c0 + _CHUNK)
+            if k0 % TABLE_STEPS == 0:  # the single simulator's disturbance tables: the same stage times, bit for bit
+                table, c0 = pb.disturbance_table(k0 * dtc, min(TABLE_STEPS, N - k0), n_sub, h), k0
+            k1 = min(N, k0 + BLOCK, c0 + TABLE_STEPS)
             REF = np.zeros((k1 - k0, 3, n))
             for k in range(k0, k1):
                 trajectory.evaluate_into(k * dtc, qd, vd, ad)

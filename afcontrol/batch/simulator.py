@@ -48,7 +48,7 @@ from afcontrol.batch.controllers import batch_class, batch_controller
 from afcontrol.batch.dynamics import PlantBatch
 from afcontrol.errors import SimulationError
 from afcontrol.simulation.result import Result
-from afcontrol.simulation.simulator import _CHUNK, _Q_LIMIT, INTEGRATORS, Timing, _versions
+from afcontrol.simulation.simulator import INTEGRATORS, POSITION_LIMIT, TABLE_STEPS, Timing, software_versions
 
 
 def prefaulted_zeros(shape) -> np.ndarray:
@@ -164,7 +164,7 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
         from afcontrol.batch.fused import run_lanes
 
         tiles, row, wall = run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, LM, LDIAG, t_log, LR,
-                                     integrator, runaway_velocity, threads, progress, _Q_LIMIT)
+                                     integrator, runaway_velocity, threads, progress, POSITION_LIMIT)
         for tile in tiles:
             tile.ctrl.write_back()
             STI, STV = tile.ST
@@ -183,7 +183,7 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
     rows[rows < 0] = row
     for arr in (t_log, *LR.values()):  # shared by every member's result: read-only
         arr.setflags(write=False)
-    versions = _versions()
+    versions = software_versions()
     return [_result(b, rows[b], k_done[b], messages[b], t_log, LR, LM, LDIAG, controllers[b], layout, robot,
                     plants[b], trajectory, timing, integrator, wall, B, pb.route, versions, metas[b])
             for b in range(B)]
@@ -226,9 +226,9 @@ def _run_steps(robot, ctrl, pb, trajectory, timing, Q, V, LM, LDIAG, t_log, LR, 
     table = None
     for k in range(N):
         t = k * dtc
-        kk = k % _CHUNK
+        kk = k % TABLE_STEPS
         if kk == 0:
-            table = pb.disturbance_table(t, min(_CHUNK, N - k), n_sub, h)
+            table = pb.disturbance_table(t, min(TABLE_STEPS, N - k), n_sub, h)
         trajectory.evaluate_into(t, qd_c, vd, ad)
         if bk.hold_torque(ctrl.compute(Q, V, qd_c, vd, ad, active), TAUH, active, bad):
             for b in np.flatnonzero(bad >= 0):
@@ -252,10 +252,10 @@ def _run_steps(robot, ctrl, pb, trajectory, timing, Q, V, LM, LDIAG, t_log, LR, 
                 aba(QS, V3, TT, A3)
                 bk.rk4_stage(Q, V, A3, V3, h, h, QS, V4, TAUH, ts[2], didx, PP, SM, SC, TT)
                 aba(QS, V4, TT, A4)
-                if bk.rk4_update(Q, V, V2, V3, V4, A1, A2, A3, A4, h, runaway_velocity, 1e6, active, bad) \
+                if bk.rk4_update(Q, V, V2, V3, V4, A1, A2, A3, A4, h, runaway_velocity, POSITION_LIMIT, active, bad) \
                         and s == n_sub - 1:
                     _diverged(bad, V, k, dtc, names, runaway_velocity, messages, active, rows, k_done, row)
-            elif bk.euler_update_rows(Q, V, A1, h, runaway_velocity, 1e6, active, bad):
+            elif bk.euler_update_rows(Q, V, A1, h, runaway_velocity, POSITION_LIMIT, active, bad):
                 _diverged(bad, V, k, dtc, names, runaway_velocity, messages, active, rows, k_done, row)
         if not active.any():
             break

@@ -28,8 +28,10 @@ from afcontrol.simulation.kernels import begin_period, euler_stage, log_step, rk
 from afcontrol.simulation.result import JOINT_FIELDS, Result
 
 INTEGRATORS = ("rk4", "euler")
-_CHUNK = 2048  # control steps per disturbance table
-_Q_LIMIT = 1e6  # a configuration entry beyond ±1e6 counts as diverged ("not finite")
+#: Control steps per disturbance table (the disturbance is sampled at every stage time of this many periods at once).
+TABLE_STEPS = 2048
+#: A configuration entry beyond ±POSITION_LIMIT counts as diverged ("not finite").
+POSITION_LIMIT = 1e6
 
 
 def _is_real(x) -> bool:
@@ -147,7 +149,7 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
         qs = q.copy()
     S[sk.LIMIT], S[sk.VISCOUS], S[sk.COULOMB] = plant.torque_limit, plant.friction.viscous, plant.friction.coulomb
     S[sk.SMOOTHING], S[sk.H], S[sk.VECTOR_SPACE] = plant.friction.smoothing, h, float(vs)
-    S[sk.V_LIMIT], S[sk.Q_LIMIT] = runaway_velocity, _Q_LIMIT
+    S[sk.V_LIMIT], S[sk.Q_LIMIT] = runaway_velocity, POSITION_LIMIT
     # logs: one (K, 9n + D + 1) table: JOINT_FIELDS (f is filled after the run), the controller's diag, t
     D = controller.diag.size
     LOG = np.zeros((K, 9 * n + D + 1))
@@ -173,9 +175,9 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
     next_event = plant.next_event_time
     for k in range(N):
         t = k * dtc
-        kk = k % _CHUNK
+        kk = k % TABLE_STEPS
         if kk == 0:  # τ_d at the stage times, row 3 (kk n_sub + s) + c for times t + (s + c/2) h
-            table = _disturbance_table(plant, t, min(_CHUNK, N - k), n_sub, h).reshape(-1, n)
+            table = disturbance_table(plant, t, min(TABLE_STEPS, N - k), n_sub, h).reshape(-1, n)
         if next_event <= t + 1e-12:
             events.extend(plant.apply_events(t + 1e-12))
             next_event = plant.next_event_time
@@ -220,7 +222,7 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
                     q[:] = integrate(nominal, q, dq)
         k_done = k + 1
         if not vs:
-            bad = state_bad(q, v, runaway_velocity, _Q_LIMIT)
+            bad = state_bad(q, v, runaway_velocity, POSITION_LIMIT)
         if bad >= 0:
             t_end = (k + 1) * dtc
             if bad < n:
@@ -260,7 +262,7 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
         "events": events,
         "wall_time": wall,
         "real_time_factor": (k_done * dtc) / wall if wall > 0 else float("inf"),
-        "versions": _versions(),
+        "versions": software_versions(),
         "diag_layout": {key: [off, list(shape)] for key, (off, shape) in controller.diag_layout.items()},
     }
     meta.update(metadata or {})
@@ -305,7 +307,7 @@ def _lumped_uncertainty(LOG, qcfg, plant, nominal, n) -> None:
     LOG[:, 8 * n:9 * n] = LOG[:, 2 * n:3 * n] - acc.T
 
 
-def _disturbance_table(plant, t0, steps, n_sub, h):
+def disturbance_table(plant, t0, steps, n_sub, h):
     """τ_d at every stage time of the next ``steps`` control periods: (steps, n_sub, 3, n)."""
     base = t0 + h * np.arange(steps * n_sub)
     times = np.stack([base, base + 0.5 * h, base + h], axis=1).ravel()
@@ -313,7 +315,8 @@ def _disturbance_table(plant, t0, steps, n_sub, h):
     return np.ascontiguousarray(vals.reshape(steps, n_sub, 3, plant.nv))
 
 
-def _versions() -> dict:
+def software_versions() -> dict:
+    """Versions of afcontrol, Pinocchio, numpy, scipy, numba and Python, for a result's metadata."""
     import numba
     import scipy
 
