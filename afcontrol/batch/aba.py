@@ -69,6 +69,8 @@ class TreeModel:
             axis[i] = fixed if fixed is not None else np.asarray(j.extract().axis, dtype=float)
         self.nj, self.kind, self.axis = nj, kind, axis
         self.parent = np.array(list(model.parents), dtype=np.int64)
+        self.leaf = np.ones(nj + 1, dtype=np.bool_)  # joints no other joint hangs from
+        self.leaf[self.parent[1:]] = False
         self.idx = np.array([0] + [model.joints[i].idx_v for i in range(1, nj + 1)], dtype=np.int64)
         self.Rp = np.stack([np.asarray(model.jointPlacements[i].rotation) for i in range(nj + 1)])
         self.pp = np.stack([np.asarray(model.jointPlacements[i].translation) for i in range(nj + 1)])
@@ -94,7 +96,7 @@ class TreeModel:
     def arrays(self) -> tuple:
         """The tree and scratch arrays, in the order :func:`aba_lanes` and :func:`rnea_lanes` take them."""
         return (self.parent, self.kind, self.axis, self.idx, self.Rp, self.pp, self.Y0, self.armature,
-                self.gravity, *self._scratch)
+                self.gravity, self.leaf, *self._scratch)
 
     def aba_into(self, Q, V, TAU, A) -> None:
         """A[b] = ABA_b(Q[b], V[b], TAU[b]) for every member; all (B, n), rad/s²."""
@@ -308,14 +310,16 @@ def _velocity_pass(Q, V, parent, kind, axis, idx, Rp, pp, Y0, R, p, v, c, pa, m6
 
 
 @numba.njit(cache=True)
-def aba_lanes(Q, V, TAU, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, gravity,
+def aba_lanes(Q, V, TAU, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, gravity, leaf,
               R, p, v, c, Y, pa, U, dinv, u, acc, m6, f6, S33):  # pragma: no cover - compiled
     """OUT[b] = ABA_b(Q[b], V[b], TAU[b]) (see the module docstring); Q, V, TAU, OUT (B, n)."""
     B = Q.shape[0]
     nj = parent.shape[0] - 1
     # 1. forward: placements, velocities, bias terms
     _velocity_pass(Q, V, parent, kind, axis, idx, Rp, pp, Y0, R, p, v, c, pa, m6)
-    for i in range(1, nj + 1):
+    for i in range(1, nj + 1):  # Y = I for the joints with children (theirs are added to it); a leaf's Y is I
+        if leaf[i]:
+            continue
         Yi = Y[i]
         for r in range(6):
             for s in range(6):
@@ -327,9 +331,10 @@ def aba_lanes(Q, V, TAU, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, gra
         off = 3 if kind[i] == 0 else 0
         k = idx[i]
         Yi, Ui, pai, ci = Y[i], U[i], pa[i], c[i]
+        Ys = Y0[i] if leaf[i] else Yi
         for r in range(6):
             for b in range(B):
-                Ui[r, b] = Yi[r, off, b] * ax0 + Yi[r, off + 1, b] * ax1 + Yi[r, off + 2, b] * ax2
+                Ui[r, b] = Ys[r, off, b] * ax0 + Ys[r, off + 1, b] * ax1 + Ys[r, off + 2, b] * ax2
         for b in range(B):
             d = ax0 * Ui[off, b] + ax1 * Ui[off + 1, b] + ax2 * Ui[off + 2, b] + armature[k]
             dinv[i, b] = 1.0 / d
@@ -337,16 +342,13 @@ def aba_lanes(Q, V, TAU, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, gra
         par = parent[i]
         if par == 0:
             continue
-        # Ia = Y − U Uᵀ / D (in place in Y[i]); pa_i += Ia c + U u / D
+        # Ia = Y − U Uᵀ / D (into Y[i]); pa_i += Ia c + U u / D, row by row
         for r in range(6):
             for s in range(6):
                 for b in range(B):
-                    Yi[r, s, b] -= Ui[r, b] * Ui[s, b] * dinv[i, b]
-        for r in range(6):
-            for s in range(6):
-                for b in range(B):
-                    pai[r, b] += Yi[r, s, b] * ci[s, b]
-        for r in range(6):
+                    y = Ys[r, s, b] - Ui[r, b] * Ui[s, b] * dinv[i, b]
+                    Yi[r, s, b] = y
+                    pai[r, b] += y * ci[s, b]
             for b in range(B):
                 pai[r, b] += Ui[r, b] * (u[i, b] * dinv[i, b])
         Ri, pi = R[i], p[i]
@@ -389,14 +391,14 @@ def aba_lanes(Q, V, TAU, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, gra
 
 
 @numba.njit(cache=True)
-def rnea_lanes(Q, V, QDD, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, gravity,
+def rnea_lanes(Q, V, QDD, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, gravity, leaf,
                R, p, v, c, Y, pa, U, dinv, u, acc, m6, f6, S33):  # pragma: no cover - compiled
     """OUT[b] = RNEA_b(Q[b], V[b], QDD[b]) = M_b q̈ + h_b, N·m (Featherstone Table 5.1); all (B, n).
 
     1. v_i = ⁱXₚ v_p + S_i q̇_i,  a_i = ⁱXₚ a_p + S_i q̈_i + v_i × S_i q̇_i (a_0 = −g),
        f_i = I_i a_i + v_i ×* I_i v_i;
     2. (i = n..1) τ_i = S_iᵀ f_i + armature_i q̈_i,  f_p += ⁱXₚᵀ f_i.
-    Same arguments as :func:`aba_lanes` (Y, U, dinv, u, S33 unused).
+    Same arguments as :func:`aba_lanes` (leaf, Y, U, dinv, u, S33 unused).
     """
     B = Q.shape[0]
     nj = parent.shape[0] - 1
