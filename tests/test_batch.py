@@ -156,9 +156,13 @@ def test_lanes_aba_equals_pinocchio(two_link, panda):
         models = [err.apply(model, np.random.default_rng(b)) for b in range(B)]
         Q, V, T = rng.uniform(-1, 1, (B, n)), rng.uniform(-2, 2, (B, n)), rng.uniform(-5, 5, (B, n))
         A = np.zeros((B, n))
-        TreeModel(model, models).aba_into(Q, V, T, A)
+        tree_model = TreeModel(model, models)
+        tree_model.aba_into(Q, V, T, A)
         ref = np.stack([pin.aba(m, m.createData(), Q[b], V[b], T[b]) for b, m in enumerate(models)])
         assert np.abs(A - ref).max() <= 1e-12 * np.abs(ref).max()
+        sub, A_sub = tree_model.select(3, 8), np.zeros((5, n))  # members 3..7 alone: the same numbers
+        sub.aba_into(Q[3:8], V[3:8], T[3:8], A_sub)
+        assert sub.B == 5 and np.array_equal(A_sub, A[3:8])
 
 
 def test_lanes_rnea_equals_pinocchio(two_link, panda):

@@ -92,6 +92,15 @@ class TreeModel:
         self.B = B
         self._scratch = _scratch(nj, B)
 
+    def select(self, b0: int, b1: int) -> "TreeModel":
+        """Members b0 .. b1 − 1 as a TreeModel of their own (copied inertias, own scratch), without re-checking."""
+        sub = object.__new__(TreeModel)
+        sub.__dict__.update(self.__dict__)
+        sub.Y0 = np.ascontiguousarray(self.Y0[..., b0:b1])
+        sub.B = b1 - b0
+        sub._scratch = _scratch(self.nj, sub.B)
+        return sub
+
     @property
     def arrays(self) -> tuple:
         """The tree and scratch arrays, in the order :func:`aba_lanes` and :func:`rnea_lanes` take them."""

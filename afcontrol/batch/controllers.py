@@ -40,6 +40,7 @@ class BatchController(ABC):
             equal to ``robot.model``.
         robot: The nominal :class:`~afcontrol.model.RobotModel`.
         threads: Threads of the ``rneaInParallel`` call.
+        checked: The members were already checked (:meth:`check_members`, e.g. by :func:`batch_class`).
 
     Attributes:
         controllers: The members, in order.
@@ -51,7 +52,7 @@ class BatchController(ABC):
 
     kind: ClassVar[type] = object
 
-    def __init__(self, controllers, robot, threads: int = 1):
+    def __init__(self, controllers, robot, threads: int = 1, checked: bool = False):
         self.controllers = list(controllers)
         self.B = len(self.controllers)
         self.n = robot.nv
@@ -64,7 +65,8 @@ class BatchController(ABC):
         self.TAU = np.zeros((self.B, self.n))
         self._threads = threads
         self._pool = pin.ModelPool(robot.model, threads)
-        type(self).check_members(self.controllers)
+        if not checked:
+            type(self).check_members(self.controllers)
         self._pack()
 
     @abstractmethod
@@ -274,4 +276,4 @@ def batch_class(controllers, robot) -> type[BatchController]:
 def batch_controller(controllers, robot, threads: int = 1) -> BatchController:
     """Pack B controllers of one supported class (checked by :func:`batch_class`) into a :class:`BatchController`."""
     controllers = list(controllers)
-    return batch_class(controllers, robot)(controllers, robot, threads)
+    return batch_class(controllers, robot)(controllers, robot, threads, checked=True)

@@ -78,6 +78,7 @@ class PlantBatch:
         PP: (3, B, n): torque limits (0 = none), viscous and Coulomb friction coefficients.
         SMOOTH: Coulomb smoothing (B,); SCALE: 1 + p for "scaled", else 1 (B,).
         didx: Index of each member's disturbance among the distinct ones, (B,).
+        tree: On the "lanes" route, the members' :class:`~afcontrol.batch.aba.TreeModel`; else None.
         groups: For "grouped": lists of member indices sharing one model.
     """
 
@@ -114,16 +115,16 @@ class PlantBatch:
         if dynamics == "scaled" and not scalable:
             raise SimulationError("dynamics='scaled' needs plants that differ from the nominal model by a "
                                   "ScaleError only (and no armature)")
-        self._tree = None
+        self.tree = None
         if dynamics in ("auto", "lanes"):
             from afcontrol.batch.aba import TreeModel
 
             try:
-                self._tree = TreeModel(robot.model, [p.model for p in self.plants])
+                self.tree = TreeModel(robot.model, [p.model for p in self.plants])
             except SimulationError:
                 if dynamics == "lanes":
                     raise
-        if self._tree is not None:
+        if self.tree is not None:
             self.route = "lanes"
         elif dynamics == "scaled" or (dynamics == "auto" and scalable and len(self.groups) > 1):
             self.route = "scaled"
@@ -156,8 +157,8 @@ class PlantBatch:
 
     def aba_into(self, Q, V, TT, A) -> None:
         """A[b] = ABA_b(Q[b], V[b], TT[b]) for every member; all (B, n), TT already divided by SCALE."""
-        if self._tree is not None:
-            self._tree.aba_into(Q, V, TT, A)
+        if self.tree is not None:
+            self.tree.aba_into(Q, V, TT, A)
             return
         th = self.threads
         for sel, pool in self._pools:

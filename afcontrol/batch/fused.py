@@ -35,7 +35,7 @@ import numpy as np
 
 from afcontrol.batch import kernels as bk
 from afcontrol.batch.aba import TreeModel, aba_lanes, rnea_lanes
-from afcontrol.batch.controllers import BatchAdaptiveFuzzy, BatchComputedTorque, BatchRobust, batch_controller
+from afcontrol.batch.controllers import BatchAdaptiveFuzzy, BatchComputedTorque, BatchRobust
 from afcontrol.simulation.simulator import TABLE_STEPS
 
 #: Most members per tile.
@@ -177,13 +177,13 @@ ADVANCE = {BatchComputedTorque: advance_ct, BatchRobust: advance_robust, BatchAd
 class Tile:
     """Members b0 .. b1 − 1 of a batch on the lanes route: their controllers, trees, state and logs (views)."""
 
-    def __init__(self, b0, b1, robot, plants, controllers, pb, Q, V, logs, LDIAG):
+    def __init__(self, b0, b1, robot, controllers, pb, nominal, Q, V, logs, LDIAG, cls):
         self.b0, self.b1 = b0, b1
         B, n = b1 - b0, robot.nv
-        self.ctrl = batch_controller(controllers[b0:b1], robot)
+        self.ctrl = cls(controllers[b0:b1], robot, checked=True)
         self.advance = ADVANCE[type(self.ctrl)]
-        self.tree = TreeModel(robot.model, [p.model for p in plants[b0:b1]])
-        self.nominal = TreeModel(robot.model, [robot.model] * B)
+        self.tree = pb.tree.select(b0, b1)
+        self.nominal = nominal.select(0, B)
         sl = slice(b0, b1)
         scratch = tuple(np.zeros((B, n)) for _ in range(12))  # held τ, A1-A4, V2-V4, QS, TT, APP, FA
         self.active = np.ones(B, dtype=np.bool_)
@@ -204,8 +204,11 @@ class Tile:
 
 
 def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LDIAG, t_log, LR, integrator,
-              runaway_velocity, threads, progress, q_limit):
+              runaway_velocity, threads, progress, q_limit, cls):
     """Advance the whole batch on the lanes route; returns (tiles, rows logged, wall time).
+
+    ``cls`` is the members' batch controller class, from :func:`~afcontrol.batch.controllers.batch_class`
+    (which checked them over the whole batch).
 
     The logs, Q and V are filled in place; each tile's ST holds its members' stop records.
     """
@@ -213,7 +216,8 @@ def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LD
     h, dtc, n_sub, N = timing.dt_sim, timing.dt_control, timing.substeps, timing.control_steps
     count = max(-(-B // TILE), min(threads, B))  # at least one tile per thread, tiles of equal size
     size = -(-B // count)
-    tiles = [Tile(b0, min(b0 + size, B), robot, plants, controllers, pb, Q, V, logs, LDIAG)
+    nominal = TreeModel(robot.model, [robot.model] * size)
+    tiles = [Tile(b0, min(b0 + size, B), robot, controllers, pb, nominal, Q, V, logs, LDIAG, cls)
              for b0 in range(0, B, size)]
     cfg = np.array([n_sub, timing.log_every, 1.0 if integrator == "rk4" else 0.0, h, runaway_velocity, q_limit])
     pool = ThreadPoolExecutor(threads) if threads > 1 and len(tiles) > 1 else None

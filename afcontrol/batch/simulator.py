@@ -44,7 +44,7 @@ import numpy as np
 import pinocchio as pin
 
 from afcontrol.batch import kernels as bk
-from afcontrol.batch.controllers import batch_class, batch_controller
+from afcontrol.batch.controllers import batch_class
 from afcontrol.batch.dynamics import PlantBatch
 from afcontrol.errors import SimulationError
 from afcontrol.simulation.result import Result
@@ -147,7 +147,7 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
         raise SimulationError(f"threads must be an integer >= 1, got {threads!r}")
     for p in plants:
         p.reset()
-    batch_class(controllers, robot)  # checked before any work
+    cls = batch_class(controllers, robot)  # checked before any work
     pb = PlantBatch(robot, plants, dynamics, threads=threads)
     D = len(controllers[0].diag)
 
@@ -164,7 +164,7 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
         from afcontrol.batch.fused import run_lanes
 
         tiles, row, wall = run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, LM, LDIAG, t_log, LR,
-                                     integrator, runaway_velocity, threads, progress, POSITION_LIMIT)
+                                     integrator, runaway_velocity, threads, progress, POSITION_LIMIT, cls)
         for tile in tiles:
             tile.ctrl.write_back()
             STI, STV = tile.ST
@@ -174,7 +174,7 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
                 messages[b] = _message(STI[j, 2], STI[j, 3], STV[j], STI[j, 1], dtc, names, n, runaway_velocity)
         layout = tiles[0].ctrl.diag_layout
     else:
-        ctrl = batch_controller(controllers, robot, threads=threads)
+        ctrl = cls(controllers, robot, threads, checked=True)
         row, wall = _run_steps(robot, ctrl, pb, trajectory, timing, Q, V, LM, LDIAG, t_log, LR, integrator,
                                runaway_velocity, progress, rows, k_done, messages)
         _lumped_uncertainty(robot.model, LM, pb.PP, row)

@@ -311,4 +311,4 @@ class AdaptiveFuzzyController(Controller):
     def __repr__(self) -> str:
         return (f"AdaptiveFuzzyController(n={self.n}, layout={self.layout!r}, rules={self.rules1.n_active_rules}"
                 f"+{self.rules2.n_active_rules}, switching={self.switching!r}, eta=({self.eta1:g}, {self.eta2:g}), "
-                f"k_sl={np.array2string(self.k_sl, precision=3)}, qdd_source={self.qdd_source!r})")
+                f"k_sl=[{', '.join(f'{k:.4g}' for k in self.k_sl)}], qdd_source={self.qdd_source!r})")
