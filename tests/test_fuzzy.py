@@ -499,23 +499,18 @@ def test_estimate_equals_an_explicit_loop(n, layout):
 
 @pytest.mark.parametrize(("n", "layout"), [(2, "full"), (3, "per_joint"), (1, "full"), (3, "full")])
 def test_estimate_adapt_equals_estimate_then_adapt(n, layout):
-    """The fused pass (one loop for m = 1, one for m = 2, one for any m): f̂ with the old θ, then the update."""
+    """The fused pass on the transposed weights θᵀ[g, j, r] = θ[g, r, j]: f̂ with the old θ, then the update."""
     rng = np.random.default_rng(11)
     rb = RuleBase.paper(n, layout)
     theta0 = rng.normal(size=rb.theta_shape)
     F = rb.basis(rng.uniform(-0.6, 0.6, size=2 * n))
     delta, gain = rng.normal(size=n), 0.1 * 1e-3
-    theta, fhat = theta0.copy(), np.full(n, np.nan)
-    norm = kernels.estimate_adapt_into(theta, F, rb.group_outputs, delta, gain, fhat)
+    theta_t, fhat = theta0.transpose(0, 2, 1).copy(), np.full(n, np.nan)  # a copy: C order, never a view
+    norm = kernels.estimate_adapt_t_into(theta_t, F, rb.group_outputs, delta, gain, fhat)
+    theta = theta_t.transpose(0, 2, 1)
     np.testing.assert_allclose(fhat, rb.estimate(theta0, F), rtol=1e-13, atol=1e-14)
     np.testing.assert_allclose(theta, rb.adapt_into(theta0.copy(), F, delta, gain), rtol=1e-15, atol=0)
     assert norm == pytest.approx(np.linalg.norm(theta), rel=1e-13)
-    # the same pass on the transposed storage θᵀ[g, j, r] = θ[g, r, j]: every update exact, sums to rounding
-    theta_t, fhat_t = np.ascontiguousarray(theta0.transpose(0, 2, 1)), np.full(n, np.nan)
-    norm_t = kernels.estimate_adapt_t_into(theta_t, F, rb.group_outputs, delta, gain, fhat_t)
-    np.testing.assert_allclose(fhat_t, fhat, rtol=1e-13, atol=1e-14)
-    np.testing.assert_array_equal(theta_t.transpose(0, 2, 1), theta)
-    assert norm_t == pytest.approx(norm, rel=1e-13)
 
 
 def test_adapt_full_layout_adds_gain_times_outer_F_delta():

@@ -1,8 +1,7 @@
 """Numba kernels of the fuzzy approximators (paper eqs. 17, 20, 37, 47).
 
 Every kernel is ``@numba.njit(cache=True)``, works on preallocated arrays and
-allocates nothing (except :func:`estimate_adapt_into` for more than two weight
-columns), so it can be called from Python and from inside another njit
+allocates nothing, so it can be called from Python and from inside another njit
 function (a controller's step); :func:`outer_work_size` is a plain helper. The
 array arguments are the padded rule-base layout of
 :class:`afcontrol.fuzzy.rulebase.RuleBase`:
@@ -28,7 +27,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["adapt_into", "basis_into", "estimate_adapt_into", "estimate_adapt_t_into", "estimate_into", "kron_into", "normalized_into",
+__all__ = ["adapt_into", "basis_into", "estimate_adapt_t_into", "estimate_into", "kron_into", "normalized_into",
            "outer_basis_into", "outer_work_size"]
 
 
@@ -240,94 +239,16 @@ def adapt_into(theta, F, group_outputs, delta, gain):  # pragma: no cover - comp
 
 
 @numba.njit(cache=True, fastmath={"reassoc", "contract"})
-def estimate_adapt_into(theta, F, group_outputs, delta, gain, fhat):  # pragma: no cover - compiled
+def estimate_adapt_t_into(theta_t, F, group_outputs, delta, gain, fhat):  # pragma: no cover - compiled
     """f̂ = θᵀF with the current θ, then θ += gain·F δᵀ, in one pass; returns ‖θ‖ (Frobenius) after the update.
 
-    Equivalent to :func:`estimate_into` followed by :func:`adapt_into`, but θ is
-    read once, in memory order. The sums may be reassociated (vectorized), so
-    f̂ can differ from the plain loop in the last bits; the update of each θ
-    entry is exact. ``gain = 0`` leaves θ unchanged. Weights with m = 1 column
-    (per_joint) or m = 2 (the paper's two-joint full grid) have their own
-    loops, the accumulators in registers; other m use two small scratch arrays.
-
-    Args:
-        theta: Weights, shape (G, R, m), updated in place.
-        F: Basis, shape (G, R).
-        group_outputs: Shape (G, m), int64.
-        delta: Filtered error, shape (n,).
-        gain: η · Δt.
-        fhat: Output, shape (n,), overwritten.
-    """
-    for i in range(fhat.shape[0]):
-        fhat[i] = 0.0
-    n_groups = theta.shape[0]
-    n_rules = theta.shape[1]
-    m = theta.shape[2]
-    sq = 0.0
-    if m == 1:
-        for g in range(n_groups):
-            o = group_outputs[g, 0]
-            gd = gain * delta[o]
-            acc = 0.0
-            for r in range(n_rules):
-                f = F[g, r]
-                th = theta[g, r, 0]
-                acc += th * f
-                th += gd * f
-                theta[g, r, 0] = th
-                sq += th * th
-            fhat[o] += acc
-        return np.sqrt(sq)
-    if m == 2:
-        for g in range(n_groups):
-            o0 = group_outputs[g, 0]
-            o1 = group_outputs[g, 1]
-            gd0 = gain * delta[o0]
-            gd1 = gain * delta[o1]
-            acc0 = 0.0
-            acc1 = 0.0
-            for r in range(n_rules):
-                f = F[g, r]
-                th0 = theta[g, r, 0]
-                th1 = theta[g, r, 1]
-                acc0 += th0 * f
-                acc1 += th1 * f
-                th0 += gd0 * f
-                th1 += gd1 * f
-                theta[g, r, 0] = th0
-                theta[g, r, 1] = th1
-                sq += th0 * th0 + th1 * th1
-            fhat[o0] += acc0
-            fhat[o1] += acc1
-        return np.sqrt(sq)
-    gd = np.empty(m)
-    acc = np.empty(m)
-    for g in range(n_groups):
-        for j in range(m):
-            gd[j] = gain * delta[group_outputs[g, j]]
-            acc[j] = 0.0
-        for r in range(n_rules):
-            f = F[g, r]
-            for j in range(m):
-                th = theta[g, r, j]
-                acc[j] += th * f
-                th += gd[j] * f
-                theta[g, r, j] = th
-                sq += th * th
-        for j in range(m):
-            fhat[group_outputs[g, j]] += acc[j]
-    return np.sqrt(sq)
-
-
-@numba.njit(cache=True, fastmath={"reassoc", "contract"})
-def estimate_adapt_t_into(theta_t, F, group_outputs, delta, gain, fhat):  # pragma: no cover - compiled
-    """:func:`estimate_adapt_into` for weights stored transposed, ``theta_t[g, j, r] = θ[g, r, j]``.
-
-    Each output's weights are contiguous, so the loop over rules streams one
-    row of θ and the basis: about 1.8x faster than the (G, R, m) layout for
-    the paper's two-joint grid (m = 2 interleaved columns). Same algebra (f̂
-    with the current θ, then θ += gain·F δᵀ; returns ‖θ‖ after the update),
-    sums reassociated, so the two agree to rounding.
+    Equivalent to :func:`estimate_into` followed by :func:`adapt_into`, with
+    the weights stored transposed, ``theta_t[g, j, r] = θ[g, r, j]``: each
+    output's weights are contiguous, so the loop over rules streams one row of
+    θ and the basis (about 1.8x faster than one pass over the (G, R, m)
+    layout for the paper's two-joint grid, whose m = 2 columns interleave). The
+    sums may be reassociated (vectorized), so f̂ can differ from the plain loop
+    in the last bits; ``gain = 0`` leaves θ unchanged.
 
     Args:
         theta_t: Weights, shape (G, m, R), updated in place.
