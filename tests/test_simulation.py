@@ -401,6 +401,12 @@ def test_timing_accepts_float_multiples():
     assert Timing(4321.123, 0.001).control_steps == 4_321_123
 
 
+def test_timing_counts_logged_rows():
+    t = Timing(1.0, 0.001, log_every=3)  # steps 0, 3, 6, ... are logged
+    assert [t.logged_before(k) for k in (0, 1, 3, 4, 999, 1000)] == [0, 1, 1, 2, 333, 334]
+    assert Timing(1.0, 0.001).logged_before(1000) == 1000
+
+
 def test_simulate_argument_errors(two_link, panda):
     ctrl, plant = ComputedTorque(two_link, 0.001), Plant(two_link)
     timing = Timing(0.01, 0.001)

@@ -199,6 +199,22 @@ def _hat_times(X, p, out, B):  # pragma: no cover - compiled
             out[2, j, b] = p[0, b] * X[1, j, b] - p[1, b] * X[0, j, b]
 
 
+@numba.njit(cache=True, inline="always")
+def _parent_acceleration(i, par, R, p, acc, gravity, m6, out, B):  # pragma: no cover - compiled
+    """out = ⁱXₚ a_p, the parent's acceleration in joint i's frame; a_0 = −g for a joint on the base (m6: scratch)."""
+    if par > 0:
+        _act_inv_motion(R[i], p[i], acc[par], out, B)
+        return
+    for b in range(B):
+        m6[0, b] = -gravity[0]
+        m6[1, b] = -gravity[1]
+        m6[2, b] = -gravity[2]
+        m6[3, b] = 0.0
+        m6[4, b] = 0.0
+        m6[5, b] = 0.0
+    _act_inv_motion(R[i], p[i], m6, out, B)
+
+
 @numba.njit(cache=True)
 def _transform_inertia(R, p, Ia, Yp, S, B):  # pragma: no cover - compiled
     """Yp += Xᵀ Ia X, X = ⁱXₚ = [[Rᵀ, −Rᵀ p̂], [0, Rᵀ]] for the joint's placement (R, p) in its parent.
@@ -374,17 +390,7 @@ def aba_lanes(Q, V, TAU, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, gra
         k = idx[i]
         par = parent[i]
         ai, ci, Ui = acc[i], c[i], U[i]
-        if par > 0:
-            _act_inv_motion(R[i], p[i], acc[par], ai, B)
-        else:
-            for b in range(B):
-                m6[0, b] = -gravity[0]
-                m6[1, b] = -gravity[1]
-                m6[2, b] = -gravity[2]
-                m6[3, b] = 0.0
-                m6[4, b] = 0.0
-                m6[5, b] = 0.0
-            _act_inv_motion(R[i], p[i], m6, ai, B)
+        _parent_acceleration(i, par, R, p, acc, gravity, m6, ai, B)
         for r in range(6):
             for b in range(B):
                 ai[r, b] += ci[r, b]
@@ -418,17 +424,7 @@ def rnea_lanes(Q, V, QDD, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, gr
         k = idx[i]
         par = parent[i]
         ai, ci, fi = acc[i], c[i], pa[i]
-        if par > 0:
-            _act_inv_motion(R[i], p[i], acc[par], ai, B)
-        else:
-            for b in range(B):
-                m6[0, b] = -gravity[0]
-                m6[1, b] = -gravity[1]
-                m6[2, b] = -gravity[2]
-                m6[3, b] = 0.0
-                m6[4, b] = 0.0
-                m6[5, b] = 0.0
-            _act_inv_motion(R[i], p[i], m6, ai, B)
+        _parent_acceleration(i, par, R, p, acc, gravity, m6, ai, B)
         for b in range(B):
             qdd = QDD[b, k]
             ai[off, b] += ax0 * qdd

@@ -30,6 +30,7 @@ from afcontrol.batch import kernels as bk
 from afcontrol.controllers import AdaptiveFuzzyController, ComputedTorque, RobustController
 from afcontrol.controllers.adaptive_fuzzy import QD_SOURCES, QDD_SOURCES, SWITCHING
 from afcontrol.errors import SimulationError
+from afcontrol.fuzzy.kernels import outer_work_size
 
 
 class BatchController(ABC):
@@ -64,7 +65,8 @@ class BatchController(ABC):
         self.U = np.zeros((self.B, self.n))
         self.TAU = np.zeros((self.B, self.n))
         self._threads = threads
-        self._pool = pin.ModelPool(robot.model, threads)
+        self._model = robot.model
+        self._pool = None  # made by the first compute() (the fused lanes route never calls it)
         if not checked:
             type(self).check_members(self.controllers)
         self._pack()
@@ -100,6 +102,8 @@ class BatchController(ABC):
         stopped = None if active.all() else ~active
         held = None if stopped is None else self.TAU[stopped]
         self._law(Q, V, qd, vd, ad, active)
+        if self._pool is None:
+            self._pool = pin.ModelPool(self._model, self._threads)
         pin.rneaInParallel(self._threads, self._pool, Q.T, V.T, self.U.T, self.TAU.T)
         if stopped is not None:
             self.TAU[stopped] = held
@@ -222,6 +226,10 @@ class BatchAdaptiveFuzzy(BatchController):
             r1.group_inputs, r1.group_outputs, r2.group_inputs, r2.group_outputs))
         self.X = np.zeros((4, B * n))
         self.MUS = np.zeros((4, B * n, L))
+        # one member's scratch: memberships, bases, outer-product work, estimates (as the controller's workspace)
+        work = max(outer_work_size(r.max_levels, r.inputs_per_group) for r in (r1, r2))
+        self.SCRATCH = (r1.make_scratch(), r2.make_scratch(), r1.zeros_basis(), r2.zeros_basis(), np.zeros(work),
+                        np.zeros(n), np.zeros(n))
         # weights member-major and transposed: TH[b, g, j, r] = θ[g, r, j] of member b
         self.TH1 = np.ascontiguousarray(np.stack([c.theta1.transpose(0, 2, 1) for c in cs]))
         self.TH2 = np.ascontiguousarray(np.stack([c.theta2.transpose(0, 2, 1) for c in cs]))
@@ -231,7 +239,7 @@ class BatchAdaptiveFuzzy(BatchController):
         L1, L2 = self._L
         return (self.ALPHA, self.BETA, self.P21, self.P22, self.KSL, self.MU, self.SCAL, self.FLAGS, self.VPREV,
                 self.SETS, self.NLEV, self._share, L1, gi1, go1, L2, gi2, go2, self.TH1, self.TH2, self.X,
-                self.MUS)
+                self.MUS, self.SCRATCH)
 
     def theta(self, b: int) -> tuple[np.ndarray, np.ndarray]:
         """Copies of member b's current weights (θ1, θ2), each (G, R, m)."""

@@ -44,6 +44,9 @@ TILE = 64
 #: Control steps per call of an advance kernel.
 BLOCK = 256
 
+#: Index of the active-member mask in a tile's state tuple S (see :func:`advance_ct`).
+_ACTIVE = 17
+
 # Stop codes in ST[b, 2]: why member b stopped.
 _RUNNING, _TORQUE, _DIVERGED = -1, 0, 1
 
@@ -134,11 +137,16 @@ def advance_ct(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pragma:
     (B, 4) [row, steps done, code, joint] (code −1: running) and (B,) the
     faulty value; law: the law's arrays
     (:meth:`BatchController.law_args`). Stops early when no member is active.
+
+    There is one such kernel per law (this one, :func:`advance_robust`,
+    :func:`advance_afc`) rather than one taking the law as an argument:
+    numba does not cache a function compiled for a function argument, and
+    these take about 20 s each to compile.
     """
     Q, V, DIAG, U = S[0], S[1], S[2], S[3]
     for k in range(k0, k1):
         ref = REF[k - k0]
-        bk.computed_torque_batch(Q, V, ref[0], ref[1], ref[2], *law, S[17], DIAG, U)
+        bk.computed_torque_batch(Q, V, ref[0], ref[1], ref[2], *law, S[_ACTIVE], DIAG, U)
         row, alive = _plant_step(k, k - k0, row, table, cfg, S, P, T, N, L, ST)
         if alive == 0:
             return row, k + 1
@@ -151,7 +159,7 @@ def advance_robust(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pra
     Q, V, DIAG, U = S[0], S[1], S[2], S[3]
     for k in range(k0, k1):
         ref = REF[k - k0]
-        bk.robust_batch(Q, V, ref[0], ref[1], ref[2], *law, S[17], DIAG, U)
+        bk.robust_batch(Q, V, ref[0], ref[1], ref[2], *law, S[_ACTIVE], DIAG, U)
         row, alive = _plant_step(k, k - k0, row, table, cfg, S, P, T, N, L, ST)
         if alive == 0:
             return row, k + 1
@@ -164,7 +172,7 @@ def advance_afc(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pragma
     Q, V, DIAG, U = S[0], S[1], S[2], S[3]
     for k in range(k0, k1):
         ref = REF[k - k0]
-        bk.afc_batch(Q, V, ref[0], ref[1], ref[2], *law, S[17], DIAG, U)
+        bk.afc_batch(Q, V, ref[0], ref[1], ref[2], *law, S[_ACTIVE], DIAG, U)
         row, alive = _plant_step(k, k - k0, row, table, cfg, S, P, T, N, L, ST)
         if alive == 0:
             return row, k + 1
@@ -236,7 +244,7 @@ def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LD
                 REF[k - k0, 0], REF[k - k0, 1], REF[k - k0, 2] = qd, vd, ad
             logged = np.arange(k0, k1)
             logged = logged[logged % timing.log_every == 0]
-            r0 = -(-k0 // timing.log_every)
+            r0 = timing.logged_before(k0)
             t_log[r0:r0 + logged.size] = logged * dtc
             for j, key in enumerate(("q_d", "v_d", "a_d")):
                 LR[key][r0:r0 + logged.size] = REF[logged - k0, j]

@@ -47,6 +47,7 @@ robust_step = _inlined(ck.robust_step)
 normalized_into = _inlined(fk.normalized_into)
 outer_basis_into = _inlined(fk.outer_basis_into)
 total_torque_into = _inlined(pk.total_torque_into)
+saturate = pk.saturate
 axpy_into = _inlined(sk.axpy_into)
 rk4_combine = _inlined(sk.rk4_combine)
 euler_update = _inlined(sk.euler_update)
@@ -84,7 +85,7 @@ def robust_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, RHO, GAMMA, active, DI
 
 @numba.njit(cache=True)
 def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPREV, SETS, NLEV, share,
-              L1, gi1, go1, L2, gi2, go2, TH1, TH2, X, MUS, active, DIAG, U):  # pragma: no cover - compiled
+              L1, gi1, go1, L2, gi2, go2, TH1, TH2, X, MUS, scratch, active, DIAG, U):  # pragma: no cover
     """The adaptive fuzzy controller (``afc_step``) for every member; U[b] = u, DIAG[b] as ``afc_step``.
 
     The estimators' inputs come in four blocks k of n values per member:
@@ -107,14 +108,15 @@ def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPR
 
     Shapes: Q, V (B, n); ALPHA, BETA, P21, P22 (B, n, n); KSL, MU, VPREV (B, n);
     SCAL (B, 3) = [η1 Δt, η2 Δt, Δt]; FLAGS (B, 5) = [switching, q̈ source,
-    adapt, first step, q̇ source]; TH1, TH2 (B, G, m, R); active (B,) bool;
+    adapt, first step, q̇ source]; TH1, TH2 (B, G, m, R); scratch: one member's
+    memberships (2n, L1), (2n, L2), bases (G1, R1), (G2, R2), ``outer_basis_into``'s
+    work and the two estimates (n,), as the single-run controller's workspace; active (B,) bool;
     DIAG (B, 9n + 2); U (B, n). A stopped member (active[b] False) is skipped,
     so it keeps the state (θ, diagnostics, u) of the step where it stopped, as
     a single run does; members are independent, so a diverged member cannot
     affect the others (its memberships are still formed, and not used).
     """
     B, n = Q.shape
-    n_in = 2 * n
     # 1. per member: e, de, u_al, delta (eqs. 8, 31-32: pd_acceleration and filtered_error written on the
     #    rows: e = q - q_d, de = v - v_d, u_al = a_d - alpha de - beta e, delta = P21 e + P22 de), inputs
     for b in range(B):
@@ -157,15 +159,7 @@ def afc_batch(Q, V, qd, vd, ad, ALPHA, BETA, P21, P22, KSL, MU, SCAL, FLAGS, VPR
             normalized_into(X[k], SETS[k, 0], SETS[k, 1], NLEV[k], MUS[k])
     kq2 = 0 if share[0] else 2
     # 3. member by member: bases, estimates and adaptation (eqs. 17, 20, 37), then u (the end of afc_step)
-    mu1 = np.zeros((n_in, L1))
-    mu2 = np.zeros((n_in, L2))
-    F1 = np.zeros((TH1.shape[1], TH1.shape[3]))
-    F2 = np.zeros((TH2.shape[1], TH2.shape[3]))
-    k_in = max(gi1.shape[1], gi2.shape[1])
-    lmax = max(L1, L2)
-    work = np.zeros(lmax ** (k_in // 2) + lmax ** (k_in - k_in // 2))
-    fh1 = np.zeros(n)
-    fh2 = np.zeros(n)
+    mu1, mu2, F1, F2, work, fh1, fh2 = scratch
     for b in range(B):
         if not active[b]:
             continue
@@ -310,14 +304,7 @@ def applied_torque(TAU, TD, didx, PP, OUT):  # pragma: no cover - compiled
     for b in range(TAU.shape[0]):
         d = didx[b]
         for i in range(TAU.shape[1]):
-            t = TAU[b, i]
-            lim = PP[0, b, i]
-            if lim > 0.0:
-                if t > lim:
-                    t = lim
-                elif t < -lim:
-                    t = -lim
-            OUT[b, i] = t + TD[d, i]
+            OUT[b, i] = saturate(TAU[b, i], PP[0, b, i]) + TD[d, i]
 
 
 @numba.njit(cache=True)
@@ -329,11 +316,4 @@ def applied_torque_rows(LTAU, LTD, PP, OUT):  # pragma: no cover - compiled
     for b in range(LTAU.shape[0]):
         for k in range(LTAU.shape[1]):
             for i in range(LTAU.shape[2]):
-                t = LTAU[b, k, i]
-                lim = PP[0, b, i]
-                if lim > 0.0:
-                    if t > lim:
-                        t = lim
-                    elif t < -lim:
-                        t = -lim
-                OUT[b, k, i] = t + LTD[b, k, i]
+                OUT[b, k, i] = saturate(LTAU[b, k, i], PP[0, b, i]) + LTD[b, k, i]

@@ -135,7 +135,7 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
         raise SimulationError(f"metadata must be one dict or {B} dicts, got {len(metas)}")
     dtc = timing.dt_control
     N = timing.control_steps
-    K = (N + timing.log_every - 1) // timing.log_every
+    K = timing.logged_before(N)
     names = robot.joint_names
 
     qd_c, vd, ad = np.zeros(n), np.zeros(n), np.zeros(n)

@@ -24,14 +24,20 @@ from afcontrol.plant.parameters import Payload, check_physical
 
 
 @numba.njit(cache=True, inline="always")
+def saturate(tau, limit):
+    """sat(τ): τ clipped to ±limit (N·m); ``limit <= 0`` means no limit."""
+    if limit > 0.0:
+        if tau > limit:
+            return limit
+        if tau < -limit:
+            return -limit
+    return tau
+
+
+@numba.njit(cache=True, inline="always")
 def joint_torque(tau, tau_d, v, limit, viscous, coulomb, smoothing):
     """sat(τ) + τ_d − b q̇ − c s(q̇) for one joint (N·m); ``limit <= 0`` means no limit."""
-    t = tau
-    if limit > 0.0:
-        if t > limit:
-            t = limit
-        elif t < -limit:
-            t = -limit
+    t = saturate(tau, limit)
     if smoothing > 0.0:
         s = np.tanh(v / smoothing)
     else:

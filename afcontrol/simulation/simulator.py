@@ -85,6 +85,10 @@ class Timing:
         """Number of controller calls, duration / dt_control."""
         return int(round(self.duration / self.dt_control))
 
+    def logged_before(self, k: int) -> int:
+        """Rows logged by control steps 0 .. k − 1 (every ``log_every``-th step, from step 0)."""
+        return -(-k // self.log_every)
+
 
 def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v0=None, integrator: str = "rk4",
              runaway_velocity: float = 1e4, progress="auto", callback=None, callback_every: int = 0,
@@ -124,7 +128,7 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
     dtc = timing.dt_control
     n_sub = timing.substeps
     N = timing.control_steps
-    K = (N + timing.log_every - 1) // timing.log_every
+    K = timing.logged_before(N)
     names = robot.joint_names
 
     qd_c, vd, ad = np.zeros(n), np.zeros(n), np.zeros(n)
