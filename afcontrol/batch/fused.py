@@ -48,7 +48,7 @@ BLOCK = 256
 _ACTIVE = 17
 
 # Stop codes in ST[b, 2]: why member b stopped.
-_RUNNING, _TORQUE, _DIVERGED = -1, 0, 1
+RUNNING, TORQUE_STOP, DIVERGED_STOP = -1, 0, 1
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -84,7 +84,7 @@ def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST):  # pragma: no cover 
     if bk.hold_torque(TAU, TAUH, active, bad):
         for b in range(B):
             if bad[b] >= 0:
-                _stop(b, row, k, _TORQUE, bad[b], TAU[b, bad[b]], ST)
+                _stop(b, row, k, TORQUE_STOP, bad[b], TAU[b, bad[b]], ST)
                 active[b] = False
         if not active.any():
             return row, 0
@@ -117,7 +117,7 @@ def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST):  # pragma: no cover 
             for b in range(B):
                 if bad[b] >= 0:
                     i = bad[b]
-                    _stop(b, row, k + 1, _DIVERGED, i, V[b, i] if i < n else np.nan, ST)
+                    _stop(b, row, k + 1, DIVERGED_STOP, i, V[b, i] if i < n else np.nan, ST)
                     active[b] = False
     return row, int(active.sum())
 
@@ -199,7 +199,7 @@ class Tile:
                   np.zeros(B, dtype=np.int64))
         self.P = (np.ascontiguousarray(pb.PP[:, sl]), pb.SMOOTH[sl].copy(), pb.SCALE[sl].copy(), pb.didx[sl].copy())
         self.L = (*(logs[k][sl] for k in ("q", "v", "a", "tau", "tau_d")), LDIAG[sl], logs["f"][sl])
-        self.ST = (np.full((B, 4), _RUNNING, dtype=np.int64), np.zeros(B))
+        self.ST = (np.full((B, 4), RUNNING, dtype=np.int64), np.zeros(B))
         self.law = self.ctrl.law_args()
         self.row, self.done = 0, False
 

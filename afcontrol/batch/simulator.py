@@ -46,9 +46,11 @@ import pinocchio as pin
 from afcontrol.batch import kernels as bk
 from afcontrol.batch.controllers import batch_class
 from afcontrol.batch.dynamics import PlantBatch
+from afcontrol.batch.fused import DIVERGED_STOP, TORQUE_STOP, run_lanes
 from afcontrol.errors import SimulationError
 from afcontrol.simulation.result import Result
-from afcontrol.simulation.simulator import INTEGRATORS, POSITION_LIMIT, TABLE_STEPS, Timing, software_versions
+from afcontrol.simulation.simulator import (INTEGRATORS, POSITION_LIMIT, TABLE_STEPS, Timing, divergence_message,
+                                            software_versions, torque_message)
 
 
 def prefaulted_zeros(shape) -> np.ndarray:
@@ -161,8 +163,6 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
     k_done = np.full(B, N)
     messages = ["completed"] * B
     if pb.route == "lanes":
-        from afcontrol.batch.fused import run_lanes
-
         tiles, row, wall = run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, LM, LDIAG, t_log, LR,
                                      integrator, runaway_velocity, threads, progress, POSITION_LIMIT, cls)
         for tile in tiles:
@@ -190,15 +190,15 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
 
 
 def _message(code, joint, value, k_done, dtc, names, n, runaway_velocity) -> str:
-    """The single simulator's message for a member stopped with ``code`` (see :mod:`afcontrol.batch.fused`)."""
-    if code == 0:
-        return f"controller returned a non-finite torque at t = {k_done * dtc:.4f} s on joint {names[joint]!r}"
-    t_end = k_done * dtc
+    """The single simulator's message for a member stopped after ``k_done`` control steps with ``code``
+    (TORQUE_STOP: non-finite torque on ``joint``; DIVERGED_STOP: ``joint`` < n its velocity ``value``, else
+    position ``joint`` − n; see :mod:`afcontrol.batch.fused`)."""
+    t = k_done * dtc
+    if code == TORQUE_STOP:
+        return torque_message(t, names[joint])
     if joint < n:
-        what = "is not finite" if not np.isfinite(value) else f"reached {value:.3g} rad/s"
-        return (f"simulation diverged at t = {t_end:.4f} s: joint {names[joint]!r} velocity {what} "
-                f"(runaway limit {runaway_velocity:g} rad/s)")
-    return f"simulation diverged at t = {t_end:.4f} s: joint {names[min(joint - n, n - 1)]!r} position is not finite"
+        return divergence_message(t, names[joint], value, runaway_velocity)
+    return divergence_message(t, names[min(joint - n, n - 1)])
 
 
 def _run_steps(robot, ctrl, pb, trajectory, timing, Q, V, LM, LDIAG, t_log, LR, integrator, runaway_velocity,
@@ -232,7 +232,7 @@ def _run_steps(robot, ctrl, pb, trajectory, timing, Q, V, LM, LDIAG, t_log, LR, 
         trajectory.evaluate_into(t, qd_c, vd, ad)
         if bk.hold_torque(ctrl.compute(Q, V, qd_c, vd, ad, active), TAUH, active, bad):
             for b in np.flatnonzero(bad >= 0):
-                messages[b] = f"controller returned a non-finite torque at t = {t:.4f} s on joint {names[bad[b]]!r}"
+                messages[b] = _message(TORQUE_STOP, bad[b], np.nan, k, dtc, names, n, runaway_velocity)
                 active[b], rows[b], k_done[b] = False, row, k
             if not active.any():
                 break
@@ -297,16 +297,10 @@ def _lumped_uncertainty(nominal, LM, PP, K: int) -> None:
 def _diverged(bad, V, k, dtc, names, runaway_velocity, messages, active, rows, k_done, row) -> None:
     """Stop the members with bad[b] >= 0 at the end of control step k, with the single simulator's message."""
     n = V.shape[1]
-    t_end = (k + 1) * dtc
     for b in np.flatnonzero(bad >= 0):
         i = bad[b]
-        if i < n:
-            vb = V[b, i]
-            what = "is not finite" if not np.isfinite(vb) else f"reached {vb:.3g} rad/s"
-            messages[b] = (f"simulation diverged at t = {t_end:.4f} s: joint {names[i]!r} velocity {what} "
-                           f"(runaway limit {runaway_velocity:g} rad/s)")
-        else:
-            messages[b] = f"simulation diverged at t = {t_end:.4f} s: joint {names[min(i - n, n - 1)]!r} position is not finite"
+        messages[b] = _message(DIVERGED_STOP, i, V[b, i] if i < n else np.nan, k + 1, dtc, names, n,
+                               runaway_velocity)
         active[b], rows[b], k_done[b] = False, row, k + 1
 
 

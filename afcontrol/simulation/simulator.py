@@ -190,7 +190,7 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
         r = 3 * n_sub * kk
         bad = begin_period(compute(t, q, v, qd, vd, ad), S, table, r)
         if bad >= 0:
-            message = f"controller returned a non-finite torque at t = {t:.4f} s on joint {names[bad]!r}"
+            message = torque_message(t, names[bad])
             success = False
             break
         for s in range(n_sub):
@@ -230,12 +230,9 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
         if bad >= 0:
             t_end = (k + 1) * dtc
             if bad < n:
-                what = "is not finite" if not np.isfinite(v[bad]) else f"reached {v[bad]:.3g} rad/s"
-                message = (f"simulation diverged at t = {t_end:.4f} s: joint {names[bad]!r} velocity {what} "
-                           f"(runaway limit {runaway_velocity:g} rad/s)")
+                message = divergence_message(t_end, names[bad], v[bad], runaway_velocity)
             else:
-                message = (f"simulation diverged at t = {t_end:.4f} s: joint {names[_joint_of_q(nominal, bad - n)]!r} "
-                           f"position is not finite")
+                message = divergence_message(t_end, names[_joint_of_q(nominal, bad - n)])
             success = False
             break
         if callback is not None and callback_every and k % callback_every == 0:
@@ -309,6 +306,21 @@ def _lumped_uncertainty(LOG, qcfg, plant, nominal, n) -> None:
     pool = pin.ModelPool(nominal, 2)
     pin.abaInParallel(2, pool, np.asfortranarray(q.T), np.asfortranarray(v.T), np.asfortranarray(total.T), acc)
     LOG[:, 8 * n:9 * n] = LOG[:, 2 * n:3 * n] - acc.T
+
+
+def torque_message(t: float, joint: str) -> str:
+    """Why a run stopped at t (s): the controller's torque on ``joint`` is not finite."""
+    return f"controller returned a non-finite torque at t = {t:.4f} s on joint {joint!r}"
+
+
+def divergence_message(t: float, joint: str, velocity: float | None = None, runaway_velocity: float = 0.0) -> str:
+    """Why a run stopped at t (s): ``joint``'s velocity (rad/s, beyond ``runaway_velocity`` or not finite) or,
+    with ``velocity=None``, its position is not finite."""
+    if velocity is None:
+        return f"simulation diverged at t = {t:.4f} s: joint {joint!r} position is not finite"
+    what = "is not finite" if not np.isfinite(velocity) else f"reached {velocity:.3g} rad/s"
+    return (f"simulation diverged at t = {t:.4f} s: joint {joint!r} velocity {what} "
+            f"(runaway limit {runaway_velocity:g} rad/s)")
 
 
 def disturbance_table(plant, t0, steps, n_sub, h):
