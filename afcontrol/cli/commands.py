@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 from afcontrol.errors import ConfigError
+from afcontrol.output import OutputDir, check_file_target, check_out_dir, default_out
 
 
 def parse_sets(items) -> dict:
@@ -27,6 +25,8 @@ def parse_sets(items) -> dict:
             value = tomllib.loads(f"v = {raw}")["v"]
         except tomllib.TOMLDecodeError:
             value = raw
+        except RecursionError:
+            raise ConfigError(f"--set {key.strip()}: the value nests lists or tables too deeply") from None
         out[key.strip()] = value
     return out
 
@@ -46,71 +46,6 @@ def cmd_inspect(args) -> int:
     robot = load_robot(args.source, joints=args.joints, locked=args.locked, package_dirs=args.package_dir)
     print(robot.summary())
     return 0
-
-
-class OutputDir:
-    """Write files into a temporary folder, then move them into ``final`` together (nothing half-written)."""
-
-    #: Files a run may write; a stale one from an earlier run into the same folder is removed on commit.
-    ARTIFACTS = ("result.npz", "result.csv", "metrics.json", "metrics.md", "plots/tracking.png", "plots/error.png",
-                 "plots/torques.png", "plots/estimate.png", "compare_error.png", "compare_tracking.png",
-                 "compare_torque.png")
-
-    def __init__(self, final: Path):
-        self.final = Path(final)
-        check_out_dir(self.final)
-        self.final.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.final.name}.", dir=self.final.parent))
-
-    def path(self, name: str) -> Path:
-        p = self.tmp / name
-        p.parent.mkdir(parents=True, exist_ok=True)
-        return p
-
-    def commit(self) -> list[Path]:
-        self.final.mkdir(parents=True, exist_ok=True)
-        for name in self.ARTIFACTS:
-            old = self.final / name
-            if old.is_file() and not (self.tmp / name).exists():
-                old.unlink()
-        moved = []
-        for src in sorted(self.tmp.rglob("*")):
-            if src.is_file():
-                dst = self.final / src.relative_to(self.tmp)
-                dst.parent.mkdir(parents=True, exist_ok=True)
-                os.replace(src, dst)
-                moved.append(dst)
-        shutil.rmtree(self.tmp, ignore_errors=True)
-        return moved
-
-    def abort(self) -> None:
-        shutil.rmtree(self.tmp, ignore_errors=True)
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, exc_type, exc, tb):
-        if exc_type is None:
-            self.commit()
-        else:
-            self.abort()
-        return False
-
-
-def check_out_dir(path: Path) -> None:
-    """An output folder must be a folder (or not exist yet)."""
-    if path.exists() and not path.is_dir():
-        raise ConfigError(f"output folder {str(path)!r} exists and is not a folder")
-
-
-def check_file_target(path, option: str) -> Path:
-    """A file to write: its folder must exist and it must not be a folder itself."""
-    p = Path(path)
-    if p.is_dir():
-        raise ConfigError(f"{option}: {str(p)!r} is a folder, expected a file name")
-    if not p.parent.is_dir():
-        raise ConfigError(f"{option}: folder {str(p.parent)!r} does not exist")
-    return p
 
 
 def run_metrics(result, window=None):
@@ -156,10 +91,6 @@ def _print_metrics(md: dict, result) -> None:
         print(f"{j:24s} {md['rms_error_window'][i]:17.3e} {md['max_error'][i]:10.3e} {md['rms_torque'][i]:10.3f}")
 
 
-def _default_out(sc, given) -> Path:
-    return Path(given) if given else Path("results") / sc.name
-
-
 def cmd_run(args) -> int:
     from afcontrol.scenario import build, load_scenario, run_setup
 
@@ -173,7 +104,7 @@ def cmd_run(args) -> int:
             raise ConfigError(f"--set {given[0]} applies to the scenario's controller {sc.controller.name!r}, not to "
                               f"--controller {args.controller}; use --set controller.baselines.{args.controller}."
                               f"{given[0].split('.', 2)[2]}=...")
-    out_dir = _default_out(sc, args.out)
+    out_dir = default_out(sc.name, args.out)
     check_out_dir(out_dir)
     html = check_file_target(args.html, "--html") if args.html else None
     if args.export_plant:
@@ -246,7 +177,7 @@ def cmd_compare(args) -> int:
     from afcontrol.scenario import build, load_scenario, run_setup
 
     sc = load_scenario(args.scenario, overrides=parse_sets(args.set))
-    check_out_dir(_default_out(sc, args.out))
+    check_out_dir(default_out(sc.name, args.out))
     for name in args.controllers:
         if name not in REGISTRY:
             raise ConfigError(f"unknown controller {name!r}; choose from {', '.join(sorted(REGISTRY))}")
@@ -265,7 +196,7 @@ def cmd_compare(args) -> int:
                 if res.success:
                     raise
                 metrics[name] = compute_metrics(res)
-    out_dir = _default_out(sc, args.out)
+    out_dir = default_out(sc.name, args.out)
     with OutputDir(out_dir) as out:
         table = metrics_table(metrics)
         out.path("metrics.md").write_text(table + "\n")

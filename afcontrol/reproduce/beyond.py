@@ -353,7 +353,7 @@ def beyond_the_paper(od, echo=print, arms: bool = False) -> dict:
     """Run :func:`measure`, write ``beyond.md``, ``beyond_estimate.png``, ``beyond_error.png`` into ``od``.
 
     Args:
-        od: An output folder with ``path(name)`` (:class:`afcontrol.cli.commands.OutputDir`).
+        od: An output folder with ``path(name)`` (:class:`afcontrol.output.OutputDir`).
         echo: Progress printer (None for silence).
         arms: Also run the tuned preset on every shipped larger arm (about 5 s more).
 

@@ -84,7 +84,7 @@ def claims(results: dict) -> list[dict]:
 
 def reproduce(out: Path, *, beyond: bool = True, arms: bool = False, html: str | None = None, echo=print) -> dict:
     """Run everything, write the figures, tables and report into ``out``; returns the report dict."""
-    from afcontrol.cli.commands import OutputDir
+    from afcontrol.output import OutputDir
     from afcontrol.metrics import compute_metrics, metrics_json, metrics_table
     from afcontrol.reproduce.figures import plot_paper_figure
 

@@ -9,18 +9,14 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-import sys
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Optional, Union
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
 from afcontrol.errors import ConfigError
+from afcontrol.output import check_name
+from afcontrol.scenario.toml_file import check_data, read_toml
 
 Number = Union[int, float]
 NumberOrList = Union[int, float, list]
@@ -201,12 +197,7 @@ _SECTION_LISTS = {("plant", "disturbance"): DisturbanceSection, ("plant", "paylo
 def load_scenario(path, overrides: dict | None = None) -> Scenario:
     """Read a scenario TOML file (and apply dotted-key overrides)."""
     p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"scenario file not found: {str(p)!r}")
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: invalid TOML: {exc}") from None
+    data = read_toml(p, "scenario")
     if overrides:
         data = apply_overrides(data, overrides, str(p))
     return scenario_from_dict(data, path=str(p))
@@ -219,7 +210,9 @@ def scenario_from_dict(data: dict, path: str | None = None) -> Scenario:
         raise ConfigError(f"{origin}: a scenario must be a table, got {type(data).__name__}")
     if "robot" not in data:
         raise ConfigError(f"{origin}: missing required table [robot] (with source = a URDF path or robot name)")
+    check_data(data, origin)
     values = _build(Scenario, data, origin, "", skip=("path", "raw"))
+    check_name(values.get("name", "scenario"), origin)
     return Scenario(**values, path=path, raw=copy.deepcopy(data))
 
 

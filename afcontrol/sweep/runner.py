@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from afcontrol.errors import ConfigError, SimulationError
+from afcontrol.output import default_out
 from afcontrol.sweep.table import ResultsTable, read_rows, row_cells, table_columns, write_parquet
 from afcontrol.sweep.worker import payload, run_members
 
@@ -78,7 +79,7 @@ def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | N
             needs a missing package.
         SimulationError: The engine itself failed (a worker died); finished rows are kept.
     """
-    out = Path(out) if out is not None else Path("results") / sweep.name
+    out = default_out(sweep.name, out)
     columns = table_columns(sweep.param_columns, _max_joints(sweep))
     table = ResultsTable(out / "results.csv", columns)
     if table.path.exists() and not resume:

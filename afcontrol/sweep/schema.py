@@ -56,20 +56,16 @@ import hashlib
 import itertools
 import json
 import math
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
 
 import numpy as np
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
 from afcontrol.errors import ConfigError
+from afcontrol.output import check_name
 from afcontrol.scenario.schema import _describe
+from afcontrol.scenario.toml_file import check_data, read_toml
 
 #: Allowed top-level keys of a sweep file.
 TOP_KEYS = ("name", "description", "scenario", "seed", "overrides", "grid", "random", "execution", "outputs")
@@ -173,13 +169,7 @@ def load_sweep(path) -> Sweep:
         ConfigError: With the file and the offending key in the message.
     """
     p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"sweep file not found: {str(p)!r}")
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: invalid TOML: {exc}") from None
-    return sweep_from_dict(data, path=str(p))
+    return sweep_from_dict(read_toml(p, "sweep"), path=str(p))
 
 
 def sweep_from_dict(data: dict, path: str) -> Sweep:
@@ -187,6 +177,9 @@ def sweep_from_dict(data: dict, path: str) -> Sweep:
     from afcontrol.scenario import load_scenario
 
     o = path
+    if not isinstance(data, dict):
+        raise ConfigError(f"{o}: a sweep must be a table, got {type(data).__name__}")
+    check_data(data, o)
     for key in data:
         if key not in TOP_KEYS:
             raise ConfigError(f"{o}: unknown key {key!r}; allowed keys: {', '.join(TOP_KEYS)}")
@@ -195,6 +188,7 @@ def sweep_from_dict(data: dict, path: str) -> Sweep:
     for key, value in (("name", name), ("description", description)):
         if not isinstance(value, str):
             raise ConfigError(f"{o}: {key} must be a string, got {_describe(value)}")
+    check_name(name, o, "name" if "name" in data else "name (by default the file's stem)")
     if "scenario" not in data:
         raise ConfigError(f"{o}: missing required key 'scenario' (the base scenario file, relative to the sweep)")
     if not isinstance(data["scenario"], str):
