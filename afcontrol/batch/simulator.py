@@ -152,6 +152,7 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
     cls = batch_class(controllers, robot)  # checked before any work
     pb = PlantBatch(robot, plants, dynamics, threads=threads)
     D = len(controllers[0].diag)
+    timing.check_log(B * (6 * n + D) + 3 * n + 1)  # the logs below
 
     # logs: member-major, so that each member's result arrays are views of contiguous rows (fresh memory is
     # expensive: first-touch page faults; the logs are written once and never copied)

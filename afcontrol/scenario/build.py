@@ -13,8 +13,9 @@ from afcontrol.fuzzy import GaussianSets
 from afcontrol.model import RobotModel, load_robot
 from afcontrol.plant import (BandLimitedNoise, Constant, Friction, PaperDisturbance, Payload, Plant, RandomError,
                              ScaleError, Scaled, Sinusoidal, Step, Sum, Zero)
-from afcontrol.scenario.schema import Scenario
+from afcontrol.scenario.schema import Scenario, _describe
 from afcontrol.simulation import Result, Timing, simulate
+from afcontrol.simulation.simulator import log_row_size
 from afcontrol.trajectories import (CsvTrajectory, PaperTrajectory, Quintic, Sinusoid, Spline, Trajectory,
                                     check_limits)
 
@@ -48,6 +49,10 @@ def build_robot(sc: Scenario) -> RobotModel:
 
 
 def _vec(value, n: int, origin: str, key: str) -> np.ndarray:
+    items = list(value) if isinstance(value, (list, tuple, np.ndarray)) else [value]
+    if not all(isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool) for x in items):
+        raise ConfigError(f"{origin}: {key} must be a number or a list of {n} numbers (one per joint), "
+                          f"got {_describe(value)}")
     a = np.atleast_1d(np.asarray(value, dtype=float))
     if a.shape == (1,):
         a = np.full(n, a[0])
@@ -245,6 +250,7 @@ def build(sc: Scenario, controller: str | None = None, params: dict | None = Non
     try:
         timing = Timing(float(tm.duration), float(tm.dt_sim),
                         None if tm.dt_control is None else float(tm.dt_control), int(tm.log_every))
+        timing.check_log(log_row_size(robot.nv, robot.nq, 0))  # before any work; the diagnostics are added below
     except AfcontrolError as exc:
         raise ConfigError(f"{o}: timing: {exc}") from None
     trajectory = build_trajectory(sc, robot)
@@ -254,6 +260,10 @@ def build(sc: Scenario, controller: str | None = None, params: dict | None = Non
         check_limits(trajectory, timing.duration, robot.lower, robot.upper, robot.velocity_limit, robot.joint_names)
     plant = build_plant(sc, robot)
     ctrl = build_controller(sc, robot, trajectory, timing, controller, params)
+    try:
+        timing.check_log(log_row_size(robot.nv, robot.nq, ctrl.diag.size))
+    except AfcontrolError as exc:
+        raise ConfigError(f"{o}: timing: {exc}") from None
     n = robot.nv
     init = sc.initial
     if init.q == "reference":

@@ -213,7 +213,19 @@ def scenario_from_dict(data: dict, path: str | None = None) -> Scenario:
     check_data(data, origin)
     values = _build(Scenario, data, origin, "", skip=("path", "raw"))
     check_name(values.get("name", "scenario"), origin)
+    _check_seeds(values, origin)
     return Scenario(**values, path=path, raw=copy.deepcopy(data))
+
+
+def _check_seeds(values: dict, origin: str) -> None:
+    """Seeds feed ``numpy.random.SeedSequence``: integers >= 0."""
+    seeds = [("seed", values.get("seed", 0))]
+    plant = values.get("plant")
+    if plant is not None:
+        seeds += [(f"plant.disturbance[{i}].seed", d.seed) for i, d in enumerate(plant.disturbance)]
+    for key, seed in seeds:
+        if seed is not None and seed < 0:
+            raise ConfigError(f"{origin}: {key} must be an integer >= 0, got {seed}")
 
 
 def apply_overrides(data: dict, overrides: dict, origin: str) -> dict:

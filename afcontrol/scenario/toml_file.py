@@ -2,8 +2,8 @@
 
 A file is read only if it is a regular file of at most :data:`MAX_FILE_BYTES`
 bytes of UTF-8 text that parses as TOML; the parsed data may nest at most
-:data:`MAX_DEPTH` tables/lists deep and hold no string longer than
-:data:`MAX_TEXT` characters. Each failure is one :class:`ConfigError` line
+:data:`MAX_DEPTH` tables/lists deep, hold no string longer than
+:data:`MAX_TEXT` characters and no integer beyond TOML's 64 bits. Each failure is one :class:`ConfigError` line
 naming the file.
 """
 
@@ -25,6 +25,8 @@ MAX_FILE_BYTES = 4 * 2**20
 MAX_DEPTH = 32
 #: Longest string value or key (characters).
 MAX_TEXT = 10_000
+#: TOML integers are 64-bit signed.
+INT_MIN, INT_MAX = -2**63, 2**63 - 1
 
 
 def read_toml(path, kind: str) -> dict:
@@ -61,6 +63,8 @@ def loads_toml(text: str, origin: str) -> dict:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{origin}: invalid TOML: {exc}") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise ConfigError(f"{origin}: invalid TOML: {exc}") from None
     except RecursionError:
         raise ConfigError(f"{origin}: invalid TOML: tables or lists nested deeper than Python can parse "
                           f"(at most {MAX_DEPTH} levels are allowed)") from None
@@ -77,6 +81,9 @@ def check_data(data, origin: str) -> None:
                 raise ConfigError(f"{origin}: {key or 'a value'} is {len(value)} characters long; text values are "
                                   f"limited to {MAX_TEXT} characters")
             continue
+        if isinstance(value, int) and not isinstance(value, bool) and not INT_MIN <= value <= INT_MAX:
+            raise ConfigError(f"{origin}: {key or 'a value'} = {_short_int(value)} is beyond TOML's 64-bit integers "
+                              f"({INT_MIN} to {INT_MAX})")
         if not isinstance(value, (dict, list)):
             continue
         if depth >= MAX_DEPTH:
@@ -92,3 +99,8 @@ def check_data(data, origin: str) -> None:
         else:
             for i, v in enumerate(value):
                 stack.append((v, f"{key}[{i}]", depth + 1))
+
+
+def _short_int(value: int) -> str:
+    digits = len(str(abs(value))) if abs(value) < 10**4000 else 4000
+    return str(value) if digits <= 30 else f"an integer of {digits} digits"

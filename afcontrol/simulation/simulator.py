@@ -32,6 +32,11 @@ INTEGRATORS = ("rk4", "euler")
 TABLE_STEPS = 2048
 #: A configuration entry beyond ±POSITION_LIMIT counts as diverged ("not finite").
 POSITION_LIMIT = 1e6
+#: Integration steps one run may take (about a day at 1e5 steps/s); a longer run is refused.
+MAX_STEPS = 10**10
+#: Bytes the log of one run (or batch) may take; a run whose log would be larger is refused before it starts
+#: (the peak memory of a run is about twice its log).
+LOG_BUDGET = 2 * 2**30
 
 
 def _is_real(x) -> bool:
@@ -70,6 +75,10 @@ class Timing:
         if isinstance(self.log_every, bool) or not isinstance(self.log_every, (int, np.integer)) or self.log_every < 1:
             raise SimulationError(f"log_every must be an integer >= 1, got {self.log_every!r}")
         steps = self.duration / dtc
+        if not (steps * round(ratio) <= MAX_STEPS):
+            raise SimulationError(f"duration = {self.duration:g} s at dt_sim = {self.dt_sim:g} s is "
+                                  f"{steps * round(ratio):.3g} integration steps, more than the {MAX_STEPS:.0e} a run "
+                                  f"may take (about a day at 1e5 steps/s); shorten the duration or raise dt_sim")
         # relative 1e-9, like the ratio check: float error is ~1e-16, and 1e-6 let a whole period slip past 1e6 steps
         if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
             raise SimulationError(f"duration = {self.duration!r} s must be a whole number of control periods "
@@ -89,10 +98,36 @@ class Timing:
         """Rows logged by control steps 0 .. k − 1 (every ``log_every``-th step, from step 0)."""
         return -(-k // self.log_every)
 
+    def check_log(self, values_per_row: int, budget: int = LOG_BUDGET) -> int:
+        """Bytes of a log of every logged row × ``values_per_row`` float64; raise beyond ``budget`` bytes.
+
+        Raises:
+            SimulationError: With the estimate and the fix (a larger ``log_every``, a shorter run).
+        """
+        N = self.control_steps
+        rows = self.logged_before(N)
+        need = rows * values_per_row * 8
+        if need > budget:
+            fit = max(budget // (values_per_row * 8), 1)
+            every = -(-N // fit)
+            raise SimulationError(
+                f"the log of this run would take {_bytes(need)} ({rows} rows of {values_per_row} numbers), more "
+                f"than the {_bytes(budget)} allowed; log every k-th control step with log_every >= {every}, or "
+                f"shorten the run (duration = {self.duration:g} s at dt_control = {self.dt_control:g} s)")
+        return need
+
+
+def _bytes(b: float) -> str:
+    """E.g. ``"1.46 TiB"``."""
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if b < 1024 or unit == "PiB":
+            return f"{b:.3g} {unit}"
+        b /= 1024
+
 
 def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v0=None, integrator: str = "rk4",
              runaway_velocity: float = 1e4, progress="auto", callback=None, callback_every: int = 0,
-             metadata: dict | None = None) -> Result:
+             metadata: dict | None = None, log_budget: int = LOG_BUDGET) -> Result:
     """Run one tracking simulation.
 
     Args:
@@ -111,9 +146,13 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
             ``callback_every`` control steps (for live viewers; it must not
             change the arrays).
         metadata: Extra JSON-able metadata stored in the result.
+        log_budget: Bytes the log may take (:meth:`Timing.check_log`); a larger run is refused before it starts.
 
     Returns:
         A :class:`Result`; ``success`` is False if the run diverged.
+
+    Raises:
+        SimulationError: Inconsistent inputs, or a log beyond ``log_budget``.
     """
     if integrator not in INTEGRATORS:
         raise SimulationError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
@@ -130,6 +169,7 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
     N = timing.control_steps
     K = timing.logged_before(N)
     names = robot.joint_names
+    timing.check_log(log_row_size(n, nq, controller.diag.size), log_budget)
 
     qd_c, vd, ad = np.zeros(n), np.zeros(n), np.zeros(n)
     trajectory.evaluate_into(0.0, qd_c, vd, ad)
@@ -275,6 +315,11 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
     fields = {name: np.ascontiguousarray(LOG[:, i * n:(i + 1) * n]) for i, name in enumerate(JOINT_FIELDS)}
     return Result(t=LOG[:, 9 * n + D].copy(), **fields, diagnostics=diagnostics,
                   joint_names=names, success=success, message=message, metadata=meta)
+
+
+def log_row_size(nv: int, nq: int, diag_size: int) -> int:
+    """Numbers :func:`simulate` logs per row: the nine joint fields, the diagnostics, t (and q for nq ≠ nv)."""
+    return 9 * nv + diag_size + 1 + (nq if nq != nv else 0)
 
 
 def _joint_of_q(model, iq: int) -> int:

@@ -128,9 +128,15 @@ class Trajectory(ABC):
         qd = np.empty((ts.shape[0], self.n))
         vd = np.empty_like(qd)
         ad = np.empty_like(qd)
-        for k in range(ts.shape[0]):
-            self.evaluate_into(float(ts[k]), qd[k], vd[k], ad[k])
+        self._sample_into(np.ascontiguousarray(ts), qd, vd, ad)
         return TrajectorySamples(qd, vd, ad)
+
+    def _sample_into(self, times: FloatArray, qd: FloatArray, vd: FloatArray, ad: FloatArray) -> None:
+        """Fill rows k of (K, n) arrays with the reference at finite ``times[k]``, bit for bit what
+        :meth:`evaluate_into` gives. This loop calls :meth:`evaluate_into` per instant; subclasses
+        override it with a vectorized (numba or numpy) version of the same arithmetic."""
+        for k in range(times.shape[0]):
+            self.evaluate_into(float(times[k]), qd[k], vd[k], ad[k])
 
 
 def _as_time(t: Any) -> float:

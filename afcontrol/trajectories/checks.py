@@ -13,6 +13,8 @@ from afcontrol.trajectories._validation import FloatArray, as_float_array, as_jo
 from afcontrol.trajectories.base import Trajectory
 
 _OWNER = "check_limits"
+#: Instants sampled at once (bounds the check's memory to a few MB for any duration).
+CHUNK = 65536
 
 
 def check_limits(
@@ -27,7 +29,7 @@ def check_limits(
     """Check that q_d stays in [lower, upper] and |q̇_d| <= velocity_limit on [0, duration].
 
     The reference is sampled at ``ceil(duration * samples_per_second) + 1``
-    evenly spaced instants, both ends included; a violation that lasts less
+    evenly spaced instants, both ends included, :data:`CHUNK` instants at a time; a violation that lasts less
     than one sampling interval can be missed. Infinite limits are never
     violated (use them for continuous joints or unlimited velocities).
 
@@ -82,13 +84,19 @@ def check_limits(
         )
 
     count = max(2, math.ceil(duration_s * rate - 1e-9) + 1)
-    times = np.linspace(0.0, duration_s, count)
-    qd, vd, _ = trajectory.sample(times)
-    position_bad = (qd < low) | (qd > high)
-    velocity_bad = np.abs(vd) > vmax
-    k_position = _first_row(position_bad)
-    k_velocity = _first_row(velocity_bad)
-    if k_position is None and k_velocity is None:
+    step = duration_s / (count - 1)
+    for k0 in range(0, count, CHUNK):  # bounded memory for any duration; each chunk one vectorized sample
+        times = np.arange(k0, min(k0 + CHUNK, count)) * step
+        if k0 + CHUNK >= count:
+            times[-1] = duration_s
+        qd, vd, _ = trajectory.sample(times)
+        position_bad = (qd < low) | (qd > high)
+        velocity_bad = np.abs(vd) > vmax
+        k_position = _first_row(position_bad)
+        k_velocity = _first_row(velocity_bad)
+        if k_position is not None or k_velocity is not None:
+            break
+    else:
         return
     if k_velocity is None or (k_position is not None and k_position <= k_velocity):
         assert k_position is not None

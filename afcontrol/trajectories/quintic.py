@@ -78,6 +78,20 @@ class Quintic(Trajectory):
         np.multiply(self._delta, dp, out=vd)
         np.multiply(self._delta, ddp, out=ad)
 
+    def _sample_into(self, times: FloatArray, qd: FloatArray, vd: FloatArray, ad: FloatArray) -> None:
+        # the same operations as evaluate_into, elementwise over the instants (IEEE: bit for bit the same)
+        T = self.duration
+        s = (times - self.t_start) / T
+        s = np.where(s < 0.0, 0.0, np.where(s > 1.0, 1.0, s))[:, None]
+        s2 = s * s
+        p = s2 * s * (10.0 + s * (-15.0 + 6.0 * s))
+        dp = s2 * (30.0 + s * (-60.0 + 30.0 * s)) / T
+        ddp = s * (60.0 + s * (-180.0 + 120.0 * s)) / (T * T)
+        np.add(self._delta * p, self.q_start, out=qd)
+        np.copyto(qd, self.q_goal, where=s == 1.0)
+        np.multiply(self._delta, dp, out=vd)
+        np.multiply(self._delta, ddp, out=ad)
+
     def to_dict(self) -> dict[str, Any]:
         """Return ``{"kind": "quintic", "q_start", "q_goal", "duration", "t_start"}``."""
         return {

@@ -33,6 +33,20 @@ def _sinusoid_into(t, offset, amplitude, omega, phase, qd, vd, ad):  # pragma: n
         ad[i] = -amplitude[i] * omega[i] * omega[i] * s
 
 
+@njit(cache=True)
+def _sinusoid_samples(times, offset, amplitude, omega, phase, qd, vd, ad):  # pragma: no cover - numba
+    """Row k of (K, n) arrays = :func:`_sinusoid_into` at times[k] (the same expressions, bit for bit)."""
+    for k in range(times.shape[0]):
+        t = times[k]
+        for i in range(qd.shape[1]):
+            angle = omega[i] * t + phase[i]
+            s = math.sin(angle)
+            c = math.cos(angle)
+            qd[k, i] = offset[i] + amplitude[i] * s
+            vd[k, i] = amplitude[i] * omega[i] * c
+            ad[k, i] = -amplitude[i] * omega[i] * omega[i] * s
+
+
 class Sinusoid(Trajectory):
     """Per-joint sinusoid q_d,i(t) = o_i + A_i sin(2π f_i t + φ_i).
 
@@ -122,6 +136,9 @@ class Sinusoid(Trajectory):
     def evaluate_into(self, t: float, qd: FloatArray, vd: FloatArray, ad: FloatArray) -> None:
         """Write q_d(t), q̇_d(t), q̈_d(t) into arrays of shape (n,); see :class:`Trajectory`."""
         _sinusoid_into(t, self.offset, self.amplitude, self._omega, self.phase, qd, vd, ad)
+
+    def _sample_into(self, times: FloatArray, qd: FloatArray, vd: FloatArray, ad: FloatArray) -> None:
+        _sinusoid_samples(times, self.offset, self.amplitude, self._omega, self.phase, qd, vd, ad)
 
     def to_dict(self) -> dict[str, Any]:
         """Return ``{"kind": "sinusoid", "n", "amplitude", "frequency", "phase", "offset"}``."""

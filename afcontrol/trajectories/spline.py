@@ -57,6 +57,13 @@ def _ppoly_into(t, breaks, coeffs, q_first, q_last, qd, vd, ad):  # pragma: no c
         ad[j] = 2.0 * half_ddp
 
 
+@njit(cache=True)
+def _ppoly_samples(times, breaks, coeffs, q_first, q_last, qd, vd, ad):  # pragma: no cover - numba
+    """Row k of (K, n) arrays = :func:`_ppoly_into` at times[k]."""
+    for k in range(times.shape[0]):
+        _ppoly_into(times[k], breaks, coeffs, q_first, q_last, qd[k], vd[k], ad[k])
+
+
 def _clamped_coefficients(times: FloatArray, waypoints: FloatArray, degree: int) -> FloatArray:
     """PPoly coefficients, shape (degree+1, K−1, n), of the rest-to-rest interpolant."""
     if degree == 3:
@@ -143,6 +150,9 @@ class Spline(Trajectory):
     def evaluate_into(self, t: float, qd: FloatArray, vd: FloatArray, ad: FloatArray) -> None:
         """Write q_d(t), q̇_d(t), q̈_d(t) into arrays of shape (n,); see :class:`Trajectory`."""
         _ppoly_into(t, self.times, self._coeffs, self._q_first, self._q_last, qd, vd, ad)
+
+    def _sample_into(self, times: FloatArray, qd: FloatArray, vd: FloatArray, ad: FloatArray) -> None:
+        _ppoly_samples(times, self.times, self._coeffs, self._q_first, self._q_last, qd, vd, ad)
 
     def to_dict(self) -> dict[str, Any]:
         """Return ``{"kind": "spline", "n", "degree", "times", "waypoints"}``."""
