@@ -243,15 +243,23 @@ def _robot_of(result):
     from afcontrol.scenario.build import build_robot
 
     sc_meta = result.metadata.get("scenario")
+    if sc_meta is not None and not isinstance(sc_meta, dict):
+        raise ConfigError(f"the result's metadata 'scenario' must be a JSON object, got {type(sc_meta).__name__}")
     if sc_meta and sc_meta.get("data"):
-        sc = scenario_from_dict(sc_meta["data"], path=sc_meta.get("path"))
+        data, path = sc_meta["data"], sc_meta.get("path")
+        if not isinstance(path, (str, type(None))):
+            raise ConfigError(f"the result's metadata 'scenario.path' must be a string, got {type(path).__name__}")
+        sc = scenario_from_dict(data, path=path)
         return build_robot(sc)
     from afcontrol.model import load_robot
 
     info = result.metadata.get("robot", {})
+    if not isinstance(info, dict):
+        raise ConfigError(f"the result's metadata 'robot' must be a JSON object, got {type(info).__name__}")
     origin = info.get("origin", "")
-    src = origin.split(" (")[0].removeprefix("example-robot-data:") if origin else info.get("name")
-    if not src:
+    src = origin.split(" (")[0].removeprefix("example-robot-data:") if isinstance(origin, str) and origin \
+        else info.get("name")
+    if not src or not isinstance(src, str):
         raise ConfigError("the result does not say which robot it was computed with")
     return load_robot(src, joints=list(result.joint_names), missing_meshes="skip")
 

@@ -15,6 +15,13 @@ from afcontrol.errors import ConfigError
 #: Per-joint arrays of a result, each (K, n).
 JOINT_FIELDS = ("q", "v", "a", "q_d", "v_d", "a_d", "tau", "tau_d", "f")
 FORMAT_VERSION = 1
+#: Bytes the log of one run (or batch) may take; the simulators refuse a larger run before it starts, and
+#: :meth:`Result.load` refuses a file whose arrays would inflate to more.
+LOG_BUDGET = 2 * 2**30
+#: Largest JSON header :meth:`Result.load` inflates (bytes of its ``header.npy``, 4 per character).
+HEADER_BUDGET = 64 * 2**20
+#: The arrays that must be finite in every row: what a replay draws.
+FINITE_FIELDS = ("t", "q", "q_d")
 
 
 @dataclass(frozen=True)
@@ -87,19 +94,39 @@ class Result:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Result":
-        """Read a file written by :meth:`save`."""
+        """Read a file written by :meth:`save`, checking what an untrusted file could get wrong.
+
+        Nothing is inflated beyond :data:`HEADER_BUDGET` (the JSON header) and
+        :data:`LOG_BUDGET` (the arrays, by their declared sizes). The header
+        must be a table with ``format``, ``joint_names`` (n strings),
+        ``success``, ``message`` and ``metadata`` (a table); every array must be
+        real numbers; ``t`` (K,) increasing, each joint field (K, n), each
+        diagnostic K rows; ``t``, ``q`` and ``q_d`` finite.
+
+        Raises:
+            ConfigError: One line naming the file and what is wrong.
+        """
         path = Path(path)
         if not path.is_file():
             raise ConfigError(f"result file not found: {str(path)!r}")
+        bad = f"{str(path)!r} is not an afcontrol result file"
         try:
             with np.load(path, allow_pickle=False) as z:
+                _check_sizes(z.zip, bad)
                 header = json.loads(str(z["header"]))
                 fields = {name: z[name] for name in ("t", *JOINT_FIELDS)}
                 diags = {k[len("diag__"):]: z[k] for k in z.files if k.startswith("diag__")}
+        except ConfigError:
+            raise
         except (ValueError, KeyError, OSError, EOFError, TypeError, zipfile.BadZipFile) as exc:
-            raise ConfigError(f"{str(path)!r} is not an afcontrol result file: {exc}") from None
-        return cls(**fields, diagnostics=diags, joint_names=tuple(header["joint_names"]),
-                   success=bool(header["success"]), message=header["message"], metadata=header["metadata"])
+            raise ConfigError(f"{bad}: {_one_line(exc)}") from None
+        except RecursionError:
+            raise ConfigError(f"{bad}: its header nests too deeply") from None
+        names = _check_header(header, bad)
+        _check_arrays(fields, diags, len(names), bad)
+        fields = {name: a.astype(np.float64, copy=False) for name, a in fields.items()}
+        return cls(**fields, diagnostics=diags, joint_names=names, success=header["success"],
+                   message=header["message"], metadata=header["metadata"])
 
     def to_csv(self, path: str | os.PathLike) -> Path:
         """Write the joint arrays as CSV: ``t, q[joint], ..., f[joint]`` (one row per logged step)."""
@@ -115,3 +142,67 @@ class Result:
         status = "ok" if self.success else f"FAILED: {self.message}"
         span = f"t = {self.t[0]:.3f}..{self.t[-1]:.3f} s" if self.t.size else "empty"
         return f"Result({self.metadata.get('controller', {}).get('name', '?')}, n={self.n}, K={self.t.size}, {span}, {status})"
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text if len(text) <= 200 else text[:200] + "..."
+
+
+def _check_sizes(archive: zipfile.ZipFile, bad: str) -> None:
+    """Refuse an archive whose members declare more bytes than the budgets (zipfile reads no more than declared)."""
+    infos = archive.infolist()
+    header = [i for i in infos if i.filename == "header.npy"]
+    if header and header[0].file_size > HEADER_BUDGET:
+        raise ConfigError(f"{bad}: its header inflates to {header[0].file_size / 2**20:.0f} MiB, more than the "
+                          f"{HEADER_BUDGET // 2**20} MiB allowed")
+    total = sum(i.file_size for i in infos if i.filename != "header.npy")
+    if total > LOG_BUDGET + 2**20:  # the log's numbers plus each array's .npy header
+        raise ConfigError(f"{bad}: its arrays inflate to {total / 2**30:.3g} GiB, more than the "
+                          f"{LOG_BUDGET / 2**30:g} GiB a run may log")
+
+
+def _check_header(header, bad: str) -> tuple:
+    """The header's keys and types; returns the joint names."""
+    if not isinstance(header, dict):
+        raise ConfigError(f"{bad}: its header must be a JSON object, got {type(header).__name__}")
+    expected = {"format": int, "joint_names": list, "success": bool, "message": str, "metadata": dict}
+    for key, tp in expected.items():
+        if key not in header:
+            raise ConfigError(f"{bad}: its header has no {key!r}")
+        if not isinstance(header[key], tp) or (tp is int and isinstance(header[key], bool)):
+            raise ConfigError(f"{bad}: header {key!r} must be {_KIND[tp]}, got {type(header[key]).__name__}")
+    if header["format"] != FORMAT_VERSION:
+        raise ConfigError(f"{bad}: format {header['format']} (this afcontrol reads format {FORMAT_VERSION})")
+    names = header["joint_names"]
+    if not names or not all(isinstance(n, str) for n in names):
+        raise ConfigError(f"{bad}: header 'joint_names' must be a non-empty list of strings")
+    return tuple(names)
+
+
+_KIND = {int: "an integer", list: "a list", bool: "true or false", str: "a string", dict: "a JSON object"}
+
+
+def _check_arrays(fields: dict, diags: dict, n: int, bad: str) -> None:
+    for name, a in {**fields, **{f"diag__{k}": v for k, v in diags.items()}}.items():
+        if a.dtype.kind not in "fiu":
+            raise ConfigError(f"{bad}: {name!r} must hold real numbers, got dtype {a.dtype}")
+    t = fields["t"]
+    if t.ndim != 1:
+        raise ConfigError(f"{bad}: 't' must have shape (K,), got {t.shape}")
+    K = t.shape[0]
+    for name in JOINT_FIELDS:
+        if fields[name].shape != (K, n):
+            raise ConfigError(f"{bad}: {name!r} must have shape ({K}, {n}) for {K} times and the header's {n} "
+                              f"joint name{'s' if n != 1 else ''}, got {fields[name].shape}")
+    for key, a in diags.items():
+        if a.ndim == 0 or a.shape[0] != K:
+            raise ConfigError(f"{bad}: diagnostic {key!r} must have {K} rows, got shape {a.shape}")
+    for name in FINITE_FIELDS:
+        finite = np.isfinite(fields[name])
+        if not finite.all():
+            k = int(np.argmax(~finite.reshape(K, -1).all(axis=1)))
+            raise ConfigError(f"{bad}: {name!r} is not finite in row {k}")
+    if K > 1 and not np.all(np.diff(t) > 0):
+        k = int(np.argmax(~(np.diff(t) > 0)))
+        raise ConfigError(f"{bad}: 't' must increase, but t[{k + 1}] = {float(t[k + 1])!r} follows t[{k}] = {float(t[k])!r}")

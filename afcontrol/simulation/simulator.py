@@ -25,7 +25,7 @@ import pinocchio as pin
 from afcontrol.errors import SimulationError
 from afcontrol.simulation import kernels as sk
 from afcontrol.simulation.kernels import begin_period, euler_stage, log_step, rk4_stage, state_bad
-from afcontrol.simulation.result import JOINT_FIELDS, Result
+from afcontrol.simulation.result import JOINT_FIELDS, LOG_BUDGET, Result  # LOG_BUDGET: peak memory is about twice it
 
 INTEGRATORS = ("rk4", "euler")
 #: Control steps per disturbance table (the disturbance is sampled at every stage time of this many periods at once).
@@ -34,9 +34,6 @@ TABLE_STEPS = 2048
 POSITION_LIMIT = 1e6
 #: Integration steps one run may take (about a day at 1e5 steps/s); a longer run is refused.
 MAX_STEPS = 10**10
-#: Bytes the log of one run (or batch) may take; a run whose log would be larger is refused before it starts
-#: (the peak memory of a run is about twice its log).
-LOG_BUDGET = 2 * 2**30
 
 
 def _is_real(x) -> bool:
