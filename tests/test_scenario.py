@@ -165,3 +165,129 @@ def test_baselines_inherit_alpha_beta_and_take_their_own_tables():
     assert np.allclose(np.diag(pd.kp), 10.0)
     rob = build(sc, controller="robust").controller
     assert rob.rho == 10.0 and np.allclose(np.diag(rob.alpha), 50.0)
+
+
+# ---------------------------------------------------------------- hostile files: one line, exit 2, nothing written
+
+INT64 = "-9223372036854775808 to 9223372036854775807"
+STEPS = ("{f}: timing: duration = {d} s at dt_sim = {h} s is {n} integration steps, more than the 1e+10 a run may "
+         "take (about a day at 1e5 steps/s); shorten the duration or raise dt_sim")
+
+
+def _deep_key() -> str:
+    key = "description" + "[0]" * 31
+    return key[:60] + "..."
+
+
+HOSTILE = [
+    ("name_dotdot", BASE.replace('name = "bad"', 'name = "../../../x"'),
+     "{f}: name must be {rule}, got '../../../x' (it names the output folder results/<name>)"),
+    ("name_empty", BASE.replace('name = "bad"', 'name = ""'),
+     "{f}: name must be {rule}, got '' (it names the output folder results/<name>)"),
+    ("name_nul", BASE.replace('name = "bad"', 'name = "a\\u0000b"'),
+     "{f}: name must be {rule}, got 'a\\x00b' (it names the output folder results/<name>)"),
+    ("name_slash", BASE.replace('name = "bad"', 'name = "a/b"'),
+     "{f}: name must be {rule}, got 'a/b' (it names the output folder results/<name>)"),
+    ("utf16", BASE.encode("utf-16"),
+     "{f}: a scenario file must be UTF-8 text; byte 0xff at offset 0 is not UTF-8 (binary, UTF-16 or Latin-1?): "
+     "save it as UTF-8"),
+    ("latin1", ('description = "caf\xe9"\n' + BASE).encode("latin-1"),
+     "{f}: a scenario file must be UTF-8 text; byte 0xe9 at offset 18 is not UTF-8 (binary, UTF-16 or Latin-1?): "
+     "save it as UTF-8"),
+    ("binary", bytes(range(128, 256)) * 4,
+     "{f}: a scenario file must be UTF-8 text; byte 0x80 at offset 0 is not UTF-8 (binary, UTF-16 or Latin-1?): "
+     "save it as UTF-8"),
+    ("deep_50000", "x = " + "[" * 50_000 + "]" * 50_000 + "\n" + BASE,
+     "{f}: invalid TOML: tables or lists nested deeper than Python can parse (at most 32 levels are allowed)"),
+    ("deep_40", "description = " + "[" * 40 + "]" * 40 + "\n" + BASE,
+     "{f}: " + _deep_key() + " nests tables or lists more than 32 levels deep"),
+    ("too_large", "# " + "x" * (4 * 2**20) + "\n" + BASE,
+     "{f}: a scenario file is at most 4 MiB; this one is larger (long data belongs in a CSV trajectory file)"),
+    ("long_description", f'description = "{"x" * 20_000}"\n' + BASE,
+     "{f}: description is 20000 characters long; text values are limited to 10000 characters"),
+    ("duration_int_beyond_64_bits", BASE.replace("duration = 0.1", "duration = 99999999999999999999999999"),
+     "{f}: timing.duration = 99999999999999999999999999 is beyond TOML's 64-bit integers (" + INT64 + ")"),
+    ("duration_1e9", BASE.replace("duration = 0.1", "duration = 1e9"),
+     STEPS.replace("{d}", "1e+09").replace("{h}", "0.001").replace("{n}", "1e+12")),
+    ("duration_1e9_unchecked",
+     BASE.replace('kind = "paper"', 'kind = "paper"\ncheck_limits = false').replace("duration = 0.1", "duration = 1e9"),
+     STEPS.replace("{d}", "1e+09").replace("{h}", "0.001").replace("{n}", "1e+12")),
+    ("duration_1e26", BASE.replace("duration = 0.1", "duration = 1e26"),
+     STEPS.replace("{d}", "1e+26").replace("{h}", "0.001").replace("{n}", "1e+29")),
+    ("dt_sim_1e-300", BASE.replace("duration = 0.1", "duration = 0.1\ndt_sim = 1e-300"),
+     STEPS.replace("{d}", "0.1").replace("{h}", "1e-300").replace("{n}", "1e+299")),
+    ("duration_20000", BASE.replace("duration = 0.1", "duration = 20000"),
+     "{f}: timing: the log of this run would take 2.83 GiB (20000000 rows of 19 numbers), more than the 2 GiB "
+     "allowed; log every k-th control step with log_every >= 2, or shorten the run (duration = 20000 s at "
+     "dt_control = 0.001 s)"),
+    ("initial_q_strings", BASE + '[initial]\nq = ["a", "b"]\n',
+     "{f}: initial.q must be a number or a list of 2 numbers (one per joint), got ['a', 'b'] (a list)"),
+    ("initial_q_nested", BASE + '[initial]\nq = [[0.0, 0.0]]\n',
+     "{f}: initial.q must be a number or a list of 2 numbers (one per joint), got [[0.0, 0.0]] (a list)"),
+    ("seed_negative", "seed = -1\n" + BASE, "{f}: seed must be an integer >= 0, got -1"),
+    ("noise_seed_negative", BASE + '[[plant.disturbance]]\nkind = "noise"\nstd = 0.1\nseed = -3\n',
+     "{f}: plant.disturbance[0].seed must be an integer >= 0, got -3"),
+]
+
+
+def _write_any(tmp_path: Path, content) -> Path:
+    p = tmp_path / "s.toml"
+    if isinstance(content, bytes):
+        p.write_bytes(content)
+    else:
+        p.write_text(content, encoding="utf-8")
+    return p
+
+
+@pytest.mark.parametrize("case", HOSTILE, ids=[c[0] for c in HOSTILE])
+def test_hostile_scenarios_fail_with_one_line(case, tmp_path):
+    from afcontrol.output import NAME_RULE
+
+    _, content, message = case
+    path = _write_any(tmp_path, content)
+    with raises_exactly(ConfigError, message.format(f=path, rule=NAME_RULE)):
+        build(load_scenario(path))
+
+
+@pytest.mark.parametrize("case", HOSTILE, ids=[c[0] for c in HOSTILE])
+def test_hostile_scenarios_through_the_cli_leave_results_empty(case, tmp_path, capsys, monkeypatch):
+    from afcontrol.output import NAME_RULE
+
+    _, content, message = case
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "results").mkdir()
+    path = _write_any(tmp_path, content)
+    assert main(["run", "s.toml", "--no-plots"]) == 2
+    assert capsys.readouterr().err == f"afcontrol: error: {message.format(f='s.toml', rule=NAME_RULE)}\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results", "s.toml"]
+    assert list((tmp_path / "results").iterdir()) == []
+    assert path.is_file()
+
+
+def test_an_absolute_name_writes_nowhere(tmp_path, capsys, monkeypatch):
+    from afcontrol.output import NAME_RULE
+
+    target = tmp_path / "elsewhere"
+    monkeypatch.chdir(tmp_path)
+    write(tmp_path, BASE.replace('name = "bad"', f'name = "{target}"'))
+    assert main(["run", "s.toml"]) == 2
+    shown = repr(str(target)) if len(str(target)) <= 60 else \
+        f"{str(target)[:60]!r}... ({len(str(target))} characters)"
+    assert capsys.readouterr().err == (f"afcontrol: error: s.toml: name must be {NAME_RULE}, got {shown} "
+                                       f"(it names the output folder results/<name>)\n")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+def test_a_name_set_through_overrides_is_checked_too():
+    from afcontrol.output import NAME_RULE
+
+    sc = scenario_from_dict(short())
+    with raises_exactly(ConfigError, f"<scenario>: name must be {NAME_RULE}, got '../up' (it names the output "
+                                     f"folder results/<name>)"):
+        sc.with_overrides({"name": "../up"})
+
+
+def test_a_50_mb_description_through_the_api_is_refused():
+    with raises_exactly(ConfigError, "<scenario>: description is 50000000 characters long; text values are "
+                                     "limited to 10000 characters"):
+        scenario_from_dict(short(description="x" * 50_000_000))
