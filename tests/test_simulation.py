@@ -567,3 +567,118 @@ def test_result_window_and_properties(adaptive_result):
     np.testing.assert_array_equal(res.e, res.q - res.q_d)
     np.testing.assert_allclose(res.e, res.diagnostics["e"], rtol=0, atol=1e-15)
     assert repr(res).startswith("Result(adaptive_fuzzy, n=2, K=100")
+
+
+# ---------------------------------------------------------------- budgets: refused before any work
+
+@pytest.mark.parametrize("duration, dt_sim, dt_control, steps", [
+    (1e9, 1e-3, None, "1e+12"), (99999999999999999999999999, 1e-3, None, "1e+29"), (10.0, 1e-300, None, "1e+301"),
+    (1e308, 1e-300, None, "inf"), (2e7, 1e-3, 1e-3, "2e+10")])
+def test_a_run_beyond_the_step_limit_is_refused(duration, dt_sim, dt_control, steps):
+    with raises_exactly(SimulationError, f"duration = {duration:g} s at dt_sim = {dt_sim:g} s is {steps} integration "
+                                         f"steps, more than the 1e+10 a run may take (about a day at 1e5 steps/s); "
+                                         f"shorten the duration or raise dt_sim"):
+        Timing(duration, dt_sim, dt_control)
+    assert Timing(1e4, 1e-3, log_every=1000).control_steps == 10**7  # the limit itself is far from real runs
+
+
+def test_the_log_estimate_and_its_fix():
+    timing = Timing(20000.0, 1e-3)
+    assert timing.check_log(19, budget=2**40) == 20_000_000 * 19 * 8
+    with raises_exactly(SimulationError, "the log of this run would take 2.83 GiB (20000000 rows of 19 numbers), "
+                                         "more than the 2 GiB allowed; log every k-th control step with log_every "
+                                         ">= 2, or shorten the run (duration = 20000 s at dt_control = 0.001 s)"):
+        timing.check_log(19, budget=2 * 2**30)
+    # the suggested log_every fits, one less does not
+    fits = Timing(20000.0, 1e-3, log_every=2)
+    assert fits.check_log(19) <= 2 * 2**30
+    with raises_exactly(SimulationError, "the log of this run would take 1.46 TiB (10000000000 rows of 20 numbers), "
+                                         "more than the 2 GiB allowed; log every k-th control step with log_every "
+                                         ">= 746, or shorten the run (duration = 1e+07 s at dt_control = 0.001 s)"):
+        Timing(1e7, 1e-3).check_log(20)
+    assert Timing(1e7, 1e-3, log_every=746).check_log(20) <= 2 * 2**30 < Timing(1e7, 1e-3, log_every=745).check_log(
+        20, budget=2**62)
+
+
+def test_simulate_refuses_a_log_beyond_its_budget_before_it_starts(two_link):
+    calls = []
+
+    class Spy(ComputedTorque):
+        def compute(self, *args):
+            calls.append(1)
+            return super().compute(*args)
+
+    plant = Plant(two_link)
+    ctrl = Spy(two_link, 1e-3)
+    row = simulator.log_row_size(2, 2, ctrl.diag.size)
+    assert row == 19 + ctrl.diag.size
+    assert row == 25  # 9 fields x 2 joints, t, and computed torque's e, de, u
+    with raises_exactly(SimulationError, "the log of this run would take 19.5 KiB (100 rows of 25 numbers), more "
+                                         "than the 1000 B allowed; log every k-th control step with log_every >= 20, "
+                                         "or shorten the run (duration = 0.1 s at dt_control = 0.001 s)"):
+        simulate(two_link, plant, ctrl, PaperTrajectory(), Timing(0.1, 1e-3), log_budget=1000)
+    assert calls == []
+
+
+# ---------------------------------------------------------------- result files from elsewhere
+
+def _tampered(adaptive_result, tmp_path, name, **change):
+    path = adaptive_result.save(tmp_path / "good.npz")
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    header = json.loads(str(arrays["header"]))
+    for key, value in change.items():
+        if key.startswith("header_"):
+            if value is None:
+                del header[key[7:]]
+            else:
+                header[key[7:]] = value
+        else:
+            arrays[key] = value
+    arrays["header"] = np.array(json.dumps(header) + change.get("pad", ""))
+    arrays.pop("pad", None)
+    out = tmp_path / f"{name}.npz"
+    np.savez_compressed(out, **arrays)
+    return out
+
+
+def _q(res, fn):
+    return fn(res.q.copy())
+
+
+HOSTILE_RESULTS = [
+    ("reversed_t", lambda r: {"t": r.t[::-1].copy()}, "'t' must increase, but t[1] = 0.49 follows t[0] = 0.495"),
+    ("no_metadata", lambda r: {"header_metadata": None}, "its header has no 'metadata'"),
+    ("metadata_list", lambda r: {"header_metadata": [1, 2]}, "header 'metadata' must be a JSON object, got list"),
+    ("string_q", lambda r: {"q": np.full(r.q.shape, "a")}, "'q' must hold real numbers, got dtype <U1"),
+    ("nan_q", lambda r: {"q": np.where(np.arange(100)[:, None] == 7, np.nan, r.q)}, "'q' is not finite in row 7"),
+    ("complex_q", lambda r: {"q": r.q + 1j}, "'q' must hold real numbers, got dtype complex128"),
+    ("one_joint_header", lambda r: {"header_joint_names": ["joint1"]},
+     "'q' must have shape (100, 1) for 100 times and the header's 1 joint name, got (100, 2)"),
+    ("truncated_q", lambda r: {"q": r.q[:-3]},
+     "'q' must have shape (100, 2) for 100 times and the header's 2 joint names, got (97, 2)"),
+    ("short_diagnostic", lambda r: {"diag__e": r.diagnostics["e"][:5]},
+     "diagnostic 'e' must have 100 rows, got shape (5, 2)"),
+    ("success_string", lambda r: {"header_success": "yes"}, "header 'success' must be true or false, got str"),
+    ("newer_format", lambda r: {"header_format": 2}, "format 2 (this afcontrol reads format 1)"),
+    ("header_of_spaces", lambda r: {"pad": " " * (30 * 2**20)},
+     "its header inflates to 120 MiB, more than the 64 MiB allowed"),
+]
+
+
+@pytest.mark.parametrize("case", HOSTILE_RESULTS, ids=[c[0] for c in HOSTILE_RESULTS])
+def test_hostile_result_files_are_refused_with_one_line(adaptive_result, tmp_path, case):
+    name, change, message = case
+    path = _tampered(adaptive_result, tmp_path, name, **change(adaptive_result))
+    with raises_exactly(ConfigError, f"{str(path)!r} is not an afcontrol result file: {message}"):
+        Result.load(path)
+
+
+def test_a_result_whose_arrays_inflate_beyond_the_log_budget_is_refused(tmp_path, monkeypatch, adaptive_result):
+    from afcontrol.simulation import result as result_module
+
+    path = adaptive_result.save(tmp_path / "run.npz")
+    monkeypatch.setattr(result_module, "LOG_BUDGET", 1000)
+    with pytest.raises(ConfigError, match=r"^'.*run\.npz' is not an afcontrol result file: its arrays inflate to "
+                                          r"[0-9.]+ KiB, more than the 1000 B a run may log$"):
+        Result.load(path)

@@ -299,3 +299,60 @@ def test_importing_the_sweep_package_stays_light():
             "print(sorted(m for m in ('matplotlib', 'distributed', 'dask', 'pandas', 'pyarrow') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+_NOT_UTF8 = ("{f}: a sweep file must be UTF-8 text; byte 0x{b:02x} at offset {o} is not UTF-8 (binary, UTF-16 or "
+             "Latin-1?): save it as UTF-8")
+
+
+@pytest.mark.parametrize("encoding, byte, offset", [("utf-16", 0xff, 0), ("latin-1", 0xe9, 18)])
+def test_a_sweep_file_that_is_not_utf8_is_refused_like_a_scenario(tmp_path, capsys, monkeypatch, encoding, byte,
+                                                                   offset):
+    monkeypatch.chdir(tmp_path)
+    text = 'description = "caf\xe9"\n' + f'scenario = "{(SCENARIOS / "paper_afc_20.toml").as_posix()}"\n' + GRID
+    (tmp_path / "s.toml").write_bytes(text.encode(encoding))
+    message = _NOT_UTF8.format(f="s.toml", b=byte, o=offset)
+    with raises_exactly(ConfigError, message):
+        load_sweep("s.toml")
+    assert main(["sweep", "s.toml"]) == 2
+    assert capsys.readouterr().err == f"afcontrol: error: {message}\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+def test_a_deeply_nested_sweep_file_is_refused(tmp_path, capsys):
+    path = _write(tmp_path, "deep", "x = " + "[" * 50_000 + "]" * 50_000 + "\n" + GRID)
+    message = (f"{path}: invalid TOML: tables or lists nested deeper than Python can parse (at most 32 levels are "
+               f"allowed)")
+    with raises_exactly(ConfigError, message):
+        load_sweep(path)
+    assert main(["sweep", str(path)]) == 2
+    assert capsys.readouterr().err == f"afcontrol: error: {message}\n"
+
+
+@pytest.mark.parametrize("line, shown, key", [
+    ('name = "../../../x"', "'../../../x'", "name"),
+    ('name = "/an/absolute/path"', "'/an/absolute/path'", "name"),
+    ('name = ""', "''", "name"),
+    ('name = "a\\u0000b"', "'a\\x00b'", "name"),
+])
+def test_a_sweep_name_must_be_one_folder_name(tmp_path, capsys, monkeypatch, line, shown, key):
+    from afcontrol.output import NAME_RULE
+
+    monkeypatch.chdir(tmp_path)
+    path = _write(tmp_path, "s", line + "\n" + GRID.replace('name = "grid"\n', ""))
+    message = f"{path}: {key} must be {NAME_RULE}, got {shown} (it names the output folder results/<name>)"
+    with raises_exactly(ConfigError, message):
+        load_sweep(path)
+    assert main(["sweep", str(path)]) == 2
+    assert capsys.readouterr().err == f"afcontrol: error: {message}\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+    assert not Path("/an/absolute/path").exists()
+
+
+def test_the_default_name_is_the_file_stem_and_is_checked_too(tmp_path):
+    from afcontrol.output import NAME_RULE
+
+    path = _write(tmp_path, ".hidden", GRID.replace('name = "grid"\n', ""))
+    with raises_exactly(ConfigError, f"{path}: name (by default the file's stem) must be {NAME_RULE}, got '.hidden' "
+                                     f"(it names the output folder results/<name>)"):
+        load_sweep(path)

@@ -614,3 +614,28 @@ def test_constructor_messages(build, error, message):
     with pytest.raises(error) as info:
         build()
     assert str(info.value) == message
+
+
+# ---------------------------------------------------------------- check_limits: bounded memory for any duration
+
+
+def test_check_limits_of_a_huge_duration_stops_at_the_first_violating_chunk():
+    # the reference leaves [-1.5, 1.5] at t = asin(0.75) = 0.848 s; sampling 1e9 s at once would need 1.46 TiB
+    ref = Sinusoid(amplitude=[2.0], frequency=1.0 / (2.0 * np.pi))
+    with pytest.raises(TrajectoryError, match=re.escape("reference leaves the position limits: joint 'j' reaches "
+                                                        "1.503 rad at t = 0.850 s, limits [-1.500, 1.500]")):
+        check_limits(ref, 1e9, [-1.5], [1.5], [np.inf], ["j"])
+
+
+def test_check_limits_finds_a_violation_in_a_later_chunk_at_the_same_instant():
+    from afcontrol.trajectories import checks
+
+    # a quintic that starts moving at t = 1000 s: the first violation lies past the first chunk (65536 samples)
+    ref = Quintic([0.0], [2.0], duration=1.0, t_start=1000.0)
+    count = math.ceil(1200.0 * 200.0) + 1
+    assert count > 3 * checks.CHUNK
+    times = np.linspace(0.0, 1200.0, count)
+    first = int(np.argmax(ref.sample(times).qd[:, 0] > 1.0))
+    with pytest.raises(TrajectoryError, match=re.escape(f"at t = {times[first]:.3f} s, limits [-1.000, 1.000]")):
+        check_limits(ref, 1200.0, [-1.0], [1.0], [np.inf], ["j"])
+    check_limits(ref, 1200.0, [-1.0], [2.0], [np.inf], ["j"])  # the goal itself, at the last sample, is inside

@@ -154,12 +154,12 @@ def _check_sizes(archive: zipfile.ZipFile, bad: str) -> None:
     infos = archive.infolist()
     header = [i for i in infos if i.filename == "header.npy"]
     if header and header[0].file_size > HEADER_BUDGET:
-        raise ConfigError(f"{bad}: its header inflates to {header[0].file_size / 2**20:.0f} MiB, more than the "
-                          f"{HEADER_BUDGET // 2**20} MiB allowed")
+        raise ConfigError(f"{bad}: its header inflates to {_bytes(header[0].file_size)}, more than the "
+                          f"{_bytes(HEADER_BUDGET)} allowed")
     total = sum(i.file_size for i in infos if i.filename != "header.npy")
-    if total > LOG_BUDGET + 2**20:  # the log's numbers plus each array's .npy header
-        raise ConfigError(f"{bad}: its arrays inflate to {total / 2**30:.3g} GiB, more than the "
-                          f"{LOG_BUDGET / 2**30:g} GiB a run may log")
+    if total > LOG_BUDGET + 256 * len(infos):  # the log's numbers plus each array's .npy header
+        raise ConfigError(f"{bad}: its arrays inflate to {_bytes(total)}, more than the {_bytes(LOG_BUDGET)} a "
+                          f"run may log")
 
 
 def _check_header(header, bad: str) -> tuple:
@@ -206,3 +206,11 @@ def _check_arrays(fields: dict, diags: dict, n: int, bad: str) -> None:
     if K > 1 and not np.all(np.diff(t) > 0):
         k = int(np.argmax(~(np.diff(t) > 0)))
         raise ConfigError(f"{bad}: 't' must increase, but t[{k + 1}] = {float(t[k + 1])!r} follows t[{k}] = {float(t[k])!r}")
+
+
+def _bytes(b: float) -> str:
+    """A size for messages, e.g. ``"1000 B"``, ``"1.46 TiB"``."""
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if b < 1024 or unit == "PiB":
+            return f"{int(b)} B" if unit == "B" else f"{b:.3g} {unit}"
+        b /= 1024

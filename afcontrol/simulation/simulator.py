@@ -14,6 +14,7 @@ sat(τ) + τ_d − τ_f(q̇) for the next evaluation.
 
 from __future__ import annotations
 
+import math
 import numbers
 import platform
 import time
@@ -25,7 +26,7 @@ import pinocchio as pin
 from afcontrol.errors import SimulationError
 from afcontrol.simulation import kernels as sk
 from afcontrol.simulation.kernels import begin_period, euler_stage, log_step, rk4_stage, state_bad
-from afcontrol.simulation.result import JOINT_FIELDS, LOG_BUDGET, Result  # LOG_BUDGET: peak memory is about twice it
+from afcontrol.simulation.result import JOINT_FIELDS, LOG_BUDGET, Result, _bytes  # peak memory: about 2 × LOG_BUDGET
 
 INTEGRATORS = ("rk4", "euler")
 #: Control steps per disturbance table (the disturbance is sampled at every stage time of this many periods at once).
@@ -38,6 +39,14 @@ MAX_STEPS = 10**10
 
 def _is_real(x) -> bool:
     return isinstance(x, numbers.Real) and not isinstance(x, bool)
+
+
+def _is_finite(x) -> bool:
+    """A real number that is finite as a float (a Python int beyond the float range is not)."""
+    try:
+        return _is_real(x) and math.isfinite(x)
+    except OverflowError:
+        return False
 
 
 @dataclass(frozen=True)
@@ -59,10 +68,10 @@ class Timing:
     def __post_init__(self):
         for name in ("duration", "dt_sim"):
             x = getattr(self, name)
-            if not (_is_real(x) and np.isfinite(x) and x > 0):
+            if not (_is_finite(x) and x > 0):
                 raise SimulationError(f"{name} must be a positive number of seconds, got {x!r}")
         dtc = self.dt_sim if self.dt_control is None else self.dt_control
-        if not (_is_real(dtc) and np.isfinite(dtc) and dtc > 0):
+        if not (_is_finite(dtc) and dtc > 0):
             raise SimulationError(f"dt_control must be a positive number of seconds, got {dtc!r}")
         ratio = dtc / self.dt_sim
         if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
@@ -112,14 +121,6 @@ class Timing:
                 f"than the {_bytes(budget)} allowed; log every k-th control step with log_every >= {every}, or "
                 f"shorten the run (duration = {self.duration:g} s at dt_control = {self.dt_control:g} s)")
         return need
-
-
-def _bytes(b: float) -> str:
-    """E.g. ``"1.46 TiB"``."""
-    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
-        if b < 1024 or unit == "PiB":
-            return f"{b:.3g} {unit}"
-        b /= 1024
 
 
 def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v0=None, integrator: str = "rk4",
