@@ -227,3 +227,70 @@ def test_bad_plant_through_the_cli(plant, message, tmp_path, capsys):
     assert main(["run", str(p), "--out", str(tmp_path / "o")]) == 2
     assert capsys.readouterr().err == f"afcontrol: error: {message}\n"
     assert not (tmp_path / "o").exists()
+
+
+def test_a_run_removes_the_temporary_folder_a_killed_run_left_beside_its_output(tmp_path, capsys):
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    leftover = tmp_path / f".out.{proc.pid}.k2j3h4ab"
+    (leftover / "plots").mkdir(parents=True)
+    (leftover / "result.npz").write_bytes(b"half-written")
+    assert main(["run", str(scenario_file(tmp_path, duration=0.05)), "--out", str(tmp_path / "out"), "--no-plots"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "s.toml"]
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"t": "reversed"}, "'t' must increase, but t[1] = 0.048 follows t[0] = 0.049"),
+    ({"header_metadata": None}, "its header has no 'metadata'"),
+    ({"header_metadata": [1]}, "header 'metadata' must be a JSON object, got list"),
+    ({"q": "strings"}, "'q' must hold real numbers, got dtype <U1"),
+    ({"q": "truncated"}, "'q' must have shape (50, 2) for 50 times and the header's 2 joint names, got (47, 2)"),
+])
+def test_view_of_a_hostile_result_is_one_line(tmp_path, capsys, change, message):
+    out = tmp_path / "out"
+    assert main(["run", str(scenario_file(tmp_path, duration=0.05)), "--out", str(out), "--no-plots"]) == 0
+    capsys.readouterr()
+    with np.load(out / "result.npz", allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    header = json.loads(str(arrays["header"]))
+    for key, value in change.items():
+        if key.startswith("header_"):
+            header.pop(key[7:]) if value is None else header.__setitem__(key[7:], value)
+        elif value == "reversed":
+            arrays[key] = arrays[key][::-1].copy()
+        elif value == "strings":
+            arrays[key] = np.full(arrays[key].shape, "a")
+        else:
+            arrays[key] = arrays[key][:-3]
+    arrays["header"] = np.array(json.dumps(header))
+    np.savez_compressed(tmp_path / "bad.npz", **arrays)
+    assert main(["view", str(tmp_path / "bad.npz"), "--html", str(tmp_path / "bad.html")]) == 2
+    path = str(tmp_path / "bad.npz")
+    assert capsys.readouterr().err == f"afcontrol: error: {path!r} is not an afcontrol result file: {message}\n"
+    assert not (tmp_path / "bad.html").exists()
+
+
+@pytest.mark.parametrize("meta, message", [
+    ({"scenario": [1]}, "the result's metadata 'scenario' must be a JSON object, got list"),
+    ({"robot": 5}, "the result's metadata 'robot' must be a JSON object, got int"),
+    ({"robot": {"origin": 3}}, "the result does not say which robot it was computed with"),
+])
+def test_view_checks_the_metadata_it_reads(tmp_path, capsys, meta, message):
+    out = tmp_path / "out"
+    assert main(["run", str(scenario_file(tmp_path, duration=0.05)), "--out", str(out), "--no-plots"]) == 0
+    capsys.readouterr()
+    with np.load(out / "result.npz", allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    header = json.loads(str(arrays["header"]))
+    header["metadata"] = meta
+    arrays["header"] = np.array(json.dumps(header))
+    np.savez_compressed(tmp_path / "bad.npz", **arrays)
+    assert main(["view", str(tmp_path / "bad.npz"), "--html", str(tmp_path / "bad.html")]) == 2
+    assert capsys.readouterr().err == f"afcontrol: error: {message}\n"
+
+
+def test_a_deeply_nested_set_value_is_one_line(tmp_path, capsys):
+    deep = "[" * 50_000 + "]" * 50_000
+    assert main(["run", str(scenario_file(tmp_path)), "--set", f"initial.q={deep}", "--out", str(tmp_path / "o")]) == 2
+    assert capsys.readouterr().err == "afcontrol: error: --set initial.q: the value nests lists or tables too deeply\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
