@@ -12,7 +12,7 @@ import pytest
 from afcontrol.cli.main import main
 from afcontrol.simulation import Result
 
-from conftest import REPO
+from conftest import REPO, margin
 
 TWO_LINK = str(REPO / "urdf" / "two_link.urdf")
 
@@ -130,12 +130,12 @@ def test_import_afcontrol_loads_no_viewer_or_plotting():
     code = ("import sys, afcontrol, afcontrol.scenario, afcontrol.metrics, afcontrol.simulation;"
             "bad = [m for m in ('matplotlib', 'meshcat', 'pinocchio.visualize') if m in sys.modules];"
             "print(','.join(bad))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=margin(120), check=True)
     assert out.stdout.strip() == ""
 
 
 def test_console_script_is_installed():
-    out = subprocess.run(["afcontrol", "robots"], capture_output=True, text=True, timeout=120)
+    out = subprocess.run(["afcontrol", "robots"], capture_output=True, text=True, timeout=margin(120))
     assert out.returncode == 0 and "panda" in out.stdout
 
 

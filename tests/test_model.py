@@ -23,6 +23,7 @@ import closed_form as cf
 from afcontrol.errors import MeshNotFoundError
 from afcontrol.model import ARMS, load_robot
 from afcontrol.model.planar import POSITION_LIMIT, export_urdf, planar_arm_urdf
+from conftest import margin
 
 REPO = Path(__file__).resolve().parents[1]
 TWO_LINK = REPO / "urdf" / "two_link.urdf"
@@ -391,4 +392,4 @@ def test_every_listed_arm_loads():
         M = robot.mass_matrix(robot.q_ref)
         np.testing.assert_allclose(M, M.T, atol=1e-12, err_msg=name)
         assert np.linalg.eigvalsh(M)[0] > 0, name
-    assert sum(timings.values()) < 30.0, timings
+    assert sum(timings.values()) < margin(30.0), timings

@@ -25,7 +25,7 @@ import pytest
 from afcontrol.cli.main import main
 from afcontrol.errors import ConfigError
 from afcontrol.sweep import load_sweep, read_rows, run_sweep
-from conftest import raises_exactly
+from conftest import margin, raises_exactly
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / "scripts" / "scenarios"
@@ -169,7 +169,7 @@ name = "long"
     proc = subprocess.Popen([sys.executable, "-m", "afcontrol.cli.main", "sweep", str(path), "--out", str(out),
                              "--workers", "1"], stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     try:
-        deadline = time.monotonic() + 90
+        deadline = time.monotonic() + margin(90)
         while time.monotonic() < deadline:
             if table.is_file() and table.read_text().count("\n") >= 2:  # header + one row
                 break
@@ -177,7 +177,7 @@ name = "long"
                 pytest.fail(f"the sweep ended before it could be killed: {(tmp_path / 'first.log').read_text()}")
             time.sleep(0.02)
         else:
-            pytest.fail("no row within 90 s")
+            pytest.fail(f"no row within {margin(90):.0f} s")
     finally:
         os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its worker processes
         proc.wait()

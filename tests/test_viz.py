@@ -44,7 +44,7 @@ from afcontrol.simulation import Timing, simulate
 from afcontrol.trajectories import PaperTrajectory, Sinusoid
 from afcontrol.viz import (LiveViewer, LoopbackServer, RobotScene, animation_for, export_html, frame_indices,
                            missing_meshes_message)
-from conftest import REPO, raises_exactly
+from conftest import REPO, margin, raises_exactly
 
 CHROMIUM = os.environ.get("AFCONTROL_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
 #: Flags that work as root in a container with no GPU and no network (see docs/ecosystem notes).
@@ -52,7 +52,11 @@ CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic
                   "--disable-background-networking", "--disable-component-update", "--disable-sync",
                   "--enable-unsafe-swiftshader"]
 FPS = 15
-PAGE_TIMEOUT_MS = 60_000
+
+
+def ms(seconds: float) -> int:
+    """A Playwright time limit (ms) of ``seconds`` on an idle machine, scaled for this one (conftest.margin)."""
+    return int(margin(seconds) * 1000)
 
 
 # -- runs and pages ---------------------------------------------------------------------------
@@ -95,7 +99,7 @@ def browser():
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_FLAGS[1:], timeout=30_000)
+        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_FLAGS[1:], timeout=ms(30))
         yield b
         b.close()
 
@@ -112,7 +116,7 @@ def chromium_screenshot(html: Path, png: Path, tmp: Path, attempts: int = 2) -> 
         profile.mkdir()
         cmd = [CHROMIUM, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", f"--screenshot={png}",
                "--window-size=1024,768", "--virtual-time-budget=10000", html.resolve().as_uri()]
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=90)
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=margin(90))
         if png.is_file():
             return np.asarray(Image.open(png).convert("RGB"))
         errors.append(f"exit {proc.returncode}: {proc.stderr[-1000:]}")
@@ -137,8 +141,8 @@ def robot_pixels(rgb: np.ndarray) -> int:
 def open_static(browser, html: Path, n_meshes: int, viewport=(1024, 768)):
     """A Playwright page on an exported file, once the robot's meshes and the animation are loaded."""
     page = browser.new_page(viewport={"width": viewport[0], "height": viewport[1]})
-    page.goto(html.resolve().as_uri(), timeout=PAGE_TIMEOUT_MS)
-    page.wait_for_function("() => window.viewer && viewer.animator.actions.length > 0", timeout=PAGE_TIMEOUT_MS)
+    page.goto(html.resolve().as_uri(), timeout=ms(60))
+    page.wait_for_function("() => window.viewer && viewer.animator.actions.length > 0", timeout=ms(60))
     wait_for_meshes(page, n_meshes)
     return page
 
@@ -151,8 +155,9 @@ COUNT_MESHES = """() => {
 }"""
 
 
-def wait_for_meshes(page, at_least: int, timeout: float = 60.0) -> dict:
+def wait_for_meshes(page, at_least: int, timeout: float | None = None) -> dict:
     """Poll the page until the number of meshes stops changing (4 equal polls 0.3 s apart) and reaches ``at_least``."""
+    timeout = margin(60) if timeout is None else timeout
     deadline = time.monotonic() + timeout
     history = []
     while time.monotonic() < deadline:
@@ -171,7 +176,7 @@ def seek_and_shoot(page, t: float) -> np.ndarray:
 
     page.evaluate("(t) => { viewer.animator.pause(); viewer.animator.seek(t); viewer.render(); }", t)
     page.wait_for_timeout(200)
-    return np.asarray(Image.open(io.BytesIO(page.screenshot(timeout=30_000))).convert("RGB"))
+    return np.asarray(Image.open(io.BytesIO(page.screenshot(timeout=ms(30)))).convert("RGB"))
 
 
 # -- pure functions ---------------------------------------------------------------------------
@@ -179,10 +184,10 @@ def test_import_afcontrol_loads_no_viewer():
     code = ("import sys, afcontrol, afcontrol.simulation, afcontrol.viz; "
             "bad = [m for m in sys.modules if m.split('.')[0] == 'meshcat' or m.startswith('pinocchio.visualize')]; "
             "assert not bad, bad")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=margin(60))
     assert proc.returncode == 0, proc.stderr
     code = "import sys, afcontrol.simulation, afcontrol.controllers; assert 'afcontrol.viz' not in sys.modules"
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=margin(60))
     assert proc.returncode == 0, proc.stderr
 
 
@@ -349,7 +354,7 @@ def test_live_viewer_throttles_to_its_rate_without_sleeping():
     for k in range(1000):  # 1 s of wall time at 1 ms per call
         now[0] = k * 1e-3
         viewer(k * 1e-3, np.array([float(k)]), np.zeros(1))
-    assert time.perf_counter() - start < 0.5  # never sleeps
+    assert time.perf_counter() - start < margin(0.5)  # never sleeps (30 sleeps of 1/30 s would take 1 s)
     assert viewer.frames_sent == 30 and viewer.frames_skipped == 970  # frames at 0, 34, 68, ... ms
     assert [int(q[0]) for q in scene.shown[:3]] == [0, 34, 68]
 
@@ -400,8 +405,8 @@ def test_server_dies_with_its_parent(tmp_path):
         assert not _gone(pid)
     finally:
         parent.kill()  # SIGKILL: no atexit, no cleanup in the parent
-        parent.wait(timeout=10)
-    deadline = time.monotonic() + 10
+        parent.wait(timeout=margin(10))
+    deadline = time.monotonic() + margin(10)
     while not _gone(pid) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert _gone(pid), f"server {pid} outlived its parent"
@@ -417,7 +422,7 @@ def test_requests_time_out_when_the_server_does_not_answer():
             with raises_exactly(VisualizationError, f"the Meshcat server at {server.zmq_url} did not answer "
                                                     f"'set_transform' within 1 s"):
                 vis["/probe"].set_transform(np.eye(4))
-            assert time.monotonic() - start < 3.0
+            assert time.monotonic() - start < 1.0 + margin(2.0)
         finally:
             os.kill(server.pid, signal.SIGCONT)
         vis["/probe"].set_transform(np.eye(4))  # the connection recovers
@@ -480,7 +485,7 @@ def test_readme_screenshot(browser, pages, panda):
     try:
         page.evaluate("() => viewer.animator.pause()")
         rgb = seek_and_shoot(page, 1.2)
-        png = page.screenshot(timeout=30_000)
+        png = page.screenshot(timeout=ms(30))
     finally:
         page.close()
     assert rgb.shape == (600, 800, 3) and robot_pixels(rgb) > 1500
@@ -521,7 +526,7 @@ def test_live_page_receives_the_robot_and_follows_the_simulation(browser, panda)
         assert {port for _, port in sockets} == {int(server.web_url.split(":")[2].split("/")[0]),
                                                  int(server.zmq_url.rsplit(":", 1)[1])}
         if shutil.which("ss"):  # cross-check with the system's view
-            out = subprocess.run(["ss", "-ltnpH"], capture_output=True, text=True, timeout=10).stdout
+            out = subprocess.run(["ss", "-ltnpH"], capture_output=True, text=True, timeout=margin(10)).stdout
             mine = [line.split()[3] for line in out.splitlines() if f"pid={server.pid}," in line]
             assert mine and all(local.startswith("127.0.0.1:") for local in mine), mine
 
@@ -530,7 +535,7 @@ def test_live_page_receives_the_robot_and_follows_the_simulation(browser, panda)
         n_geoms = len(panda.visual_model.geometryObjects)
         page = browser.new_page(viewport={"width": 1024, "height": 768})
         try:
-            page.goto(server.web_url, timeout=PAGE_TIMEOUT_MS)
+            page.goto(server.web_url, timeout=ms(60))
             counts = wait_for_meshes(page, n_geoms)
             assert counts["scene"] > 0 and counts["robot"] >= n_geoms
 
@@ -547,7 +552,7 @@ def test_live_page_receives_the_robot_and_follows_the_simulation(browser, panda)
             expected = viewer.scene.placements(q_last)[-1]
             js = """(name) => { const o = viewer.scene_tree.children.afcontrol.children.robot.children[name].object;
                                 o.updateMatrix(); return Array.from(o.matrix.elements); }"""
-            deadline = time.monotonic() + 10
+            deadline = time.monotonic() + margin(10)
             while True:
                 shown = np.array(page.evaluate(js, name)).reshape(4, 4).T  # three.js is column-major
                 if np.allclose(shown, expected, atol=1e-5) or time.monotonic() > deadline:

@@ -6,6 +6,10 @@ The stock ``meshcat-server`` (and ``meshcat.Visualizer()`` without a
 runs a small subclass of ``meshcat.servers.zmqserver.ZMQWebSocketBridge`` in a
 child process (``python -m afcontrol.viz.server``) whose web app and ZMQ socket
 both listen on 127.0.0.1, so nobody else on the network can reach the viewer.
+It also answers only requests whose ``Host`` header is ``127.0.0.1``,
+``localhost`` or ``[::1]`` with its port (403 otherwise), so that a web page
+that re-points its own domain at 127.0.0.1 (DNS rebinding) cannot open the
+WebSocket and read the scene.
 
 Viewing a run on a remote machine: do not open the server to the network.
 Start it on the remote host (it prints ``http://127.0.0.1:7000/static/``; the
@@ -59,6 +63,8 @@ STOP_TIMEOUT = 5.0
 REQUEST_TIMEOUT = 10.0
 #: How often (s) the child checks that its parent is still alive.
 PARENT_POLL = 0.5
+#: Host names the web server answers to (with its own port); any other ``Host`` header gets 403.
+ALLOWED_HOSTS = ("127.0.0.1", "localhost", "[::1]")
 
 
 class LoopbackServer:
@@ -385,9 +391,36 @@ def _proc_address(hexaddr: str, v6: bool) -> str:
 
 
 # -- the child process ----------------------------------------------------------------------
+def host_allowed(host: str | None, port: int) -> bool:
+    """Whether an HTTP ``Host`` header names this server: ``127.0.0.1``, ``localhost`` or ``[::1]`` with ``port``.
+
+    A page on another site that re-points its own name at 127.0.0.1 (DNS
+    rebinding) sends its own name as ``Host`` (and as ``Origin``, so an Origin
+    check alone lets it in): it is refused.
+    """
+    if not host:
+        return False
+    return host.strip().lower() in {f"{name}:{port}" for name in ALLOWED_HOSTS}
+
+
 def _bridge_class():
     import tornado.web
     from meshcat.servers import zmqserver
+
+    class HostCheck:
+        """Answer 403 to a request whose ``Host`` header is not this server (:func:`host_allowed`)."""
+
+        def prepare(self):
+            port = self.request.connection.stream.socket.getsockname()[1]
+            if not host_allowed(self.request.headers.get("Host"), port):
+                raise tornado.web.HTTPError(403, "Host %r is not this server", self.request.headers.get("Host"))
+            return super().prepare()
+
+    class StaticHandler(HostCheck, zmqserver.StaticFileHandlerNoCache):
+        pass
+
+    class WebSocketHandler(HostCheck, zmqserver.WebSocketHandler):
+        pass
 
     class LoopbackApplication(tornado.web.Application):
         """A tornado app whose ``listen`` binds 127.0.0.1 whatever address is asked for."""
@@ -396,16 +429,16 @@ def _bridge_class():
             return super().listen(port, address=LOOPBACK, **kwargs)
 
     class LoopbackBridge(zmqserver.ZMQWebSocketBridge):
-        """meshcat's ZMQ/WebSocket bridge, HTTP/WebSocket and ZMQ on 127.0.0.1 only."""
+        """meshcat's ZMQ/WebSocket bridge, HTTP/WebSocket and ZMQ on 127.0.0.1 only, checking ``Host``."""
 
         def __init__(self, zmq_url=None, port=None):
             super().__init__(zmq_url=zmq_url, host=LOOPBACK, port=port)
 
         def make_app(self):
             return LoopbackApplication([
-                (r"/static/(.*)", zmqserver.StaticFileHandlerNoCache,
+                (r"/static/(.*)", StaticHandler,
                  {"path": zmqserver.VIEWER_ROOT, "default_filename": zmqserver.VIEWER_HTML}),
-                (r"/", zmqserver.WebSocketHandler, {"bridge": self}),
+                (r"/", WebSocketHandler, {"bridge": self}),
             ])
 
     return LoopbackBridge
