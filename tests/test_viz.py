@@ -430,6 +430,43 @@ def test_requests_time_out_when_the_server_does_not_answer():
             vis.get_image()
 
 
+def _http_status(port: int, host: str, path: str = "/", websocket: bool = True, origin: str | None = None) -> str:
+    """The status line the server answers to a GET with this ``Host`` (a WebSocket upgrade by default)."""
+    import base64
+    import socket
+
+    head = f"GET {path} HTTP/1.1\r\nHost: {host}\r\n"
+    if websocket:
+        key = base64.b64encode(os.urandom(16)).decode()
+        head += f"Upgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n"
+    if origin:
+        head += f"Origin: {origin}\r\n"
+    with socket.create_connection(("127.0.0.1", port), timeout=margin(10)) as sock:
+        sock.sendall((head + "\r\n").encode())
+        return sock.recv(4096).split(b"\r\n", 1)[0].decode()
+
+
+def test_server_refuses_other_host_names(two_link):
+    """DNS rebinding: evil.example.com re-pointed at 127.0.0.1 sends Host (and Origin) evil.example.com."""
+    from afcontrol.viz.server import host_allowed
+
+    with LoopbackServer() as server:
+        RobotScene(two_link, server.visualizer())  # a scene to steal
+        port = int(server.web_url.split(":")[2].split("/")[0])
+        evil = f"evil.example.com:{port}"
+        assert _http_status(port, evil, origin=f"http://{evil}") == "HTTP/1.1 403 Forbidden"
+        assert _http_status(port, evil, "/static/", websocket=False) == "HTTP/1.1 403 Forbidden"
+        assert _http_status(port, f"127.0.0.1:{port + 1}") == "HTTP/1.1 403 Forbidden"  # another port
+        assert _http_status(port, "127.0.0.1") == "HTTP/1.1 403 Forbidden"  # no port
+        for host in (f"127.0.0.1:{port}", f"localhost:{port}", f"[::1]:{port}"):
+            assert _http_status(port, host, origin=f"http://{host}") == "HTTP/1.1 101 Switching Protocols", host
+            assert _http_status(port, host, "/static/", websocket=False) == "HTTP/1.1 200 OK", host
+        # a right Host with a foreign Origin is still refused (tornado's Origin check)
+        assert _http_status(port, f"127.0.0.1:{port}", origin=f"http://{evil}") == "HTTP/1.1 403 Forbidden"
+    assert host_allowed("LOCALHOST:7000", 7000) and not host_allowed(None, 7000)
+    assert not host_allowed("localhost.evil.example.com:7000", 7000)
+
+
 # -- exported pages in Chromium ---------------------------------------------------------------
 def test_export_writes_self_contained_html_atomically(pages, tmp_path, two_link, two_link_run, monkeypatch):
     for name, (path, size) in pages.items():
