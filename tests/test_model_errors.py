@@ -16,6 +16,7 @@ import pytest
 from afcontrol.errors import (AfcontrolError, DimensionError, MeshNotFoundError, ModelError,
                               ModelFileNotFoundError, UnknownNameError, UnknownRobotError)
 from afcontrol.model import load_robot
+from conftest import raises_exactly
 
 REPO = Path(__file__).resolve().parents[1]
 TWO_LINK_PATH = REPO / "urdf" / "two_link.urdf"
@@ -225,7 +226,7 @@ def test_missing_mesh_error_carries_the_mesh_and_where_it_looked(tmp_path):
 
 
 def test_missing_meshes_option_is_checked():
-    with pytest.raises(ValueError, match=re.escape("missing_meshes must be 'error' or 'skip', got 'ignore'")):
+    with raises_exactly(ModelError, "missing_meshes must be one of 'error', 'warn', 'skip', got 'ignore'"):
         load_robot(TWO_LINK_PATH, missing_meshes="ignore")
 
 

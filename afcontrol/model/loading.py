@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import difflib
+import logging
 import os
 from pathlib import Path
 
@@ -13,6 +14,8 @@ from afcontrol.errors import ModelError, UnknownNameError
 from afcontrol.model.robot import RobotModel
 from afcontrol.model.robots import ARMS, robot_files
 from afcontrol.model.urdf_source import UrdfSource, parse_urdf, read_urdf_file
+
+log = logging.getLogger("afcontrol.model")
 
 
 def load_robot(source: str | os.PathLike, *, joints=None, locked=None, pose=None, package_dirs=(),
@@ -29,10 +32,15 @@ def load_robot(source: str | os.PathLike, *, joints=None, locked=None, pose=None
         locked: Names of joints to lock (alternative to ``joints``).
         pose: ``{joint name: value}`` overriding the reference pose (rad or m)
             at which locked joints are held and runs start by default.
-        package_dirs: Extra folders searched for ``package://`` meshes.
-        missing_meshes: ``"error"`` (default) or ``"skip"`` (drop missing
-            meshes and list them in ``RobotModel.missing_meshes``; viewers use
-            this and draw simple geometry instead).
+        package_dirs: Extra folders searched first for ``package://`` meshes
+            (then the URDF's ancestors, ``ROS_PACKAGE_PATH``, ``AMENT_PREFIX_PATH``:
+            see :mod:`afcontrol.model.urdf_source`).
+        missing_meshes: What a mesh that is missing or not a mesh file does:
+            ``"error"`` (default: raise, naming all of them), ``"warn"`` (drop
+            it, one warning on the ``afcontrol.model`` logger naming all of
+            them) or ``"skip"`` (drop it silently). Dropped meshes are listed
+            in ``RobotModel.missing_meshes`` / ``rejected_meshes``; viewers
+            draw simple geometry instead; dynamics need no meshes.
         base_dir: Folder for relative mesh paths of an XML string.
 
     Raises:
@@ -59,8 +67,12 @@ def load_robot(source: str | os.PathLike, *, joints=None, locked=None, pose=None
         src = UrdfSource(**{**src.__dict__, "origin": f"example-robot-data:{text} ({files.urdf})"})
         name, srdf, posture = text, files.srdf, files.posture
         default_locked = ARMS[text].locked if text in ARMS else ()
-    return build_robot(src, name=name, joints=joints, locked=locked, pose=pose, srdf=srdf, posture=posture,
-                       default_locked=default_locked)
+    robot = build_robot(src, name=name, joints=joints, locked=locked, pose=pose, srdf=srdf, posture=posture,
+                        default_locked=default_locked, missing_meshes=missing_meshes)
+    report = robot.mesh_report
+    if report and missing_meshes == "warn":
+        log.warning("%s; going on without them (dynamics need no meshes; a viewer draws simple geometry)", report)
+    return robot
 
 
 def _looks_like_path(text: str) -> bool:
@@ -68,7 +80,7 @@ def _looks_like_path(text: str) -> bool:
 
 
 def build_robot(src: UrdfSource, *, name: str, joints=None, locked=None, pose=None, srdf: str = "",
-                posture: str = "", default_locked=()) -> RobotModel:
+                posture: str = "", default_locked=(), missing_meshes: str = "error") -> RobotModel:
     """Build a :class:`RobotModel` from a checked :class:`UrdfSource` (see :func:`load_robot`)."""
     with _captured_stderr() as said:
         try:
@@ -81,7 +93,7 @@ def build_robot(src: UrdfSource, *, name: str, joints=None, locked=None, pose=No
         raise ModelError(f"Pinocchio cannot build {src.origin}: {error}" + (f" (urdfdom: {detail})" if detail else ""))
     if full.nv == 0:
         raise ModelError(f"{src.origin} has no movable joint (every joint is fixed); afcontrol needs at least one")
-    visual = pin.buildGeomFromUrdfString(full, src.xml, pin.GeometryType.VISUAL, package_dirs=list(src.package_dirs))
+    src, visual = _visual_geometry(full, src, missing_meshes)
     q_ref = pin.neutral(full)
     if srdf and posture:
         pin.loadReferenceConfigurations(full, srdf, False)
@@ -120,7 +132,7 @@ def build_robot(src: UrdfSource, *, name: str, joints=None, locked=None, pose=No
         jm = full.joints[full.getJointId(n)]
         locked_values[n] = float(q_ref[jm.idx_q]) if jm.nq == 1 else float(np.arctan2(q_ref[jm.idx_q + 1], q_ref[jm.idx_q]))
     if lock_ids:
-        model, visual = pin.buildReducedModel(full, visual, lock_ids, q_ref)
+        model, visual = _reduced_model(full, visual, lock_ids, q_ref)
         keep = [full.getJointId(n) for n in movable if n not in set(to_lock)]
         q_red = np.concatenate([q_ref[full.joints[j].idx_q: full.joints[j].idx_q + full.joints[j].nq] for j in keep])
     else:
@@ -128,9 +140,77 @@ def build_robot(src: UrdfSource, *, name: str, joints=None, locked=None, pose=No
     model.name = name
     robot = RobotModel(model, visual, name=name, origin=src.origin, urdf_xml=src.xml, q_ref=q_red,
                       locked=locked_values, missing_meshes=src.missing_meshes,
-                      has_visual_meshes=src.has_visual_meshes, package_dirs=src.package_dirs)
+                      has_visual_meshes=src.has_visual_meshes, package_dirs=src.package_dirs,
+                      rejected_meshes=src.rejected_meshes)
     _check_inertia_matrix(model, q_red, src.origin)
     return robot
+
+
+def _visual_geometry(full: pin.Model, src: UrdfSource, missing_meshes: str):
+    """``(source, visual GeometryModel)``; a mesh file Pinocchio's loader cannot read is dropped or raises.
+
+    :func:`~afcontrol.model.urdf_source.mesh_file_problem` only looks at a
+    file's first bytes; a file that looks like a mesh but does not parse is
+    found here (the loader names it), and handled as ``missing_meshes`` says.
+    """
+    while True:
+        try:
+            with _captured_stderr():
+                return src, pin.buildGeomFromUrdfString(full, src.xml, pin.GeometryType.VISUAL,
+                                                        package_dirs=list(src.package_dirs))
+        except (RuntimeError, ValueError) as exc:
+            text = str(exc)
+            bad = next((m for m in src.meshes if m in text), None)
+            if bad is None:
+                first = " ".join(text.split())
+                raise ModelError(f"Pinocchio cannot load the visual geometry of {src.origin}: {first}") from None
+            why = "(the mesh loader cannot read it)"
+            if missing_meshes == "error":
+                raise ModelError(f"mesh {bad!r} of {src.origin} is not a mesh file: {bad} {why}") from None
+            src = _without_mesh(src, bad, why)
+
+
+def _without_mesh(src: UrdfSource, path: str, why: str) -> UrdfSource:
+    """``src`` with every ``<visual>``/``<collision>`` that uses the mesh file ``path`` removed."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(src.xml)
+    for link in root.findall("link"):
+        for kind in ("visual", "collision"):
+            for el in list(link.findall(kind)):
+                mesh = el.find("geometry/mesh")
+                if mesh is not None and mesh.get("filename") == path:
+                    link.remove(el)
+    return UrdfSource(**{**src.__dict__, "xml": ET.tostring(root, encoding="unicode"),
+                         "meshes": tuple(m for m in src.meshes if m != path),
+                         "rejected_meshes": (*src.rejected_meshes, (path, why))})
+
+
+def _reduced_model(full: pin.Model, visual, lock_ids, q_ref):
+    """``pin.buildReducedModel`` that also works when a link and a joint share a name.
+
+    Pinocchio looks the locked joints' frames up by name alone and fails
+    ("Several frames match the filter") when a link has the same name (legal
+    URDF). The clashing link frames get a unique name for the call and their
+    own back afterwards.
+    """
+    joint_names = set(full.names)
+    renamed = {}
+    for i, frame in enumerate(full.frames):
+        if frame.type != pin.FrameType.JOINT and frame.name in joint_names:
+            tmp = f"{frame.name}__afcontrol_link_{i}"
+            renamed[tmp] = frame.name
+            full.frames[i].name = tmp
+    try:
+        model, visual = pin.buildReducedModel(full, visual, lock_ids, q_ref)
+    finally:
+        for i, frame in enumerate(full.frames):
+            if frame.name in renamed:
+                full.frames[i].name = renamed[frame.name]
+    for i, frame in enumerate(model.frames):
+        if frame.name in renamed:
+            model.frames[i].name = renamed[frame.name]
+    return model, visual
 
 
 def _check_inertia_matrix(model, q, origin: str) -> None:

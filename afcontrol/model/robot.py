@@ -54,14 +54,17 @@ class RobotModel:
         q_ref: Reference configuration, shape (nq,): where locked joints are
             held and the default initial pose.
         locked: Locked joint names and their values.
-        missing_meshes: Meshes that were not found (when loaded with ``missing_meshes="skip"``).
+        missing_meshes: ``(filename, paths searched)`` of the meshes that were
+            not found (when loaded with ``missing_meshes="warn"`` or ``"skip"``).
         has_visual_meshes: Whether the URDF's visuals use mesh files.
-        package_dirs: Folders searched for ``package://`` meshes.
+        package_dirs: Folders given for ``package://`` meshes.
+        rejected_meshes: ``(filename, why)`` of the mesh files that were
+            found but refused (not a mesh), dropped like missing ones.
     """
 
     def __init__(self, model: pin.Model, visual_model=None, *, name: str = "robot", origin: str = "",
                  urdf_xml: str = "", q_ref=None, locked=None, missing_meshes=(), has_visual_meshes=False,
-                 package_dirs=()):
+                 package_dirs=(), rejected_meshes=()):
         self.model = model
         self.data = model.createData()
         self.visual_model = visual_model
@@ -73,6 +76,7 @@ class RobotModel:
         self.missing_meshes = tuple(missing_meshes)
         self.has_visual_meshes = bool(has_visual_meshes)
         self.package_dirs = tuple(package_dirs)
+        self.rejected_meshes = tuple(rejected_meshes)
         self.joints = tuple(self._joint_info(j) for j in range(1, model.njoints))
         #: True when every joint is a plain revolute or prismatic one (q and q̇ have the same size).
         self.is_vector_space = model.nq == model.nv and all(j.type.startswith(_VECTOR_JOINTS) and "UB" not in j.type
@@ -190,6 +194,13 @@ class RobotModel:
     def link_masses(self) -> dict[str, float]:
         """Mass (kg) carried by each joint's body (fixed links merged by Pinocchio)."""
         return {self.model.names[i]: float(self.model.inertias[i].mass) for i in range(1, self.model.njoints)}
+
+    @property
+    def mesh_report(self) -> str:
+        """One line naming every mesh that was dropped (missing or refused), or ``""``."""
+        from afcontrol.model.urdf_source import mesh_report
+
+        return mesh_report(self.origin, self.missing_meshes, self.rejected_meshes)
 
     @property
     def total_mass(self) -> float:

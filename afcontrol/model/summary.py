@@ -32,4 +32,7 @@ def summary_text(robot) -> str:
                  f"{nvis} visual geometries")
     if robot.missing_meshes:
         lines.append(f"missing meshes: {len(robot.missing_meshes)} ({', '.join(m for m, _ in robot.missing_meshes)})")
+    if robot.rejected_meshes:
+        lines.append(f"refused mesh files (not meshes): {len(robot.rejected_meshes)} "
+                     f"({', '.join(f'{m} {why}' for m, why in robot.rejected_meshes)})")
     return "\n".join(lines)

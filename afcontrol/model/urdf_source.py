@@ -8,11 +8,25 @@ filename to an absolute path, so that Pinocchio gets a self-contained string.
 
 Mesh filenames are resolved as follows:
 
-* ``package://PKG/REST``: ``DIR/PKG/REST`` for each package directory ``DIR``,
-  then ``DIR/REST`` when ``DIR`` itself is named ``PKG``;
+* ``package://PKG/REST``, first found of:
+
+  1. each package directory ``DIR`` given (``package_dirs``, ``--package-dir``):
+     ``DIR/PKG/REST``, then ``DIR/REST`` when ``DIR`` itself is named ``PKG``;
+  2. the URDF's own folder and its ancestors named ``PKG`` (a ROS description
+     package: ``.../PKG/urdf/robot.urdf`` referencing ``package://PKG/meshes/x.stl``);
+  3. each entry of ``ROS_PACKAGE_PATH`` (as in 1);
+  4. each entry ``P`` of ``AMENT_PREFIX_PATH``: ``P/share/PKG/REST``;
+
 * ``file:///abs/path`` and absolute paths: as written;
 * relative paths: relative to the URDF file's folder (for an XML string, to
   ``base_dir``, by default the current directory).
+
+A mesh that is found must also be a mesh file: an extension of
+:data:`MESH_EXTENSIONS` and a first look at its bytes that fits that format
+(:func:`mesh_file_problem`); anything else (a key, a token, ``/etc/passwd``) is
+refused like a missing mesh and never read further. What happens to missing
+and refused meshes is ``missing_meshes``: ``"error"`` (raise), ``"warn"`` or
+``"skip"`` (drop that geometry and record it; dynamics need no meshes).
 """
 
 from __future__ import annotations
@@ -29,6 +43,10 @@ from afcontrol.errors import MeshNotFoundError, ModelError, ModelFileNotFoundErr
 
 #: Relative tolerance of the inertia checks (positive semi-definite, triangle inequality).
 INERTIA_TOL = 1e-9
+#: File extensions of the mesh formats read (by Pinocchio's loader for the geometry, by the viewer for drawing).
+MESH_EXTENSIONS = (".dae", ".stl", ".obj", ".ply")
+#: What ``missing_meshes`` may be.
+MISSING_MESHES = ("error", "warn", "skip")
 
 
 @dataclass(frozen=True)
@@ -41,8 +59,11 @@ class UrdfSource:
         name: The ``<robot name=...>``.
         meshes: Absolute paths of the meshes that were found.
         missing_meshes: ``(filename as written, paths searched)`` for each
-            mesh that was not found (only kept when ``missing_meshes="skip"``).
+            mesh that was not found (kept with ``missing_meshes="warn"`` or ``"skip"``).
         has_visual_meshes: Whether any ``<visual>`` uses a mesh file.
+        package_dirs: Package directories given (step 1 of the lookup).
+        rejected_meshes: ``(filename as written, why)`` for each file that
+            was found but is not a mesh (dropped like a missing mesh).
     """
 
     xml: str
@@ -52,9 +73,33 @@ class UrdfSource:
     missing_meshes: tuple[tuple[str, tuple[str, ...]], ...] = ()
     has_visual_meshes: bool = False
     package_dirs: tuple[str, ...] = field(default=())
+    rejected_meshes: tuple[tuple[str, str], ...] = ()
+
+    def mesh_report(self) -> str:
+        """One line naming every missing and refused mesh ("" when there is none)."""
+        return mesh_report(self.origin, self.missing_meshes, self.rejected_meshes)
 
 
-def read_urdf_file(path: str | os.PathLike, package_dirs=(), missing_meshes: str = "error") -> UrdfSource:
+def mesh_report(origin: str, missing_meshes=(), rejected_meshes=()) -> str:
+    """``"ORIGIN: 2 meshes not found ('a.stl', 'b.stl'); 1 mesh file refused ('c.obj' (why))"``, or ``""``.
+
+    Args:
+        missing_meshes: ``(filename as written, paths searched)`` pairs.
+        rejected_meshes: ``(filename as written, why)`` pairs.
+    """
+    parts = []
+    missing = list(dict.fromkeys(m for m, _ in missing_meshes))
+    rejected = list(dict.fromkeys(f"{m!r} {why}" for m, why in rejected_meshes))
+    if missing:
+        parts.append(f"{len(missing)} mesh{'es' if len(missing) != 1 else ''} not found "
+                     f"({', '.join(repr(m) for m in missing)})")
+    if rejected:
+        parts.append(f"{len(rejected)} mesh file{'s' if len(rejected) != 1 else ''} refused ({', '.join(rejected)})")
+    return f"{origin}: {'; '.join(parts)}" if parts else ""
+
+
+def read_urdf_file(path: str | os.PathLike, package_dirs=(), missing_meshes: str = "error",
+                   environ=None) -> UrdfSource:
     """Read and check a URDF file (see :func:`parse_urdf`)."""
     p = Path(path)
     if not p.is_file():
@@ -62,28 +107,33 @@ def read_urdf_file(path: str | os.PathLike, package_dirs=(), missing_meshes: str
         raise ModelFileNotFoundError(f"URDF file not found: {str(p)!r} {where}")
     text = p.read_text(encoding="utf-8", errors="replace")
     return parse_urdf(text, origin=str(p), base_dir=p.resolve().parent,
-                      package_dirs=package_dirs, missing_meshes=missing_meshes)
+                      package_dirs=package_dirs, missing_meshes=missing_meshes, environ=environ)
 
 
 def parse_urdf(text: str, origin: str = "<string>", base_dir=None, package_dirs=(),
-               missing_meshes: str = "error") -> UrdfSource:
+               missing_meshes: str = "error", environ=None) -> UrdfSource:
     """Check a URDF string and resolve its meshes.
 
     Args:
         text: URDF XML.
         origin: Name used in error messages.
         base_dir: Folder for relative mesh paths (default: current directory).
-        package_dirs: Folders searched for ``package://`` meshes.
-        missing_meshes: ``"error"`` (raise :class:`MeshNotFoundError`) or
-            ``"skip"`` (drop that geometry and record it in ``missing_meshes``).
+        package_dirs: Folders searched first for ``package://`` meshes.
+        missing_meshes: ``"error"`` (raise), ``"warn"`` or ``"skip"`` (drop
+            that geometry and record it in ``missing_meshes`` or
+            ``rejected_meshes``; the caller warns).
+        environ: Where ``ROS_PACKAGE_PATH`` and ``AMENT_PREFIX_PATH`` are
+            read (default: ``os.environ``).
 
     Raises:
         ModelError: malformed XML, not a ``<robot>``, duplicate names, a
-            non-finite number, a negative mass, a non-physical inertia.
+            non-finite number, a negative mass, a non-physical inertia, a bad
+            ``missing_meshes``, a mesh file that is not a mesh (with ``"error"``).
         MeshNotFoundError: a mesh cannot be found (with ``"error"``).
     """
-    if missing_meshes not in ("error", "skip"):
-        raise ValueError(f"missing_meshes must be 'error' or 'skip', got {missing_meshes!r}")
+    if missing_meshes not in MISSING_MESHES:
+        raise ModelError(f"missing_meshes must be one of {', '.join(repr(m) for m in MISSING_MESHES)}, "
+                         f"got {missing_meshes!r}")
     try:
         root = ET.fromstring(text)
     except ET.ParseError as exc:
@@ -100,7 +150,8 @@ def parse_urdf(text: str, origin: str = "<string>", base_dir=None, package_dirs=
     if isinstance(package_dirs, (str, os.PathLike)):  # one folder, not a sequence of characters
         package_dirs = (package_dirs,)
     pkgs = tuple(str(Path(d)) for d in package_dirs)
-    found, missing, has_visual_meshes = [], [], False
+    lookup = PackageLookup.of(pkgs, base, os.environ if environ is None else environ)
+    found, missing, rejected, problems, has_visual_meshes = [], [], [], [], False
     for kind in ("visual", "collision"):
         for link in root.findall("link"):
             for geom_parent in list(link.findall(kind)):
@@ -110,33 +161,126 @@ def parse_urdf(text: str, origin: str = "<string>", base_dir=None, package_dirs=
                 if kind == "visual":
                     has_visual_meshes = True
                 written = mesh.get("filename", "")
-                resolved, searched = resolve_mesh(written, base, pkgs)
+                resolved, searched = resolve_mesh(written, base, lookup)
+                where = f"mesh {written!r} of link {link.get('name')!r} ({kind})"
+                problem = "" if resolved is None else mesh_file_problem(resolved)
                 if resolved is None:
-                    if missing_meshes == "error":
-                        raise MeshNotFoundError(
-                            f"mesh {written!r} of link {link.get('name')!r} ({kind}) not found; "
-                            f"looked in: {', '.join(searched) if searched else '(nowhere: no package directory given)'}",
-                            mesh=written, searched=tuple(searched))
+                    problems.append((written, f"{where} not found; looked in: "
+                                     f"{', '.join(searched) if searched else '(nowhere: no package directory given)'}",
+                                     tuple(searched)))
                     missing.append((written, tuple(searched)))
-                    link.remove(geom_parent)
+                elif problem:
+                    problems.append((written, f"{where} is not a mesh file: {resolved} {problem}", ()))
+                    rejected.append((written, problem))
                 else:
                     mesh.set("filename", resolved)
                     found.append(resolved)
+                    continue
+                link.remove(geom_parent)
+    if problems and missing_meshes == "error":
+        first, message, searched = problems[0]
+        others = list(dict.fromkeys(w for w, _, _ in problems[1:] if w != first))
+        if others:
+            message += f"; also missing or not a mesh: {', '.join(repr(o) for o in others)}"
+        if missing and missing[0][0] == first:
+            raise MeshNotFoundError(message, mesh=first, searched=searched)
+        raise ModelError(message)
     xml = ET.tostring(root, encoding="unicode")
     return UrdfSource(xml=xml, origin=origin, name=root.get("name", ""), meshes=tuple(dict.fromkeys(found)),
-                      missing_meshes=tuple(missing), has_visual_meshes=has_visual_meshes, package_dirs=pkgs)
+                      missing_meshes=tuple(missing), has_visual_meshes=has_visual_meshes, package_dirs=pkgs,
+                      rejected_meshes=tuple(rejected))
 
 
-def resolve_mesh(filename: str, base_dir: Path, package_dirs: tuple[str, ...]):
-    """Return ``(absolute path or None, paths searched)`` for a mesh filename."""
+@dataclass(frozen=True)
+class PackageLookup:
+    """Where ``package://`` meshes are looked for (see the module docstring for the order).
+
+    Attributes:
+        package_dirs: Folders given: ``DIR/PKG``, or ``DIR`` itself when it is named ``PKG``.
+        ancestors: The URDF's folder and its ancestors: one named ``PKG`` is that package.
+        ros_package_path: ``ROS_PACKAGE_PATH`` entries (as ``package_dirs``).
+        prefixes: ``AMENT_PREFIX_PATH`` entries: ``P/share/PKG``.
+    """
+
+    package_dirs: tuple[str, ...] = ()
+    ancestors: tuple[str, ...] = ()
+    ros_package_path: tuple[str, ...] = ()
+    prefixes: tuple[str, ...] = ()
+
+    @classmethod
+    def of(cls, package_dirs, base_dir: Path, environ) -> PackageLookup:
+        """The lookup for a URDF in ``base_dir``, with the given folders and ``environ``'s ROS variables."""
+        def entries(var):
+            return tuple(e for e in str(environ.get(var, "")).split(os.pathsep) if e)
+
+        base = Path(base_dir).resolve()
+        return cls(tuple(package_dirs), tuple(str(a) for a in (base, *base.parents)),
+                   entries("ROS_PACKAGE_PATH"), entries("AMENT_PREFIX_PATH"))
+
+    def candidates(self, pkg: str, sub: str) -> list[str]:
+        """Paths of ``package://pkg/sub``, in lookup order."""
+        out = []
+        for d in self.package_dirs:
+            out.append(os.path.join(d, pkg, sub))
+            if os.path.basename(os.path.normpath(d)) == pkg:
+                out.append(os.path.join(d, sub))
+        out += [os.path.join(a, sub) for a in self.ancestors if os.path.basename(a) == pkg]
+        for d in self.ros_package_path:
+            out.append(os.path.join(d, pkg, sub))
+            if os.path.basename(os.path.normpath(d)) == pkg:
+                out.append(os.path.join(d, sub))
+        out += [os.path.join(p, "share", pkg, sub) for p in self.prefixes]
+        return out
+
+
+def mesh_file_problem(path: str) -> str:
+    """Why the file at ``path`` is not a mesh afcontrol reads, or ``""``.
+
+    Checks the extension (:data:`MESH_EXTENSIONS`) and the first bytes:
+    binary STL (size 84 + 50 × triangle count) or ASCII STL (``solid`` ...
+    ``facet``), Wavefront OBJ (a ``v`` and an ``f`` line), COLLADA (XML with a
+    ``<COLLADA`` element), PLY (``ply`` magic). The full parse is Pinocchio's
+    (geometry) and the viewer's (drawing); this keeps any other local file
+    from reaching them.
+    """
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in MESH_EXTENSIONS:
+        return f"(extension {ext or '(none)'!r}; allowed: {', '.join(MESH_EXTENSIONS)})"
+    try:
+        size = os.path.getsize(path)
+        with open(path, "rb") as f:
+            head = f.read(4096)
+    except OSError as exc:
+        return f"(cannot be read: {exc.strerror})"
+    if ext == ".stl":
+        if len(head) >= 84 and 84 + 50 * int.from_bytes(head[80:84], "little") == size and size > 84:
+            return ""
+        if head.lstrip().lower().startswith(b"solid") and b"facet" in head.lower():
+            return ""
+        return "(neither a binary nor an ASCII STL)"
+    if ext == ".obj":
+        with open(path, "rb") as f:
+            lines = [ln.lstrip() for ln in f.read(4 << 20).splitlines()]
+        if any(ln.startswith(b"v ") for ln in lines) and any(ln.startswith(b"f ") for ln in lines):
+            return ""
+        return "(no vertex and face lines: not a Wavefront OBJ)"
+    if ext == ".dae":
+        return "" if head.lstrip().startswith(b"<") and b"<COLLADA" in head else "(no <COLLADA> element)"
+    return "" if head.startswith(b"ply") else "(no 'ply' header)"
+
+
+def resolve_mesh(filename: str, base_dir: Path, lookup: PackageLookup | tuple = ()):
+    """Return ``(absolute path or None, paths searched)`` for a mesh filename.
+
+    ``lookup`` is a :class:`PackageLookup` (or a tuple of package directories only).
+    """
+    if not isinstance(lookup, PackageLookup):
+        lookup = PackageLookup(tuple(str(d) for d in lookup))
     searched: list[str] = []
     if filename.startswith("package://"):
         rest = filename[len("package://"):]
         pkg, _, sub = rest.partition("/")
-        for d in package_dirs:
-            searched.append(os.path.join(d, pkg, sub))
-            if os.path.basename(os.path.normpath(d)) == pkg:
-                searched.append(os.path.join(d, sub))
+        searched = lookup.candidates(pkg, sub)
     elif filename.startswith("file://"):
         searched.append(filename[len("file://"):])
     elif os.path.isabs(filename):
