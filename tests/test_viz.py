@@ -475,7 +475,7 @@ def test_export_writes_self_contained_html_atomically(pages, tmp_path, two_link,
         assert "<title>afcontrol: " in head and "computed_torque" in head
         assert not list(path.parent.glob(".*.part")), "temporary file left behind"
     assert pages["two_link"][1] < 2_000_000  # primitives: mostly the viewer's JavaScript
-    assert pages["panda"][1] > 10_000_000  # meshes inlined
+    assert 1_200_000 < pages["panda"][1] < 4_000_000  # meshes inlined, decimated (19.5 MB with full Collada)
     with raises_exactly(VisualizationError, f"cannot write {str(tmp_path / 'nope' / 'x.html')!r}: "
                                             f"folder {str(tmp_path / 'nope')!r} does not exist"):
         export_html(two_link_run, two_link, tmp_path / "nope" / "x.html")

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from afcontrol.errors import VisualizationError
-from afcontrol.viz.scene import ROOT, RobotScene, geometry_placements, scene_geometry
+from afcontrol.viz.scene import EXPORT_MAX_FACES, ROOT, RobotScene, geometry_placements, scene_geometry
 
 log = logging.getLogger("afcontrol.viz")
 
@@ -123,7 +123,8 @@ def animation_for(result, robot, fps: float = 30, *, ghost: bool = True, root: s
 
 
 def show_result(result, robot, vis, fps: float = 30, *, ghost: bool = True, play: bool = True,
-                repetitions: int = 1, aim_at_centre: bool = False, scene: RobotScene | None = None) -> RobotScene:
+                repetitions: int = 1, aim_at_centre: bool = False, scene: RobotScene | None = None,
+                max_faces: int | None = None) -> RobotScene:
     """Draw the robot in ``vis`` and send the run's animation (play/pause/scrub in the browser).
 
     The camera is framed on the whole motion (aimed at the origin, or at the
@@ -134,13 +135,14 @@ def show_result(result, robot, vis, fps: float = 30, *, ghost: bool = True, play
         scene: A :class:`RobotScene` already in ``vis`` (e.g. the one a
             :class:`~afcontrol.viz.LiveViewer` used during the run) to reuse
             instead of sending the meshes again; ``ghost`` is then the scene's.
+        max_faces: Triangles per mesh file of a new scene (``None``: all; see :class:`RobotScene`).
 
     Returns:
         The :class:`RobotScene`.
     """
     _, qs, qds = result_configurations(result, robot, fps)  # validate before drawing anything
     if scene is None:
-        scene = RobotScene(robot, vis, ghost=ghost)
+        scene = RobotScene(robot, vis, ghost=ghost, max_faces=max_faces)
     ghost = scene.ghost
     step = max(1, len(qs) // 25)
     scene.frame_camera(*scene.bounding_spheres(list(qs[::step]) + list(qds[::step]) + [qs[-1]]),
@@ -151,7 +153,8 @@ def show_result(result, robot, vis, fps: float = 30, *, ghost: bool = True, play
 
 
 def export_html(result, robot, path, fps: float = 30, *, ghost: bool = True, play: bool = True,
-                repetitions: int = 1, title: str | None = None) -> tuple[Path, int]:
+                repetitions: int = 1, title: str | None = None,
+                max_faces: int | None = EXPORT_MAX_FACES) -> tuple[Path, int]:
     """Write a self-contained HTML replay of the run (viewer, meshes and animation inlined).
 
     A temporary :class:`~afcontrol.viz.server.LoopbackServer` builds the page
@@ -163,6 +166,8 @@ def export_html(result, robot, path, fps: float = 30, *, ghost: bool = True, pla
         result, robot, fps, ghost, play, repetitions: As in :func:`show_result`.
         path: Output file (``.html``); its folder must exist.
         title: Page title (default: robot and controller names).
+        max_faces: Triangles per mesh file in the page (default
+            :data:`~afcontrol.viz.scene.EXPORT_MAX_FACES`; ``None``: full meshes).
 
     Returns:
         ``(path, size in bytes)``.
@@ -177,7 +182,7 @@ def export_html(result, robot, path, fps: float = 30, *, ghost: bool = True, pla
         vis = server.visualizer()
         vis["/"].delete()  # a clean tree: no old objects or animations in the page
         scene = show_result(result, robot, vis, fps, ghost=ghost, play=play, repetitions=repetitions,
-                            aim_at_centre=True)
+                            aim_at_centre=True, max_faces=max_faces)
         page = vis.static_html()
     if title is None:
         controller = (result.metadata or {}).get("controller", {}).get("name")

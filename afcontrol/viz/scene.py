@@ -9,9 +9,15 @@ the shape itself hangs below it at ``/afcontrol/robot/<g>/shape`` with a fixed
 transform (mesh scale, axis conventions), so an animation only has to move the
 pose nodes.
 
-Meshes: the robot is drawn from the mesh files (Collada files keep their own
-colours and textures); the ghost is drawn from the triangles Pinocchio already
-loaded (binary, several times smaller than Collada text) in one colour.
+Meshes: a mesh file is read for the scene only when its extension is one of
+:data:`~afcontrol.model.urdf_source.MESH_EXTENSIONS` and it parses as a mesh
+with triangles (trimesh); what is sent to the viewer is only those triangles
+(binary, with normals) and each part's colour (Collada materials are kept;
+textures are not drawn), never the file's bytes. A file that does not parse
+is drawn from the triangles Pinocchio loaded, or, if there are none, replaced
+by simple geometry. With ``max_faces`` (HTML export: :data:`EXPORT_MAX_FACES`)
+each mesh is decimated (quadric error, ``fast-simplification``) to at most
+that many triangles. The ghost is the same triangles in one colour.
 
 Where the URDF has no visual geometry, or some meshes are missing (the robot
 was loaded with ``load_robot(..., missing_meshes="skip")``) or cannot be drawn,
@@ -26,16 +32,19 @@ host``, then open http://127.0.0.1:7000/static/ locally).
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import os
 import re
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
 from afcontrol.errors import VisualizationError
+from afcontrol.model.urdf_source import MESH_EXTENSIONS, mesh_report
 
 log = logging.getLogger("afcontrol.viz")
 
@@ -50,7 +59,8 @@ CAMERA_FOV = 75.0
 #: Direction (world frame, z up) from the scene centre to the camera.
 CAMERA_DIRECTION = (0.55, -1.0, 0.45)
 
-_MESH_FORMATS = {".dae": "dae", ".stl": "stl", ".obj": "obj"}
+#: Triangles per mesh file in an exported HTML page (the Panda's 7-20 k become 2 k; the look stays).
+EXPORT_MAX_FACES = 2000
 # three.js cylinders and cones run along y; coal's along z
 _Y_TO_Z = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
 
@@ -65,6 +75,9 @@ class SceneGeometry:
         fallback: Indices of the fallback objects in ``geometry_model``.
         unsupported: Names of visual objects that cannot be drawn.
         message: The one-line report of what is missing ("" when nothing is).
+        kinds: How each object is drawn (``"file"``, ``"triangles"``, ``"box"``, ...; ``None``: not at all).
+        parts: For each ``"file"`` object its :class:`MeshPart` tuple (else ``None``).
+        max_faces: The decimation budget the parts were made with (``None``: full meshes).
     """
 
     geometry_model: pin.GeometryModel
@@ -72,6 +85,23 @@ class SceneGeometry:
     fallback: tuple[int, ...]
     unsupported: tuple[str, ...]
     message: str
+    kinds: tuple = ()
+    parts: tuple = ()
+    max_faces: int | None = None
+
+
+class MeshPart(NamedTuple):
+    """One coloured part of a mesh file.
+
+    Attributes:
+        vertices: (V, 3) float32, in the file's units (the URDF scale is applied by the scene).
+        faces: (F, 3) uint32 vertex indices.
+        rgba: The part's colour from the file (values in [0, 1]), or ``None`` when the file has none.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    rgba: tuple | None
 
 
 def missing_meshes_message(robot, missing=None, unsupported=()) -> str:
@@ -89,6 +119,9 @@ def missing_meshes_message(robot, missing=None, unsupported=()) -> str:
     if missing:
         parts.append(f"{len(missing)} mesh{'es' if len(missing) != 1 else ''} not found "
                      f"({', '.join(repr(m) for m in missing)})")
+    rejected = getattr(robot, "rejected_meshes", ())
+    if rejected:
+        parts.append(mesh_report("", (), rejected)[2:])
     if unsupported:
         parts.append(f"cannot draw {', '.join(repr(u) for u in unsupported)}")
     nvis = 0 if robot.visual_model is None else len(robot.visual_model.geometryObjects)
@@ -99,15 +132,34 @@ def missing_meshes_message(robot, missing=None, unsupported=()) -> str:
     return f"{robot.name}: {'; '.join(parts)}; drawing simple links and joints instead"
 
 
-def scene_geometry(robot) -> SceneGeometry:
-    """The geometry a :class:`RobotScene` draws for ``robot`` (visuals + fallback links/joints when needed)."""
+def scene_geometry(robot, max_faces: int | None = None) -> SceneGeometry:
+    """The geometry a :class:`RobotScene` draws for ``robot`` (visuals + fallback links/joints when needed).
+
+    Args:
+        max_faces: Decimate each mesh file to at most this many triangles (``None``: keep them all).
+    """
+    if max_faces is not None and (isinstance(max_faces, bool) or not isinstance(max_faces, int) or max_faces < 12):
+        raise VisualizationError(f"max_faces must be an integer >= 12 or None, got {max_faces!r}")
     gm = pin.GeometryModel() if robot.visual_model is None else pin.GeometryModel(robot.visual_model)
-    unsupported = tuple(g.name for g in gm.geometryObjects if _shape_kind(g) is None)
+    kinds, parts = [], []
+    for g in gm.geometryObjects:
+        kind, mesh = _shape_kind(g), None
+        if kind == "file":
+            mesh, why = mesh_parts(g.meshPath, max_faces)
+            if mesh is None:
+                kind = "triangles" if _has_triangles(g.geometry) else None
+                log.warning("%s: cannot read %r for display (%s); %s", robot.name, g.meshPath, why,
+                            "drawing its triangles instead" if kind else "drawing simple links and joints instead")
+        kinds.append(kind)
+        parts.append(mesh)
+    unsupported = tuple(g.name for g, k in zip(gm.geometryObjects, kinds) if k is None)
     message = missing_meshes_message(robot, unsupported=unsupported)
     fallback: list[int] = []
     if message:
         for obj in _fallback_objects(robot.model, {g.name for g in gm.geometryObjects}):
             fallback.append(gm.addGeometryObject(obj))
+            kinds.append(_shape_kind(obj))
+            parts.append(None)
     names = []
     for g in gm.geometryObjects:
         base = re.sub(r"[^A-Za-z0-9_.\-]", "_", g.name) or "geometry"
@@ -116,7 +168,85 @@ def scene_geometry(robot) -> SceneGeometry:
             k += 1
             name = f"{base}_{k}"
         names.append(name)
-    return SceneGeometry(gm, tuple(names), tuple(fallback), unsupported, message)
+    return SceneGeometry(gm, tuple(names), tuple(fallback), unsupported, message, tuple(kinds), tuple(parts),
+                         max_faces)
+
+
+def mesh_parts(path: str, max_faces: int | None = None) -> tuple[tuple[MeshPart, ...] | None, str]:
+    """Parse a mesh file into coloured triangle parts: ``(parts, "")``, or ``(None, why)`` if it is not a mesh.
+
+    Only files with an extension of :data:`MESH_EXTENSIONS` are opened. With
+    ``max_faces``, parts are decimated (quadric error) so that the file has at
+    most about that many triangles, each part in proportion to its size
+    (parts below 64 triangles are kept). Results are cached per file
+    (path, size and modification time) and budget.
+    """
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in MESH_EXTENSIONS:
+        return None, f"extension {ext or '(none)'!r} is not one of {', '.join(MESH_EXTENSIONS)}"
+    try:
+        st = os.stat(path)
+    except OSError as exc:
+        return None, exc.strerror or str(exc)
+    return _mesh_parts(os.path.realpath(path), max_faces, st.st_size, st.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=256)
+def _mesh_parts(path: str, max_faces, size: int, mtime_ns: int):  # noqa: ARG001 - size, mtime: cache keys
+    try:
+        import trimesh
+    except ImportError:
+        return None, "trimesh is not installed (pip install afcontrol[viz])"
+    try:
+        scene = trimesh.load(path, force="scene")
+        meshes = [m for m in scene.dump() if isinstance(m, trimesh.Trimesh) and len(m.faces) > 0]
+    except Exception as exc:  # noqa: BLE001 - any parser failure means "not a mesh we can draw"
+        return None, f"not a mesh: {str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__}"
+    if not meshes:
+        return None, "not a mesh: no triangles"
+    total = sum(len(m.faces) for m in meshes)
+    parts = []
+    for m in meshes:
+        rgba = _part_color(m)  # before decimation, which drops materials
+        m = trimesh.Trimesh(m.vertices, m.faces, process=True)  # shared corners: a third of the vertices
+        if max_faces is not None and total > max_faces and len(m.faces) > 64:
+            target = max(16, int(len(m.faces) * max_faces / total))
+            if target < len(m.faces):
+                m = _decimated(m, target)
+        v = np.asarray(m.vertices, dtype=np.float32)
+        f = np.asarray(m.faces, dtype=np.uint32)
+        if not np.all(np.isfinite(v)):
+            return None, "not a mesh: non-finite vertices"
+        parts.append(MeshPart(v, f, rgba))
+    return tuple(parts), ""
+
+
+def _decimated(mesh, target: int):
+    """``mesh`` with about ``target`` triangles (quadric decimation), or ``mesh`` itself if that is unavailable."""
+    try:
+        out = mesh.simplify_quadric_decimation(face_count=target)
+    except ImportError:
+        log.warning("fast-simplification is not installed: exported meshes keep all their triangles "
+                    "(pip install afcontrol[viz])")
+        return mesh
+    return out if len(out.faces) > 0 else mesh
+
+
+def _part_color(mesh) -> tuple | None:
+    """A part's RGBA in [0, 1] from its material or vertex colours, or ``None``."""
+    visual = mesh.visual
+    try:
+        if getattr(visual, "kind", None) == "texture" or hasattr(visual, "material"):
+            material = getattr(visual, "material", None)
+            rgba = getattr(material, "main_color", None) if material is not None else None
+        else:
+            rgba = visual.main_color if getattr(visual, "kind", None) is not None else None
+    except Exception:  # noqa: BLE001 - a colour is optional
+        rgba = None
+    if rgba is None:
+        return None
+    c = np.asarray(rgba, dtype=float).ravel()[:4] / 255.0
+    return tuple(float(x) for x in c) if c.size == 4 and np.all(np.isfinite(c)) else None
 
 
 def geometry_placements(model: pin.Model, data: pin.Data, geometry_model: pin.GeometryModel,
@@ -140,6 +270,9 @@ class RobotScene:
         ghost: Also draw the translucent reference copy.
         root: Meshcat path of the scene.
         ghost_color: RGBA of the ghost, values in [0, 1].
+        max_faces: Decimate each mesh file to at most this many triangles
+            (``None``, the default: full meshes; the HTML export uses
+            :data:`EXPORT_MAX_FACES`).
 
     Attributes:
         message: One line describing missing or undrawable meshes ("" if none).
@@ -149,7 +282,8 @@ class RobotScene:
         geometry: The :class:`SceneGeometry`.
     """
 
-    def __init__(self, robot, vis, ghost: bool = True, *, root: str = ROOT, ghost_color=GHOST_COLOR):
+    def __init__(self, robot, vis, ghost: bool = True, *, root: str = ROOT, ghost_color=GHOST_COLOR,
+                 max_faces: int | None = None):
         import meshcat.geometry  # noqa: F401 - fail here, with a clear error, if meshcat is missing
 
         self.robot = robot
@@ -159,7 +293,7 @@ class RobotScene:
         self.ghost_color = tuple(float(c) for c in ghost_color)
         if len(self.ghost_color) != 4 or not all(0.0 <= c <= 1.0 for c in self.ghost_color):
             raise VisualizationError(f"ghost_color must be 4 numbers (RGBA) in [0, 1], got {ghost_color!r}")
-        self.geometry = scene_geometry(robot)
+        self.geometry = scene_geometry(robot, max_faces)
         self.model = robot.model
         self.data = self.model.createData()
         self.geometry_data = self.geometry.geometry_model.createData()
@@ -176,72 +310,62 @@ class RobotScene:
     def load(self) -> None:
         """(Re)send the whole scene: robot, ghost, camera, reference pose."""
         self.vis[self.root].delete()
-        objs = self.geometry.geometry_model.geometryObjects
-        for obj, node in zip(objs, self.robot_nodes):
-            self._send_shape(obj, node, ghost=False)
-        for obj, node in zip(objs, self.ghost_nodes):
-            self._send_shape(obj, node, ghost=True)
+        g = self.geometry
+        for obj, kind, parts, node in zip(g.geometry_model.geometryObjects, g.kinds, g.parts, self.robot_nodes):
+            self._send_shape(obj, kind, parts, node, ghost=False)
+        for obj, kind, parts, node in zip(g.geometry_model.geometryObjects, g.kinds, g.parts, self.ghost_nodes):
+            self._send_shape(obj, kind, parts, node, ghost=True)
         q = self.robot.q_ref
         self.frame_camera(*self.bounding_spheres([q]))
         self.display(q, q if self.ghost else None)
 
-    def _send_shape(self, obj, node: str, ghost: bool) -> None:
+    def _send_shape(self, obj, kind, parts, node: str, ghost: bool) -> None:
         import meshcat.geometry as mg
 
-        kind = _shape_kind(obj)
         if kind is None:
             return
-        color = self.ghost_color if ghost else tuple(float(c) for c in obj.meshColor)
-        opts = {"depthWrite": False} if ghost else {}
-        material = mg.MeshPhongMaterial(color=_rgb_int(color), opacity=float(color[3]),
-                                        transparent=bool(color[3] < 1.0), **opts)
+
+        def material(rgba):
+            opts = {"depthWrite": False} if ghost else {}
+            return mg.MeshPhongMaterial(color=_rgb_int(rgba), opacity=float(rgba[3]),
+                                        transparent=bool(rgba[3] < 1.0), **opts)
+
+        own = tuple(float(c) for c in obj.meshColor)
+        color = self.ghost_color if ghost else own
         shape_path = f"{node}/shape"
         target = self.vis[shape_path]
         geom = obj.geometry
         scale = np.diag([*np.asarray(obj.meshScale, dtype=float), 1.0])
         intrinsic = scale
-        if kind == "file" and not ghost:
-            fmt = _MESH_FORMATS[os.path.splitext(obj.meshPath)[1].lower()]
-            try:
-                if fmt == "dae" and not obj.overrideMaterial:
-                    from pinocchio.visualize.meshcat_visualizer import DaeMeshGeometry
-
-                    shape = DaeMeshGeometry(obj.meshPath)  # keeps the file's colours and textures
-                    shape.path = target.path
-                else:
-                    loader = {"dae": mg.DaeMeshGeometry, "stl": mg.StlMeshGeometry, "obj": mg.ObjMeshGeometry}[fmt]
-                    shape = loader.from_file(obj.meshPath)
-            except Exception as exc:  # noqa: BLE001 - unreadable file or texture: Pinocchio's triangles will do
-                log.warning("%s: cannot read %r for display (%s); drawing its triangles instead",
-                            self.robot.name, obj.meshPath, str(exc).strip().splitlines()[0] if str(exc) else exc)
-                kind = "triangles"
-            else:
-                if isinstance(shape, mg.MeshGeometry):
-                    target.set_object(shape, material)
-                else:
-                    target.window.send(shape)
-        if kind == "file" and not ghost:
-            pass
-        elif kind in ("file", "triangles"):
+        if kind == "file":
+            colors = [color if ghost or obj.overrideMaterial or p.rgba is None else p.rgba for p in parts]
+            groups: dict[tuple, list[MeshPart]] = {}
+            for p, c in zip(parts, colors):
+                groups.setdefault(c, []).append(p)
+            for k, (c, group) in enumerate(groups.items()):
+                vertices, faces = _concatenate(group)
+                where = target if len(groups) == 1 else self.vis[f"{shape_path}/part_{k}"]
+                where.set_object(_mesh_with_normals(vertices, faces), material(c))
+        elif kind == "triangles":
             vertices, faces = _triangles(geom)
-            target.set_object(_mesh_with_normals(vertices, faces), material)
+            target.set_object(_mesh_with_normals(vertices, faces), material(color))
             intrinsic = np.eye(4)  # Pinocchio's loader already applied the mesh scale
         elif kind == "box":
-            target.set_object(mg.Box([float(x) for x in 2.0 * geom.halfSide]), material)
+            target.set_object(mg.Box([float(x) for x in 2.0 * geom.halfSide]), material(color))
         elif kind == "sphere":
-            target.set_object(mg.Sphere(float(geom.radius)), material)
+            target.set_object(mg.Sphere(float(geom.radius)), material(color))
         elif kind == "ellipsoid":
-            target.set_object(mg.Ellipsoid([float(x) for x in geom.radii]), material)
+            target.set_object(mg.Ellipsoid([float(x) for x in geom.radii]), material(color))
         elif kind == "cylinder":
-            target.set_object(mg.Cylinder(2.0 * float(geom.halfLength), float(geom.radius)), material)
+            target.set_object(mg.Cylinder(2.0 * float(geom.halfLength), float(geom.radius)), material(color))
             intrinsic = scale @ _Y_TO_Z
         elif kind == "cone":
             target.set_object(mg.Cylinder(2.0 * float(geom.halfLength), radiusTop=0.0,
-                                          radiusBottom=float(geom.radius)), material)
+                                          radiusBottom=float(geom.radius)), material(color))
             intrinsic = scale @ _Y_TO_Z
         elif kind == "capsule":
             vertices, faces = _capsule(2.0 * float(geom.halfLength), float(geom.radius))
-            target.set_object(_mesh_with_normals(vertices, faces), material)
+            target.set_object(_mesh_with_normals(vertices, faces), material(color))
         if not np.allclose(intrinsic, np.eye(4)):
             target.set_transform(intrinsic)
 
@@ -346,13 +470,27 @@ def _shape_kind(obj) -> str | None:
         return "cone"
     if isinstance(geom, coal.Cylinder):
         return "cylinder"
-    if ext in _MESH_FORMATS and os.path.isfile(path) and isinstance(geom, (coal.BVHModelBase, coal.ConvexBase)):
+    if ext in MESH_EXTENSIONS and isinstance(geom, (coal.BVHModelBase, coal.ConvexBase)):
         return "file"
-    if isinstance(geom, coal.BVHModelBase) and geom.num_tris > 0:
-        return "triangles"
-    if isinstance(geom, coal.ConvexBase) and geom.num_polygons > 0:
-        return "triangles"
-    return None
+    return "triangles" if _has_triangles(geom) else None
+
+
+def _has_triangles(geom) -> bool:
+    import coal
+
+    if isinstance(geom, coal.BVHModelBase):
+        return geom.num_tris > 0
+    return isinstance(geom, coal.ConvexBase) and geom.num_polygons > 0
+
+
+def _concatenate(parts) -> tuple[np.ndarray, np.ndarray]:
+    """One (V, 3) float32 vertex array and (F, 3) uint32 face array from several :class:`MeshPart`."""
+    vertices, faces, offset = [], [], 0
+    for p in parts:
+        vertices.append(p.vertices)
+        faces.append(p.faces + np.uint32(offset))
+        offset += len(p.vertices)
+    return np.concatenate(vertices), np.concatenate(faces)
 
 
 def _triangles(geom) -> tuple[np.ndarray, np.ndarray]:
