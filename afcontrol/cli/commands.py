@@ -43,7 +43,8 @@ def cmd_robots(args) -> int:
 def cmd_inspect(args) -> int:
     from afcontrol.model import load_robot
 
-    robot = load_robot(args.source, joints=args.joints, locked=args.locked, package_dirs=args.package_dir)
+    robot = load_robot(args.source, joints=args.joints, locked=args.locked, package_dirs=args.package_dir,
+                       missing_meshes=args.missing_meshes)
     print(robot.summary())
     return 0
 
@@ -162,8 +163,10 @@ def _default_out(sc, given) -> Path:
 
 def cmd_run(args) -> int:
     from afcontrol.scenario import build, load_scenario, run_setup
+    from afcontrol.scenario.build import with_robot_options
 
-    sc = load_scenario(args.scenario, overrides=parse_sets(args.set))
+    sc = with_robot_options(load_scenario(args.scenario, overrides=parse_sets(args.set)), args.package_dir,
+                            args.missing_meshes)
     setup = build(sc, controller=args.controller)
     if not (args.fps > 0):
         raise ConfigError(f"--fps must be positive, got {args.fps:g}")
@@ -244,8 +247,10 @@ def cmd_compare(args) -> int:
     from afcontrol.controllers import REGISTRY
     from afcontrol.metrics import compute_metrics, metrics_table
     from afcontrol.scenario import build, load_scenario, run_setup
+    from afcontrol.scenario.build import with_robot_options
 
-    sc = load_scenario(args.scenario, overrides=parse_sets(args.set))
+    sc = with_robot_options(load_scenario(args.scenario, overrides=parse_sets(args.set)), args.package_dir,
+                            args.missing_meshes)
     check_out_dir(_default_out(sc, args.out))
     for name in args.controllers:
         if name not in REGISTRY:
@@ -297,7 +302,7 @@ def cmd_view(args) -> int:
     from afcontrol.simulation import Result
 
     result = Result.load(args.result)
-    robot = _robot_of(result)
+    robot = _robot_of(result, args.package_dir, args.missing_meshes)
     from afcontrol.viz import view_result
 
     if not (args.fps > 0):
@@ -306,15 +311,20 @@ def cmd_view(args) -> int:
     return 0
 
 
-def _robot_of(result):
-    """Rebuild the nominal model a result was computed with (from its scenario data)."""
+def _robot_of(result, package_dirs=(), missing_meshes=None):
+    """Rebuild the nominal model a result was computed with (from its scenario data).
+
+    The metadata is untrusted input: the URDF it names goes through the same
+    checks as any other (a mesh path to a file that is not a mesh is refused;
+    with ``missing_meshes`` "warn" or "skip", the viewer draws simple geometry).
+    """
     from afcontrol.scenario import scenario_from_dict
-    from afcontrol.scenario.build import build_robot
+    from afcontrol.scenario.build import build_robot, with_robot_options
 
     sc_meta = result.metadata.get("scenario")
     if sc_meta and sc_meta.get("data"):
         sc = scenario_from_dict(sc_meta["data"], path=sc_meta.get("path"))
-        return build_robot(sc)
+        return build_robot(with_robot_options(sc, package_dirs, missing_meshes))
     from afcontrol.model import load_robot
 
     info = result.metadata.get("robot", {})
@@ -322,7 +332,8 @@ def _robot_of(result):
     src = origin.split(" (")[0].removeprefix("example-robot-data:") if origin else info.get("name")
     if not src:
         raise ConfigError("the result does not say which robot it was computed with")
-    return load_robot(src, joints=list(result.joint_names), missing_meshes="skip")
+    return load_robot(src, joints=list(result.joint_names), package_dirs=package_dirs,
+                      missing_meshes=missing_meshes or "warn")
 
 
 def cmd_sweep(args) -> int:

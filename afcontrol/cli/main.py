@@ -22,7 +22,15 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("source")
     s.add_argument("--joints", nargs="+", help="joints to control (the others are locked)")
     s.add_argument("--locked", nargs="+", help="joints to lock")
-    s.add_argument("--package-dir", action="append", default=[], help="extra folder for package:// meshes")
+    def robot_flags(sp, default=None):
+        sp.add_argument("--package-dir", action="append", default=[], metavar="DIR",
+                        help="extra folder for package:// meshes (searched before the URDF's ancestors, "
+                             "ROS_PACKAGE_PATH and AMENT_PREFIX_PATH); repeatable")
+        sp.add_argument("--missing-meshes", choices=("error", "warn", "skip"), default=default,
+                        help="a mesh that is missing or not a mesh file: stop, warn once and go on, or go on "
+                             f"silently (default: {default or 'the scenario key robot.missing_meshes, warn'})")
+
+    robot_flags(s, default="warn")
 
     def run_like(sp):
         sp.add_argument("scenario", help="scenario TOML file")
@@ -30,6 +38,7 @@ def _parser() -> argparse.ArgumentParser:
         sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a scenario key, e.g. --set plant.error.p=0.5 (VALUE is TOML)")
         sp.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+        robot_flags(sp)
 
     s = sub.add_parser("run", help="run a scenario: result, metrics and plots")
     run_like(s)
@@ -55,6 +64,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--html", metavar="FILE", help="write a self-contained HTML file instead of serving")
     s.add_argument("--fps", type=float, default=30.0)
     s.add_argument("--port", type=int, default=None, help="web port on 127.0.0.1 (default: first free from 7000)")
+    robot_flags(s)
 
     s = sub.add_parser("sweep", help="run a sweep file (grid / random draws) over a base scenario")
     s.add_argument("sweep", help="sweep TOML file")
@@ -62,6 +72,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, default=None, help="local worker processes (default: all cores)")
     s.add_argument("--scheduler", help="Dask scheduler address (tcp://host:port) instead of local processes")
     s.add_argument("--resume", action="store_true", help="skip runs already in the results table")
+    robot_flags(s)
     return p
 
 

@@ -124,14 +124,14 @@ class Payload:
 
     def joint_and_inertia(self, model: pin.Model) -> tuple[int, pin.Inertia]:
         """The joint that carries the payload and the payload's spatial inertia in that joint's frame."""
-        if not model.existFrame(self.link):
+        if not model.existFrame(self.link, pin.FrameType.BODY):  # a link, even if a joint has its name
             names = sorted({f.name for f in model.frames})
             import difflib
 
             close = difflib.get_close_matches(self.link, names, n=3, cutoff=0.5)
             hint = f" (did you mean {', '.join(repr(c) for c in close)}?)" if close else ""
             raise UnknownNameError(f"payload link {self.link!r} does not exist{hint}")
-        frame = model.frames[model.getFrameId(self.link)]
+        frame = model.frames[model.getFrameId(self.link, pin.FrameType.BODY)]
         jid = frame.parentJoint
         if jid == 0:
             raise PhysicsError(f"payload link {self.link!r} is fixed to the world; attach it to a moving link")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import inspect
+from pathlib import Path
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,7 +45,23 @@ def build_robot(sc: Scenario) -> RobotModel:
     if src.endswith((".urdf", ".xml")) or "/" in src:
         src = str(sc.resolve(src))
     return load_robot(src, joints=r.joints, locked=r.locked, pose=r.pose,
-                      package_dirs=[str(sc.resolve(d)) for d in r.package_dirs])
+                      package_dirs=[str(sc.resolve(d)) for d in r.package_dirs], missing_meshes=r.missing_meshes)
+
+
+def with_robot_options(sc: Scenario, package_dirs=(), missing_meshes: str | None = None) -> Scenario:
+    """``sc`` with extra ``package://`` folders (searched after the scenario's own) and/or another ``missing_meshes``.
+
+    For the command line's ``--package-dir`` and ``--missing-meshes``: the
+    folders (relative to the current directory) are stored absolute, so the
+    result's metadata rebuilds the same robot from anywhere.
+    """
+    overrides = {}
+    if package_dirs:
+        overrides["robot.package_dirs"] = [str(sc.resolve(d)) for d in sc.robot.package_dirs] + \
+            [str(Path(d).resolve()) for d in package_dirs]
+    if missing_meshes is not None:
+        overrides["robot.missing_meshes"] = missing_meshes
+    return sc.with_overrides(overrides) if overrides else sc
 
 
 def _vec(value, n: int, origin: str, key: str) -> np.ndarray:

@@ -35,6 +35,7 @@ class RobotSection:
     locked: Optional[list] = None
     pose: Optional[dict] = None
     package_dirs: list = field(default_factory=list)
+    missing_meshes: Literal["error", "warn", "skip"] = "warn"
 
 
 @dataclass(frozen=True)

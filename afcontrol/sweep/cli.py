@@ -12,7 +12,8 @@ def run_sweep_command(args) -> int:
     from afcontrol.sweep.runner import run_sweep
     from afcontrol.sweep.schema import load_sweep
 
-    sweep = load_sweep(args.sweep)
+    sweep = load_sweep(args.sweep, robot_options={"package_dirs": getattr(args, "package_dir", None) or (),
+                                                  "missing_meshes": getattr(args, "missing_meshes", None)})
     report = run_sweep(sweep, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume)
     print(f"wrote {report.out}/ ({', '.join(p.name for p in report.files)})")
     return 0

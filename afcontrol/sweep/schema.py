@@ -166,8 +166,13 @@ class Sweep:
 # ------------------------------------------------------------------------------------ loading
 
 
-def load_sweep(path) -> Sweep:
+def load_sweep(path, robot_options: dict | None = None) -> Sweep:
     """Read and check a sweep file and expand its members (nothing is run or written).
+
+    Args:
+        robot_options: ``package_dirs`` and/or ``missing_meshes`` applied to the
+            base scenario (the command line's ``--package-dir``, ``--missing-meshes``;
+            see :func:`afcontrol.scenario.build.with_robot_options`).
 
     Raises:
         ConfigError: With the file and the offending key in the message.
@@ -179,10 +184,10 @@ def load_sweep(path) -> Sweep:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: invalid TOML: {exc}") from None
-    return sweep_from_dict(data, path=str(p))
+    return sweep_from_dict(data, path=str(p), robot_options=robot_options)
 
 
-def sweep_from_dict(data: dict, path: str) -> Sweep:
+def sweep_from_dict(data: dict, path: str, robot_options: dict | None = None) -> Sweep:
     """Check a parsed sweep mapping (``path`` names the file and anchors relative paths)."""
     from afcontrol.scenario import load_scenario
 
@@ -204,6 +209,10 @@ def sweep_from_dict(data: dict, path: str) -> Sweep:
         scenario_path = Path(path).resolve().parent / scenario_path
     try:
         base = load_scenario(scenario_path)
+        if robot_options:
+            from afcontrol.scenario.build import with_robot_options
+
+            base = with_robot_options(base, **robot_options)
     except ConfigError as exc:
         raise ConfigError(f"{o}: base scenario: {exc}") from None
     seed = data.get("seed", 0)
