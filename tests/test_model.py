@@ -20,10 +20,10 @@ import pytest
 
 import afcontrol
 import closed_form as cf
-from afcontrol.errors import MeshNotFoundError
+from afcontrol.errors import MeshNotFoundError, ModelError
 from afcontrol.model import ARMS, load_robot
 from afcontrol.model.planar import POSITION_LIMIT, export_urdf, planar_arm_urdf
-from conftest import margin
+from conftest import margin, raises_exactly
 
 REPO = Path(__file__).resolve().parents[1]
 TWO_LINK = REPO / "urdf" / "two_link.urdf"
@@ -393,3 +393,128 @@ def test_every_listed_arm_loads():
         np.testing.assert_allclose(M, M.T, atol=1e-12, err_msg=name)
         assert np.linalg.eigvalsh(M)[0] > 0, name
     assert sum(timings.values()) < margin(30.0), timings
+
+
+# -- package lookup, bad and missing meshes, shared names ------------------------------------
+def _ros_package(root: Path) -> Path:
+    """A ROS description package: root/my_robot_description/{urdf/robot.urdf, meshes/ball.stl}."""
+    pkg = root / "my_robot_description"
+    _write_stl(pkg / "meshes" / "ball.stl")
+    urdf = pkg / "urdf" / "robot.urdf"
+    urdf.parent.mkdir(parents=True)
+    urdf.write_text(_with_mesh("package://my_robot_description/meshes/ball.stl"))
+    return urdf
+
+
+def test_package_meshes_are_found_in_the_urdfs_own_package(tmp_path, monkeypatch):
+    urdf = _ros_package(tmp_path / "src")
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
+    monkeypatch.chdir(tmp_path)
+    robot = load_robot(urdf)  # no flag: the package is an ancestor of the URDF
+    stl = (tmp_path / "src" / "my_robot_description" / "meshes" / "ball.stl").resolve()
+    assert _mesh_paths(robot) == [str(stl)] * 2 and robot.missing_meshes == ()
+
+
+def test_package_meshes_are_found_through_ros_package_path_and_ament_prefix_path(tmp_path, monkeypatch):
+    xml = _with_mesh("package://my_arm/meshes/ball.stl")
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
+    ros1 = _write_stl(tmp_path / "ws" / "src" / "my_arm" / "meshes" / "ball.stl")
+    ros2 = _write_stl(tmp_path / "install" / "my_arm" / "share" / "my_arm" / "meshes" / "ball.stl")
+    with pytest.raises(MeshNotFoundError):
+        load_robot(xml, base_dir=tmp_path)
+    monkeypatch.setenv("AMENT_PREFIX_PATH", f"{tmp_path / 'nowhere'}:{tmp_path / 'install' / 'my_arm'}")
+    assert _mesh_paths(load_robot(xml, base_dir=tmp_path)) == [str(ros2.resolve())] * 2
+    # ROS_PACKAGE_PATH comes before AMENT_PREFIX_PATH, and a folder given comes first of all
+    monkeypatch.setenv("ROS_PACKAGE_PATH", str(tmp_path / "ws" / "src"))
+    assert _mesh_paths(load_robot(xml, base_dir=tmp_path)) == [str(ros1.resolve())] * 2
+    mine = _write_stl(tmp_path / "mine" / "my_arm" / "meshes" / "ball.stl")
+    assert _mesh_paths(load_robot(xml, base_dir=tmp_path, package_dirs=[tmp_path / "mine"])) == \
+        [str(mine.resolve())] * 2
+
+
+def test_a_local_file_that_is_not_a_mesh_is_refused(tmp_path):
+    (tmp_path / "secret").mkdir()
+    (tmp_path / "secret" / "token.obj").write_text("TOKEN=hunter2-do-not-leak\n")
+    (tmp_path / "secret" / "id_rsa").write_text("-----BEGIN KEY-----\n")
+    urdf = tmp_path / "a" / "b" / "arm.urdf"
+    urdf.parent.mkdir(parents=True)
+    urdf.write_text(TWO_LINK.read_text().replace('<sphere radius="0.075"/>', '<mesh filename="../../secret/token.obj"/>', 1)
+                    .replace('<sphere radius="0.075"/>', f'<mesh filename="file://{tmp_path}/secret/id_rsa"/>', 1))
+    token = (tmp_path / "secret" / "token.obj").resolve()
+    with raises_exactly(ModelError, f"mesh '../../secret/token.obj' of link 'link1' (visual) is not a mesh file: "
+                                    f"{token} (no vertex and face lines: not a Wavefront OBJ); also missing or not "
+                                    f"a mesh: 'file://{tmp_path}/secret/id_rsa'"):
+        load_robot(urdf)
+    robot = load_robot(urdf, missing_meshes="skip")
+    assert robot.rejected_meshes == (("../../secret/token.obj", "(no vertex and face lines: not a Wavefront OBJ)"),
+                                     (f"file://{tmp_path}/secret/id_rsa",
+                                      "(no extension; allowed: .dae, .stl, .obj, .ply)"))
+    assert "hunter2" not in robot.urdf_xml and "id_rsa" not in robot.urdf_xml  # the geometry is gone
+    assert robot.visual_model.ngeoms == 3 and robot.nv == 2
+
+
+def test_a_file_that_looks_like_a_mesh_but_does_not_load_is_dropped(tmp_path):
+    stl = tmp_path / "meshes" / "ball.stl"
+    stl.parent.mkdir()
+    stl.write_bytes(b"solid x\n facet normal 0 0 1\n garbage\nendsolid\n")
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(_with_mesh("meshes/ball.stl"))
+    with pytest.raises(ModelError, match=re.escape(f"is not a mesh file: {stl.resolve()} (the mesh loader cannot")):
+        load_robot(urdf)
+    robot = load_robot(urdf, missing_meshes="skip")
+    assert robot.rejected_meshes == ((str(stl.resolve()), "(the mesh loader cannot read it)"),)
+    assert robot.visual_model.ngeoms == 3
+
+
+def test_missing_meshes_warn_names_all_of_them_once(tmp_path, caplog):
+    import logging
+
+    _write_stl(tmp_path / "meshes" / "ok.stl")
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(TWO_LINK.read_text().replace('<sphere radius="0.075"/>', '<mesh filename="meshes/a.stl"/>', 1)
+                    .replace('<sphere radius="0.075"/>', '<mesh filename="meshes/b.stl"/>', 1))
+    with pytest.raises(MeshNotFoundError, match=re.escape("; also missing or not a mesh: 'meshes/b.stl'")):
+        load_robot(urdf)
+    with caplog.at_level(logging.WARNING, logger="afcontrol.model"):
+        robot = load_robot(urdf, missing_meshes="warn")
+    assert [r.getMessage() for r in caplog.records] == [
+        f"{urdf}: 2 meshes not found ('meshes/a.stl', 'meshes/b.stl'); going on without them (dynamics need no "
+        f"meshes; a viewer draws simple geometry)"]
+    assert robot.nv == 2 and robot.total_mass == 2.0
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="afcontrol.model"):
+        load_robot(urdf, missing_meshes="skip")
+    assert caplog.records == []
+
+
+SHARED_NAMES_URDF = """<robot name="shared">
+  <link name="base"/>
+  <joint name="arm" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="10" velocity="1"/></joint>
+  <link name="arm"><inertial><origin xyz="0.5 0 0"/><mass value="1"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <joint name="fore" type="revolute"><parent link="arm"/><child link="fore"/><origin xyz="1 0 0"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="10" velocity="1"/></joint>
+  <link name="fore"><inertial><origin xyz="0.5 0 0"/><mass value="2"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+    <visual><geometry><box size="0.1 0.1 0.1"/></geometry></visual></link>
+</robot>"""
+
+
+def test_a_link_and_a_joint_may_share_a_name():
+    """Legal URDF; Pinocchio's buildReducedModel failed with 'Several frames match the filter'."""
+    for kwargs in ({"locked": ["arm"]}, {"joints": ["fore"]}, {"locked": ["arm"], "pose": {"arm": 0.3}}):
+        robot = load_robot(SHARED_NAMES_URDF, **kwargs)
+        assert robot.joint_names == ("fore",), kwargs
+        frames = [(f.name, f.type) for f in robot.model.frames]
+        assert ("arm", pin.FrameType.BODY) in frames and ("arm", pin.FrameType.FIXED_JOINT) in frames
+    assert robot.locked == {"arm": pytest.approx(0.3)}
+    robot = load_robot(SHARED_NAMES_URDF, locked=["fore"])
+    assert robot.joint_names == ("arm",) and robot.visual_model.ngeoms == 1
+    # a payload names a link: it finds the link, not the joint of the same name
+    from afcontrol.plant import Payload
+
+    jid, inertia = Payload("arm", 1.0).joint_and_inertia(load_robot(SHARED_NAMES_URDF).model)
+    assert jid == 1 and inertia.mass == 1.0

@@ -245,7 +245,8 @@ def mesh_file_problem(path: str) -> str:
     """
     ext = os.path.splitext(path)[1].lower()
     if ext not in MESH_EXTENSIONS:
-        return f"(extension {ext or '(none)'!r}; allowed: {', '.join(MESH_EXTENSIONS)})"
+        what = f"extension {ext!r}" if ext else "no extension"
+        return f"({what}; allowed: {', '.join(MESH_EXTENSIONS)})"
     try:
         size = os.path.getsize(path)
         with open(path, "rb") as f:
