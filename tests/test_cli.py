@@ -227,3 +227,83 @@ def test_bad_plant_through_the_cli(plant, message, tmp_path, capsys):
     assert main(["run", str(p), "--out", str(tmp_path / "o")]) == 2
     assert capsys.readouterr().err == f"afcontrol: error: {message}\n"
     assert not (tmp_path / "o").exists()
+
+
+# -- meshes: package lookup, missing and non-mesh files ---------------------------------------
+def _hostile_arm(tmp_path):
+    """two_link.urdf inside a ROS package: a mesh via package:// (a real OBJ with a secret in a comment),
+    one at a secret local file that is not a mesh, one missing."""
+    pkg = tmp_path / "ws" / "arm_description"
+    (pkg / "meshes").mkdir(parents=True)
+    corners = "".join(f"v {x} {y} {z}\n" for x in (-0.05, 0.05) for y in (-0.05, 0.05) for z in (-0.05, 0.05))
+    faces = "f 1 2 4\nf 1 4 3\nf 5 7 8\nf 5 8 6\nf 1 5 6\nf 1 6 2\nf 3 4 8\nf 3 8 7\nf 1 3 7\nf 1 7 5\nf 2 6 8\nf 2 8 4\n"
+    (pkg / "meshes" / "tip.obj").write_text(corners + faces + "# KEY=hunter2-in-a-comment\n")
+    (tmp_path / "secret").mkdir()
+    (tmp_path / "secret" / "token.obj").write_text("TOKEN=hunter2-do-not-leak\n")
+    text = (REPO / "urdf" / "two_link.urdf").read_text()
+    text = text.replace('<sphere radius="0.075"/>', '<mesh filename="package://arm_description/meshes/tip.obj"/>', 1)
+    text = text.replace('<sphere radius="0.075"/>', '<mesh filename="../../../secret/token.obj"/>', 1)
+    text = text.replace('<box size="0.12 0.12 0.12"/>', '<mesh filename="package://arm_description/meshes/gone.stl"/>')
+    urdf = pkg / "urdf" / "arm.urdf"
+    urdf.parent.mkdir()
+    urdf.write_text(text)
+    return urdf
+
+
+def test_run_and_view_go_on_without_bad_meshes_and_leak_nothing(tmp_path, capsys, caplog):
+    import logging
+
+    urdf = _hostile_arm(tmp_path)
+    sc = scenario_file(tmp_path, controller="computed_torque", duration=0.2)
+    sc.write_text(sc.read_text().replace(TWO_LINK, str(urdf)))
+    assert main(["inspect", str(urdf), "--missing-meshes", "error"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("afcontrol: error: mesh 'package://arm_description/meshes/gone.stl' of link 'base_link' "
+                          "(visual) not found; looked in: ") and err.count("\n") == 1
+    assert err.rstrip().endswith("; also missing or not a mesh: '../../../secret/token.obj'")
+    with caplog.at_level(logging.WARNING, logger="afcontrol.model"):
+        assert main(["run", str(sc), "--out", str(tmp_path / "out"), "--no-plots"]) == 0  # warn: goes on
+    assert [r.getMessage() for r in caplog.records] == [
+        f"{urdf}: 1 mesh not found ('package://arm_description/meshes/gone.stl'); 1 mesh file refused "
+        f"('../../../secret/token.obj' (no vertex and face lines: not a Wavefront OBJ)); going on without them "
+        f"(dynamics need no meshes; a viewer draws simple geometry)"]
+    page = tmp_path / "page.html"
+    assert main(["view", str(tmp_path / "out" / "result.npz"), "--html", str(page), "--fps", "5"]) == 0
+    data = page.read_bytes()
+    # the mesh found through the URDF's own package is drawn, as triangles, not as the file's bytes
+    for secret in (b"TOKEN=hunter2-do-not-leak", b"KEY=hunter2-in-a-comment"):
+        assert secret not in data and not any(form in data for form in _base64_forms(secret)), secret
+    assert main(["run", str(sc), "--out", str(tmp_path / "out2"), "--no-plots", "--missing-meshes", "error"]) == 2
+    assert not (tmp_path / "out2").exists()
+
+
+def _base64_forms(secret: bytes) -> list[bytes]:
+    """The secret's base64 text at each of the 3 alignments it can have inside a longer base64 string."""
+    import base64
+
+    forms = []
+    for shift in range(3):
+        enc = base64.b64encode(b"\0" * shift + secret)
+        forms.append(enc[4 if shift else 0:-4])
+    return forms
+
+
+def test_package_dir_flag_on_run(tmp_path, capsys):
+    import trimesh
+
+    elsewhere = tmp_path / "elsewhere" / "my_arm" / "meshes"
+    elsewhere.mkdir(parents=True)
+    trimesh.creation.box(extents=(0.1, 0.1, 0.1)).export(elsewhere / "tip.stl")
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text((REPO / "urdf" / "two_link.urdf").read_text().replace(
+        '<sphere radius="0.075"/>', '<mesh filename="package://my_arm/meshes/tip.stl"/>'))
+    sc = scenario_file(tmp_path, controller="computed_torque", duration=0.1)
+    sc.write_text(sc.read_text().replace(TWO_LINK, str(urdf)).replace("[plant.error]", 'missing_meshes = "error"\n'
+                                                                                    "[plant.error]"))
+    assert main(["run", str(sc), "--out", str(tmp_path / "a"), "--no-plots"]) == 2
+    assert "mesh 'package://my_arm/meshes/tip.stl' of link 'link1' (visual) not found" in capsys.readouterr().err
+    assert main(["run", str(sc), "--out", str(tmp_path / "b"), "--no-plots",
+                 "--package-dir", str(tmp_path / "elsewhere")]) == 0
+    meta = Result.load(tmp_path / "b" / "result.npz").metadata["scenario"]["data"]["robot"]
+    assert meta["package_dirs"] == [str((tmp_path / "elsewhere").resolve())]
+    assert meta["missing_meshes"] == "error"
