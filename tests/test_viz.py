@@ -317,6 +317,42 @@ def test_missing_mesh_gives_message_and_fallback_geometry(tmp_path, caplog):
     np.testing.assert_allclose(2 * scene.geometry.geometry_model.geometryObjects[gid].geometry.halfLength, 0.5)
 
 
+def test_a_refused_mesh_file_gets_message_and_fallback_geometry(tmp_path, caplog):
+    from afcontrol.viz.scene import mesh_parts
+
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "upper_arm.obj").write_text("TOKEN=hunter2\n")
+    urdf = tmp_path / "refused.urdf"
+    urdf.write_text(MISSING_MESH_URDF.replace("meshes/upper_arm.stl", "meshes/upper_arm.obj"))
+    robot = afcontrol.load_robot(urdf, missing_meshes="skip")
+    vis = RecordingVisualizer()
+    with caplog.at_level(logging.WARNING, logger="afcontrol.viz"):
+        scene = RobotScene(robot, vis, ghost=False)
+    assert scene.message == ("meshless: 1 mesh file refused ('meshes/upper_arm.obj' (no vertex and face lines: "
+                             "not a Wavefront OBJ)); drawing simple links and joints instead")
+    assert len(scene.fallback_nodes) == 5
+    # the scene checks again by itself: only what parses as a mesh is ever drawn
+    assert mesh_parts(str(tmp_path / "meshes" / "upper_arm.obj")) == (None, "not a mesh: no triangles")
+    (tmp_path / "notes.txt").write_text("v 0 0 0\n")
+    assert mesh_parts(str(tmp_path / "notes.txt")) == (None, "extension '.txt' is not one of .dae, .stl, .obj, .ply")
+
+
+def test_export_decimates_meshes_and_keeps_their_colours(panda):
+    from afcontrol.viz.scene import EXPORT_MAX_FACES, scene_geometry
+
+    full, light = scene_geometry(panda), scene_geometry(panda, EXPORT_MAX_FACES)
+    for parts_full, parts_light in zip(full.parts, light.parts):
+        n_full = sum(len(p.faces) for p in parts_full)
+        n_light = sum(len(p.faces) for p in parts_light)
+        assert n_light <= max(n_full, 1.1 * EXPORT_MAX_FACES), (n_full, n_light)
+        assert [p.rgba for p in parts_light] == [p.rgba for p in parts_full]  # Collada materials kept
+    link0 = full.names.index("panda_link0_0")
+    assert sum(len(p.faces) for p in full.parts[link0]) > 15_000
+    assert {p.rgba[:3] for p in full.parts[link0]} >= {(1.0, 1.0, 1.0), (0.25098039215686274,) * 3}
+    with raises_exactly(VisualizationError, "max_faces must be an integer >= 12 or None, got 5"):
+        scene_geometry(panda, 5)
+
+
 def test_model_without_visuals_gets_fallback(tmp_path, caplog):
     text = re.sub(r"<visual>.*?</visual>", "", MISSING_MESH_URDF)
     robot = afcontrol.load_robot(text)
