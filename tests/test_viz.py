@@ -44,7 +44,7 @@ from afcontrol.simulation import Timing, simulate
 from afcontrol.trajectories import PaperTrajectory, Sinusoid
 from afcontrol.viz import (LiveViewer, LoopbackServer, RobotScene, animation_for, export_html, frame_indices,
                            missing_meshes_message)
-from conftest import REPO, raises_exactly
+from conftest import REPO, margin, raises_exactly
 
 CHROMIUM = os.environ.get("AFCONTROL_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
 #: Flags that work as root in a container with no GPU and no network (see docs/ecosystem notes).
@@ -52,7 +52,11 @@ CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic
                   "--disable-background-networking", "--disable-component-update", "--disable-sync",
                   "--enable-unsafe-swiftshader"]
 FPS = 15
-PAGE_TIMEOUT_MS = 60_000
+
+
+def ms(seconds: float) -> int:
+    """A Playwright time limit (ms) of ``seconds`` on an idle machine, scaled for this one (conftest.margin)."""
+    return int(margin(seconds) * 1000)
 
 
 # -- runs and pages ---------------------------------------------------------------------------
@@ -95,7 +99,7 @@ def browser():
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_FLAGS[1:], timeout=30_000)
+        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_FLAGS[1:], timeout=ms(30))
         yield b
         b.close()
 
@@ -112,7 +116,7 @@ def chromium_screenshot(html: Path, png: Path, tmp: Path, attempts: int = 2) -> 
         profile.mkdir()
         cmd = [CHROMIUM, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", f"--screenshot={png}",
                "--window-size=1024,768", "--virtual-time-budget=10000", html.resolve().as_uri()]
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=90)
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=margin(90))
         if png.is_file():
             return np.asarray(Image.open(png).convert("RGB"))
         errors.append(f"exit {proc.returncode}: {proc.stderr[-1000:]}")
@@ -137,8 +141,8 @@ def robot_pixels(rgb: np.ndarray) -> int:
 def open_static(browser, html: Path, n_meshes: int, viewport=(1024, 768)):
     """A Playwright page on an exported file, once the robot's meshes and the animation are loaded."""
     page = browser.new_page(viewport={"width": viewport[0], "height": viewport[1]})
-    page.goto(html.resolve().as_uri(), timeout=PAGE_TIMEOUT_MS)
-    page.wait_for_function("() => window.viewer && viewer.animator.actions.length > 0", timeout=PAGE_TIMEOUT_MS)
+    page.goto(html.resolve().as_uri(), timeout=ms(60))
+    page.wait_for_function("() => window.viewer && viewer.animator.actions.length > 0", timeout=ms(60))
     wait_for_meshes(page, n_meshes)
     return page
 
@@ -151,8 +155,9 @@ COUNT_MESHES = """() => {
 }"""
 
 
-def wait_for_meshes(page, at_least: int, timeout: float = 60.0) -> dict:
+def wait_for_meshes(page, at_least: int, timeout: float | None = None) -> dict:
     """Poll the page until the number of meshes stops changing (4 equal polls 0.3 s apart) and reaches ``at_least``."""
+    timeout = margin(60) if timeout is None else timeout
     deadline = time.monotonic() + timeout
     history = []
     while time.monotonic() < deadline:
@@ -171,7 +176,7 @@ def seek_and_shoot(page, t: float) -> np.ndarray:
 
     page.evaluate("(t) => { viewer.animator.pause(); viewer.animator.seek(t); viewer.render(); }", t)
     page.wait_for_timeout(200)
-    return np.asarray(Image.open(io.BytesIO(page.screenshot(timeout=30_000))).convert("RGB"))
+    return np.asarray(Image.open(io.BytesIO(page.screenshot(timeout=ms(30)))).convert("RGB"))
 
 
 # -- pure functions ---------------------------------------------------------------------------
@@ -179,10 +184,10 @@ def test_import_afcontrol_loads_no_viewer():
     code = ("import sys, afcontrol, afcontrol.simulation, afcontrol.viz; "
             "bad = [m for m in sys.modules if m.split('.')[0] == 'meshcat' or m.startswith('pinocchio.visualize')]; "
             "assert not bad, bad")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=margin(60))
     assert proc.returncode == 0, proc.stderr
     code = "import sys, afcontrol.simulation, afcontrol.controllers; assert 'afcontrol.viz' not in sys.modules"
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=margin(60))
     assert proc.returncode == 0, proc.stderr
 
 
@@ -312,6 +317,42 @@ def test_missing_mesh_gives_message_and_fallback_geometry(tmp_path, caplog):
     np.testing.assert_allclose(2 * scene.geometry.geometry_model.geometryObjects[gid].geometry.halfLength, 0.5)
 
 
+def test_a_refused_mesh_file_gets_message_and_fallback_geometry(tmp_path, caplog):
+    from afcontrol.viz.scene import mesh_parts
+
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "upper_arm.obj").write_text("TOKEN=hunter2\n")
+    urdf = tmp_path / "refused.urdf"
+    urdf.write_text(MISSING_MESH_URDF.replace("meshes/upper_arm.stl", "meshes/upper_arm.obj"))
+    robot = afcontrol.load_robot(urdf, missing_meshes="skip")
+    vis = RecordingVisualizer()
+    with caplog.at_level(logging.WARNING, logger="afcontrol.viz"):
+        scene = RobotScene(robot, vis, ghost=False)
+    assert scene.message == ("meshless: 1 mesh file refused ('meshes/upper_arm.obj' (no vertex and face lines: "
+                             "not a Wavefront OBJ)); drawing simple links and joints instead")
+    assert len(scene.fallback_nodes) == 5
+    # the scene checks again by itself: only what parses as a mesh is ever drawn
+    assert mesh_parts(str(tmp_path / "meshes" / "upper_arm.obj")) == (None, "not a mesh: no triangles")
+    (tmp_path / "notes.txt").write_text("v 0 0 0\n")
+    assert mesh_parts(str(tmp_path / "notes.txt")) == (None, "extension '.txt' is not one of .dae, .stl, .obj, .ply")
+
+
+def test_export_decimates_meshes_and_keeps_their_colours(panda):
+    from afcontrol.viz.scene import EXPORT_MAX_FACES, scene_geometry
+
+    full, light = scene_geometry(panda), scene_geometry(panda, EXPORT_MAX_FACES)
+    for parts_full, parts_light in zip(full.parts, light.parts):
+        n_full = sum(len(p.faces) for p in parts_full)
+        n_light = sum(len(p.faces) for p in parts_light)
+        assert n_light <= max(n_full, 1.1 * EXPORT_MAX_FACES), (n_full, n_light)
+        assert [p.rgba for p in parts_light] == [p.rgba for p in parts_full]  # Collada materials kept
+    link0 = full.names.index("panda_link0_0")
+    assert sum(len(p.faces) for p in full.parts[link0]) > 15_000
+    assert {p.rgba[:3] for p in full.parts[link0]} >= {(1.0, 1.0, 1.0), (0.25098039215686274,) * 3}
+    with raises_exactly(VisualizationError, "max_faces must be an integer >= 12 or None, got 5"):
+        scene_geometry(panda, 5)
+
+
 def test_model_without_visuals_gets_fallback(tmp_path, caplog):
     text = re.sub(r"<visual>.*?</visual>", "", MISSING_MESH_URDF)
     robot = afcontrol.load_robot(text)
@@ -349,7 +390,7 @@ def test_live_viewer_throttles_to_its_rate_without_sleeping():
     for k in range(1000):  # 1 s of wall time at 1 ms per call
         now[0] = k * 1e-3
         viewer(k * 1e-3, np.array([float(k)]), np.zeros(1))
-    assert time.perf_counter() - start < 0.5  # never sleeps
+    assert time.perf_counter() - start < margin(0.5)  # never sleeps (30 sleeps of 1/30 s would take 1 s)
     assert viewer.frames_sent == 30 and viewer.frames_skipped == 970  # frames at 0, 34, 68, ... ms
     assert [int(q[0]) for q in scene.shown[:3]] == [0, 34, 68]
 
@@ -400,8 +441,8 @@ def test_server_dies_with_its_parent(tmp_path):
         assert not _gone(pid)
     finally:
         parent.kill()  # SIGKILL: no atexit, no cleanup in the parent
-        parent.wait(timeout=10)
-    deadline = time.monotonic() + 10
+        parent.wait(timeout=margin(10))
+    deadline = time.monotonic() + margin(10)
     while not _gone(pid) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert _gone(pid), f"server {pid} outlived its parent"
@@ -417,12 +458,49 @@ def test_requests_time_out_when_the_server_does_not_answer():
             with raises_exactly(VisualizationError, f"the Meshcat server at {server.zmq_url} did not answer "
                                                     f"'set_transform' within 1 s"):
                 vis["/probe"].set_transform(np.eye(4))
-            assert time.monotonic() - start < 3.0
+            assert time.monotonic() - start < 1.0 + margin(2.0)
         finally:
             os.kill(server.pid, signal.SIGCONT)
         vis["/probe"].set_transform(np.eye(4))  # the connection recovers
         with pytest.raises(VisualizationError, match="get_image"):
             vis.get_image()
+
+
+def _http_status(port: int, host: str, path: str = "/", websocket: bool = True, origin: str | None = None) -> str:
+    """The status line the server answers to a GET with this ``Host`` (a WebSocket upgrade by default)."""
+    import base64
+    import socket
+
+    head = f"GET {path} HTTP/1.1\r\nHost: {host}\r\n"
+    if websocket:
+        key = base64.b64encode(os.urandom(16)).decode()
+        head += f"Upgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n"
+    if origin:
+        head += f"Origin: {origin}\r\n"
+    with socket.create_connection(("127.0.0.1", port), timeout=margin(10)) as sock:
+        sock.sendall((head + "\r\n").encode())
+        return sock.recv(4096).split(b"\r\n", 1)[0].decode()
+
+
+def test_server_refuses_other_host_names(two_link):
+    """DNS rebinding: evil.example.com re-pointed at 127.0.0.1 sends Host (and Origin) evil.example.com."""
+    from afcontrol.viz.server import host_allowed
+
+    with LoopbackServer() as server:
+        RobotScene(two_link, server.visualizer())  # a scene to steal
+        port = int(server.web_url.split(":")[2].split("/")[0])
+        evil = f"evil.example.com:{port}"
+        assert _http_status(port, evil, origin=f"http://{evil}") == "HTTP/1.1 403 Forbidden"
+        assert _http_status(port, evil, "/static/", websocket=False) == "HTTP/1.1 403 Forbidden"
+        assert _http_status(port, f"127.0.0.1:{port + 1}") == "HTTP/1.1 403 Forbidden"  # another port
+        assert _http_status(port, "127.0.0.1") == "HTTP/1.1 403 Forbidden"  # no port
+        for host in (f"127.0.0.1:{port}", f"localhost:{port}", f"[::1]:{port}"):
+            assert _http_status(port, host, origin=f"http://{host}") == "HTTP/1.1 101 Switching Protocols", host
+            assert _http_status(port, host, "/static/", websocket=False) == "HTTP/1.1 200 OK", host
+        # a right Host with a foreign Origin is still refused (tornado's Origin check)
+        assert _http_status(port, f"127.0.0.1:{port}", origin=f"http://{evil}") == "HTTP/1.1 403 Forbidden"
+    assert host_allowed("LOCALHOST:7000", 7000) and not host_allowed(None, 7000)
+    assert not host_allowed("localhost.evil.example.com:7000", 7000)
 
 
 # -- exported pages in Chromium ---------------------------------------------------------------
@@ -433,7 +511,7 @@ def test_export_writes_self_contained_html_atomically(pages, tmp_path, two_link,
         assert "<title>afcontrol: " in head and "computed_torque" in head
         assert not list(path.parent.glob(".*.part")), "temporary file left behind"
     assert pages["two_link"][1] < 2_000_000  # primitives: mostly the viewer's JavaScript
-    assert pages["panda"][1] > 10_000_000  # meshes inlined
+    assert 1_200_000 < pages["panda"][1] < 4_000_000  # meshes inlined, decimated (19.5 MB with full Collada)
     with raises_exactly(VisualizationError, f"cannot write {str(tmp_path / 'nope' / 'x.html')!r}: "
                                             f"folder {str(tmp_path / 'nope')!r} does not exist"):
         export_html(two_link_run, two_link, tmp_path / "nope" / "x.html")
@@ -480,7 +558,7 @@ def test_readme_screenshot(browser, pages, panda):
     try:
         page.evaluate("() => viewer.animator.pause()")
         rgb = seek_and_shoot(page, 1.2)
-        png = page.screenshot(timeout=30_000)
+        png = page.screenshot(timeout=ms(30))
     finally:
         page.close()
     assert rgb.shape == (600, 800, 3) and robot_pixels(rgb) > 1500
@@ -521,7 +599,7 @@ def test_live_page_receives_the_robot_and_follows_the_simulation(browser, panda)
         assert {port for _, port in sockets} == {int(server.web_url.split(":")[2].split("/")[0]),
                                                  int(server.zmq_url.rsplit(":", 1)[1])}
         if shutil.which("ss"):  # cross-check with the system's view
-            out = subprocess.run(["ss", "-ltnpH"], capture_output=True, text=True, timeout=10).stdout
+            out = subprocess.run(["ss", "-ltnpH"], capture_output=True, text=True, timeout=margin(10)).stdout
             mine = [line.split()[3] for line in out.splitlines() if f"pid={server.pid}," in line]
             assert mine and all(local.startswith("127.0.0.1:") for local in mine), mine
 
@@ -530,7 +608,7 @@ def test_live_page_receives_the_robot_and_follows_the_simulation(browser, panda)
         n_geoms = len(panda.visual_model.geometryObjects)
         page = browser.new_page(viewport={"width": 1024, "height": 768})
         try:
-            page.goto(server.web_url, timeout=PAGE_TIMEOUT_MS)
+            page.goto(server.web_url, timeout=ms(60))
             counts = wait_for_meshes(page, n_geoms)
             assert counts["scene"] > 0 and counts["robot"] >= n_geoms
 
@@ -547,7 +625,7 @@ def test_live_page_receives_the_robot_and_follows_the_simulation(browser, panda)
             expected = viewer.scene.placements(q_last)[-1]
             js = """(name) => { const o = viewer.scene_tree.children.afcontrol.children.robot.children[name].object;
                                 o.updateMatrix(); return Array.from(o.matrix.elements); }"""
-            deadline = time.monotonic() + 10
+            deadline = time.monotonic() + margin(10)
             while True:
                 shown = np.array(page.evaluate(js, name)).reshape(4, 4).T  # three.js is column-major
                 if np.allclose(shown, expected, atol=1e-5) or time.monotonic() > deadline:
