@@ -23,6 +23,31 @@ rad and N·m.
 The window metrics use the rows with t0 ≤ t_k ≤ t1; the default window is the
 second half of the run, [T/2, T], T the last logged time (precisely the upper
 half of [t_0, T], the same when the run starts at t = 0).
+
+Status. Every run gets one status, computed here and only here
+(:attr:`Metrics.status`, :attr:`Metrics.flags`, :attr:`Metrics.label`); every
+table and summary line shows it:
+
+* ``"diverged"``: the run stopped early (``result.success`` is False: a state
+  or torque that is not finite, or a runaway velocity). Its window metrics
+  are not computed (None): the rows it kept say nothing about tracking.
+* ``"completed"``: the run reached its end, possibly with flags:
+
+  - ``"saturated"``: on some joint the commanded torque exceeded the plant's
+    torque limit L (``metadata['plant']['torque_limit']``) on at least one
+    logged row. Per joint: ``saturated_fraction`` = #{k : |τ_k| > L} / K and
+    ``peak_applied_torque`` = max_k |sat(τ_k)| next to ``peak_torque`` =
+    max_k |τ_k| (the command). Also computed for a diverged run.
+  - ``"not tracking"``: on some joint j, with the reference's own RMS
+    amplitude r_j = sqrt(mean_k (q_d,kj − mean_k q_d,kj)²) over the run and
+    the scale s_j = max(r_j, TRACKING_FLOOR),
+
+        RMS_window(e_j) > TRACKING_RATIO · s_j                (far from the reference), or
+        RMS_end(e_j) > GROWTH_RATIO · RMS_start(e_j)  and
+        RMS_end(e_j) > GROWTH_FLOOR · s_j                     (the error keeps growing),
+
+    RMS_start / RMS_end over the first / last tenth of the logged rows
+    (``rms_error_start``, ``rms_error_end``).
 """
 
 from __future__ import annotations
@@ -36,7 +61,25 @@ from afcontrol.errors import ConfigError, DimensionError
 
 #: Per-joint array fields of :class:`Metrics`, in display order.
 ARRAY_FIELDS = ("rms_error", "max_error", "rms_error_window", "max_error_window", "iae", "rms_torque",
-                "peak_torque", "chattering", "total_variation", "r2_window")
+                "peak_torque", "chattering", "total_variation", "r2_window", "saturated_fraction",
+                "peak_applied_torque", "reference_rms", "rms_error_start", "rms_error_end")
+#: Fields that describe the window; None for a diverged run.
+WINDOW_FIELDS = ("rms_error_window", "max_error_window", "r2_window")
+
+#: Run outcomes (:attr:`Metrics.status`).
+COMPLETED, DIVERGED = "completed", "diverged"
+#: Flags of a run (:attr:`Metrics.flags`), in this order.
+SATURATED, NOT_TRACKING = "saturated", "not tracking"
+#: Not tracking: window RMS error above this fraction of the reference's RMS amplitude.
+TRACKING_RATIO = 0.5
+#: Smallest reference scale s_j (rad, or m on prismatic joints): a joint held still is judged against it.
+TRACKING_FLOOR = 0.01
+#: Not tracking: RMS error over the last tenth above this multiple of that over the first tenth ...
+GROWTH_RATIO = 10.0
+#: ... and above this fraction of the reference scale.
+GROWTH_FLOOR = 0.1
+#: Share of the logged rows in RMS_start and RMS_end.
+EDGE_SHARE = 0.1
 
 #: Column header and number format of each field in :func:`metrics_table`.
 TABLE_COLUMNS = {
@@ -50,6 +93,11 @@ TABLE_COLUMNS = {
     "chattering": ("chattering (N·m/step)", ".3g"),
     "total_variation": ("TV τ (N·m)", ".4g"),
     "r2_window": ("R² of f̂, window", ".4f"),
+    "saturated_fraction": ("saturated steps", ".1%"),
+    "peak_applied_torque": ("peak abs sat(τ) (N·m)", ".4g"),
+    "reference_rms": ("reference RMS (rad)", ".3e"),
+    "rms_error_start": ("RMS e, first tenth (rad)", ".3e"),
+    "rms_error_end": ("RMS e, last tenth (rad)", ".3e"),
 }
 
 #: Fields shown by default in :func:`metrics_table`.
@@ -83,10 +131,23 @@ class Metrics:
         r2_window: R² of f̂ against the true f over the window (see
             :func:`r2_score`), or None when the run has no ``diagnostics['fhat']``
             (non-adaptive controllers).
+        saturated_fraction: Share of the logged rows whose commanded |τ|
+            exceeds the plant's torque limit (0 where there is no limit).
+        peak_applied_torque: max |sat(τ)|, the actuator's torque, N·m.
+        reference_rms: The reference's RMS amplitude about its mean, rad.
+        rms_error_start: RMS error over the first tenth of the rows, rad.
+        rms_error_end: RMS error over the last tenth of the rows, rad.
         wall_time: Wall-clock time of the run, s (NaN if not recorded).
         real_time_factor: Simulated time / wall time (NaN if not recorded).
         success: False if the run diverged.
         message: The run's final message.
+        status: :data:`COMPLETED` or :data:`DIVERGED` (see the module docstring).
+        flags: Subset of (:data:`SATURATED`, :data:`NOT_TRACKING`), in that order.
+        not_tracking: Names of the joints that do not track (empty unless flagged).
+        rows: Number of logged rows K.
+        events: What happened to the plant during the run (payloads attached), one line each.
+
+    The window fields (:data:`WINDOW_FIELDS`) are None for a diverged run.
     """
 
     joint_names: tuple
@@ -103,10 +164,20 @@ class Metrics:
     chattering: np.ndarray
     total_variation: np.ndarray
     r2_window: np.ndarray | None
+    saturated_fraction: np.ndarray
+    peak_applied_torque: np.ndarray
+    reference_rms: np.ndarray
+    rms_error_start: np.ndarray
+    rms_error_end: np.ndarray
     wall_time: float
     real_time_factor: float
     success: bool
     message: str
+    status: str
+    flags: tuple
+    not_tracking: tuple
+    rows: int
+    events: tuple
 
     def __post_init__(self):
         for name in ARRAY_FIELDS:
@@ -121,27 +192,70 @@ class Metrics:
         """Number of joints."""
         return len(self.joint_names)
 
+    @property
+    def label(self) -> str:
+        """The status in one cell: "completed", "completed, SATURATED, NOT TRACKING", "FAILED (diverged)"."""
+        if self.status != COMPLETED:
+            return f"FAILED ({self.status})"
+        return ", ".join([COMPLETED] + [f.upper() for f in self.flags])
+
     def to_dict(self) -> dict:
         """Plain JSON-able data: lists and floats, NaN and ±inf replaced by None.
 
         Returns:
-            ``{"controller", "joint_names", "window", "dt_log", <array fields as
-            lists of n floats or None>, "wall_time", "real_time_factor",
-            "success", "message"}``; ``r2_window`` is None for non-adaptive runs.
+            ``{"status", "flags", "label", "summary", "not_tracking", "controller",
+            "joint_names", "window", "dt_log", "rows", <array fields as lists
+            of n floats or None>, "wall_time", "real_time_factor", "success",
+            "message", "events"}``; ``r2_window`` is None for non-adaptive runs,
+            every window field is None for a diverged run.
         """
-        out = {"controller": self.controller, "joint_names": list(self.joint_names),
-               "window": [_clean(x) for x in self.window], "dt_log": _clean(self.dt_log)}
+        out = {"status": self.status, "flags": list(self.flags), "label": self.label,
+               "summary": self.summary_line(), "not_tracking": list(self.not_tracking), "controller": self.controller,
+               "joint_names": list(self.joint_names), "window": [_clean(x) for x in self.window],
+               "dt_log": _clean(self.dt_log), "rows": int(self.rows)}
         for name in ARRAY_FIELDS:
             value = getattr(self, name)
             out[name] = None if value is None else [_clean(x) for x in value]
         out.update(wall_time=_clean(self.wall_time), real_time_factor=_clean(self.real_time_factor),
-                   success=bool(self.success), message=str(self.message))
+                   success=bool(self.success), message=str(self.message), events=list(self.events))
         return out
 
+    def summary_line(self) -> str:
+        """The run's status in one line, with the evidence for each flag and the plant's events.
+
+        E.g. ``completed``, ``FAILED: <message> (kept 2 rows)``, or
+        ``completed; SATURATED: joint1 62.1 % of steps (peak applied 5 N·m,
+        commanded 3208 N·m); NOT TRACKING: joint1 window RMS e 1.74 rad >
+        0.5 × reference RMS 0.666 rad; events: payload of ...``.
+        """
+        parts = [COMPLETED if self.status == COMPLETED else f"FAILED: {self.message} (kept {self.rows} rows)"]
+        if SATURATED in self.flags:
+            sat = [f"{name} {100 * x:.1f} % of steps (peak applied {a:.4g} N·m, commanded {c:.4g} N·m)"
+                   for name, x, a, c in zip(self.joint_names, self.saturated_fraction, self.peak_applied_torque,
+                                            self.peak_torque) if x > 0]
+            parts.append("SATURATED: " + ", ".join(sat))
+        if NOT_TRACKING in self.flags:
+            why = []
+            for j, name in enumerate(self.joint_names):
+                if name not in self.not_tracking:
+                    continue
+                s = tracking_scale(self.reference_rms)[j]
+                if self.rms_error_window[j] > TRACKING_RATIO * s:
+                    why.append(f"{name} window RMS e {self.rms_error_window[j]:.3g} rad > {TRACKING_RATIO:g} × "
+                               f"reference RMS {s:.3g} rad")
+                else:
+                    why.append(f"{name} RMS e grew from {self.rms_error_start[j]:.3g} to {self.rms_error_end[j]:.3g} "
+                               f"rad (first to last tenth of the run)")
+            parts.append("NOT TRACKING: " + ", ".join(why))
+        if self.events:
+            parts.append("events: " + ", ".join(self.events))
+        return "; ".join(parts)
+
     def __repr__(self) -> str:
-        rms = ", ".join(f"{x:.3g}" for x in self.rms_error_window)
+        rms = "None" if self.rms_error_window is None else \
+            "[" + ", ".join(f"{x:.3g}" for x in self.rms_error_window) + "]"
         return (f"Metrics({self.controller}, n={self.n}, window=({self.window[0]:g}, {self.window[1]:g}) s, "
-                f"rms_error_window=[{rms}] rad, success={self.success})")
+                f"rms_error_window={rms} rad, status={self.label!r})")
 
 
 # ------------------------------------------------------------------------------------ public API
@@ -184,13 +298,15 @@ def compute_metrics(result, window: tuple[float, float] | None = None) -> Metric
         DimensionError: Arrays of the result with inconsistent shapes.
     """
     e = tracking_error(result)
-    mask, win = _window_mask(result, window)
+    completed = bool(result.success)
+    mask, win = _window_mask(result, window, within=completed)
     tau = _joint_array(result, "tau", result.tau)
+    q_d = _joint_array(result, "q_d", result.q_d)
     dt_log = _dt_log(result)
     log_every = _log_every(result)
+    K, n = e.shape
 
     abs_e = np.abs(e)
-    ew = e[mask]
     dtau = np.abs(np.diff(tau, axis=0))
     tv = dtau.sum(axis=0)
     if tau.shape[0] >= 2:
@@ -198,35 +314,103 @@ def compute_metrics(result, window: tuple[float, float] | None = None) -> Metric
     else:
         chattering = np.full(tau.shape[1], np.nan)
 
-    r2 = None
-    fhat = result.diagnostics.get("fhat")
-    if fhat is not None:
-        fhat = _joint_array(result, "diagnostics['fhat']", fhat)
-        f = _joint_array(result, "f", result.f)
-        r2 = r2_score(f[mask], fhat[mask])
+    rms_window = max_window = r2 = None
+    if completed:
+        ew = e[mask]
+        rms_window, max_window = _rms(ew), np.abs(ew).max(axis=0)
+        fhat = result.diagnostics.get("fhat")
+        if fhat is not None:
+            fhat = _joint_array(result, "diagnostics['fhat']", fhat)
+            f = _joint_array(result, "f", result.f)
+            r2 = r2_score(f[mask], fhat[mask])
+
+    limit = torque_limits(result, n)
+    saturated = np.abs(tau) > np.where(limit > 0, limit, np.inf)
+    saturated_fraction = saturated.sum(axis=0) / K
+    from afcontrol.plant.plant import saturate_rows
+
+    peak_applied = np.abs(saturate_rows(np.ascontiguousarray(tau), limit)).max(axis=0)
+    reference_rms = _rms(q_d - q_d.mean(axis=0))
+    edge = max(1, math.ceil(EDGE_SHARE * K))
+    rms_start, rms_end = _rms(e[:edge]), _rms(e[K - edge:])
+
+    flags, lost = [], ()
+    if saturated_fraction.max() > 0:
+        flags.append(SATURATED)
+    if completed:
+        lost = not_tracking_joints(rms_window, rms_start, rms_end, reference_rms)
+        if lost.any():
+            flags.append(NOT_TRACKING)
+    names = tuple(result.joint_names) or tuple(f"joint{j + 1}" for j in range(n))
 
     meta = result.metadata or {}
     controller = (meta.get("controller") or {}).get("name") or "unknown"
     return Metrics(
-        joint_names=tuple(result.joint_names) or tuple(f"joint{j + 1}" for j in range(e.shape[1])),
+        joint_names=names,
         controller=str(controller),
         window=win,
         dt_log=dt_log,
         rms_error=_rms(e),
         max_error=abs_e.max(axis=0),
-        rms_error_window=_rms(ew),
-        max_error_window=np.abs(ew).max(axis=0),
+        rms_error_window=rms_window,
+        max_error_window=max_window,
         iae=abs_e.sum(axis=0) * dt_log,
         rms_torque=_rms(tau),
         peak_torque=np.abs(tau).max(axis=0),
         chattering=chattering,
         total_variation=tv,
         r2_window=r2,
+        saturated_fraction=saturated_fraction,
+        peak_applied_torque=peak_applied,
+        reference_rms=reference_rms,
+        rms_error_start=rms_start,
+        rms_error_end=rms_end,
         wall_time=_float(meta.get("wall_time")),
         real_time_factor=_float(meta.get("real_time_factor")),
-        success=bool(result.success),
+        success=completed,
         message=str(result.message),
+        status=COMPLETED if completed else DIVERGED,
+        flags=tuple(flags),
+        not_tracking=tuple(name for name, bad in zip(names, lost) if bad),
+        rows=int(K),
+        events=tuple(str(x) for x in meta.get("events") or ()),
     )
+
+
+def torque_limits(result, n: int) -> np.ndarray:
+    """The plant's torque limits of a run (n,), N·m, from ``metadata['plant']['torque_limit']``; 0 = no limit.
+
+    Raises:
+        DimensionError: The metadata holds limits of another length.
+    """
+    raw = ((result.metadata or {}).get("plant") or {}).get("torque_limit")
+    if raw is None:
+        return np.zeros(n)
+    limit = np.asarray(raw, dtype=float).reshape(-1)
+    if limit.shape != (n,):
+        raise DimensionError(f"metadata['plant']['torque_limit'] has {limit.size} entries, the result has {n} joints")
+    return np.where(np.isfinite(limit) & (limit > 0), limit, 0.0)
+
+
+def tracking_scale(reference_rms) -> np.ndarray:
+    """s_j = max(r_j, TRACKING_FLOOR): the scale a joint's error is judged against (n,), rad."""
+    return np.maximum(np.asarray(reference_rms, dtype=float), TRACKING_FLOOR)
+
+
+def not_tracking_joints(rms_window, rms_start, rms_end, reference_rms) -> np.ndarray:
+    """Which joints do not track (n,) bool: the criterion of the module docstring.
+
+    Args:
+        rms_window: RMS error over the window (n,), rad.
+        rms_start: RMS error over the first tenth of the rows (n,), rad.
+        rms_end: RMS error over the last tenth (n,), rad.
+        reference_rms: The reference's RMS amplitude about its mean (n,), rad.
+    """
+    s = tracking_scale(reference_rms)
+    far = np.asarray(rms_window) > TRACKING_RATIO * s
+    end = np.asarray(rms_end)
+    growing = (end > GROWTH_RATIO * np.asarray(rms_start)) & (end > GROWTH_FLOOR * s)
+    return far | growing | ~np.isfinite(end)
 
 
 def window_rms(result, t0: float, t1: float) -> np.ndarray:
@@ -295,8 +479,11 @@ def metrics_table(rows: dict, fields=DEFAULT_TABLE_FIELDS) -> str:
         fields: Names from :data:`TABLE_COLUMNS` (per-joint array fields).
 
     Returns:
-        The table, lines joined by "\\n", ending with a newline. Undefined
-        values (NaN, or R² of a non-adaptive run) show as "n/a".
+        The table, lines joined by "\\n", ending with a newline; the last
+        column is the run's status (:attr:`Metrics.label`). Undefined values
+        (NaN, or R² of a non-adaptive run) show as "n/a"; a diverged run shows
+        "–" in every metric column (what it logged before stopping is no
+        measure of tracking).
 
     Raises:
         ConfigError: No rows, a value that is not a :class:`Metrics`, or an unknown field.
@@ -307,16 +494,19 @@ def metrics_table(rows: dict, fields=DEFAULT_TABLE_FIELDS) -> str:
     if unknown:
         raise ConfigError(f"unknown metrics field(s) {', '.join(map(repr, unknown))}; "
                           f"choose from {', '.join(TABLE_COLUMNS)}")
-    header = ["run", "joint"] + [TABLE_COLUMNS[f][0] for f in fields]
+    header = ["run", "joint"] + [TABLE_COLUMNS[f][0] for f in fields] + ["status"]
     lines = ["| " + " | ".join(header) + " |",
-             "|" + "|".join([":---", ":---"] + ["---:"] * len(fields)) + "|"]
+             "|" + "|".join([":---", ":---"] + ["---:"] * len(fields) + [":---"]) + "|"]
     for label, m in rows.items():
         for j, joint in enumerate(m.joint_names):
             cells = [_md(str(label)), _md(str(joint))]
             for f in fields:
                 arr = getattr(m, f)
-                cells.append(_fmt(None if arr is None else arr[j], TABLE_COLUMNS[f][1]))
-            lines.append("| " + " | ".join(cells) + " |")
+                if m.status != COMPLETED:
+                    cells.append("–")
+                else:
+                    cells.append(_fmt(None if arr is None else arr[j], TABLE_COLUMNS[f][1]))
+            lines.append("| " + " | ".join(cells + [m.label]) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -381,7 +571,8 @@ def _dt_log(result) -> float:
     return float(np.median(np.diff(t))) if t.size >= 2 else math.nan
 
 
-def _window_mask(result, window) -> tuple[np.ndarray, tuple[float, float]]:
+def _window_mask(result, window, within: bool = True) -> tuple[np.ndarray, tuple[float, float]]:
+    """Rows in the window and the window; ``within=False`` (a diverged run) skips the checks against the rows."""
     K, _ = _n_rows(result)
     t = np.asarray(result.t, dtype=float)
     start, end = float(t[0]), float(t[-1])
@@ -396,6 +587,8 @@ def _window_mask(result, window) -> tuple[np.ndarray, tuple[float, float]]:
         raise ConfigError(f"window must be a pair (t0, t1) of finite times in s, got ({t0:g}, {t1:g})")
     if t0 >= t1:
         raise ConfigError(f"window must have t0 < t1, got ({t0:g}, {t1:g}) s")
+    if not within:
+        return (t >= t0 - _TIME_TOL) & (t <= t1 + _TIME_TOL), (t0, t1)
     dt = _dt_log(result)
     stop = end + (dt if math.isfinite(dt) else 0.0)  # the last row holds until t_K−1 + dt_log
     if t0 < start - _TIME_TOL or t1 > stop + 1e-9 * max(1.0, abs(stop)):
@@ -428,5 +621,7 @@ def _md(text: str) -> str:
     return text.replace("|", "\\|").replace("\n", " ")
 
 
-__all__ = ["ARRAY_FIELDS", "DEFAULT_TABLE_FIELDS", "TABLE_COLUMNS", "Metrics", "compute_metrics", "metrics_json",
-           "metrics_table", "r2_score", "tracking_error", "window_rms"]
+__all__ = ["ARRAY_FIELDS", "COMPLETED", "DEFAULT_TABLE_FIELDS", "DIVERGED", "GROWTH_FLOOR", "GROWTH_RATIO",
+           "NOT_TRACKING", "SATURATED", "TABLE_COLUMNS", "TRACKING_FLOOR", "TRACKING_RATIO", "WINDOW_FIELDS", "Metrics",
+           "compute_metrics", "metrics_json", "metrics_table", "not_tracking_joints", "r2_score", "torque_limits",
+           "tracking_error", "tracking_scale", "window_rms"]

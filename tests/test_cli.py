@@ -166,11 +166,14 @@ def test_a_diverging_run_keeps_its_rows_and_says_why(tmp_path, capsys):
     assert main(["run", str(sc), "--out", str(out), "--no-plots", "--set", "controller.params.eta1=1e15"]) == 1
     text = capsys.readouterr().out
     assert "FAILED: simulation diverged at t = " in text and "(kept 2 rows)" in text
-    assert "note: the run stopped before the metrics window: metrics of its second half" in text
+    assert "RMS e (window)" not in text  # no per-joint window table for a run that diverged
     res = Result.load(out / "result.npz")
     assert not res.success and res.t.size == 2 and np.all(np.isfinite(res.q))
     m = json.loads((out / "metrics.json").read_text())
     assert m["success"] is False and m["message"] == res.message
+    assert (m["status"], m["flags"], m["label"], m["rows"]) == ("diverged", [], "FAILED (diverged)", 2)
+    assert m["rms_error_window"] is None and m["max_error_window"] is None and m["r2_window"] is None
+    assert f"FAILED: {res.message} (kept 2 rows); wall time " in text
 
 
 def test_a_run_failing_at_the_first_step_writes_its_message(tmp_path, capsys):

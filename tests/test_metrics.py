@@ -300,15 +300,16 @@ def test_metrics_table_layout_and_values():
     lines = text.splitlines()
     assert text.endswith("\n")
     assert lines[0] == ("| run | joint | RMS e, window (rad) | max abs e, window (rad) | RMS τ (N·m) "
-                        "| chattering (N·m/step) | R² of f̂, window |")
-    assert lines[1] == "|:---|:---|---:|---:|---:|---:|---:|"
+                        "| chattering (N·m/step) | R² of f̂, window | status |")
+    assert lines[1] == "|:---|:---|---:|---:|---:|---:|---:|:---|"
     assert len(lines) == 2 + 2 + 2  # one line per (run, joint)
-    assert lines[2] == "| AF \\| 20 % | j1 | 0.000e+00 | 0.000e+00 | 0 | 0 | 0.9900 |"
+    assert lines[2] == "| AF \\| 20 % | j1 | 0.000e+00 | 0.000e+00 | 0 | 0 | 0.9900 | completed |"
     rms = A1 / math.sqrt(2)
-    assert lines[4] == f"| robust | j1 | {rms:.3e} | {A1:.3e} | 0 | 0 | n/a |"
+    # a 0.3 rad error around a reference that does not move does not track
+    assert lines[4] == f"| robust | j1 | {rms:.3e} | {A1:.3e} | 0 | 0 | n/a | completed, NOT TRACKING |"
     custom = metrics_table(rows, fields=("iae",)).splitlines()
-    assert custom[0] == "| run | joint | IAE (rad·s) |"
-    assert custom[4] == f"| robust | j1 | {rectangle_iae(A1, M, K, H):.3e} |"
+    assert custom[0] == "| run | joint | IAE (rad·s) | status |"
+    assert custom[4] == f"| robust | j1 | {rectangle_iae(A1, M, K, H):.3e} | completed, NOT TRACKING |"
 
 
 def test_metrics_table_and_json_messages():

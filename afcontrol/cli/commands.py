@@ -114,20 +114,16 @@ def check_file_target(path, option: str) -> Path:
 
 
 def run_metrics(result, window=None):
-    """Metrics of a run; a failed run that ended before the window gets the metrics of what it computed.
+    """Metrics of a run as a dict (:meth:`afcontrol.metrics.Metrics.to_dict`; its ``summary`` is the status line).
 
-    Returns ``(metrics dict, note)``; ``note`` says what was done instead, or is ``""``.
+    A diverged run has no window metrics (None). Returns ``(metrics dict, note)``; ``note`` is "" or says
+    why there are no metrics at all.
     """
     from afcontrol.metrics import compute_metrics
 
     if result.t.size == 0:
         return {"success": result.success, "message": result.message, "rows": 0}, "no row was logged"
-    try:
-        return compute_metrics(result, window=window).to_dict(), ""
-    except ConfigError:
-        if result.success:
-            raise
-    return compute_metrics(result).to_dict(), "the run stopped before the metrics window: metrics of its second half"
+    return compute_metrics(result, window=window).to_dict(), ""
 
 
 def write_run(result, out: OutputDir, *, plots=True, csv=False, window=None) -> dict:
@@ -148,7 +144,7 @@ def write_run(result, out: OutputDir, *, plots=True, csv=False, window=None) -> 
 
 
 def _print_metrics(md: dict, result) -> None:
-    if "rms_error_window" not in md:
+    if md.get("rms_error_window") is None:  # no rows, or a diverged run
         return
     names = result.joint_names
     print(f"{'joint':24s} {'RMS e (window)':>17s} {'max |e|':>10s} {'RMS tau':>10s}")
@@ -199,7 +195,7 @@ def cmd_run(args) -> int:
             md = write_run(result, out, plots=not args.no_plots and sc.outputs.plots, csv=args.csv or sc.outputs.csv,
                            window=sc.outputs.window)
         _print_metrics(md, result)
-        status = "completed" if result.success else f"FAILED: {result.message} (kept {result.t.size} rows)"
+        status = md.get("summary") or f"FAILED: {result.message} (kept 0 rows)"
         print(f"{status}; wall time {result.metadata['wall_time']:.2f} s "
               f"(real-time factor {result.metadata['real_time_factor']:.1f}); wrote {out_dir}/")
         if html is not None:
@@ -256,18 +252,14 @@ def cmd_compare(args) -> int:
         print(f"running {sc.name} with {name} ...")
         results[name] = run_setup(setup)
         res = results[name]
-        if not res.success:
-            print(f"  {name} FAILED: {res.message} (kept {res.t.size} rows)")
         if res.t.size:
-            try:
-                metrics[name] = compute_metrics(res, window=sc.outputs.window)
-            except ConfigError:
-                if res.success:
-                    raise
-                metrics[name] = compute_metrics(res)
+            metrics[name] = compute_metrics(res, window=sc.outputs.window)
+            print(f"  {name}: {metrics[name].summary_line()}")
+        else:
+            print(f"  {name}: FAILED: {res.message} (kept 0 rows)")
     out_dir = _default_out(sc, args.out)
     with OutputDir(out_dir) as out:
-        table = metrics_table(metrics)
+        table = metrics_table(metrics) if metrics else "no run logged a row\n"
         out.path("metrics.md").write_text(table + "\n")
         js = {k: m.to_dict() for k, m in metrics.items()}
         js.update({k: {"success": False, "message": r.message, "rows": 0} for k, r in results.items() if k not in js})
