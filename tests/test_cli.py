@@ -230,3 +230,65 @@ def test_bad_plant_through_the_cli(plant, message, tmp_path, capsys):
     assert main(["run", str(p), "--out", str(tmp_path / "o")]) == 2
     assert capsys.readouterr().err == f"afcontrol: error: {message}\n"
     assert not (tmp_path / "o").exists()
+
+
+def _status_line(text: str) -> str:
+    """The run's summary line, without its wall time and output folder (which vary)."""
+    line = next(x for x in text.splitlines() if "; wall time " in x)
+    return line.split("; wall time ")[0]
+
+
+def test_a_saturated_run_that_does_not_track_says_so(tmp_path, capsys):
+    sc = REPO / "scripts" / "scenarios" / "paper_afc_20.toml"
+    out = tmp_path / "o"
+    assert main(["run", str(sc), "--out", str(out), "--no-plots", "--set", "plant.torque_limit=[5, 5]"]) == 0
+    assert _status_line(capsys.readouterr().out) == (
+        "completed; SATURATED: joint1 99.6 % of steps (peak applied 5 N·m, commanded 3208 N·m), joint2 87.5 % of "
+        "steps (peak applied 5 N·m, commanded 1536 N·m); NOT TRACKING: joint1 window RMS e 1.89 rad > 0.5 × "
+        "reference RMS 0.666 rad, joint2 window RMS e 1.18 rad > 0.5 × reference RMS 1.33 rad")
+    m = json.loads((out / "metrics.json").read_text())
+    assert (m["status"], m["flags"], m["label"]) == ("completed", ["saturated", "not tracking"],
+                                                     "completed, SATURATED, NOT TRACKING")
+    assert m["peak_applied_torque"] == [5.0, 5.0] and m["peak_torque"][0] > 3000
+    assert m["summary"].startswith("completed; SATURATED: joint1 99.6 % of steps")
+
+
+def test_a_clean_run_and_a_payload_event_in_the_summary_line(tmp_path, capsys):
+    sc = REPO / "scripts" / "scenarios" / "paper_afc_20.toml"
+    assert main(["run", str(sc), "--out", str(tmp_path / "a"), "--no-plots", "--set", "timing.duration=3.0",
+                 "--set", 'plant.payload=[{link = "link2", mass = 0.5, t_on = 2.0}]']) == 0
+    assert _status_line(capsys.readouterr().out) == \
+        "completed; events: payload of 0.5 kg attached to 'link2' at t = 2.000 s"
+    assert main(["run", str(sc), "--out", str(tmp_path / "b"), "--no-plots", "--set", "timing.duration=3.0"]) == 0
+    assert _status_line(capsys.readouterr().out) == "completed"
+
+
+def test_compare_marks_a_diverged_run_and_shows_no_window_metrics(tmp_path, capsys):
+    sc = REPO / "scripts" / "scenarios" / "paper_afc_20.toml"
+    out = tmp_path / "c"
+    assert main(["compare", str(sc), "--controllers", "adaptive_fuzzy", "computed_torque", "--out", str(out),
+                 "--no-plots", "--set", "controller.params.eta1=1e15", "--set", "timing.duration=2.0"]) == 1
+    text = capsys.readouterr().out
+    assert "  adaptive_fuzzy: FAILED: simulation diverged at t = 0.0020 s: joint 'joint1' velocity reached " in text
+    assert "  computed_torque: completed\n" in text
+    table = (out / "metrics.md").read_text().splitlines()
+    assert table[0].endswith("| status |")
+    assert table[2] == "| adaptive_fuzzy | joint1 | – | – | – | – | – | FAILED (diverged) |"
+    assert table[4].startswith("| computed_torque | joint1 | 9.") and table[4].endswith("| n/a | completed |")
+    assert "| adaptive_fuzzy | joint2 | – | – | – | – | – | FAILED (diverged) |" in text
+    js = json.loads((out / "metrics.json").read_text())
+    assert js["adaptive_fuzzy"]["rms_error_window"] is None and js["adaptive_fuzzy"]["status"] == "diverged"
+
+
+def test_version_flag_and_python_dash_m(capsys):
+    import afcontrol
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out == f"afcontrol {afcontrol.__version__}\n"
+    proc = subprocess.run([sys.executable, "-m", "afcontrol", "--version"], capture_output=True, text=True,
+                          cwd=REPO, timeout=120)
+    assert (proc.returncode, proc.stdout, proc.stderr) == (0, f"afcontrol {afcontrol.__version__}\n", "")
+    proc = subprocess.run([sys.executable, "-m", "afcontrol", "inspect", "nowhere_robot_xyz"], capture_output=True,
+                          text=True, cwd=REPO, timeout=120)
+    assert proc.returncode == 2 and proc.stderr.startswith("afcontrol: error: ") and "Traceback" not in proc.stderr

@@ -414,3 +414,111 @@ def test_importing_metrics_does_not_import_matplotlib():
 
 def test_metrics_class_is_exported():
     assert isinstance(compute_metrics(sine_result()), Metrics)
+
+
+# ---------------------------------------------------------------- status: diverged, saturated, not tracking
+
+
+def test_saturated_fraction_and_applied_peak_are_exact_counts():
+    # τ1 = k − 1000 on rows k = 0..1999 (−1000 .. 999 N·m), τ2 = 0; limits 250 and 1 N·m
+    t = np.arange(K) * H
+    tau = np.column_stack([np.arange(K) - 1000.0, np.zeros(K)])
+    q_d = np.column_stack([np.sin(OMEGA * t), np.sin(OMEGA * t)])
+    res = make_result(t, q=q_d, q_d=q_d, tau=tau, metadata={"plant": {"torque_limit": [250.0, 1.0]}})
+    m = compute_metrics(res)
+    # |τ1| > 250: −1000..−251 (750 rows) and 251..999 (749 rows)
+    assert m.saturated_fraction.tolist() == [1499 / K, 0.0]
+    assert m.peak_applied_torque.tolist() == [250.0, 0.0] and m.peak_torque.tolist() == [1000.0, 0.0]
+    assert (m.status, m.flags, m.label) == ("completed", ("saturated",), "completed, SATURATED")
+    assert m.summary_line() == ("completed; SATURATED: j1 75.0 % of steps (peak applied 250 N·m, commanded 1000 N·m)")
+    d = m.to_dict()
+    assert d["saturated_fraction"] == [1499 / K, 0.0] and d["flags"] == ["saturated"]
+    assert d["summary"] == m.summary_line()
+    # no limits in the metadata: nothing saturates, the applied torque is the command
+    free = compute_metrics(make_result(t, q=q_d, q_d=q_d, tau=tau))
+    assert free.flags == () and free.saturated_fraction.tolist() == [0.0, 0.0]
+    assert free.peak_applied_torque.tolist() == [1000.0, 0.0] and free.label == "completed"
+
+
+@pytest.mark.parametrize(("scale", "flagged"), [(0.4, False), (0.6, True)])
+def test_not_tracking_when_the_window_error_exceeds_half_the_reference_amplitude(scale, flagged):
+    # q_d = sin ωt (RMS amplitude 1/√2 over whole periods), e = scale · sin ωt: RMS e = scale/√2
+    t = np.arange(K) * H
+    q_d = np.column_stack([np.sin(OMEGA * t)])
+    res = make_result(t, q=(1 + scale) * q_d, q_d=q_d)
+    m = compute_metrics(res)
+    np.testing.assert_allclose(m.reference_rms, [1 / math.sqrt(2)], rtol=1e-12)
+    np.testing.assert_allclose(m.rms_error_window, [scale / math.sqrt(2)], rtol=1e-12)
+    assert (m.flags, m.not_tracking) == ((("not tracking",), ("j1",)) if flagged else ((), ()))
+    if flagged:
+        assert m.summary_line() == "completed; NOT TRACKING: j1 window RMS e 0.424 rad > 0.5 × reference RMS 0.707 rad"
+        assert m.label == "completed, NOT TRACKING"
+
+
+def test_a_growing_error_is_not_tracking_even_below_half_the_amplitude():
+    # e = 1e-3 · exp(t · ln(100) / 2 s): 100× larger at the end, RMS over the window far below 0.5 · 0.707
+    t = np.arange(K) * H
+    q_d = np.column_stack([np.sin(OMEGA * t)])
+    e = 1e-3 * np.exp(t * math.log(100.0) / 2.0)[:, None]
+    m = compute_metrics(make_result(t, q=q_d + e, q_d=q_d))
+    assert m.rms_error_window[0] < 0.5 * m.reference_rms[0]
+    assert m.rms_error_end[0] > 10 * m.rms_error_start[0] and m.rms_error_end[0] > 0.1 * m.reference_rms[0]
+    assert m.flags == ("not tracking",)
+    assert m.summary_line() == (f"completed; NOT TRACKING: j1 RMS e grew from {m.rms_error_start[0]:.3g} to "
+                                f"{m.rms_error_end[0]:.3g} rad (first to last tenth of the run)")
+    # the same growth ending below a tenth of the reference scale is no flag
+    small = compute_metrics(make_result(t, q=q_d + 0.5 * e, q_d=q_d))
+    assert small.rms_error_end[0] < 0.1 * small.reference_rms[0] and small.flags == ()
+
+
+def test_a_diverged_run_has_no_window_metrics_and_is_marked_in_tables():
+    t = np.arange(K) * H
+    q_d = np.column_stack([np.sin(OMEGA * t), np.sin(OMEGA * t)])
+    failed = dataclasses.replace(make_result(t, q=q_d, q_d=q_d), success=False,
+                                 message="simulation diverged at t = 1.9990 s")
+    m = compute_metrics(failed, window=(5.0, 10.0))  # beyond the rows: no error, the run was to cover it
+    assert (m.status, m.flags, m.label, m.rows) == ("diverged", (), "FAILED (diverged)", K)
+    assert m.rms_error_window is None and m.max_error_window is None and m.r2_window is None
+    assert m.summary_line() == "FAILED: simulation diverged at t = 1.9990 s (kept 2000 rows)"
+    d = m.to_dict()
+    assert (d["rms_error_window"], d["max_error_window"], d["status"]) == (None, None, "diverged")
+    ok = compute_metrics(make_result(t, q=q_d, q_d=q_d))
+    lines = metrics_table({"bad": m, "good": ok}).splitlines()
+    assert lines[2] == "| bad | j1 | – | – | – | – | – | FAILED (diverged) |"
+    assert lines[4] == "| good | j1 | 0.000e+00 | 0.000e+00 | 0 | 0 | n/a | completed |"
+    with pytest.raises(ConfigError):  # a malformed window is still an error
+        compute_metrics(failed, window=(2.0, 1.0))
+
+
+def test_events_of_the_plant_are_in_the_summary_line():
+    t = np.arange(K) * H
+    q_d = np.column_stack([np.sin(OMEGA * t)])
+    m = compute_metrics(make_result(t, q=q_d, q_d=q_d, metadata={"events": ["payload of 1 kg attached to 'link2' "
+                                                                            "at t = 1.000 s"]}))
+    assert m.summary_line() == "completed; events: payload of 1 kg attached to 'link2' at t = 1.000 s"
+    assert m.to_dict()["events"] == ["payload of 1 kg attached to 'link2' at t = 1.000 s"]
+
+
+def test_the_paper_cases_complete_without_flags_and_keep_their_numbers():
+    from afcontrol.reproduce.paper import WINDOW, run_cases
+
+    results = run_cases(echo=None)
+    metrics = {k: compute_metrics(r, window=WINDOW) for k, r in results.items()}
+    assert {k: m.label for k, m in metrics.items()} == {k: "completed" for k in results}
+    readme = {"paper_afc_20": [1.21e-03, 4.72e-03], "paper_afc_50": [1.39e-02, 3.81e-02],
+              "paper_afc_50_a500": [3.01e-03, 7.73e-03], "paper_robust_20": [3.00e-03, 5.39e-03],
+              "paper_robust_50": [1.13e-02, 1.95e-02], "paper_robust_50_a200": [9.97e-03, 1.74e-02],
+              "paper_ct_20": [1.40e-02, 2.53e-02], "paper_ct_50": [3.53e-02, 6.23e-02]}  # the README's table
+    assert {k: [float(f"{x:.3g}") for x in m.rms_error_window] for k, m in metrics.items()} == readme
+
+
+def test_the_p4_tiny_gain_case_does_not_track():
+    from afcontrol.scenario import build, load_scenario, run_setup
+
+    from conftest import REPO
+
+    sc = load_scenario(REPO / "scripts" / "scenarios" / "paper_afc_20.toml",
+                       overrides={"plant.error.p": 4.0, "controller.params.alpha": 1.0, "controller.params.beta": 1.0})
+    m = compute_metrics(run_setup(build(sc), progress=False))
+    assert m.status == "completed" and m.flags == ("not tracking",) and m.not_tracking == ("joint1", "joint2")
+    assert m.rms_error_window[0] > 1.0  # rad, about 2.6 × the reference's RMS amplitude

@@ -13,7 +13,10 @@ from afcontrol.errors import AfcontrolError
 
 
 def _parser() -> argparse.ArgumentParser:
+    from afcontrol import __version__
+
     p = argparse.ArgumentParser(prog="afcontrol", description="Adaptive fuzzy sliding-mode control of robot arms.")
+    p.add_argument("--version", action="version", version=f"afcontrol {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     sub.add_parser("robots", help="list the example-robot-data arms")
