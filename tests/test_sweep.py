@@ -80,7 +80,7 @@ def test_grid_2x3_gives_6_rows_with_the_right_parameters(tmp_path):
     for r in rows:
         m = sweep.members[r["member"]]
         assert (r["run_id"], r["plant.error.p"], r["controller.name"]) == (m.run_id, *m.params.values())
-        assert r["status"] == "ok" and r["error"] == "" and r["controller"] == r["controller.name"]
+        assert r["status"] == "completed" and r["error"] == "" and r["controller"] == r["controller.name"]
         assert (r["robot"], r["n_joints"], r["control_steps"]) == ("two_link", 2, 200)
         assert 0 < r["rms_error_window"] < 0.1
         assert r["rms_error_window"] == pytest.approx(np.sqrt((r["rms_error_window_1"] ** 2
@@ -151,7 +151,7 @@ def test_dask_local_cluster_gives_the_local_table(tmp_path):
     run_sweep(sweep, tmp_path / "local", workers=2, progress=False, echo=lambda *a: None)
     dask_rows = read_rows(tmp_path / "dask" / "results.csv")
     assert _stable(dask_rows) == _stable(read_rows(tmp_path / "local" / "results.csv"))
-    assert all(r["status"] == "ok" for r in dask_rows)
+    assert all(r["status"] == "completed" for r in dask_rows)
 
 
 def test_killed_sweep_resumes_without_rerunning_finished_rows(tmp_path, capsys):
@@ -195,7 +195,7 @@ name = "long"
     rows = read_rows(table)
     sweep = load_sweep(path)
     assert sorted(r["run_id"] for r in rows) == sorted(m.run_id for m in sweep.members)  # each run once
-    assert all(r["status"] == "ok" and r["control_steps"] == 15000 for r in rows)
+    assert all(r["status"] == "completed" and r["control_steps"] == 15000 for r in rows)
 
     # resuming a complete table runs nothing
     assert main(["sweep", str(path), "--out", str(out), "--resume"]) == 0
@@ -232,7 +232,7 @@ def test_diverging_and_bad_members_are_failed_rows(tmp_path):
     assert (report.ran, report.failed) == (4, 3)
     rows = {(r["controller.params.alpha"], r["plant.error.p"]): r for r in read_rows(tmp_path / "out" / "results.csv")}
     ok, diverged = rows[(100.0, 0.2)], rows[(1e5, 0.2)]
-    assert ok["status"] == "ok" and ok["rms_error_window"] > 0
+    assert ok["status"] == "completed" and ok["rms_error_window"] > 0
     assert diverged["status"] == "diverged" and diverged["rms_error_window"] is None
     assert re.fullmatch(r"simulation diverged at t = 0\.0020 s: joint 'joint1' velocity reached \S+ rad/s "
                         r"\(runaway limit 10000 rad/s\)", diverged["error"])
@@ -299,3 +299,86 @@ def test_importing_the_sweep_package_stays_light():
             "print(sorted(m for m in ('matplotlib', 'distributed', 'dask', 'pandas', 'pyarrow') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+def _children() -> dict[int, list[int]]:
+    """{ppid: [pid, ...]} of every process now (Linux /proc)."""
+    out: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                stat = Path(f"/proc/{entry}/stat").read_text()
+            except OSError:
+                continue
+            ppid = int(stat.rsplit(")", 1)[1].split()[1])
+            out.setdefault(ppid, []).append(int(entry))
+    return out
+
+
+def _descendants(pid: int) -> set[int]:
+    tree, found, todo = _children(), set(), [pid]
+    while todo:
+        for child in tree.get(todo.pop(), []):
+            if child not in found:
+                found.add(child)
+                todo.append(child)
+    return found
+
+
+def _alive(pid: int, start: str) -> bool:
+    """The process pid is still the one that had this start time (pids may be reused), and not a zombie."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return False
+    return fields[19] == start and fields[0] != "Z"
+
+
+def _start_time(pid: int) -> str:
+    return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[19]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_killing_a_sweep_leaves_no_worker_forkserver_or_tracker_behind(tmp_path):
+    body = """
+name = "orphans"
+[grid]
+"plant.error.p" = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5]
+[overrides]
+"timing.duration" = 30.0
+"""
+    path = _write(tmp_path, "orphans", body, scenario="paper_ct_20")
+    out = tmp_path / "out"
+    log = open(tmp_path / "sweep.log", "w")
+    proc = subprocess.Popen([sys.executable, "-m", "afcontrol.cli.main", "sweep", str(path), "--out", str(out),
+                             "--workers", "2"], stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    load = max(1.0, os.getloadavg()[0] / (os.cpu_count() or 1))
+    try:
+        deadline = time.monotonic() + 120 * load
+        while time.monotonic() < deadline:  # the workers are simulating once the plan is written
+            if (out / "plan.json").is_file() and len(_descendants(proc.pid)) >= 3:
+                break
+            if proc.poll() is not None:
+                pytest.fail(f"the sweep ended before it could be killed: {(tmp_path / 'sweep.log').read_text()}")
+            time.sleep(0.05)
+        else:
+            pytest.fail(f"the sweep did not start its workers within {120 * load:.0f} s")
+        time.sleep(0.5)
+        family = {pid: _start_time(pid) for pid in _descendants(proc.pid)}
+        assert len(family) >= 3  # forkserver, two workers (and the resource tracker)
+        proc.send_signal(signal.SIGKILL)  # the main process only
+        proc.wait()
+        margin = 10.0 * max(1.0, os.getloadavg()[0] / (os.cpu_count() or 1))
+        deadline = time.monotonic() + margin
+        while time.monotonic() < deadline and any(_alive(p, s) for p, s in family.items()):
+            time.sleep(0.05)
+        left = [p for p, s in family.items() if _alive(p, s)]
+        assert left == [], f"still alive {margin:.0f} s after the sweep was killed: " + ", ".join(
+            Path(f"/proc/{p}/cmdline").read_text().replace("\0", " ")[:80] for p in left if _alive(p, family[p]))
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # whatever is left of the sweep we started
+        except ProcessLookupError:
+            pass
+        proc.wait()
+        log.close()

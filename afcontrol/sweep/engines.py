@@ -2,7 +2,9 @@
 
 * :class:`LocalEngine`: ``concurrent.futures.ProcessPoolExecutor`` with N
   worker processes (forkserver where available, else spawn; each worker warms
-  up once: imports and numba's cached kernels).
+  up once: imports and numba's cached kernels). The workers exit within
+  moments of the main process's death, even by SIGKILL
+  (:func:`afcontrol.sweep.worker.exit_with_parent`).
 * :class:`DaskEngine`: a running Dask distributed cluster,
   ``distributed.Client(address)`` + ``client.submit`` / ``as_completed``.
 
@@ -42,8 +44,10 @@ class LocalEngine:
         self.workers = workers or os.cpu_count() or 1
         ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
         ready = ctx.Queue()
+        # the workers end when this process does, even on SIGKILL: they wait for EOF on this pipe
+        parent_r, self._alive = ctx.Pipe(duplex=False)
         self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=warm_up,
-                                            initargs=(warm, ready))
+                                            initargs=(warm, ready, parent_r))
         self.description = f"{self.workers} local worker process{'es' if self.workers != 1 else ''}"
         # the pool starts a process per submission, up to max_workers; each reports once warmed up
         probes = [self._pool.submit(idle) for _ in range(self.workers)]

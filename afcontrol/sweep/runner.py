@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from afcontrol.errors import ConfigError, SimulationError
+from afcontrol.metrics import COMPLETED
 from afcontrol.sweep.table import ResultsTable, read_rows, row_cells, table_columns, write_parquet
 from afcontrol.sweep.worker import payload, run_members
 
@@ -132,7 +133,7 @@ def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | N
                     for member, row in zip(members_of[i], rows):
                         table.append(row_cells(row, member.params, member.index, columns))
                         ran += 1
-                        failed += row.get("status") != "ok"
+                        failed += row.get("status") != COMPLETED
                         steps += int(row.get("sim_steps") or 0)
                     if bar is not None:
                         bar.update(len(rows))

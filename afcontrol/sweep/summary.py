@@ -1,7 +1,9 @@
 """Summary of a sweep's results table: per-controller statistics and error-vs-parameter plots.
 
-Per controller: runs, failures (diverged or error), and over the successful
-runs the median and worst (largest) of the windowed RMS tracking error
+Per controller: runs, failures (diverged or error), flagged runs (completed
+but saturated or not tracking: the ``flags`` column, decided by
+:func:`afcontrol.metrics.compute_metrics`), and over the completed runs
+(flagged ones included, their count beside) the median and worst (largest) of the windowed RMS tracking error
 (``rms_error_window``: RMS over the window's samples and the joints, rad), of
 the windowed max |e| and of the chattering (mean |Δτ| per control step and
 joint, N·m). Plots: for each numeric parameter varied over two values or more
@@ -20,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from afcontrol.metrics import COMPLETED, DIVERGED, NOT_TRACKING, SATURATED
+
 #: Metrics summarized per controller: (column, unit).
 SUMMARY_METRICS = (("rms_error_window", "rad"), ("max_error_window", "rad"), ("chattering", "N·m/step"))
 #: Parameter columns never plotted on an axis.
@@ -27,22 +31,28 @@ NOT_AXES = ("draw", "seed", "member")
 
 
 def summarize(rows) -> dict:
-    """``{controller: {"runs", "ok", "failed", "diverged", "errors", <metric>: {"median", "worst"}}}``."""
+    """Per controller: ``{"runs", "ok", "flagged", "saturated", "not_tracking", "failed", "diverged", "errors",
+    <metric>: {"median", "worst"}}``; ``ok`` counts the completed runs without flags, the metrics are over
+    every completed run."""
     out: dict = {}
     for r in rows:
         c = str(r.get("controller") or "unknown")
-        s = out.setdefault(c, {"runs": 0, "ok": 0, "failed": 0, "diverged": 0, "errors": 0, "_v": {}})
+        s = out.setdefault(c, {"runs": 0, "ok": 0, "flagged": 0, "saturated": 0, "not_tracking": 0, "failed": 0,
+                               "diverged": 0, "errors": 0, "_v": {}})
         s["runs"] += 1
         status = r.get("status")
-        if status == "ok":
-            s["ok"] += 1
+        if status == COMPLETED:
+            flags = [f.strip() for f in str(r.get("flags") or "").split(",") if f.strip()]
+            s["flagged" if flags else "ok"] += 1
+            s["saturated"] += SATURATED in flags
+            s["not_tracking"] += NOT_TRACKING in flags
             for name, _ in SUMMARY_METRICS:
                 x = r.get(name)
                 if isinstance(x, (int, float)) and math.isfinite(x):
                     s["_v"].setdefault(name, []).append(float(x))
         else:
             s["failed"] += 1
-            s["diverged" if status == "diverged" else "errors"] += 1
+            s["diverged" if status == DIVERGED else "errors"] += 1
     for s in out.values():
         values = s.pop("_v")
         for name, _ in SUMMARY_METRICS:
@@ -52,14 +62,15 @@ def summarize(rows) -> dict:
 
 
 def summary_markdown(summary: dict, title: str = "") -> str:
-    """A Markdown table, one line per controller."""
-    head = ["controller", "runs", "failed"]
+    """A Markdown table, one line per controller; the metric columns are over the completed runs only."""
+    head = ["controller", "runs", "failed", "flagged"]
     for name, unit in SUMMARY_METRICS:
         head += [f"median {name} ({unit})", f"worst {name} ({unit})"]
     lines = ([f"# {title}", ""] if title else []) + ["| " + " | ".join(head) + " |",
                                                      "|" + "|".join([":---"] + ["---:"] * (len(head) - 1)) + "|"]
     for c, s in summary.items():
-        cells = [c, str(s["runs"]), f"{s['failed']} ({s['diverged']} diverged, {s['errors']} errors)"]
+        cells = [c, str(s["runs"]), f"{s['failed']} ({s['diverged']} diverged, {s['errors']} errors)",
+                 f"{s['flagged']} ({s['saturated']} saturated, {s['not_tracking']} not tracking)"]
         for name, _ in SUMMARY_METRICS:
             cells += [_fmt(s[name]["median"]), _fmt(s[name]["worst"])]
         lines.append("| " + " | ".join(cells) + " |")
@@ -92,9 +103,9 @@ def plot_error_vs(rows, column: str, path, metric: str = "rms_error_window") -> 
         xs = sorted({r[column] for r in sel})
         med, q25, q75, q10, q90, fails = [], [], [], [], [], 0
         for x in xs:
-            ys = [r[metric] for r in sel if r[column] == x and r.get("status") == "ok"
+            ys = [r[metric] for r in sel if r[column] == x and r.get("status") == COMPLETED
                   and isinstance(r.get(metric), (int, float))]
-            fails += sum(1 for r in sel if r[column] == x and r.get("status") != "ok")
+            fails += sum(1 for r in sel if r[column] == x and r.get("status") != COMPLETED)
             if ys:
                 qs = np.quantile(ys, [0.5, 0.25, 0.75, 0.1, 0.9])
             else:

@@ -27,7 +27,7 @@ from afcontrol.sweep.worker import AGGREGATES, RUN_FIELDS
 #: Leading columns of every table.
 ID_COLUMNS = ("run_id", "member")
 #: Columns that always hold text (never parsed as numbers).
-TEXT_COLUMNS = ("run_id", "status", "error", "controller", "robot", "worker")
+TEXT_COLUMNS = ("run_id", "status", "flags", "error", "controller", "robot", "worker")
 
 
 def table_columns(param_columns, n_joints: int) -> list[str]:

@@ -4,7 +4,10 @@
 and Dask): it takes payloads (:func:`payload`) and returns one row per
 member. It never raises for a member's own failure: a build error (bad
 parameters) or a diverged run becomes a row with ``status`` "error" or
-"diverged" and the message in ``error``.
+"diverged" and the message in ``error``. A finished run's ``status`` is
+"completed" and its ``flags`` ("saturated", "not tracking", comma-separated,
+or empty) come from :func:`afcontrol.metrics.compute_metrics`, which decides
+both; a diverged row has no metrics.
 
 Metric columns: for every per-joint metric of :mod:`afcontrol.metrics`
 (``ARRAY_FIELDS``) the row has one aggregate over the joints and the value
@@ -21,15 +24,17 @@ from __future__ import annotations
 import math
 import os
 import socket
+import sys
 import time
 
 #: How each per-joint metric is aggregated over the joints.
 AGGREGATES = {"rms_error": "rms", "max_error": "max", "rms_error_window": "rms", "max_error_window": "max",
               "iae": "sum", "rms_torque": "rms", "peak_torque": "max", "chattering": "mean",
-              "total_variation": "sum", "r2_window": "min"}
+              "total_variation": "sum", "r2_window": "min", "saturated_fraction": "max",
+              "peak_applied_torque": "max"}
 
 #: Row fields a worker fills (besides the metrics), in table order.
-RUN_FIELDS = ("status", "error", "controller", "robot", "n_joints", "control_steps", "sim_steps", "wall_time",
+RUN_FIELDS = ("status", "flags", "error", "controller", "robot", "n_joints", "control_steps", "sim_steps", "wall_time",
               "worker")
 
 
@@ -100,18 +105,22 @@ def _run_batched(payloads, setups, rows) -> None:
 
 
 def result_row(p, setup, result, wall: float) -> dict:
-    """The row of a finished run: status, sizes, and the metrics (empty for a diverged run)."""
-    from afcontrol.metrics import ARRAY_FIELDS, compute_metrics
+    """The row of a finished run: status and flags (from the metrics), sizes, and the metrics (none if diverged)."""
+    from afcontrol.metrics import COMPLETED, DIVERGED, compute_metrics
 
     steps = int(result.metadata.get("timing", {}).get("control_steps_done", result.t.size))
     row = _base_row(p, setup, wall)
     row.update(control_steps=steps, sim_steps=steps * setup.timing.substeps)
-    if not result.success:
-        row.update(status="diverged", error=result.message)
+    if result.t.size == 0:
+        row.update(status=DIVERGED, error=result.message)
         return row
-    m = compute_metrics(result, window=p["window"]).to_dict()
-    row["status"] = "ok"
-    for name in ARRAY_FIELDS:
+    metrics = compute_metrics(result, window=p["window"])
+    row.update(status=metrics.status, flags=", ".join(metrics.flags))
+    if metrics.status != COMPLETED:
+        row["error"] = result.message
+        return row
+    m = metrics.to_dict()
+    for name in AGGREGATES:
         values = m.get(name)
         row[name] = _aggregate(values, AGGREGATES[name])
         row[name + "[]"] = values
@@ -119,7 +128,7 @@ def result_row(p, setup, result, wall: float) -> dict:
 
 
 def _base_row(p, setup=None, wall=math.nan) -> dict:
-    row = {"run_id": p["run_id"], "status": "error", "error": "", "wall_time": wall,
+    row = {"run_id": p["run_id"], "status": "error", "flags": "", "error": "", "wall_time": wall,
            "worker": f"{socket.gethostname()}:{os.getpid()}", "control_steps": 0, "sim_steps": 0}
     if setup is not None:
         row.update(controller=setup.controller.name, robot=setup.robot.name, n_joints=setup.robot.nv)
@@ -155,15 +164,19 @@ def _aggregate(values, how: str):
     return math.fsum(xs) / len(xs)
 
 
-def warm_up(p: dict | None = None, ready=None) -> None:
+def warm_up(p: dict | None = None, ready=None, parent=None) -> None:
     """Prepare a fresh worker: import the simulation stack and, given a payload, simulate two control steps of it.
 
     numba loads its cached kernels at their first call; doing that here keeps
     it out of the first real run (and out of throughput figures). Errors are
     ignored: the member itself will report them. ``ready``: a queue that
-    receives this process's pid when done.
+    receives this process's pid when done. ``parent``: the read end of a pipe
+    whose only write end the sweep's main process holds (:func:`exit_with_parent`).
     """
     import copy
+
+    if parent is not None:
+        exit_with_parent(parent)
 
     if p is not None:
         try:
@@ -177,6 +190,37 @@ def warm_up(p: dict | None = None, ready=None) -> None:
             pass
     if ready is not None:
         ready.put(os.getpid())
+
+
+def exit_with_parent(conn) -> None:
+    """End this worker as soon as the sweep's main process is gone, even if it was killed (SIGKILL).
+
+    A daemon thread blocks reading ``conn`` (a ``multiprocessing`` Connection, read end of a pipe
+    whose only write end the main process holds; nothing is ever sent): when the main process
+    dies, the kernel closes the write end, the read returns EOF and the thread ends the process
+    with ``os._exit`` at once, whatever the worker was computing. The worker's own parent is the
+    forkserver, not the main process, so ``os.getppid()`` would not tell; on Linux
+    ``PR_SET_PDEATHSIG`` additionally kills the worker if the forkserver dies.
+    """
+    import threading
+
+    def wait() -> None:
+        try:
+            while True:
+                conn.recv_bytes()
+        except (EOFError, OSError):
+            pass
+        os._exit(3)
+
+    threading.Thread(target=wait, name="afcontrol-exit-with-parent", daemon=True).start()
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+            import signal
+
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+        except (OSError, AttributeError):
+            pass
 
 
 def idle() -> int:
