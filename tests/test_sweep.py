@@ -382,3 +382,24 @@ name = "orphans"
             pass
         proc.wait()
         log.close()
+
+
+def test_saturated_and_not_tracking_runs_are_flagged_rows_and_counted(tmp_path):
+    body = """
+[grid]
+"plant.torque_limit" = [[1000.0, 1000.0], [5.0, 5.0]]
+[overrides]
+"timing.duration" = 2.0
+"""
+    sweep = load_sweep(_write(tmp_path, "flags", body, scenario="paper_ct_20"))
+    report = run_sweep(sweep, tmp_path / "out", workers=1, progress=False, echo=lambda *a: None)
+    assert (report.ran, report.failed) == (2, 0)
+    rows = {r["plant.torque_limit"][0]: r for r in read_rows(tmp_path / "out" / "results.csv")}
+    assert (rows[1000.0]["status"], rows[1000.0]["flags"]) == ("completed", "")
+    assert (rows[5.0]["status"], rows[5.0]["flags"]) == ("completed", "saturated, not tracking")
+    assert rows[5.0]["peak_applied_torque"] == 5.0 and rows[5.0]["peak_torque"] > 5.0
+    assert 0 < rows[5.0]["saturated_fraction_1"] <= 1 and rows[1000.0]["saturated_fraction"] == 0.0
+    s = report.summary["computed_torque"]
+    assert (s["runs"], s["ok"], s["flagged"], s["saturated"], s["not_tracking"], s["failed"]) == (2, 1, 1, 1, 1, 0)
+    md = (tmp_path / "out" / "summary.md").read_text()
+    assert "| computed_torque | 2 | 0 (0 diverged, 0 errors) | 1 (1 saturated, 1 not tracking) | " in md
