@@ -33,9 +33,12 @@ def main() -> None:
             setup = build(sc, controller=name, params=params)
             res = run_setup(setup, progress=False)
             m = compute_metrics(res)
+            if m.rms_error_window is None:  # diverged: no window numbers
+                print(f"| {arm} | {setup.robot.nv} | {label} | – | – | – | {m.label} |")
+                continue
             rms = np.asarray(m.rms_error_window)
             print(f"| {arm} | {setup.robot.nv} | {label} | {rms.max():.2e} | {rms.mean():.2e} | "
-                  f"{np.mean(m.chattering):.3g} | {'ok' if res.success else 'FAILED'} |")
+                  f"{np.mean(m.chattering):.3g} | {m.label} |")
 
 
 if __name__ == "__main__":

@@ -178,7 +178,7 @@ def run_two_link(p: float, echo=print, duration: float = TWO_LINK_DURATION) -> d
     Windows: :data:`LATE` = [T − 5, T] and :data:`EARLY`.
     """
     from afcontrol.controllers.tuning import frozen_estimate
-    from afcontrol.metrics import compute_metrics, r2_score, window_rms
+    from afcontrol.metrics import COMPLETED, compute_metrics, r2_score, window_rms
 
     late = (duration - 5.0, duration)
     sc = two_link_scenario(p, duration)
@@ -196,10 +196,16 @@ def run_two_link(p: float, echo=print, duration: float = TWO_LINK_DURATION) -> d
         result, snap = _simulate(setup, late[0])
         m = compute_metrics(result, window=late)
         frozen = fd = None
-        nb = {"rms_late": _lst(m.rms_error_window), "rms_early": _lst(window_rms(result, *EARLY)),
-              "chattering": _lst(m.chattering), "success": bool(result.success),
-              "wall_time": float(result.metadata.get("wall_time", float("nan")))}
-        if "fhat" in result.diagnostics:
+        done = m.status == COMPLETED  # a diverged run gets no window numbers (None)
+        none = [None] * m.n
+        nb = {"rms_late": _lst(m.rms_error_window) if done else none,
+              "rms_early": _lst(window_rms(result, *EARLY)) if done else none,
+              "chattering": _lst(m.chattering) if done else none, "success": bool(result.success),
+              "status": m.label, "wall_time": float(result.metadata.get("wall_time", float("nan")))}
+        if not done and "fhat" in result.diagnostics:
+            nb.update({k: none for k in ("r2", "frozen_r2", "r2_f_plus_d", "frozen_r2_f_plus_d", "theta_norm_end",
+                                         "max_abs_fhat_late", "max_abs_f_late")})
+        if done and "fhat" in result.diagnostics:
             mask = (result.t >= late[0] - 1e-9) & (result.t <= late[1] + 1e-9)
             f = np.asarray(result.f)[mask]
             fd = f + _disturbance_acceleration(result, setup.robot, mask)
@@ -215,11 +221,21 @@ def run_two_link(p: float, echo=print, duration: float = TWO_LINK_DURATION) -> d
         runs[label] = Run(label, result, setup.controller, nb, frozen, tuning, fd)
         if echo:
             echo(f"  2-link {100 * p:g} % {label:26s} RMS e [{late[0]:g}, {late[1]:g}] s = "
-                 + ", ".join(f"{x:.2e}" for x in nb["rms_late"]) + f" rad  ({nb['wall_time']:.1f} s)")
-    ct = np.asarray(runs["computed torque"].numbers["chattering"])
+                 + ", ".join("–" if x is None else f"{x:.2e}" for x in nb["rms_late"])
+                 + f" rad, {nb['status']}  ({nb['wall_time']:.1f} s)")
+    ct = runs["computed torque"].numbers["chattering"]
     for r in runs.values():
-        r.numbers["chattering_vs_ct"] = _lst(np.asarray(r.numbers["chattering"]) / ct)
+        r.numbers["chattering_vs_ct"] = _lst(_ratio(r.numbers["chattering"], ct))
     return runs
+
+
+def _ratio(a, b) -> np.ndarray:
+    """a / b elementwise, None entries (a diverged run) as NaN."""
+    def arr(x):
+        return np.array([np.nan if v is None else v for v in np.atleast_1d(x)], dtype=float)
+
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return arr(a) / arr(b)
 
 
 def arm_scenarios(folder: Path = SCENARIO_DIR) -> list[Path]:
@@ -233,7 +249,7 @@ def run_arm(path, echo=print) -> dict | None:
     Numbers: RMS error over the second half [T/2, T], chattering (whole
     run), mean |Δτ| per step over the second half, success.
     """
-    from afcontrol.metrics import compute_metrics
+    from afcontrol.metrics import COMPLETED, compute_metrics
     from afcontrol.scenario import load_scenario
 
     sc = load_scenario(path)
@@ -249,8 +265,12 @@ def run_arm(path, echo=print) -> dict | None:
             setup, tuning = preset_setup(sc, "computed_torque" if label == "computed torque" else "robust", base), None
         result, _ = _simulate(setup, None)
         m = compute_metrics(result, window=(T / 2, T))
-        nb = {"rms_second_half": _lst(m.rms_error_window), "chattering": _lst(m.chattering),
-              "steady_tv": _lst(_steady_tv(result)), "success": bool(result.success), "message": result.message,
+        done = m.status == COMPLETED  # a diverged run gets no window numbers (None)
+        none = [None] * m.n
+        nb = {"rms_second_half": _lst(m.rms_error_window) if done else none,
+              "chattering": _lst(m.chattering) if done else none,
+              "steady_tv": _lst(_steady_tv(result)) if done else none, "success": bool(result.success),
+              "status": m.label, "message": result.message,
               "wall_time": float(result.metadata.get("wall_time", float("nan")))}
         if tuning is not None:
             t = tuning.numbers
@@ -259,12 +279,12 @@ def run_arm(path, echo=print) -> dict | None:
         runs[label] = Run(label, result, setup.controller, nb, None, tuning)
     ct = runs["computed torque"].numbers
     for r in runs.values():
-        r.numbers["chattering_vs_ct"] = _lst(np.asarray(r.numbers["chattering"]) / np.asarray(ct["chattering"]))
-        r.numbers["steady_tv_vs_ct"] = _lst(np.asarray(r.numbers["steady_tv"]) / np.asarray(ct["steady_tv"]))
+        r.numbers["chattering_vs_ct"] = _lst(_ratio(r.numbers["chattering"], ct["chattering"]))
+        r.numbers["steady_tv_vs_ct"] = _lst(_ratio(r.numbers["steady_tv"], ct["steady_tv"]))
     if echo:
-        tu, rb = runs["tuned AFC"].numbers, runs["robust"].numbers
-        echo(f"  {sc.name:12s} tuned RMS e max {max(tu['rms_second_half']):.2e} rad, computed torque "
-             f"{max(ct['rms_second_half']):.2e}, robust {max(rb['rms_second_half']):.2e} "
+        tu, ct, rb = (_Nan(runs[k]).numbers for k in ("tuned AFC", "computed torque", "robust"))
+        echo(f"  {sc.name:12s} tuned RMS e max {_max(tu['rms_second_half']):.2e} rad, computed torque "
+             f"{_max(ct['rms_second_half']):.2e}, robust {_max(rb['rms_second_half']):.2e} "
              f"({sum(r.numbers['wall_time'] for r in runs.values()):.1f} s)")
     return runs
 
@@ -280,6 +300,8 @@ def targets(two_link: dict, arms: dict) -> list[dict]:
         arms: ``{name: {label: Run}}`` from :func:`run_arm`.
     """
     out = []
+    two_link = {p: {k: _Nan(r) for k, r in runs.items()} for p, runs in two_link.items()}
+    arms = {name: {k: _Nan(r) for k, r in runs.items()} for name, runs in arms.items()}
 
     def add(tid, text, passed, measured):
         out.append({"id": tid, "target": text, "measured": measured, "passed": bool(passed)})
@@ -316,16 +338,31 @@ def targets(two_link: dict, arms: dict) -> list[dict]:
         tu, ct, rb = (runs[k].numbers for k in ARM_RUNS)
         better = all(a < min(b, c) for a, b, c in zip(tu["rms_second_half"], ct["rms_second_half"],
                                                        rb["rms_second_half"]))
-        ratio = max(a / min(b, c) for a, b, c in zip(tu["rms_second_half"], ct["rms_second_half"],
+        ratio = _max(a / min(b, c) for a, b, c in zip(tu["rms_second_half"], ct["rms_second_half"],
                                                      rb["rms_second_half"]))
         add(f"arm_{name}_better", f"{name}: tuned RMS e below computed torque's and robust's on every joint",
-            better, f"largest tuned / best-other ratio {ratio:.3g}; tuned max {max(tu['rms_second_half']):.2e} rad")
-        calm = tu["success"] and max(tu["steady_tv_vs_ct"]) <= OSCILLATION_FACTOR
+            better, f"largest tuned / best-other ratio {ratio:.3g}; tuned max {_max(tu['rms_second_half']):.2e} rad")
+        calm = tu["success"] and _max(tu["steady_tv_vs_ct"]) <= OSCILLATION_FACTOR
         add(f"arm_{name}_calm", f"{name}: no divergence, no oscillation (second-half mean |dtau| per step <= "
                                 f"{OSCILLATION_FACTOR:g} x computed torque's)",
-            calm, f"{tu['message']}; ratio max {max(tu['steady_tv_vs_ct']):.2f} "
-                  f"(whole-run chattering ratio max {max(tu['chattering_vs_ct']):.2f})")
+            calm, f"{tu['message']}; ratio max {_max(tu['steady_tv_vs_ct']):.2f} "
+                  f"(whole-run chattering ratio max {_max(tu['chattering_vs_ct']):.2f})")
     return out
+
+
+class _Nan:
+    """A Run whose ``numbers`` show None (no value: a diverged run) as NaN, so a target on it fails instead of
+    raising."""
+
+    def __init__(self, run):
+        self.numbers = {k: [math.nan if x is None else x for x in v] if isinstance(v, list) else v
+                        for k, v in run.numbers.items()}
+
+
+def _max(xs) -> float:
+    """The largest value, NaN if any is NaN."""
+    xs = list(xs)
+    return math.nan if any(math.isnan(x) for x in xs) else max(xs)
 
 
 # ------------------------------------------------------------------------------------ the whole part
@@ -392,7 +429,10 @@ def markdown(m: dict, explain: str, wall: float) -> str:
     """The Markdown section: tables, targets, derived numbers."""
 
     def f(a, spec=".2e"):
-        return ", ".join("n/a" if x is None else format(x, spec) for x in a)
+        return ", ".join("–" if x is None else format(x, spec) for x in a)
+
+    def g(x, spec):
+        return "–" if x is None else format(x, spec)
 
     lines = ["Same 2-link cases as the paper (trajectory, disturbance, q(0) = q̇(0) = 0, θ(0) = 0), "
              f"{TWO_LINK_DURATION:g} s at dt = 1 ms. *Tuned AFC*: the preset derived from the scenario "
@@ -404,14 +444,15 @@ def markdown(m: dict, explain: str, wall: float) -> str:
         lines += [f"#### 2-link, {100 * p:g} % error", "",
                   f"| controller | RMS e {list(LATE)} s (rad) | RMS e {list(EARLY)} s (rad) | chattering "
                   "(N·m/step) | × computed torque | R² of f̂ vs f | frozen-θ R² vs f | R² vs f + d | "
-                  "frozen-θ R² vs f + d |",
-                  "|:---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+                  "frozen-θ R² vs f + d | status |",
+                  "|:---|---:|---:|---:|---:|---:|---:|---:|---:|:---|"]
         for label, r in runs.items():
             nb = r.numbers
             lines.append(f"| {label} | {f(nb['rms_late'])} | {f(nb['rms_early'])} | {f(nb['chattering'], '.4g')} | "
                          f"{f(nb['chattering_vs_ct'], '.2f')} | "
                          + " | ".join(f(nb[k], ".3f") if k in nb else "–"
-                                      for k in ("r2", "frozen_r2", "r2_f_plus_d", "frozen_r2_f_plus_d")) + " |")
+                                      for k in ("r2", "frozen_r2", "r2_f_plus_d", "frozen_r2_f_plus_d"))
+                         + f" | {nb['status']} |")
         tu, pa = runs["tuned AFC"].numbers, runs["paper AFC"].numbers
         lines += ["", f"‖θ1‖, ‖θ2‖ at {TWO_LINK_DURATION:g} s: paper {f(pa['theta_norm_end'], '.3g')}, tuned "
                       f"{f(tu['theta_norm_end'], '.3g')}; max |f̂| over {list(LATE)} s: paper "
@@ -420,15 +461,19 @@ def markdown(m: dict, explain: str, wall: float) -> str:
     if m["arms"]:
         lines += ["#### Larger arms (shipped scenarios, 10 s; RMS e over the second half)", "",
                   "| scenario | joint | tuned AFC (rad) | computed torque (rad) | robust (rad) | tuned chattering "
-                  "× CT (whole run) | tuned mean abs Δτ × CT (second half) |",
-                  "|:---|:---|---:|---:|---:|---:|---:|"]
+                  "× CT (whole run) | tuned mean abs Δτ × CT (second half) | status (tuned, CT, robust) |",
+                  "|:---|:---|---:|---:|---:|---:|---:|:---|"]
         for name, runs in m["arms"].items():
             tu, ct, rb = (runs[k].numbers for k in ARM_RUNS)
             joints = runs["tuned AFC"].result.joint_names
             for j, jn in enumerate(joints):
-                lines.append(f"| {name} | {jn} | {tu['rms_second_half'][j]:.2e} | {ct['rms_second_half'][j]:.2e} | "
-                             f"{rb['rms_second_half'][j]:.2e} | {tu['chattering_vs_ct'][j]:.2f} | "
-                             f"{tu['steady_tv_vs_ct'][j]:.2f} |")
+                labels = [x["status"] for x in (tu, ct, rb)]
+                status = "completed" if set(labels) == {"completed"} else \
+                    "; ".join(f"{k}: {v}" for k, v in zip(("tuned", "CT", "robust"), labels))
+                lines.append(f"| {name} | {jn} | {g(tu['rms_second_half'][j], '.2e')} | "
+                             f"{g(ct['rms_second_half'][j], '.2e')} | {g(rb['rms_second_half'][j], '.2e')} | "
+                             f"{g(tu['chattering_vs_ct'][j], '.2f')} | {g(tu['steady_tv_vs_ct'][j], '.2f')} | "
+                             f"{status} |")
         lines.append("")
     lines += ["#### Targets", "", "| target | measured | verdict |", "|:---|:---|:---|"]
     for tg in m["targets"]:

@@ -1,0 +1,44 @@
+"""afcontrol.reproduce.beyond: a run that diverged is marked in its tables and fails its targets (no crash)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+from afcontrol.reproduce.beyond import ARM_RUNS, TWO_LINK_RUNS, markdown, targets
+
+
+def _numbers(rms, status="completed", adaptive=False):
+    nb = {"rms_late": rms, "rms_early": rms, "chattering": [0.1, 0.1] if rms[0] is not None else [None, None],
+          "chattering_vs_ct": [1.0, 1.0] if rms[0] is not None else [None, None], "success": status == "completed",
+          "status": status, "wall_time": 1.0}
+    if adaptive:
+        nb.update({k: ([0.9, 0.9] if rms[0] is not None else [None, None])
+                   for k in ("r2", "frozen_r2", "r2_f_plus_d", "frozen_r2_f_plus_d", "theta_norm_end",
+                             "max_abs_fhat_late", "max_abs_f_late")})
+    return nb
+
+
+def _arm(rms, status="completed"):
+    nb = {"rms_second_half": rms, "chattering": rms, "steady_tv": rms, "chattering_vs_ct": [1.0, 1.0],
+          "steady_tv_vs_ct": [1.0, 1.0], "success": status == "completed", "status": status, "message": status}
+    if rms[0] is None:
+        nb.update(chattering_vs_ct=[None, None], steady_tv_vs_ct=[None, None])
+    return SimpleNamespace(numbers=nb, result=SimpleNamespace(joint_names=("j1", "j2")))
+
+
+def test_a_diverged_run_is_marked_and_fails_its_targets():
+    runs = {label: SimpleNamespace(numbers=_numbers([1e-3, 2e-3], adaptive="AFC" in label)) for label in TWO_LINK_RUNS}
+    runs["tuned AFC"] = SimpleNamespace(numbers=_numbers([None, None], "FAILED (diverged)", adaptive=True))
+    arms = {"arm": {k: _arm([1e-3, 2e-3]) for k in ARM_RUNS}}
+    arms["arm"]["tuned AFC"] = _arm([None, None], "FAILED (diverged)")
+    arms["arm"]["robust"] = _arm([1e-3, 2e-3], "completed, NOT TRACKING")
+    m = {"two_link": {0.5: runs}, "arms": arms}
+    tg = targets(m["two_link"], m["arms"])
+    failed = {t["id"] for t in tg if not t["passed"]}
+    assert {"rms_50", "chattering_50", "frozen_r2_50", "decreasing_50", "adaptation_works_50", "arm_arm_better",
+            "arm_arm_calm"} <= failed
+    text = markdown({**m, "targets": tg}, "explain", 1.0)
+    assert "| tuned AFC | –, – | –, – | –, – | –, – | –, – | –, – | –, – | –, – | FAILED (diverged) |" in text
+    assert "| paper AFC | 1.00e-03, 2.00e-03 |" in text and text.count("| completed |") >= 3
+    assert ("| arm | j1 | – | 1.00e-03 | 1.00e-03 | – | – | tuned: FAILED (diverged); CT: completed; "
+            "robust: completed, NOT TRACKING |") in text
