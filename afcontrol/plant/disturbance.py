@@ -18,6 +18,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from afcontrol.errors import DimensionError, PhysicsError
+from afcontrol.kinds import Key, Kind, Registry
+
+#: Disturbance kinds of ``[[plant.disturbance]]``, by ``kind`` (registered in :mod:`afcontrol.plant`).
+DISTURBANCES = Registry("disturbance")
 
 
 def _vec(x, n: int | None, what: str) -> np.ndarray:
@@ -33,8 +37,11 @@ def _vec(x, n: int | None, what: str) -> np.ndarray:
     return a
 
 
-class Disturbance(ABC):
-    """τ_d(t) on n joints."""
+class Disturbance(Kind, ABC):
+    """τ_d(t) on n joints.
+
+    A scenario kind also declares ``kind`` and ``keys`` (:mod:`afcontrol.kinds`).
+    """
 
     n: int
 
@@ -67,6 +74,10 @@ class Zero(Disturbance):
 class PaperDisturbance(Disturbance):
     """The paper's section 4: τ_d = [0.5 cos t, 0.5 sin t] (N·m), two joints."""
 
+    kind = "paper"
+    keys = {}
+    joints = 2
+
     n: int = 2
 
     def sample(self, times):
@@ -80,6 +91,9 @@ class PaperDisturbance(Disturbance):
 @dataclass(frozen=True)
 class Sinusoidal(Disturbance):
     """τ_d,i = A_i sin(2π f_i t + φ_i) (A in N·m, f in Hz, φ in rad)."""
+
+    kind = "sinusoidal"
+    keys = {"amplitude": Key("per_joint", 0.0), "frequency": Key("per_joint", 0.0), "phase": Key("per_joint", 0.0)}
 
     amplitude: np.ndarray
     frequency: np.ndarray
@@ -109,6 +123,9 @@ class Sinusoidal(Disturbance):
 class Constant(Disturbance):
     """A constant torque (N·m) per joint."""
 
+    kind = "constant"
+    keys = {"value": Key("per_joint", 0.0)}
+
     value: np.ndarray
 
     def __post_init__(self):
@@ -128,6 +145,9 @@ class Constant(Disturbance):
 @dataclass(frozen=True)
 class Step(Disturbance):
     """A torque (N·m) per joint applied from ``t_on`` (s) on."""
+
+    kind = "step"
+    keys = {"value": Key("per_joint", 0.0), "t_on": Key("number", 0.0)}
 
     value: np.ndarray
     t_on: float = 0.0
@@ -163,6 +183,9 @@ class BandLimitedNoise(Disturbance):
         seed: Seed of the generator that draws the frequencies and phases.
         components: Number of cosines K per joint.
     """
+
+    kind = "noise"
+    keys = {"std": Key("per_joint", 0.0), "cutoff": Key("number", 1.0), "seed": Key("seed", None)}
 
     std: np.ndarray
     cutoff: float

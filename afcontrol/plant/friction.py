@@ -7,10 +7,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from afcontrol.errors import DimensionError, PhysicsError
+from afcontrol.kinds import Key, Kind, Registry
+
+#: Friction kinds of ``[plant.friction]``, by ``source`` ("none": no friction).
+FRICTIONS = Registry("friction", none=True)
 
 
 @dataclass(frozen=True)
-class Friction:
+class Friction(Kind):
     """τ_f(q̇) = b ⊙ q̇ + c ⊙ s(q̇), opposing motion.
 
     s(q̇) = sign(q̇) when ``smoothing == 0``, else tanh(q̇ / smoothing).
@@ -19,7 +23,12 @@ class Friction:
         viscous: b, shape (n,), N·m·s/rad, >= 0.
         coulomb: c, shape (n,), N·m, >= 0.
         smoothing: Velocity scale of the tanh (rad/s), >= 0.
+
+    Scenario kind ``source = "params"``: the coefficients as given.
     """
+
+    kind = "params"
+    keys = {"viscous": Key("per_joint", 0.0), "coulomb": Key("per_joint", 0.0), "smoothing": Key("number", 0.0)}
 
     viscous: np.ndarray = field(default_factory=lambda: np.zeros(0))
     coulomb: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -61,3 +70,14 @@ class Friction:
 
     def to_dict(self) -> dict:
         return {"viscous": self.viscous.tolist(), "coulomb": self.coulomb.tolist(), "smoothing": self.smoothing}
+
+
+class UrdfFriction(Kind):
+    """Scenario kind ``source = "urdf"``: :meth:`Friction.from_urdf` with the given smoothing (rad/s)."""
+
+    kind = "urdf"
+    keys = {"smoothing": Key("number", 0.0)}
+
+    @classmethod
+    def from_keys(cls, robot, smoothing: float) -> Friction:
+        return Friction.from_urdf(robot, smoothing)

@@ -1,6 +1,11 @@
 """Parameter errors of the true plant: how it differs from the nominal model.
 
 Every function returns a NEW ``pin.Model``; the nominal model is never touched.
+
+A parameter-error kind of ``[plant.error]`` declares ``kind`` and ``keys``
+(:mod:`afcontrol.kinds`), ``apply(model, rng) -> pin.Model`` and
+``bound() -> (p, reason)``: the relative error bound a designer states, which
+the tuned preset reads (never the draws).
 """
 
 from __future__ import annotations
@@ -11,11 +16,16 @@ import numpy as np
 import pinocchio as pin
 
 from afcontrol.errors import PhysicsError, UnknownNameError
+from afcontrol.kinds import Key, Kind, Registry
 from afcontrol.model.urdf_source import inertia_problem
 
 
+#: Parameter-error kinds of ``[plant.error]``, by ``kind`` ("none": the exact model).
+ERRORS = Registry("parameter error", none=True)
+
+
 @dataclass(frozen=True)
-class ScaleError:
+class ScaleError(Kind):
     """The paper's case: every body's mass and inertia scaled by (1 + p).
 
     This gives exactly M = (1 + p) M0 and h = (1 + p) h0 (gravity included),
@@ -24,6 +34,9 @@ class ScaleError:
     Attributes:
         p: Relative error, > -1 (0.2 for the paper's "20 %").
     """
+
+    kind = "scale"
+    keys = {"p": Key("number", 0.0)}
 
     p: float
 
@@ -43,9 +56,13 @@ class ScaleError:
             out.inertias[i] = pin.Inertia(s * I.mass, I.lever.copy(), s * I.inertia)
         return out
 
+    def bound(self) -> tuple[float, str]:
+        """|p|, and where it comes from."""
+        return abs(float(self.p)), f"p = {float(self.p):g}"
+
 
 @dataclass(frozen=True)
-class RandomError:
+class RandomError(Kind):
     """Seeded random per-body errors, always physically valid.
 
     For each body: mass × (1 + U(−mass, mass)); centre of mass + U(−com, com)
@@ -60,6 +77,9 @@ class RandomError:
         com: Absolute COM offset bound (m), >= 0.
         inertia: Relative bound on the second moments, in [0, 1).
     """
+
+    kind = "random"
+    keys = {"mass": Key("number", 0.2), "com": Key("number", 0.0), "inertia": Key("number", 0.2)}
 
     mass: float = 0.2
     com: float = 0.0
@@ -91,6 +111,11 @@ class RandomError:
             inertia = fm * (np.trace(sigma2) * np.eye(3) - sigma2)
             out.inertias[i] = pin.Inertia(fm * I.mass, lever, 0.5 * (inertia + inertia.T))
         return out
+
+    def bound(self) -> tuple[float, str]:
+        """max(mass, inertia), and where it comes from."""
+        return (max(float(self.mass), float(self.inertia)),
+                f"bound max(mass, inertia) = max({float(self.mass):g}, {float(self.inertia):g})")
 
 
 @dataclass(frozen=True)

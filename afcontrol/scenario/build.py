@@ -11,12 +11,10 @@ from afcontrol.controllers import REGISTRY, Controller
 from afcontrol.errors import AfcontrolError, ConfigError
 from afcontrol.fuzzy import GaussianSets
 from afcontrol.model import RobotModel, load_robot
-from afcontrol.plant import (BandLimitedNoise, Constant, Friction, PaperDisturbance, Payload, Plant, RandomError,
-                             ScaleError, Scaled, Sinusoidal, Step, Sum, Zero)
+from afcontrol.plant import DISTURBANCES, ERRORS, FRICTIONS, Disturbance, Friction, Payload, Plant, Scaled, Sum, Zero
 from afcontrol.scenario.schema import Scenario
 from afcontrol.simulation import Result, Timing, simulate
-from afcontrol.trajectories import (CsvTrajectory, PaperTrajectory, Quintic, Sinusoid, Spline, Trajectory,
-                                    check_limits)
+from afcontrol.trajectories import TRAJECTORIES, Trajectory, check_limits
 
 #: Controller parameters that take membership-set specifications.
 SET_PARAMS = ("q_sets", "qd_sets", "qdd_sets")
@@ -57,68 +55,71 @@ def _vec(value, n: int, origin: str, key: str) -> np.ndarray:
     return a
 
 
+def _value(form: str, value, sc: Scenario, robot: RobotModel, key: str, seed: int | None):
+    """A key's scenario value in the plain form its kind receives (:data:`afcontrol.kinds.FORMS`)."""
+    n, o = robot.nv, sc.origin
+    if form == "per_joint_or_pose":
+        if isinstance(value, str):
+            if value != "pose":
+                raise ConfigError(f"{o}: {key} must be 'pose' or numbers, got {value!r}")
+            return robot.coordinates(robot.q_ref)
+        form = "per_joint"
+    if form == "per_joint":
+        return _vec(value, n, o, key)
+    if form == "number":
+        return float(value)
+    if form == "list":
+        return np.asarray(value, float)
+    if form == "path":
+        return sc.resolve(value)
+    if form == "seed":
+        return int(value) if value is not None else seed
+    return value
+
+
+def make_kind(registry, section, sc: Scenario, robot: RobotModel, key: str, tag: str = "kind", seed=None):
+    """The object of a kinded section: its registered class's ``from_keys`` on the converted values.
+
+    Args:
+        registry: An :class:`afcontrol.kinds.Registry`.
+        section: The checked section (a dataclass with ``tag`` and the kind's keys).
+        key: Dotted name of the section, for messages ("plant.disturbance[0]").
+        seed: Value of a ``"seed"`` key the scenario leaves out.
+    """
+    kind = getattr(section, tag)
+    cls = registry[kind]
+    if cls.joints is not None and robot.nv != cls.joints:
+        raise ConfigError(f"{sc.origin}: {key}.{tag} = {kind!r} needs a {cls.joints}-joint robot, "
+                          f"{robot.name} has {robot.nv}")
+    values = {name: _value(k.form, getattr(section, name), sc, robot, f"{key}.{name}", seed)
+              for name, k in cls.keys.items()}
+    try:
+        return cls.from_keys(robot, **values)
+    except ConfigError as exc:
+        raise ConfigError(f"{sc.origin}: {exc}") from None
+
+
 def build_trajectory(sc: Scenario, robot: RobotModel) -> Trajectory:
     """The reference named by [trajectory]."""
-    tr, n, o = sc.trajectory, robot.nv, sc.origin
-    pose = robot.coordinates(robot.q_ref)
-    if tr.kind == "paper":
-        if n != 2:
-            raise ConfigError(f"{o}: trajectory.kind = 'paper' needs a 2-joint robot, {robot.name} has {n}")
-        return PaperTrajectory()
-    if tr.kind == "sinusoid":
-        offset = pose if tr.offset == "pose" else _vec(tr.offset, n, o, "trajectory.offset")
-        if isinstance(tr.offset, str) and tr.offset != "pose":
-            raise ConfigError(f"{o}: trajectory.offset must be 'pose' or numbers, got {tr.offset!r}")
-        return Sinusoid(_vec(tr.amplitude, n, o, "trajectory.amplitude"), _vec(tr.frequency, n, o, "trajectory.frequency"),
-                        _vec(tr.phase, n, o, "trajectory.phase"), offset)
-    if tr.kind == "quintic":
-        if tr.goal is None:
-            raise ConfigError(f"{o}: trajectory.kind = 'quintic' needs goal (a list of {n} positions)")
-        start = pose if tr.start == "pose" else _vec(tr.start, n, o, "trajectory.start")
-        return Quintic(start, _vec(tr.goal, n, o, "trajectory.goal"), float(tr.duration), float(tr.t_start))
-    if tr.kind == "spline":
-        if tr.times is None or tr.waypoints is None:
-            raise ConfigError(f"{o}: trajectory.kind = 'spline' needs times and waypoints")
-        return Spline(np.asarray(tr.times, float), np.asarray(tr.waypoints, float), degree=tr.degree)
-    if tr.file is None:
-        raise ConfigError(f"{o}: trajectory.kind = 'csv' needs file (a CSV path relative to the scenario)")
-    traj = CsvTrajectory.from_file(sc.resolve(tr.file))
-    if traj.n != n:
-        raise ConfigError(f"{o}: trajectory file {tr.file!r} has {traj.n} joint columns, the robot has {n}")
-    return traj
+    return make_kind(TRAJECTORIES, sc.trajectory, sc, robot, "trajectory")
 
 
-def build_plant(sc: Scenario, robot: RobotModel) -> Plant:
-    """The true plant named by [plant]; random draws come from the scenario's seed."""
+def build_error(sc: Scenario, robot: RobotModel):
+    """The parameter error named by [plant.error] (None for "none"); no draw is made here."""
+    return make_kind(ERRORS, sc.plant.error, sc, robot, "plant.error")
+
+
+def build_friction(sc: Scenario, robot: RobotModel) -> Friction | None:
+    """The friction named by [plant.friction] (None for "none")."""
+    return make_kind(FRICTIONS, sc.plant.friction, sc, robot, "plant.friction", tag="source")
+
+
+def build_disturbance(sc: Scenario, robot: RobotModel) -> Disturbance:
+    """The sum of the [[plant.disturbance]] components, times plant.disturbance_scale (N·m)."""
     p, n, o = sc.plant, robot.nv, sc.origin
-    seeds = np.random.SeedSequence(sc.seed).spawn(2)
-    err = {"none": lambda: None, "scale": lambda: ScaleError(float(p.error.p)),
-           "random": lambda: RandomError(float(p.error.mass), float(p.error.com), float(p.error.inertia))}[p.error.kind]()
-    fr = p.friction
-    if fr.source == "urdf":
-        friction = Friction.from_urdf(robot, fr.smoothing)
-    elif fr.source == "params":
-        friction = Friction(_vec(fr.viscous, n, o, "plant.friction.viscous"), _vec(fr.coulomb, n, o, "plant.friction.coulomb"),
-                            float(fr.smoothing))
-    else:
-        friction = None
-    parts = []
-    for i, d in enumerate(p.disturbance):
-        key = f"plant.disturbance[{i}]"
-        if d.kind == "paper":
-            if n != 2:
-                raise ConfigError(f"{o}: {key}.kind = 'paper' needs a 2-joint robot, {robot.name} has {n}")
-            parts.append(PaperDisturbance())
-        elif d.kind == "sinusoidal":
-            parts.append(Sinusoidal(_vec(d.amplitude, n, o, key + ".amplitude"), _vec(d.frequency, n, o, key + ".frequency"),
-                                    _vec(d.phase, n, o, key + ".phase")))
-        elif d.kind == "constant":
-            parts.append(Constant(_vec(d.value, n, o, key + ".value")))
-        elif d.kind == "step":
-            parts.append(Step(_vec(d.value, n, o, key + ".value"), float(d.t_on)))
-        else:
-            seed = d.seed if d.seed is not None else int(seeds[1].generate_state(1)[0]) + i
-            parts.append(BandLimitedNoise(_vec(d.std, n, o, key + ".std"), float(d.cutoff), seed))
+    noise_seed = int(np.random.SeedSequence(sc.seed).spawn(2)[1].generate_state(1)[0])
+    parts = [make_kind(DISTURBANCES, d, sc, robot, f"plant.disturbance[{i}]", seed=noise_seed + i)
+             for i, d in enumerate(p.disturbance)]
     dist = Zero(n) if not parts else (parts[0] if len(parts) == 1 else Sum(tuple(parts)))
     scale = p.disturbance_scale
     if isinstance(scale, str):
@@ -127,11 +128,20 @@ def build_plant(sc: Scenario, robot: RobotModel) -> Plant:
         dist = Scaled(dist, np.diag(robot.mass_matrix(robot.q_ref)))
     elif not (np.ndim(scale) == 0 and float(scale) == 1.0):
         dist = Scaled(dist, _vec(scale, n, o, "plant.disturbance_scale"))
-    limit = p.torque_limit
+    return dist
+
+
+def build_plant(sc: Scenario, robot: RobotModel) -> Plant:
+    """The true plant named by [plant]; random draws come from the scenario's seed."""
+    p = sc.plant
+    seeds = np.random.SeedSequence(sc.seed).spawn(2)
+    err = build_error(sc, robot)
+    friction = build_friction(sc, robot)
+    dist = build_disturbance(sc, robot)
     payloads = [Payload(pl.link, float(pl.mass), tuple(float(x) for x in pl.offset), float(pl.radius), float(pl.t_on))
                 for pl in p.payload]
-    return Plant(robot, error=err, friction=friction, disturbance=dist, torque_limit=limit, payloads=payloads,
-                 rng=np.random.default_rng(seeds[0]))
+    return Plant(robot, error=err, friction=friction, disturbance=dist, torque_limit=p.torque_limit,
+                 payloads=payloads, rng=np.random.default_rng(seeds[0]))
 
 
 def reference_ranges(trajectory: Trajectory, duration: float, samples: int = 2001):

@@ -21,6 +21,9 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from afcontrol.errors import ConfigError
+from afcontrol.plant import DISTURBANCES, ERRORS, FRICTIONS
+from afcontrol.scenario.sections import KindedSection
+from afcontrol.trajectories import TRAJECTORIES
 
 Number = Union[int, float]
 NumberOrList = Union[int, float, list]
@@ -37,40 +40,17 @@ class RobotSection:
     package_dirs: list = field(default_factory=list)
 
 
-@dataclass(frozen=True)
-class ErrorSection:
-    """[plant.error]: kind = "none" | "scale" (p) | "random" (mass, com, inertia)."""
+#: Sections whose keys are chosen by their kind (the kinds and their keys: :mod:`afcontrol.kinds`).
+ERROR = KindedSection("plant.error", ERRORS, default="none")
+FRICTION = KindedSection("plant.friction", FRICTIONS, tag="source", default="none")
+DISTURBANCE = KindedSection("plant.disturbance", DISTURBANCES)
+TRAJECTORY = KindedSection("trajectory", TRAJECTORIES, default="paper", common=(("check_limits", bool, True),))
 
-    kind: Literal["none", "scale", "random"] = "none"
-    p: Number = 0.0
-    mass: Number = 0.2
-    com: Number = 0.0
-    inertia: Number = 0.2
-
-
-@dataclass(frozen=True)
-class FrictionSection:
-    """[plant.friction]: from = "params" | "urdf"; viscous, coulomb (scalar or per joint); smoothing (rad/s)."""
-
-    source: Literal["params", "urdf", "none"] = "none"
-    viscous: NumberOrList = 0.0
-    coulomb: NumberOrList = 0.0
-    smoothing: Number = 0.0
-
-
-@dataclass(frozen=True)
-class DisturbanceSection:
-    """[[plant.disturbance]]: kind = "paper" | "sinusoidal" | "constant" | "step" | "noise"."""
-
-    kind: Literal["paper", "sinusoidal", "constant", "step", "noise"]
-    amplitude: NumberOrList = 0.0
-    frequency: NumberOrList = 0.0
-    phase: NumberOrList = 0.0
-    value: NumberOrList = 0.0
-    t_on: Number = 0.0
-    std: NumberOrList = 0.0
-    cutoff: Number = 1.0
-    seed: Optional[int] = None
+#: Every key of these sections over the kinds registered at import (for documentation).
+ErrorSection = ERROR.union_class("ErrorSection")
+FrictionSection = FRICTION.union_class("FrictionSection")
+DisturbanceSection = DISTURBANCE.union_class("DisturbanceSection")
+TrajectorySection = TRAJECTORY.union_class("TrajectorySection")
 
 
 @dataclass(frozen=True)
@@ -88,9 +68,9 @@ class PayloadSection:
 class PlantSection:
     """[plant]: how the true robot differs from the nominal model."""
 
-    error: ErrorSection = field(default_factory=ErrorSection)
-    friction: FrictionSection = field(default_factory=FrictionSection)
-    disturbance: list = field(default_factory=list)  # of DisturbanceSection
+    error: Any = field(default_factory=ERROR.default_section, metadata={"kinds": ERROR})
+    friction: Any = field(default_factory=FRICTION.default_section, metadata={"kinds": FRICTION})
+    disturbance: list = field(default_factory=list)  # of DISTURBANCE sections
     disturbance_scale: Union[str, int, float, list] = 1.0  # "inertia" = diag M0(q_ref)
     torque_limit: Union[str, list, None] = None  # "urdf" or per-joint N·m
     payload: list = field(default_factory=list)  # of PayloadSection
@@ -109,26 +89,6 @@ class ControllerSection:
     name: str = "adaptive_fuzzy"
     params: dict = field(default_factory=dict)
     baselines: dict = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class TrajectorySection:
-    """[trajectory]: kind = "paper" | "sinusoid" | "quintic" | "spline" | "csv"."""
-
-    kind: Literal["paper", "sinusoid", "quintic", "spline", "csv"] = "paper"
-    amplitude: NumberOrList = 0.0
-    frequency: NumberOrList = 0.0
-    phase: NumberOrList = 0.0
-    offset: Union[str, int, float, list] = "pose"
-    start: Union[str, list] = "pose"
-    goal: Optional[list] = None
-    duration: Number = 1.0
-    t_start: Number = 0.0
-    times: Optional[list] = None
-    waypoints: Optional[list] = None
-    degree: int = 3
-    file: Optional[str] = None
-    check_limits: bool = True
 
 
 @dataclass(frozen=True)
@@ -169,7 +129,7 @@ class Scenario:
     seed: int = 0
     plant: PlantSection = field(default_factory=PlantSection)
     controller: ControllerSection = field(default_factory=ControllerSection)
-    trajectory: TrajectorySection = field(default_factory=TrajectorySection)
+    trajectory: Any = field(default_factory=TRAJECTORY.default_section, metadata={"kinds": TRAJECTORY})
     initial: InitialSection = field(default_factory=InitialSection)
     timing: TimingSection = field(default_factory=TimingSection)
     outputs: OutputsSection = field(default_factory=OutputsSection)
@@ -195,7 +155,7 @@ class Scenario:
         return self.path or "<scenario>"
 
 
-_SECTION_LISTS = {("plant", "disturbance"): DisturbanceSection, ("plant", "payload"): PayloadSection}
+_SECTION_LISTS = {("plant", "disturbance"): DISTURBANCE, ("plant", "payload"): PayloadSection}
 
 
 def load_scenario(path, overrides: dict | None = None) -> Scenario:
@@ -326,6 +286,11 @@ def _build(cls, data: dict, origin: str, prefix: str, skip=()) -> dict:
                 raise ConfigError(f"{origin}: {key} must be a table or a list of tables ([[{key}]])")
             out[f.name] = tuple(_make(sub_cls, v, origin, f"{key}[{i}].") for i, v in enumerate(value))
             continue
+        if "kinds" in f.metadata:
+            if not isinstance(value, dict):
+                raise ConfigError(f"{origin}: {key} must be a table, got {_describe(value)}")
+            out[f.name] = _make(f.metadata["kinds"], value, origin, key + ".")
+            continue
         if dataclasses.is_dataclass(tp):
             if not isinstance(value, dict):
                 raise ConfigError(f"{origin}: {key} must be a table, got {_describe(value)}")
@@ -339,6 +304,31 @@ def _build(cls, data: dict, origin: str, prefix: str, skip=()) -> dict:
 
 
 def _make(cls, data, origin, prefix):
+    if isinstance(cls, KindedSection):
+        return _make_kinded(cls, data, origin, prefix)
+    return cls(**_build(cls, data, origin, prefix))
+
+
+def _make_kinded(spec: KindedSection, data: dict, origin: str, prefix: str):
+    """A section checked against the keys of the kind it names; another kind's key is refused."""
+    tag = spec.tag
+    if tag not in data and spec.default is None:
+        raise ConfigError(f"{origin}: missing required key {prefix + tag!r} (one of {', '.join(map(repr, spec.registry))})")
+    kind = data.get(tag, spec.default)
+    if not (isinstance(kind, str) and kind in spec.registry):
+        raise ConfigError(f"{origin}: {prefix}{tag} must be one of {', '.join(map(repr, spec.registry))}, "
+                          f"got {_describe(kind)}")
+    cls = spec.section_class(kind)
+    allowed = [f.name for f in dataclasses.fields(cls)]
+    for key in data:
+        if key in allowed:
+            continue
+        owners = spec.owners(key)
+        if not owners:
+            raise ConfigError(f"{origin}: unknown key {prefix + key!r}; allowed keys in [{prefix[:-1]}]: "
+                              f"{', '.join(spec.all_keys())}")
+        raise ConfigError(f"{origin}: {prefix}{key} is a key of {tag} = {' or '.join(map(repr, owners))}, not of "
+                          f"{tag} = {kind!r}; allowed keys with {tag} = {kind!r}: {', '.join(allowed)}")
     return cls(**_build(cls, data, origin, prefix))
 
 

@@ -12,10 +12,13 @@ Kinds:
     :class:`Spline`: rest-to-rest spline through timed waypoints.
     :class:`CsvTrajectory`: a :class:`Spline` through the rows of a CSV file.
 
+Each kind declares its scenario ``kind`` and ``keys`` and is registered in
+:data:`TRAJECTORIES` below, one line each (:mod:`afcontrol.kinds`).
+
 :func:`check_limits` checks a reference against position and velocity limits.
 """
 
-from afcontrol.trajectories.base import Trajectory, TrajectoryPoint, TrajectorySamples
+from afcontrol.trajectories.base import TRAJECTORIES, Trajectory, TrajectoryPoint, TrajectorySamples
 from afcontrol.trajectories.checks import check_limits
 from afcontrol.trajectories.csv_trajectory import CsvTrajectory
 from afcontrol.trajectories.paper import PaperTrajectory
@@ -23,7 +26,14 @@ from afcontrol.trajectories.quintic import Quintic
 from afcontrol.trajectories.sinusoid import Sinusoid
 from afcontrol.trajectories.spline import Spline
 
+TRAJECTORIES.add(PaperTrajectory)
+TRAJECTORIES.add(Sinusoid)
+TRAJECTORIES.add(Quintic)
+TRAJECTORIES.add(Spline)
+TRAJECTORIES.add(CsvTrajectory)
+
 __all__ = [
+    "TRAJECTORIES",
     "CsvTrajectory",
     "PaperTrajectory",
     "Quintic",

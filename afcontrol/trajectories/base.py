@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from afcontrol.errors import DimensionError, TrajectoryError
+from afcontrol.kinds import Kind, Registry
 from afcontrol.trajectories._validation import FloatArray, as_float_array
 
 
@@ -47,12 +48,17 @@ class TrajectorySamples(NamedTuple):
     ad: FloatArray
 
 
-class Trajectory(ABC):
+#: Trajectory kinds of ``[trajectory]``, by ``kind`` (registered in :mod:`afcontrol.trajectories`).
+TRAJECTORIES = Registry("trajectory")
+
+
+class Trajectory(Kind, ABC):
     """A reference q_d(t), q̇_d(t), q̈_d(t) for n joints.
 
     Subclasses set :attr:`n` in their constructor, validate every parameter
     there, and implement :meth:`evaluate_into`, :meth:`to_dict` and
-    ``__repr__``. Parameters are stored as read-only arrays: a trajectory does
+    ``__repr__``. A scenario kind also declares ``kind`` and ``keys``
+    (:mod:`afcontrol.kinds`). Parameters are stored as read-only arrays: a trajectory does
     not change after construction.
 
     Attributes:

@@ -12,7 +12,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from afcontrol.errors import TrajectoryError
+from afcontrol.errors import ConfigError, TrajectoryError
+from afcontrol.kinds import Key
 from afcontrol.trajectories._validation import as_joint_names
 from afcontrol.trajectories.spline import Spline
 
@@ -49,6 +50,17 @@ class CsvTrajectory(Spline):
         TrajectoryError: If a value is not finite or the times do not increase.
         ConfigError: If a joint name is empty or repeated.
     """
+
+    kind = "csv"
+    keys = {"file": Key("path")}
+
+    @classmethod
+    def from_keys(cls, robot, file: Path) -> "CsvTrajectory":
+        """The CSV ``file`` (already resolved against the scenario's folder), checked against the robot's joint count."""
+        traj = cls.from_file(file)
+        if traj.n != robot.nv:
+            raise ConfigError(f"trajectory file {str(file)!r} has {traj.n} joint columns, the robot has {robot.nv}")
+        return traj
 
     def __init__(
         self,

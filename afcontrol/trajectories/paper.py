@@ -17,6 +17,10 @@ class PaperTrajectory(Sinusoid):
     angular frequency 2π f evaluates to exactly 1.0 in floating point.
     """
 
+    kind = "paper"
+    keys = {}
+    joints = 2
+
     def __init__(self) -> None:
         super().__init__(amplitude=[1.0, 2.0], frequency=1.0 / (2.0 * np.pi))
 

@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from afcontrol.errors import DimensionError, TrajectoryError
+from afcontrol.kinds import Key
 from afcontrol.trajectories._validation import FloatArray, as_scalar, as_vector, fmt_vector, frozen
 from afcontrol.trajectories.base import Trajectory
 
@@ -35,6 +36,14 @@ class Quintic(Trajectory):
         TrajectoryError: If a value is not finite or ``duration`` is not
             positive, e.g. ``"Quintic: duration must be positive, got -1.0"``.
     """
+
+    kind = "quintic"
+    keys = {"start": Key("per_joint_or_pose", "pose"), "goal": Key("per_joint"), "duration": Key("number", 1.0),
+            "t_start": Key("number", 0.0)}
+
+    @classmethod
+    def from_keys(cls, robot, start, goal, duration, t_start) -> "Quintic":
+        return cls(start, goal, duration, t_start)
 
     def __init__(
         self, q_start: ArrayLike, q_goal: ArrayLike, duration: float, t_start: float = 0.0

@@ -10,6 +10,7 @@ from numba import njit
 from numpy.typing import ArrayLike
 
 from afcontrol.errors import DimensionError
+from afcontrol.kinds import Key
 from afcontrol.trajectories._validation import (
     FloatArray,
     as_float_array,
@@ -61,6 +62,10 @@ class Sinusoid(Trajectory):
         TrajectoryError: If an argument is not finite.
         ConfigError: If ``n`` is not a positive integer.
     """
+
+    kind = "sinusoid"
+    keys = {"amplitude": Key("per_joint", 0.0), "frequency": Key("per_joint", 0.0), "phase": Key("per_joint", 0.0),
+            "offset": Key("per_joint_or_pose", "pose")}
 
     def __init__(
         self,

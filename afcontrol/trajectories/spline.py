@@ -10,6 +10,7 @@ from numpy.typing import ArrayLike
 from scipy.interpolate import CubicSpline, make_interp_spline
 
 from afcontrol.errors import ConfigError, DimensionError
+from afcontrol.kinds import Key
 from afcontrol.trajectories._validation import (
     FloatArray,
     as_float_array,
@@ -103,6 +104,13 @@ class Spline(Trajectory):
             strictly increase.
         ConfigError: If ``degree`` is neither 3 nor 5.
     """
+
+    kind = "spline"
+    keys = {"times": Key("list"), "waypoints": Key("list"), "degree": Key("integer", 3)}
+
+    @classmethod
+    def from_keys(cls, robot, times, waypoints, degree) -> "Spline":
+        return cls(times, waypoints, degree=degree)
 
     def __init__(self, times: ArrayLike, waypoints: ArrayLike, *, degree: int = 3) -> None:
         owner = type(self).__name__
