@@ -25,6 +25,7 @@ from afcontrol.metrics import window_rms
 from afcontrol.reproduce.beyond import _base_setup, two_link_scenario, tuned_setup
 from afcontrol.scenario import load_scenario, run_scenario
 from afcontrol.scenario.build import run_setup
+from afcontrol.scenario.design import scenario_tuning, tuning_inputs
 from afcontrol.simulation import Result
 
 from conftest import raises_exactly
@@ -50,8 +51,8 @@ def _finite(x) -> bool:
 def test_tuned_settings_are_reproducible_finite_and_consistent(path):
     sc = load_scenario(path)
     base = _base_setup(sc)
-    a = tuned_params(sc, base.robot, base.trajectory, base.timing)
-    b = tuned_params(sc, base.robot, base.trajectory, base.timing)
+    a = scenario_tuning(sc, base.robot, base.trajectory, base.timing)
+    b = scenario_tuning(sc, base.robot, base.trajectory, base.timing)
     assert a.to_dict() == b.to_dict()
     np.testing.assert_array_equal(a.params["Q"], b.params["Q"])
     for key in ("q_sets", "qd_sets", "qdd_sets"):
@@ -81,13 +82,14 @@ def test_unknown_tuning_option_is_rejected():
     base = _base_setup(sc)
     allowed = ", ".join(sorted(DEFAULTS)) + ", layout"
     with raises_exactly(ConfigError, f"tuned_params: unknown option 'gain'; allowed: {allowed}"):
-        tuned_params(sc, base.robot, base.trajectory, base.timing, gain=2.0)
+        scenario_tuning(sc, base.robot, base.trajectory, base.timing, gain=2.0)
 
 
 def test_tuned_preset_through_presets_module():
     sc = two_link_scenario(0.5, duration=1.0)
     base = _base_setup(sc)
-    params = preset_params("tuned", "adaptive_fuzzy", sc, base.robot, base.trajectory, base.timing)
+    params = preset_params("tuned", "adaptive_fuzzy", base.robot, base.trajectory, base.timing,
+                           **tuning_inputs(sc, base.robot))
     assert params["switching"] == "sat" and params["qdd_source"] == "reference" and params["qd_source"] == "reference"
     assert all(isinstance(s, GaussianSets) for s in params["q_sets"])
 
@@ -227,14 +229,13 @@ def test_tuned_preset_with_design_bounds_other_than_the_truth(p_true, p_design):
 
 
 def test_tuning_reads_bounds_not_the_random_draws():
-    from afcontrol.controllers.tuning import tuned_params
     from afcontrol.scenario import build, load_scenario
 
     def numbers(seed):
         sc = load_scenario(REPO / "scripts" / "scenarios" / "panda.toml",
                            overrides={"seed": seed, "plant.error": {"kind": "random", "mass": 0.3, "inertia": 0.3}})
         s = build(sc)
-        return tuned_params(sc, s.robot, s.trajectory, s.timing).to_dict()["numbers"]
+        return scenario_tuning(sc, s.robot, s.trajectory, s.timing).to_dict()["numbers"]
 
     assert numbers(1) == numbers(2)
 

@@ -190,10 +190,8 @@ def cmd_run(args) -> int:
         callback, every = viewer, max(1, int(round(1.0 / (args.fps * setup.timing.dt_control))))
     try:
         print(f"running {sc.name}: {setup.robot.name} ({setup.robot.nv} joints), {setup.controller!r}")
-        if _is_tuned(sc, setup):
-            from afcontrol.controllers.tuning import tuned_params
-
-            print(tuned_params(sc, setup.robot, setup.trajectory, setup.timing).explain())
+        if setup.tuning is not None:  # the settings the controller was made from, as they run
+            print(setup.tuning.explain())
         result = run_setup(setup, callback=callback, callback_every=every)
         with OutputDir(out_dir) as out:
             md = write_run(result, out, plots=not args.no_plots and sc.outputs.plots, csv=args.csv or sc.outputs.csv,
@@ -221,13 +219,6 @@ def cmd_run(args) -> int:
         if server is not None:
             server.stop()
     return 0 if result.success else 1
-
-
-def _is_tuned(sc, setup) -> bool:
-    from afcontrol.scenario.build import controller_params
-
-    return setup.controller.name == "adaptive_fuzzy" and \
-        controller_params(sc, setup.controller.name).get("preset") == "tuned"
 
 
 def _wait_for_ctrl_c(server) -> None:

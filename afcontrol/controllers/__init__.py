@@ -5,31 +5,57 @@
 
 from __future__ import annotations
 
+import inspect
+
 from afcontrol.controllers.adaptive_fuzzy import AdaptiveFuzzyController
 from afcontrol.controllers.base import Controller
 from afcontrol.controllers.computed_torque import ComputedTorque
 from afcontrol.controllers.pd import PDGravity
 from afcontrol.controllers.robust import RobustController
+from afcontrol.controllers.tuning import DESIGN_KEYS
 from afcontrol.errors import ConfigError
+
+#: Keys of a scenario's [controller.params] that are not constructor keywords: the preset and its design bounds.
+SCENARIO_KEYS = ("preset",) + DESIGN_KEYS
 
 #: Registry name -> controller class.
 REGISTRY: dict[str, type[Controller]] = {c.name: c for c in (
     AdaptiveFuzzyController, RobustController, ComputedTorque, PDGravity)}
 
 
-def make_controller(name: str, robot, dt: float, **params) -> Controller:
-    """Build a registered controller; unknown names or parameters raise with the allowed ones."""
+def parameter_names(cls: type[Controller]) -> list[str]:
+    """The constructor keywords of a controller class (robot and dt excepted), in order."""
+    return [p for p in inspect.signature(cls.__init__).parameters if p not in ("self", "robot", "dt")]
+
+
+def controller_class(name: str) -> type[Controller]:
+    """The registered class of ``name``; an unknown name raises with the registered ones."""
     cls = REGISTRY.get(name)
     if cls is None:
         raise ConfigError(f"unknown controller {name!r}; choose from {', '.join(sorted(REGISTRY))}")
-    import inspect
+    return cls
 
-    allowed = [p for p in inspect.signature(cls.__init__).parameters if p not in ("self", "robot", "dt")]
-    unknown = sorted(set(params) - set(allowed))
+
+def unknown_parameters(name: str, params, scenario: bool = False) -> tuple[list[str], list[str]]:
+    """THE check of controller parameters: (unknown keys, sorted; the constructor keywords).
+
+    ``scenario=True`` checks ``[controller.params]`` as scenarios and sweeps give
+    it: ``preset`` and the tuned preset's design bounds (``DESIGN_KEYS``) are
+    allowed too, since they are resolved before the controller is made.
+    ``make_controller`` checks constructor keywords only.
+    """
+    allowed = parameter_names(controller_class(name))
+    extra = set(SCENARIO_KEYS) if scenario else set()
+    return sorted(set(params) - set(allowed) - extra), allowed
+
+
+def make_controller(name: str, robot, dt: float, **params) -> Controller:
+    """Build a registered controller; unknown names or parameters raise with the allowed ones."""
+    unknown, allowed = unknown_parameters(name, params)
     if unknown:
         raise TypeError(f"{name}: unknown parameter(s) {', '.join(unknown)}; allowed: {', '.join(allowed)}")
-    return cls(robot, dt, **params)
+    return REGISTRY[name](robot, dt, **params)
 
 
-__all__ = ["REGISTRY", "AdaptiveFuzzyController", "ComputedTorque", "Controller", "PDGravity", "RobustController",
+__all__ = ["REGISTRY", "SCENARIO_KEYS", "controller_class", "parameter_names", "unknown_parameters", "AdaptiveFuzzyController", "ComputedTorque", "Controller", "PDGravity", "RobustController",
            "make_controller"]

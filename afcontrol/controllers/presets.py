@@ -1,4 +1,8 @@
-"""Named parameter presets of the controllers (``[controller.params] preset = "..."``)."""
+"""Named parameter presets of the controllers (``[controller.params] preset = "..."``).
+
+Presets take plain values: reading a scenario's bounds for the tuned preset is
+:mod:`afcontrol.scenario.design`'s job.
+"""
 
 from __future__ import annotations
 
@@ -12,26 +16,34 @@ PAPER = {
     "computed_torque": {"alpha": 100.0, "beta": 100.0},
 }
 
+#: The presets.
+PRESETS = ("paper", "tuned")
 
-def preset_params(preset: str, controller: str, scenario, robot, trajectory, timing, design=None) -> dict:
-    """Keyword parameters of a preset for a controller on a scenario.
 
-    ``"paper"``: the paper's numbers. ``"tuned"`` (adaptive fuzzy only): settings
-    derived from the scenario (see :mod:`afcontrol.controllers.tuning`).
+def preset_settings(preset: str, controller: str, robot, trajectory, timing, **tuning):
+    """Keyword parameters of a preset for a controller, and the tuned preset's :class:`Tuning` (else None).
+
+    ``"paper"``: the paper's numbers (layout per_joint beyond 2 joints). ``"tuned"``
+    (adaptive fuzzy only): :func:`~afcontrol.controllers.tuning.tuned_params` of
+    the robot, reference, timing and the keywords ``tuning`` (gains and bounds).
     """
-    if design and preset != "tuned":
-        raise ConfigError(f"{', '.join(sorted(design))}: design bounds belong to preset 'tuned', not {preset!r}")
     if preset == "paper":
         if controller not in PAPER:
             raise ConfigError(f"preset 'paper' exists for {', '.join(PAPER)}, not {controller!r}")
         params = dict(PAPER[controller])
         if controller == "adaptive_fuzzy" and robot.nv > 2:
             params["layout"] = "per_joint"
-        return params
+        return params, None
     if preset == "tuned":
         if controller != "adaptive_fuzzy":
             raise ConfigError(f"preset 'tuned' exists for adaptive_fuzzy only, not {controller!r}")
         from afcontrol.controllers.tuning import tuned_params
 
-        return tuned_params(scenario, robot, trajectory, timing, design=design).params
+        tuned = tuned_params(robot, trajectory, timing, **tuning)
+        return tuned.params, tuned
     raise ConfigError(f"unknown preset {preset!r}; choose from 'paper', 'tuned'")
+
+
+def preset_params(preset: str, controller: str, robot, trajectory, timing, **tuning) -> dict:
+    """The keyword parameters of :func:`preset_settings`."""
+    return preset_settings(preset, controller, robot, trajectory, timing, **tuning)[0]

@@ -77,6 +77,7 @@ import numpy as np
 
 from afcontrol.errors import ConfigError
 from afcontrol.fuzzy import GaussianSets, RuleBase
+from afcontrol.fuzzy.rulebase import DEFAULT_MAX_RULES
 
 #: Parameter-error bound used when the scenario's plant has none.
 DEFAULT_ERROR_BOUND = 0.2
@@ -160,21 +161,6 @@ def _design_vec(value, n: int, what: str) -> np.ndarray:
     return a
 
 
-def error_bound(scenario) -> tuple[float, str]:
-    """The parameter-error bound p of a scenario, and where it came from.
-
-    ``scale`` → |p|; ``random`` → max(mass, inertia) bound; ``none`` →
-    :data:`DEFAULT_ERROR_BOUND`.
-    """
-    err = scenario.plant.error
-    if err.kind == "scale":
-        return abs(float(err.p)), f"plant.error: scale, p = {float(err.p):g}"
-    if err.kind == "random":
-        return max(float(err.mass), float(err.inertia)), (f"plant.error: random, bound max(mass, inertia) = "
-                                                         f"max({float(err.mass):g}, {float(err.inertia):g})")
-    return DEFAULT_ERROR_BOUND, f"plant.error: none, default bound {DEFAULT_ERROR_BOUND:g}"
-
-
 def _spread_sets(lo, hi, lim_lo, lim_hi, floor: float, margin: float, levels: int) -> list[GaussianSets]:
     span = np.maximum(hi - lo, floor)
     mid = 0.5 * (lo + hi)
@@ -218,29 +204,162 @@ def _loop_matrices(alpha, beta, lam, g, eta_phi, gamma, dt):
     return A, Ad
 
 
-def tuned_params(scenario, robot, trajectory, timing, design: dict | None = None, **options) -> Tuning:
-    """Derive the tuned preset of the adaptive fuzzy controller from a scenario.
+class _Reference:
+    """The reference sampled at ``samples`` times over [0, T]: ts (K,), qd, vd, ad (K, n)."""
+
+    def __init__(self, trajectory, duration: float, samples: int):
+        self.ts = np.linspace(0.0, duration, samples)
+        ref = trajectory.sample(self.ts)
+        self.qd, self.vd, self.ad = ref.qd, ref.vd, ref.ad
+
+
+def _checked_options(options: dict) -> tuple[dict, str | None]:
+    unknown = sorted(set(options) - set(DEFAULTS) - {"layout"})
+    if unknown:
+        raise ConfigError(f"tuned_params: unknown option {unknown[0]!r}; allowed: "
+                          f"{', '.join(sorted(DEFAULTS))}, layout")
+    return {**DEFAULTS, **{k: v for k, v in options.items() if k != "layout"}}, options.get("layout")
+
+
+def _checked_error_bound(p) -> float:
+    try:
+        p = float(p)
+    except (TypeError, ValueError):
+        p = math.nan
+    if not (math.isfinite(p) and p >= 0.0):
+        raise ConfigError(f"tuned preset: error_bound must be a number >= 0, got {p!r}")
+    return p
+
+
+def surface_rate(alpha, beta, p: float, dt: float, surface_rate: float, lambda_ratio: float) -> np.ndarray:
+    """Step 1: λ, the fast root of s² + α s + β (α/2 if complex), capped at surface_rate/dt and
+    lambda_ratio·α/(1 + p); 1/s, (n,)."""
+    disc = alpha**2 - 4.0 * beta
+    root = np.where(disc >= 0, 0.5 * (alpha + np.sqrt(np.maximum(disc, 0.0))), 0.5 * alpha)
+    return np.minimum(np.minimum(root, surface_rate / dt), lambda_ratio * alpha / (1.0 + p))
+
+
+def uncertainty_bounds(robot, ref: _Reference, p: float, disturbance=None, disturbance_bound=None, friction=None,
+                       friction_bound=None):
+    """Step 2a: estimates of max |f|, max |d| and max |f + d| along the reference, rad/s², each (n,).
+
+    f ≈ −p (q̈_d + M0⁻¹ h0(q_d, q̇_d)) − M0⁻¹ τ_f(q̇_d)/(1 − min(p, 1/2)) and
+    d = M0⁻¹ τ_d(t) (eq. 7). τ_d is ``disturbance.sample(ts)`` (N·m), or its
+    bound ``disturbance_bound`` = |M0⁻¹τ_d| per joint (rad/s², added to max |f|);
+    τ_f is ``friction.torque(q̇_d)`` (N·m), or ``friction_bound`` · sign(q̇_d).
+    Neither: no disturbance, no friction.
+    """
+    n = robot.nv
+    qd, vd, ad = ref.qd, ref.vd, ref.ad
+    taud = None if disturbance is None else disturbance.sample(ref.ts)
+    fric_bound = None if friction_bound is None else _design_vec(friction_bound, n, "friction_bound")
+    pf = min(p, 0.5)
+    f_est = np.zeros_like(qd)
+    d_est = np.zeros_like(qd)
+    for k in range(qd.shape[0]):
+        qk = robot.configuration(qd[k])
+        Minv = np.linalg.inv(robot.mass_matrix(qk))
+        if fric_bound is not None:
+            tau_f = fric_bound * np.sign(vd[k])
+        elif friction is not None:
+            tau_f = friction.torque(vd[k])
+        else:
+            tau_f = np.zeros(n)
+        f_est[k] = -p * (ad[k] + Minv @ robot.bias(qk, vd[k])) - Minv @ tau_f / (1.0 - pf)
+        if taud is not None:
+            d_est[k] = Minv @ taud[k]
+    f_max = np.abs(f_est).max(axis=0)
+    if taud is None:
+        d_max = np.zeros(n) if disturbance_bound is None else _design_vec(disturbance_bound, n, "disturbance_bound")
+        fd_max = f_max + d_max
+    else:
+        d_max = np.abs(d_est).max(axis=0)
+        fd_max = np.abs(f_est + d_est).max(axis=0)
+    return f_max, d_max, fd_max
+
+
+def switching_gains(fd_max, alpha, lam, dt: float, margin: float, loop_rate: float):
+    """Step 2b: k_sl = margin · max |f + d| (rad/s²), K = loop_rate/dt and g = K − (α − λ) (1/s)."""
+    k_sl = margin * np.maximum(fd_max, 1e-3)
+    K = loop_rate / dt
+    g = np.maximum(K - (alpha - lam), 0.1 * K)
+    return k_sl, K, g
+
+
+def universes(robot, ref: _Reference, range_margin: float, levels: int):
+    """Step 4: the sets of q, q̇_d (with 0) and q̈_d over the reference's range, within the joint limits."""
+    n = robot.nv
+    vlim = np.where(np.isfinite(robot.velocity_limit) & (robot.velocity_limit > 0), robot.velocity_limit, np.inf)
+    q_sets, wrapped = _position_sets(robot, ref.qd, range_margin, levels)
+    qd_sets = _spread_sets(np.minimum(ref.vd.min(0), 0.0), np.maximum(ref.vd.max(0), 0.0), -vlim, vlim, 0.1,
+                           range_margin, levels)
+    qdd_sets = _spread_sets(ref.ad.min(0), ref.ad.max(0), np.full(n, -np.inf), np.full(n, np.inf), 0.1,
+                            range_margin, levels)
+    return q_sets, wrapped, qd_sets, qdd_sets
+
+
+def basis_power(n: int, layout: str, q_sets, qd_sets, qdd_sets, ref: _Reference, max_rules: int):
+    """Step 3a: Φ = ‖F1‖² + ‖F2‖² per output along the reference, (K, n), and the two rule bases."""
+    rules1 = RuleBase(n, layout, q_sets + qd_sets, max_rules=max_rules)
+    rules2 = RuleBase(n, layout, q_sets + qdd_sets, max_rules=max_rules)
+    qd, vd, ad = ref.qd, ref.vd, ref.ad
+    phi = np.zeros((qd.shape[0], n))
+    F1, F2 = rules1.zeros_basis(), rules2.zeros_basis()
+    s1, s2 = rules1.make_scratch(), rules2.make_scratch()
+    for k in range(qd.shape[0]):
+        rules1.basis_into(np.concatenate([qd[k], vd[k]]), F1, s1)
+        rules2.basis_into(np.concatenate([qd[k], ad[k]]), F2, s2)
+        sq = (F1**2).sum(axis=1) + (F2**2).sum(axis=1)
+        phi[k] = sq[0] if layout == "full" else sq
+    return phi, rules1, rules2
+
+
+def adaptation_gains(phi_mean, alpha, lam, adapt_ratio: float):
+    """Step 3b: ω = adapt_ratio·α (at most λ), one η = max ω²/Φ, c_i = ω_i²/(η Φ_i) ≤ 1, ηcΦ."""
+    omega = np.minimum(adapt_ratio * alpha, lam)
+    eta = float(np.max(omega**2 / phi_mean))
+    c = np.minimum(omega**2 / (eta * phi_mean), 1.0)  # per-joint scale of δ: η c_i Φ_i = ω_i² with one η
+    return omega, eta, c, eta * c * phi_mean
+
+
+def loop_check(alpha, beta, lam, g, eta_phi, p: float, dt: float):
+    """Real parts of the continuous poles (γ = 1) and the worst discrete spectral radius over
+    γ = 1/(1 + p), 1, 1/(1 − min(p, 1/2)), per joint."""
+    gammas = (1.0 / (1.0 + p), 1.0, 1.0 / (1.0 - min(p, 0.5)))
+    poles, radius = [], []
+    for i in range(alpha.shape[0]):
+        A, _ = _loop_matrices(alpha[i], beta[i], lam[i], g[i], eta_phi[i], 1.0, dt)
+        poles.append(sorted(np.linalg.eigvals(A).real.tolist()))
+        radius.append(max(float(np.abs(np.linalg.eigvals(_loop_matrices(alpha[i], beta[i], lam[i], g[i],
+                                                                         eta_phi[i], gm, dt)[1])).max())
+                          for gm in gammas))
+    return poles, radius
+
+
+def tuned_params(robot, trajectory, timing, *, alpha=100.0, beta=100.0, error_bound: float = DEFAULT_ERROR_BOUND,
+                 error_source: str = "", disturbance=None, disturbance_bound=None, friction=None,
+                 friction_bound=None, max_rules: int = DEFAULT_MAX_RULES, **options) -> Tuning:
+    """Derive the tuned preset of the adaptive fuzzy controller from plain values.
 
     Only the nominal model, the reference and BOUNDS of the uncertainty are
-    read: by default the scenario's statement of it (the error bound p of
-    [plant.error], the friction coefficients of [plant.friction] and the
-    disturbance signal of [plant.disturbance]) — the numbers a designer states
-    as bounds, as the paper picks d0 and ρ — never the perturbed plant's
-    parameters (random draws, payloads). ``design`` replaces any of them with
-    the designer's own bounds.
+    read — the numbers a designer states as bounds, as the paper picks d0 and
+    ρ — never the perturbed plant's parameters (random draws, payloads).
+    Reading them from a scenario is :func:`afcontrol.scenario.design.scenario_tuning`.
 
     Args:
-        scenario: The :class:`~afcontrol.scenario.Scenario`; its
-            ``controller.params`` alpha, beta are used (default 100).
         robot: Nominal :class:`~afcontrol.model.RobotModel`.
         trajectory: The reference (n = robot.nv).
         timing: :class:`~afcontrol.simulation.Timing` (dt_control, duration).
-        design: Design bounds instead of the scenario's: ``error_bound`` (p, ≥ 0),
-            ``disturbance_bound`` (|M0⁻¹τ_d| per joint, rad/s², scalar or (n,)),
-            ``friction_bound`` (|τ_f| per joint, N·m, scalar or (n,)).
-        **options: Overrides of :data:`DEFAULTS` (levels, margin,
-            range_margin, adapt_ratio, loop_rate, surface_rate, samples) and
-            ``layout`` ("full" or "per_joint").
+        alpha, beta: PD gains of eq. (9), scalar, (n,) or diagonal (n, n) (default 100).
+        error_bound: p, the relative bound of the parameter error (≥ 0); ``error_source`` says where it came from.
+        disturbance: τ_d(t) as an object with ``sample(times) -> (K, n)`` N·m, or None.
+        disturbance_bound: Instead, |M0⁻¹τ_d| per joint, rad/s² (scalar or (n,)).
+        friction: τ_f(q̇) as an object with ``torque(v) -> (n,)`` N·m, or None.
+        friction_bound: Instead, |τ_f| per joint, N·m (scalar or (n,)).
+        max_rules: Largest rule base accepted (:class:`~afcontrol.fuzzy.RuleBase`).
+        **options: Overrides of :data:`DEFAULTS` (levels, margin, range_margin, adapt_ratio,
+            loop_rate, surface_rate, lambda_ratio, samples) and ``layout`` ("full" or "per_joint";
+            default full for n <= 2): the settings are derived for that layout.
 
     Returns:
         A :class:`Tuning`.
@@ -248,113 +367,35 @@ def tuned_params(scenario, robot, trajectory, timing, design: dict | None = None
     Raises:
         ConfigError: Unknown option, or α, β that are not positive diagonal gains.
     """
-    from afcontrol.scenario.build import build_plant
-
-    unknown = sorted(set(options) - set(DEFAULTS) - {"layout"})
-    if unknown:
-        raise ConfigError(f"tuned_params: unknown option {unknown[0]!r}; allowed: "
-                          f"{', '.join(sorted(DEFAULTS))}, layout")
-    o = {**DEFAULTS, **{k: v for k, v in options.items() if k != "layout"}}
+    o, layout = _checked_options(options)
     n = robot.nv
     dt = float(timing.dt_control)
-    T = float(timing.duration)
-    cp = scenario.controller.params
-    alpha = _per_joint(cp.get("alpha", 100.0), n, "alpha")
-    beta = _per_joint(cp.get("beta", 100.0), n, "beta")
-    layout = options.get("layout") or ("full" if n <= 2 else "per_joint")
+    alpha = _per_joint(alpha, n, "alpha")
+    beta = _per_joint(beta, n, "beta")
+    layout = layout or ("full" if n <= 2 else "per_joint")
     levels = int(o["levels"])
-    samples = int(o["samples"])
+    p = _checked_error_bound(error_bound)
 
-    # 1. surface δ = c (ė + λ e)
-    disc = alpha**2 - 4.0 * beta
-    root = np.where(disc >= 0, 0.5 * (alpha + np.sqrt(np.maximum(disc, 0.0))), 0.5 * alpha)
-    design = dict(design or {})
-    bad = sorted(set(design) - set(DESIGN_KEYS))
-    if bad:
-        raise ConfigError(f"tuned preset: unknown design bound {bad[0]!r}; allowed: {', '.join(DESIGN_KEYS)}")
-    if "error_bound" in design:
-        p = float(design["error_bound"])
-        if not (np.isfinite(p) and 0.0 <= p < 1.0):
-            raise ConfigError(f"tuned preset: error_bound must be in [0, 1), got {design['error_bound']!r}")
-        p_source = f"design bound error_bound = {p:g}"
-    else:
-        p, p_source = error_bound(scenario)
-    lam = np.minimum(np.minimum(root, o["surface_rate"] / dt), o["lambda_ratio"] * alpha / (1.0 + p))
-
-    # the reference, sampled
-    ts = np.linspace(0.0, T, samples)
-    ref = trajectory.sample(ts)
-    qd, vd, ad = ref.qd, ref.vd, ref.ad
-
-    # 2. bounds of f and d along the reference, switching gain and boundary layer
-    described = None
-    if "disturbance_bound" not in design or "friction_bound" not in design:
-        described = build_plant(scenario, robot)  # the scenario's stated τ_d(t) and friction coefficients
-    taud = described.disturbance.sample(ts) if "disturbance_bound" not in design else None
-    fric_bound = None if "friction_bound" not in design else _design_vec(design["friction_bound"], n, "friction_bound")
-    pf = min(p, 0.5)
-    f_est = np.zeros_like(qd)
-    d_est = np.zeros_like(qd)
-    for k in range(samples):
-        qk = robot.configuration(qd[k])
-        Minv = np.linalg.inv(robot.mass_matrix(qk))
-        tau_f = described.friction.torque(vd[k]) if fric_bound is None else fric_bound * np.sign(vd[k])
-        f_est[k] = -p * (ad[k] + Minv @ robot.bias(qk, vd[k])) - Minv @ tau_f / (1.0 - pf)
-        if taud is not None:
-            d_est[k] = Minv @ taud[k]
-    f_max = np.abs(f_est).max(axis=0)
-    if taud is None:
-        d_max = _design_vec(design["disturbance_bound"], n, "disturbance_bound")
-        fd_max = f_max + d_max
-    else:
-        d_max = np.abs(d_est).max(axis=0)
-        fd_max = np.abs(f_est + d_est).max(axis=0)
-    k_sl = o["margin"] * np.maximum(fd_max, 1e-3)
-    K = o["loop_rate"] / dt
-    g = np.maximum(K - (alpha - lam), 0.1 * K)
-
-    # 4. universes
-    vlim = np.where(np.isfinite(robot.velocity_limit) & (robot.velocity_limit > 0), robot.velocity_limit, np.inf)
-    rm = o["range_margin"]
-    q_sets, wrapped = _position_sets(robot, qd, rm, levels)
-    qd_sets = _spread_sets(np.minimum(vd.min(0), 0.0), np.maximum(vd.max(0), 0.0), -vlim, vlim, 0.1, rm, levels)
-    qdd_sets = _spread_sets(ad.min(0), ad.max(0), np.full(n, -np.inf), np.full(n, np.inf), 0.1, rm, levels)
-
-    # 3. adaptation gain from Φ = ‖F1‖² + ‖F2‖² along the reference
-    rules1 = RuleBase(n, layout, q_sets + qd_sets)
-    rules2 = RuleBase(n, layout, q_sets + qdd_sets)
-    phi = np.zeros((samples, n))
-    F1, F2 = rules1.zeros_basis(), rules2.zeros_basis()
-    s1, s2 = rules1.make_scratch(), rules2.make_scratch()
-    for k in range(samples):
-        rules1.basis_into(np.concatenate([qd[k], vd[k]]), F1, s1)
-        rules2.basis_into(np.concatenate([qd[k], ad[k]]), F2, s2)
-        sq = (F1**2).sum(axis=1) + (F2**2).sum(axis=1)
-        phi[k] = sq[0] if layout == "full" else sq
+    lam = surface_rate(alpha, beta, p, dt, o["surface_rate"], o["lambda_ratio"])
+    ref = _Reference(trajectory, float(timing.duration), int(o["samples"]))
+    f_max, d_max, fd_max = uncertainty_bounds(robot, ref, p, disturbance, disturbance_bound, friction, friction_bound)
+    k_sl, K, g = switching_gains(fd_max, alpha, lam, dt, o["margin"], o["loop_rate"])
+    q_sets, wrapped, qd_sets, qdd_sets = universes(robot, ref, o["range_margin"], levels)
+    phi, rules1, rules2 = basis_power(n, layout, q_sets, qd_sets, qdd_sets, ref, max_rules)
     phi_mean = phi.mean(axis=0)
-    omega = np.minimum(o["adapt_ratio"] * alpha, lam)
-    eta = float(np.max(omega**2 / phi_mean))
-    c = np.minimum(omega**2 / (eta * phi_mean), 1.0)  # per-joint scale of δ: η c_i Φ_i = ω_i² with one η
-    eta_phi = eta * c * phi_mean
+    omega, eta, c, eta_phi = adaptation_gains(phi_mean, alpha, lam, o["adapt_ratio"])
     Q = np.zeros((2 * n, 2 * n))
     Q[:n, :n] = np.diag(2.0 * c * lam * beta)
     Q[n:, n:] = np.diag(2.0 * c * (alpha - lam))
     mu = c * k_sl / g
-
-    # check: the linearized loop, continuous poles and discrete spectral radius
-    gammas = (1.0 / (1.0 + p), 1.0, 1.0 / (1.0 - pf))
-    poles, radius = [], []
-    for i in range(n):
-        A, _ = _loop_matrices(alpha[i], beta[i], lam[i], g[i], eta_phi[i], 1.0, dt)
-        poles.append(sorted(np.linalg.eigvals(A).real.tolist()))
-        radius.append(max(float(np.abs(np.linalg.eigvals(_loop_matrices(alpha[i], beta[i], lam[i], g[i],
-                                                                         eta_phi[i], gm, dt)[1])).max())
-                          for gm in gammas))
+    poles, radius = loop_check(alpha, beta, lam, g, eta_phi, p, dt)
 
     params = {"alpha": alpha.tolist(), "beta": beta.tolist(), "Q": Q, "sigma1": 0.0, "sigma2": 0.0,
               "d0": float(d_max.max()), "k_sl": k_sl, "eta1": eta, "eta2": eta, "layout": layout,
               "q_sets": q_sets, "qd_sets": qd_sets, "qdd_sets": qdd_sets, "switching": "sat", "mu": mu,
               "qdd_source": "reference", "qd_source": "reference"}
+    if max_rules != DEFAULT_MAX_RULES:
+        params["max_rules"] = max_rules
 
     def universe(sets):
         return [[float(s.centres[0]), float(s.centres[-1]), float(s.widths[0])] for s in sets]
@@ -373,7 +414,12 @@ def tuned_params(scenario, robot, trajectory, timing, design: dict | None = None
         "eta_phi_lambda": (eta_phi * lam).tolist(),
         "loop_poles": poles, "discrete_spectral_radius": radius,
     }
-    reasons = {
+    return Tuning(params=params, numbers=numbers, reasons=_reasons(o, error_source or f"error_bound = {p:g}"))
+
+
+def _reasons(o: dict, p_source: str) -> dict:
+    rm = o["range_margin"]
+    return {
         "alpha": "scenario's controller.params.alpha (default 100), per joint",
         "beta": "scenario's controller.params.beta (default 100), per joint",
         "dt": "control period, s",
@@ -408,7 +454,6 @@ def tuned_params(scenario, robot, trajectory, timing, design: dict | None = None
         "discrete_spectral_radius": "of its zero-order-hold discretization at dt, worst of plant gains "
                                     "1/(1+p), 1, 1/(1-p) (< 1: stable)",
     }
-    return Tuning(params=params, numbers=numbers, reasons=reasons)
 
 
 # ------------------------------------------------------------------------------------ has θ learned f?

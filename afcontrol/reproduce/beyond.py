@@ -99,7 +99,7 @@ def tuned_setup(scenario, base=None, **overrides):
     The robot, plant, reference, timing and initial state come from the
     scenario (or from ``base``, a :class:`~afcontrol.scenario.build.Setup` of
     it, whose robot is reused and whose plant is rebuilt); the controller is
-    built from :func:`~afcontrol.controllers.tuning.tuned_params` (α, β from
+    built from :func:`~afcontrol.scenario.design.scenario_tuning` (α, β from
     the scenario's ``controller.params``), with ``overrides`` (constructor
     keywords, e.g. ``adapt=False``) on top.
 
@@ -107,10 +107,10 @@ def tuned_setup(scenario, base=None, **overrides):
         (:class:`~afcontrol.scenario.build.Setup`, :class:`~afcontrol.controllers.tuning.Tuning`).
     """
     from afcontrol.controllers import AdaptiveFuzzyController
-    from afcontrol.controllers.tuning import tuned_params
+    from afcontrol.scenario.design import scenario_tuning
 
     base = _base_setup(scenario) if base is None else base
-    tuning = tuned_params(scenario, base.robot, base.trajectory, base.timing)
+    tuning = scenario_tuning(scenario, base.robot, base.trajectory, base.timing)
     ctrl = AdaptiveFuzzyController(base.robot, base.timing.dt_control, **{**tuning.params, **overrides})
     return _with_controller(scenario, base, ctrl), tuning
 

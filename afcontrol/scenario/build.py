@@ -2,19 +2,22 @@
 
 from __future__ import annotations
 
-import inspect
 from dataclasses import dataclass
 
 import numpy as np
 
-from afcontrol.controllers import REGISTRY, Controller
+from afcontrol.controllers import REGISTRY, Controller, unknown_parameters
+from afcontrol.controllers.presets import PAPER, preset_settings
+from afcontrol.controllers.tuning import DESIGN_KEYS, Tuning
 from afcontrol.errors import AfcontrolError, ConfigError
 from afcontrol.fuzzy import GaussianSets
 from afcontrol.model import RobotModel, load_robot
-from afcontrol.plant import DISTURBANCES, ERRORS, FRICTIONS, Disturbance, Friction, Payload, Plant, Scaled, Sum, Zero
+from afcontrol.plant import Plant
+from afcontrol.scenario.design import tuning_inputs
+from afcontrol.scenario.parts import build_plant, build_trajectory, joint_vector
 from afcontrol.scenario.schema import Scenario
 from afcontrol.simulation import Result, Timing, simulate
-from afcontrol.trajectories import TRAJECTORIES, Trajectory, check_limits
+from afcontrol.trajectories import Trajectory, check_limits
 
 #: Controller parameters that take membership-set specifications.
 SET_PARAMS = ("q_sets", "qd_sets", "qdd_sets")
@@ -33,6 +36,7 @@ class Setup:
     q0: np.ndarray
     v0: np.ndarray
     integrator: str
+    tuning: Tuning | None = None  # the tuned preset's derivation, when the controller was made from it
 
 
 def build_robot(sc: Scenario) -> RobotModel:
@@ -43,105 +47,6 @@ def build_robot(sc: Scenario) -> RobotModel:
         src = str(sc.resolve(src))
     return load_robot(src, joints=r.joints, locked=r.locked, pose=r.pose,
                       package_dirs=[str(sc.resolve(d)) for d in r.package_dirs])
-
-
-def _vec(value, n: int, origin: str, key: str) -> np.ndarray:
-    a = np.atleast_1d(np.asarray(value, dtype=float))
-    if a.shape == (1,):
-        a = np.full(n, a[0])
-    if a.shape != (n,):
-        raise ConfigError(f"{origin}: {key} must be a number or a list of {n} numbers (one per joint), "
-                          f"got {a.shape[0]} values")
-    return a
-
-
-def _value(form: str, value, sc: Scenario, robot: RobotModel, key: str, seed: int | None):
-    """A key's scenario value in the plain form its kind receives (:data:`afcontrol.kinds.FORMS`)."""
-    n, o = robot.nv, sc.origin
-    if form == "per_joint_or_pose":
-        if isinstance(value, str):
-            if value != "pose":
-                raise ConfigError(f"{o}: {key} must be 'pose' or numbers, got {value!r}")
-            return robot.coordinates(robot.q_ref)
-        form = "per_joint"
-    if form == "per_joint":
-        return _vec(value, n, o, key)
-    if form == "number":
-        return float(value)
-    if form == "list":
-        return np.asarray(value, float)
-    if form == "path":
-        return sc.resolve(value)
-    if form == "seed":
-        return int(value) if value is not None else seed
-    return value
-
-
-def make_kind(registry, section, sc: Scenario, robot: RobotModel, key: str, tag: str = "kind", seed=None):
-    """The object of a kinded section: its registered class's ``from_keys`` on the converted values.
-
-    Args:
-        registry: An :class:`afcontrol.kinds.Registry`.
-        section: The checked section (a dataclass with ``tag`` and the kind's keys).
-        key: Dotted name of the section, for messages ("plant.disturbance[0]").
-        seed: Value of a ``"seed"`` key the scenario leaves out.
-    """
-    kind = getattr(section, tag)
-    cls = registry[kind]
-    if cls.joints is not None and robot.nv != cls.joints:
-        raise ConfigError(f"{sc.origin}: {key}.{tag} = {kind!r} needs a {cls.joints}-joint robot, "
-                          f"{robot.name} has {robot.nv}")
-    values = {name: _value(k.form, getattr(section, name), sc, robot, f"{key}.{name}", seed)
-              for name, k in cls.keys.items()}
-    try:
-        return cls.from_keys(robot, **values)
-    except ConfigError as exc:
-        raise ConfigError(f"{sc.origin}: {exc}") from None
-
-
-def build_trajectory(sc: Scenario, robot: RobotModel) -> Trajectory:
-    """The reference named by [trajectory]."""
-    return make_kind(TRAJECTORIES, sc.trajectory, sc, robot, "trajectory")
-
-
-def build_error(sc: Scenario, robot: RobotModel):
-    """The parameter error named by [plant.error] (None for "none"); no draw is made here."""
-    return make_kind(ERRORS, sc.plant.error, sc, robot, "plant.error")
-
-
-def build_friction(sc: Scenario, robot: RobotModel) -> Friction | None:
-    """The friction named by [plant.friction] (None for "none")."""
-    return make_kind(FRICTIONS, sc.plant.friction, sc, robot, "plant.friction", tag="source")
-
-
-def build_disturbance(sc: Scenario, robot: RobotModel) -> Disturbance:
-    """The sum of the [[plant.disturbance]] components, times plant.disturbance_scale (N·m)."""
-    p, n, o = sc.plant, robot.nv, sc.origin
-    noise_seed = int(np.random.SeedSequence(sc.seed).spawn(2)[1].generate_state(1)[0])
-    parts = [make_kind(DISTURBANCES, d, sc, robot, f"plant.disturbance[{i}]", seed=noise_seed + i)
-             for i, d in enumerate(p.disturbance)]
-    dist = Zero(n) if not parts else (parts[0] if len(parts) == 1 else Sum(tuple(parts)))
-    scale = p.disturbance_scale
-    if isinstance(scale, str):
-        if scale != "inertia":
-            raise ConfigError(f"{o}: plant.disturbance_scale must be 'inertia', a number or a list, got {scale!r}")
-        dist = Scaled(dist, np.diag(robot.mass_matrix(robot.q_ref)))
-    elif not (np.ndim(scale) == 0 and float(scale) == 1.0):
-        dist = Scaled(dist, _vec(scale, n, o, "plant.disturbance_scale"))
-    return dist
-
-
-def build_plant(sc: Scenario, robot: RobotModel) -> Plant:
-    """The true plant named by [plant]; random draws come from the scenario's seed."""
-    p = sc.plant
-    seeds = np.random.SeedSequence(sc.seed).spawn(2)
-    err = build_error(sc, robot)
-    friction = build_friction(sc, robot)
-    dist = build_disturbance(sc, robot)
-    payloads = [Payload(pl.link, float(pl.mass), tuple(float(x) for x in pl.offset), float(pl.radius), float(pl.t_on))
-                for pl in p.payload]
-    return Plant(robot, error=err, friction=friction, disturbance=dist, torque_limit=p.torque_limit,
-                 payloads=payloads, rng=np.random.default_rng(seeds[0]))
 
 
 def reference_ranges(trajectory: Trajectory, duration: float, samples: int = 2001):
@@ -196,8 +101,6 @@ def controller_params(sc: Scenario, name: str) -> dict:
         return dict(c.params)
     if name in c.baselines:
         return dict(c.baselines[name])
-    from afcontrol.controllers.presets import PAPER
-
     out = {"preset": "paper"} if name in PAPER else {}
     if name in PAPER:
         out.update({k: c.params[k] for k in SHARED_GAINS if k in c.params})
@@ -207,25 +110,36 @@ def controller_params(sc: Scenario, name: str) -> dict:
 def build_controller(sc: Scenario, robot: RobotModel, trajectory: Trajectory, timing: Timing,
                      name: str | None = None, params: dict | None = None) -> Controller:
     """The controller named by [controller] (or ``name``/``params`` overrides)."""
+    return controller_and_tuning(sc, robot, trajectory, timing, name, params)[0]
+
+
+def controller_and_tuning(sc: Scenario, robot: RobotModel, trajectory: Trajectory, timing: Timing,
+                          name: str | None = None, params: dict | None = None):
+    """The controller, and the :class:`~afcontrol.controllers.tuning.Tuning` it was made from (None unless
+    ``preset = "tuned"``): the settings that run, derived once."""
     o = sc.origin
     name = name or sc.controller.name
     if params is None:
         params = controller_params(sc, name)
     params = dict(params)
-    cls = REGISTRY.get(name)
-    if cls is None:
+    if name not in REGISTRY:
         raise ConfigError(f"{o}: unknown controller {name!r}; choose from {', '.join(sorted(REGISTRY))}")
+    unknown, allowed = unknown_parameters(name, params, scenario=True)
+    if unknown:
+        raise ConfigError(f"{o}: controller.params: unknown parameter {unknown[0]!r} for {name}; "
+                          f"allowed: {', '.join(allowed)}")
     preset = params.pop("preset", None)
-    from afcontrol.controllers.tuning import DESIGN_KEYS
-
     design = {k: params.pop(k) for k in DESIGN_KEYS if k in params}
     if design and preset is None:
         raise ConfigError(f"{o}: controller.params.{sorted(design)[0]} is a design bound of preset = 'tuned'")
+    tuning = None
     if preset is not None:
-        from afcontrol.controllers.presets import preset_params
-
         try:
-            derived = preset_params(preset, name, sc, robot, trajectory, timing, design=design)
+            if design and preset != "tuned":
+                raise ConfigError(f"{', '.join(sorted(design))}: design bounds belong to preset 'tuned', "
+                                  f"not {preset!r}")
+            inputs = tuning_inputs(sc, robot, design, params) if preset == "tuned" else {}
+            derived, tuning = preset_settings(preset, name, robot, trajectory, timing, **inputs)
         except ConfigError as exc:
             raise ConfigError(f"{o}: controller.params: {exc}") from None
         params = {**derived, **params}
@@ -234,13 +148,8 @@ def build_controller(sc: Scenario, robot: RobotModel, trajectory: Trajectory, ti
         for key, rng in zip(SET_PARAMS, ranges[0:1] + ranges[1:2] + ranges[2:3]):
             if key in params:
                 params[key] = _sets_param(params[key], key, rng, robot.nv, o)
-    allowed = [p for p in inspect.signature(cls.__init__).parameters if p not in ("self", "robot", "dt")]
-    unknown = sorted(set(params) - set(allowed))
-    if unknown:
-        raise ConfigError(f"{o}: controller.params: unknown parameter {unknown[0]!r} for {name}; "
-                          f"allowed: {', '.join(allowed)}")
     try:
-        return cls(robot, timing.dt_control, **params)
+        return REGISTRY[name](robot, timing.dt_control, **params), tuning
     except AfcontrolError as exc:
         raise ConfigError(f"{o}: controller.params: {exc}") from None
     except (TypeError, ValueError) as exc:
@@ -263,7 +172,7 @@ def build(sc: Scenario, controller: str | None = None, params: dict | None = Non
     if sc.trajectory.check_limits:
         check_limits(trajectory, timing.duration, robot.lower, robot.upper, robot.velocity_limit, robot.joint_names)
     plant = build_plant(sc, robot)
-    ctrl = build_controller(sc, robot, trajectory, timing, controller, params)
+    ctrl, tuning = controller_and_tuning(sc, robot, trajectory, timing, controller, params)
     n = robot.nv
     init = sc.initial
     if init.q == "reference":
@@ -273,14 +182,14 @@ def build(sc: Scenario, controller: str | None = None, params: dict | None = Non
     elif isinstance(init.q, str):
         raise ConfigError(f"{o}: initial.q must be 'reference', 'pose' or a list of {n} numbers, got {init.q!r}")
     else:
-        q0 = _vec(init.q, n, o, "initial.q")
+        q0 = joint_vector(init.q, n, o, "initial.q")
     if isinstance(init.v, str):
         if init.v != "zero":
             raise ConfigError(f"{o}: initial.v must be 'zero' or a list of {n} numbers, got {init.v!r}")
         v0 = np.zeros(n)
     else:
-        v0 = _vec(init.v, n, o, "initial.v")
-    return Setup(sc, robot, plant, ctrl, trajectory, timing, q0, v0, tm.integrator)
+        v0 = joint_vector(init.v, n, o, "initial.v")
+    return Setup(sc, robot, plant, ctrl, trajectory, timing, q0, v0, tm.integrator, tuning)
 
 
 def run_setup(setup: Setup, *, progress="auto", callback=None, callback_every: int = 0) -> Result:

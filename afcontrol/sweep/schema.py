@@ -316,7 +316,7 @@ def _expand(base, o, seed, overrides, grid, draws, rnd, scenario_seed, window) -
             if name not in REGISTRY:
                 raise ConfigError(f"{o}: member {index} ({_label(params)}): unknown controller {name!r}; choose "
                                   f"from {', '.join(sorted(REGISTRY))}")
-            _check_controller_params(REGISTRY[name], sc.controller.params, o, index, params)
+            _check_controller_params(name, sc.controller.params, o, index, params)
             run_id = _run_id(sc.raw, window)
             if run_id in seen:
                 raise ConfigError(f"{o}: members {seen[run_id]} and {index} are the same run ({_label(params)}); "
@@ -326,14 +326,13 @@ def _expand(base, o, seed, overrides, grid, draws, rnd, scenario_seed, window) -
     return members
 
 
-def _check_controller_params(cls, params: dict, o, index, mparams) -> None:
-    import inspect
+def _check_controller_params(name: str, params: dict, o, index, mparams) -> None:
+    from afcontrol.controllers import unknown_parameters
 
-    allowed = [p for p in inspect.signature(cls.__init__).parameters if p not in ("self", "robot", "dt")]
-    unknown = sorted(set(params) - set(allowed) - {"preset"})
+    unknown, allowed = unknown_parameters(name, params, scenario=True)  # the check `afcontrol run` makes
     if unknown:
         raise ConfigError(f"{o}: member {index} ({_label(mparams)}): controller.params: unknown parameter "
-                          f"{unknown[0]!r} for {cls.name}; allowed: {', '.join(['preset'] + allowed)}")
+                          f"{unknown[0]!r} for {name}; allowed: {', '.join(['preset'] + allowed)}")
 
 
 def _run_id(scenario: dict, window) -> str:

@@ -1,0 +1,84 @@
+"""What the tuned preset reads from a scenario, as the plain values :func:`tuned_params` takes.
+
+The controllers' floor never sees a :class:`Scenario`: here its
+``controller.params`` (α, β and the designer's bounds ``error_bound``,
+``disturbance_bound``, ``friction_bound``) or, without them, the scenario's
+statement of the uncertainty ([plant.error]'s bound, the [plant.friction]
+coefficients, the [[plant.disturbance]] signal) become numbers and objects.
+"""
+
+from __future__ import annotations
+
+import math
+
+from afcontrol.controllers.tuning import DEFAULT_ERROR_BOUND, DESIGN_KEYS, Tuning, tuned_params
+from afcontrol.errors import ConfigError
+from afcontrol.model import RobotModel
+from afcontrol.plant import Friction
+from afcontrol.scenario.parts import build_disturbance, build_error, build_friction
+from afcontrol.scenario.schema import Scenario
+
+#: Controller parameters that are options of the derivation too (it derives the settings for them).
+TUNING_PARAMS = ("layout", "max_rules")
+
+
+def error_bound(sc: Scenario, robot: RobotModel) -> tuple[float, str]:
+    """The parameter-error bound p that [plant.error] states, and where it came from.
+
+    The kind's ``bound()`` (``scale`` → |p|; ``random`` → max(mass, inertia));
+    ``none`` → :data:`~afcontrol.controllers.tuning.DEFAULT_ERROR_BOUND`.
+    """
+    kind = sc.plant.error.kind
+    err = build_error(sc, robot)
+    if err is None:
+        return DEFAULT_ERROR_BOUND, f"plant.error: none, default bound {DEFAULT_ERROR_BOUND:g}"
+    if not hasattr(err, "bound"):
+        raise ConfigError(f"tuned preset: plant.error kind {kind!r} states no bound (its class has no bound()); "
+                          f"set controller.params.error_bound")
+    p, reason = err.bound()
+    return p, f"plant.error: {kind}, {reason}"
+
+
+def tuning_inputs(sc: Scenario, robot: RobotModel, design: dict | None = None, params: dict | None = None) -> dict:
+    """Keyword arguments of :func:`tuned_params` for a scenario.
+
+    Args:
+        sc: The scenario.
+        robot: Its nominal model.
+        design: Design bounds (a subset of ``DESIGN_KEYS``) replacing the scenario's statement.
+        params: The controller parameters being built (α, β, layout, max_rules); default the
+            scenario's ``controller.params``.
+    """
+    params = sc.controller.params if params is None else params
+    design = dict(design or {})
+    bad = sorted(set(design) - set(DESIGN_KEYS))
+    if bad:
+        raise ConfigError(f"tuned preset: unknown design bound {bad[0]!r}; allowed: {', '.join(DESIGN_KEYS)}")
+    out = {"alpha": params.get("alpha", 100.0), "beta": params.get("beta", 100.0)}
+    out.update({k: params[k] for k in TUNING_PARAMS if k in params and params[k] != "auto"})
+    if "error_bound" in design:
+        try:
+            p = float(design["error_bound"])
+        except (TypeError, ValueError):
+            p = math.nan
+        if not (math.isfinite(p) and 0.0 <= p < 1.0):
+            raise ConfigError(f"tuned preset: error_bound must be in [0, 1), got {design['error_bound']!r}")
+        out["error_bound"], out["error_source"] = p, f"design bound error_bound = {p:g}"
+    else:
+        out["error_bound"], out["error_source"] = error_bound(sc, robot)
+    if "disturbance_bound" in design:
+        out["disturbance_bound"] = design["disturbance_bound"]
+    else:
+        out["disturbance"] = build_disturbance(sc, robot)  # the stated τ_d(t)
+    if "friction_bound" in design:
+        out["friction_bound"] = design["friction_bound"]
+    else:
+        friction = build_friction(sc, robot)
+        out["friction"] = friction if friction is not None else Friction.none(robot.nv)
+    return out
+
+
+def scenario_tuning(sc: Scenario, robot: RobotModel, trajectory, timing, design: dict | None = None,
+                    params: dict | None = None, **options) -> Tuning:
+    """:func:`tuned_params` with the values :func:`tuning_inputs` reads from the scenario."""
+    return tuned_params(robot, trajectory, timing, **tuning_inputs(sc, robot, design, params), **options)

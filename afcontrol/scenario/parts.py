@@ -1,0 +1,110 @@
+"""A scenario's plant parts and reference: each kinded section built through its registry (:mod:`afcontrol.kinds`)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from afcontrol.errors import ConfigError
+from afcontrol.model import RobotModel
+from afcontrol.plant import DISTURBANCES, ERRORS, FRICTIONS, Disturbance, Friction, Payload, Plant, Scaled, Sum, Zero
+from afcontrol.scenario.schema import Scenario
+from afcontrol.trajectories import TRAJECTORIES, Trajectory
+
+
+def joint_vector(value, n: int, origin: str, key: str) -> np.ndarray:
+    a = np.atleast_1d(np.asarray(value, dtype=float))
+    if a.shape == (1,):
+        a = np.full(n, a[0])
+    if a.shape != (n,):
+        raise ConfigError(f"{origin}: {key} must be a number or a list of {n} numbers (one per joint), "
+                          f"got {a.shape[0]} values")
+    return a
+
+
+def _value(form: str, value, sc: Scenario, robot: RobotModel, key: str, seed: int | None):
+    """A key's scenario value in the plain form its kind receives (:data:`afcontrol.kinds.FORMS`)."""
+    n, o = robot.nv, sc.origin
+    if form == "per_joint_or_pose":
+        if isinstance(value, str):
+            if value != "pose":
+                raise ConfigError(f"{o}: {key} must be 'pose' or numbers, got {value!r}")
+            return robot.coordinates(robot.q_ref)
+        form = "per_joint"
+    if form == "per_joint":
+        return joint_vector(value, n, o, key)
+    if form == "number":
+        return float(value)
+    if form == "list":
+        return np.asarray(value, float)
+    if form == "path":
+        return sc.resolve(value)
+    if form == "seed":
+        return int(value) if value is not None else seed
+    return value
+
+
+def make_kind(registry, section, sc: Scenario, robot: RobotModel, key: str, tag: str = "kind", seed=None):
+    """The object of a kinded section: its registered class's ``from_keys`` on the converted values.
+
+    Args:
+        registry: An :class:`afcontrol.kinds.Registry`.
+        section: The checked section (a dataclass with ``tag`` and the kind's keys).
+        key: Dotted name of the section, for messages ("plant.disturbance[0]").
+        seed: Value of a ``"seed"`` key the scenario leaves out.
+    """
+    kind = getattr(section, tag)
+    cls = registry[kind]
+    if cls.joints is not None and robot.nv != cls.joints:
+        raise ConfigError(f"{sc.origin}: {key}.{tag} = {kind!r} needs a {cls.joints}-joint robot, "
+                          f"{robot.name} has {robot.nv}")
+    values = {name: _value(k.form, getattr(section, name), sc, robot, f"{key}.{name}", seed)
+              for name, k in cls.keys.items()}
+    try:
+        return cls.from_keys(robot, **values)
+    except ConfigError as exc:
+        raise ConfigError(f"{sc.origin}: {exc}") from None
+
+
+def build_trajectory(sc: Scenario, robot: RobotModel) -> Trajectory:
+    """The reference named by [trajectory]."""
+    return make_kind(TRAJECTORIES, sc.trajectory, sc, robot, "trajectory")
+
+
+def build_error(sc: Scenario, robot: RobotModel):
+    """The parameter error named by [plant.error] (None for "none"); no draw is made here."""
+    return make_kind(ERRORS, sc.plant.error, sc, robot, "plant.error")
+
+
+def build_friction(sc: Scenario, robot: RobotModel) -> Friction | None:
+    """The friction named by [plant.friction] (None for "none")."""
+    return make_kind(FRICTIONS, sc.plant.friction, sc, robot, "plant.friction", tag="source")
+
+
+def build_disturbance(sc: Scenario, robot: RobotModel) -> Disturbance:
+    """The sum of the [[plant.disturbance]] components, times plant.disturbance_scale (N·m)."""
+    p, n, o = sc.plant, robot.nv, sc.origin
+    noise_seed = int(np.random.SeedSequence(sc.seed).spawn(2)[1].generate_state(1)[0])
+    parts = [make_kind(DISTURBANCES, d, sc, robot, f"plant.disturbance[{i}]", seed=noise_seed + i)
+             for i, d in enumerate(p.disturbance)]
+    dist = Zero(n) if not parts else (parts[0] if len(parts) == 1 else Sum(tuple(parts)))
+    scale = p.disturbance_scale
+    if isinstance(scale, str):
+        if scale != "inertia":
+            raise ConfigError(f"{o}: plant.disturbance_scale must be 'inertia', a number or a list, got {scale!r}")
+        dist = Scaled(dist, np.diag(robot.mass_matrix(robot.q_ref)))
+    elif not (np.ndim(scale) == 0 and float(scale) == 1.0):
+        dist = Scaled(dist, joint_vector(scale, n, o, "plant.disturbance_scale"))
+    return dist
+
+
+def build_plant(sc: Scenario, robot: RobotModel) -> Plant:
+    """The true plant named by [plant]; random draws come from the scenario's seed."""
+    p = sc.plant
+    seeds = np.random.SeedSequence(sc.seed).spawn(2)
+    err = build_error(sc, robot)
+    friction = build_friction(sc, robot)
+    dist = build_disturbance(sc, robot)
+    payloads = [Payload(pl.link, float(pl.mass), tuple(float(x) for x in pl.offset), float(pl.radius), float(pl.t_on))
+                for pl in p.payload]
+    return Plant(robot, error=err, friction=friction, disturbance=dist, torque_limit=p.torque_limit,
+                 payloads=payloads, rng=np.random.default_rng(seeds[0]))
