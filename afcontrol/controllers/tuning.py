@@ -1,4 +1,4 @@
-"""The "tuned" preset of the adaptive fuzzy controller: settings derived from a scenario.
+"""The "tuned" preset of the adaptive fuzzy controller: settings derived from the arm, the reference and bounds.
 
 With the paper's numbers (section 4) the estimator hardly learns: with Q = I
 the filtered error δ = [P21 P22] S of eq. (31) is about 0.005 (ė + e), a
@@ -6,11 +6,12 @@ tiny, slow surface; the membership universes end at ±π/6 while the
 reference reaches 2 rad, so the basis saturates; η = 0.1 is far too small
 for that δ; and k_sl = σ1 + σ2 + d0 = 2.5 is below max |f + d|, so the
 sliding condition of the proof does not hold. :func:`tuned_params` derives,
-from a scenario (robot, reference, error bound, disturbance), settings under
+from plain values (nominal robot, reference, PD gains, error bound,
+disturbance and friction or their bounds), settings under
 which the estimator of eqs. (20)–(21) learns f, on any arm, without hand
 tuning; :meth:`Tuning.explain` lists every number and its reason.
 
-Derivation (per joint i; α, β the scenario's PD gains, diagonal; p the error bound)
+Derivation (per joint i; α, β the PD gains, diagonal; p the error bound)
 ---------------------------------------------------------------------------------
 Plant gain. With M = (1 + p) M0 the acceleration responds to u with the gain
 γ = 1/(1 + p), and p is known only as a bound: γ ∈ [1/(1 + p), 1/(1 − p)].
