@@ -35,7 +35,7 @@ import pinocchio as pin
 from afcontrol.controllers.base import Controller
 from afcontrol.controllers.gains import error_gains, positive_scalar
 from afcontrol.controllers.kernels import filtered_error, pd_acceleration
-from afcontrol.controllers.workspace import Workspace, f1, f2, f3, header, i1, i2
+from afcontrol.controllers.workspace import Workspace, f1, f2, f3, header, i1, i2, slot_numbers
 from afcontrol.errors import GainError
 from afcontrol.fuzzy import GaussianSets, RuleBase
 from afcontrol.fuzzy.kernels import estimate_adapt_t_into, normalized_into, outer_basis_into, outer_work_size
@@ -44,12 +44,17 @@ SWITCHING = {"sign": 0, "sat": 1, "tanh": 2}
 QDD_SOURCES = {"reference": 0, "backward_difference": 1}
 QD_SOURCES = {"measured": 0, "reference": 1}
 
-# float slots
-_ALPHA, _BETA, _P21, _P22, _KSL, _MU, _VPREV, _SCAL = range(8)
-_C1, _IW1, _C2, _IW2, _X1, _X2, _MU1, _MU2, _F1, _F2, _TH1, _TH2, _WORK, _DIAG = range(8, 22)
-_NF = 22
-# int slots (after the float slots)
-_NL1, _GI1, _GO1, _NL2, _GI2, _GO2, _FLAGS, _SHARE_Q = range(_NF, _NF + 8)
+#: The workspace layout: float pieces, then int pieces, by name (slot = position, see ``slot_numbers``).
+FLOAT_PIECES = ("alpha", "beta", "P21", "P22", "k_sl", "mu", "v_prev", "scal", "c1", "iw1", "c2", "iw2", "x1", "x2",
+                "mu1", "mu2", "F1", "F2", "theta1", "theta2", "work", "diag")
+INT_PIECES = ("nl1", "gi1", "go1", "nl2", "gi2", "go2", "flags", "share_q")
+SLOTS = slot_numbers(FLOAT_PIECES, INT_PIECES)
+_ALPHA, _BETA, _P21, _P22, _KSL, _MU = (SLOTS[k] for k in ("alpha", "beta", "P21", "P22", "k_sl", "mu"))
+_VPREV, _SCAL, _C1, _IW1, _C2, _IW2 = (SLOTS[k] for k in ("v_prev", "scal", "c1", "iw1", "c2", "iw2"))
+_X1, _X2, _MU1, _MU2, _F1, _F2 = (SLOTS[k] for k in ("x1", "x2", "mu1", "mu2", "F1", "F2"))
+_TH1, _TH2, _WORK, _DIAG = (SLOTS[k] for k in ("theta1", "theta2", "work", "diag"))
+_NL1, _GI1, _GO1, _NL2, _GI2, _GO2 = (SLOTS[k] for k in ("nl1", "gi1", "go1", "nl2", "gi2", "go2"))
+_FLAGS, _SHARE_Q = SLOTS["flags"], SLOTS["share_q"]
 
 
 @numba.njit(cache=True)
@@ -242,7 +247,7 @@ class AdaptiveFuzzyController(Controller):
 
         self._set_layout({"e": (n,), "de": (n,), "delta": (n,), "fhat1": (n,), "fhat2": (n,), "fhat": (n,),
                           "u_al": (n,), "u_sl": (n,), "u": (n,), "theta1_norm": (), "theta2_norm": ()})
-        w = Workspace()
+        w = Workspace(FLOAT_PIECES, INT_PIECES)
         for name, val in (("alpha", self.alpha), ("beta", self.beta), ("P21", self.P21), ("P22", self.P22),
                           ("k_sl", self.k_sl), ("mu", mu_v), ("v_prev", np.zeros(n)),
                           ("scal", [self.eta1 * self.dt, self.eta2 * self.dt, self.dt]),

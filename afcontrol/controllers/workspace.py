@@ -7,14 +7,22 @@ buffer, seen as float64 (``ws``) and as int64 (``iws``, the same memory),
 whose header holds each piece's (offset, d0, d1, d2) in words. The kernel
 takes ``ws`` alone, gets ``iws = header(ws)``, and fetches pieces
 with :func:`f1`, :func:`f2`, :func:`f3` (float) and :func:`i1`, :func:`i2`
-(int) by slot (k = order of addition, float pieces first, then int pieces);
-Python keeps writable views of the same memory.
+(int) by slot; Python keeps writable views of the same memory.
+
+Slots are named: a kernel's module declares its layout once, the float
+pieces' names then the int pieces', and takes its slot constants from
+:func:`slot_numbers`; :class:`Workspace` built with that layout places each
+piece by name and refuses a missing, repeated or undeclared piece, so a slot
+constant always points at the piece of its name, whatever the order of the
+``add_float`` calls.
 
 The pieces are :func:`borrowed_view` s of the buffer, not slices and
 reshapes of it, which would each cost an atomic reference count (see there).
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numba
 import numpy as np
@@ -24,33 +32,58 @@ from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
 
-class Workspace:
-    """Builder of the packed buffer.
+def slot_numbers(floats: Sequence[str], ints: Sequence[str]) -> dict[str, int]:
+    """Slot of each named piece: the float pieces in the declared order, then the int pieces."""
+    names = list(floats) + list(ints)
+    if len(set(names)) != len(names):
+        raise ValueError(f"workspace layout names a piece twice: {sorted(n for n in set(names) if names.count(n) > 1)}")
+    return {name: k for k, name in enumerate(names)}
 
-    Usage: ``w = Workspace(); w.add_float("alpha", a); ...; w.build()``; then
-    ``w.ws`` (pass it to the kernel), ``w.iws`` and ``w.view(name)``.
+
+class Workspace:
+    """Builder of the packed buffer, for a declared layout.
+
+    Usage: ``w = Workspace(FLOATS, INTS); w.add_float("alpha", a); ...; w.build()``;
+    then ``w.ws`` (pass it to the kernel), ``w.iws`` and ``w.view(name)``. The
+    slot of a piece is ``slot_numbers(FLOATS, INTS)[name]``.
+
+    Args:
+        floats: Names of the float pieces, in slot order.
+        ints: Names of the int pieces, in slot order (after the float pieces).
     """
 
-    def __init__(self):
-        self._floats: list[tuple[str, np.ndarray]] = []
-        self._ints: list[tuple[str, np.ndarray]] = []
+    def __init__(self, floats: Sequence[str], ints: Sequence[str] = ()):
+        self.slots = slot_numbers(floats, ints)
+        self._float_names, self._int_names = tuple(floats), tuple(ints)
+        self._floats: dict[str, np.ndarray] = {}
+        self._ints: dict[str, np.ndarray] = {}
         self._views: dict[str, np.ndarray] = {}
 
+    def _add(self, name: str, value, kind: str) -> int:
+        declared, store = ((self._float_names, self._floats) if kind == "float" else (self._int_names, self._ints))
+        if name not in declared:
+            raise ValueError(f"workspace: {name!r} is not a declared {kind} piece; declared: {', '.join(declared)}")
+        if name in store:
+            raise ValueError(f"workspace: {kind} piece {name!r} added twice")
+        store[name] = np.asarray(value, dtype=np.float64 if kind == "float" else np.int64)
+        return self.slots[name]
+
     def add_float(self, name: str, value) -> int:
-        """Add a float piece (up to 3-D); returns its slot."""
-        self._floats.append((name, np.asarray(value, dtype=np.float64)))
-        return len(self._floats) - 1
+        """Add the float piece ``name`` (up to 3-D); returns its slot."""
+        return self._add(name, value, "float")
 
     def add_int(self, name: str, value) -> int:
-        """Add an int piece (up to 2-D); its slot is the number of float pieces plus the returned index."""
-        self._ints.append((name, np.asarray(value, dtype=np.int64)))
-        return len(self._ints) - 1
+        """Add the int piece ``name`` (up to 2-D); returns its slot."""
+        return self._add(name, value, "int")
 
     def build(self) -> "Workspace":
-        """Allocate the buffer and copy every piece in: header, float pieces, int pieces."""
-        nf, ni = len(self._floats), len(self._ints)
-        pieces = [(k, name, a, np.float64) for k, (name, a) in enumerate(self._floats)]
-        pieces += [(nf + k, name, a, np.int64) for k, (name, a) in enumerate(self._ints)]
+        """Allocate the buffer and copy every piece in: header, float pieces, int pieces, in slot order."""
+        missing = [n for n in self._float_names + self._int_names if n not in self._floats and n not in self._ints]
+        if missing:
+            raise ValueError(f"workspace: declared pieces never added: {', '.join(missing)}")
+        nf, ni = len(self._float_names), len(self._int_names)
+        pieces = [(self.slots[name], name, self._floats[name], np.float64) for name in self._float_names]
+        pieces += [(self.slots[name], name, self._ints[name], np.int64) for name in self._int_names]
         self.iws = np.zeros(4 * (nf + ni) + sum(a.size for _, _, a, _ in pieces), dtype=np.int64)
         self.ws = self.iws.view(np.float64)
         off = 4 * (nf + ni)
