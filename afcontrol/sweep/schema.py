@@ -431,6 +431,9 @@ def _check_scenario_key(key: str, o, section: str) -> None:
             where = f"in [{'.'.join(parts[:i])}]" if i else "at the top level"
             raise ConfigError(f"{o}: [{section}] {key!r} is not a scenario key; allowed {where}: "
                               f"{', '.join(fields)}")
+        if "kinds" in fields[part].metadata:  # keys chosen by kind: any kind's key here, the member checks the rest
+            cls = fields[part].metadata["kinds"].union_class(part)
+            continue
         tp = typing.get_type_hints(cls)[part]
         if dataclasses.is_dataclass(tp):
             cls = tp
