@@ -23,6 +23,8 @@ from afcontrol.fuzzy import (
     literal_basis,
 )
 
+from conftest import REPO, raises_exactly
+
 PI = math.pi
 PAPER = GaussianSets.paper()
 FINITE = st.floats(allow_nan=False, allow_infinity=False)
@@ -569,3 +571,32 @@ def test_repr_is_readable():
     assert repr(GaussianSets([0.0, 1.0], 0.5, ("a", "b"))) == (
         "GaussianSets(centres=[0.0, 1.0], widths=[0.5, 0.5], labels=('a', 'b'))"
     )
+
+
+def test_a_rule_base_larger_than_memory_is_refused_with_the_estimate(monkeypatch):
+    from afcontrol.fuzzy import rulebase
+
+    s = GaussianSets.paper()
+    monkeypatch.setattr(rulebase, "available_memory", lambda: 2 * 10**9)
+    # 4 joints, full: 5^8 = 390 625 rules, θ (1, R, 4) twice and F (1, R): 8 (2·4 + 1) R bytes = 28.1 MB
+    RuleBase.uniform(4, "full", s, s, max_rules=10**6)
+    with raises_exactly(ConfigError, "full rule base for 6 joints has 5^12 = 244140625 rules per group: its weights "
+                                     "and basis need about 25.4 GB, more than the 2 GB of memory available; use "
+                                     "layout='per_joint' or fewer levels"):
+        RuleBase.uniform(6, "full", s, s, max_rules=10**12)
+    assert 0 < rulebase.available_memory()
+
+
+def test_a_controller_with_a_too_large_rule_base_is_a_one_line_error(tmp_path, monkeypatch):
+    from afcontrol.fuzzy import rulebase
+    from afcontrol.scenario import build, scenario_from_dict
+
+    monkeypatch.setattr(rulebase, "available_memory", lambda: 10**5)
+    sc = scenario_from_dict({"robot": {"source": str(REPO / "urdf" / "three_link.urdf")},
+                             "controller": {"params": {"layout": "full", "max_rules": 10**9}},
+                             "trajectory": {"kind": "sinusoid", "amplitude": 0.1, "frequency": 0.5},
+                             "timing": {"duration": 0.1}})
+    with raises_exactly(ConfigError, "<scenario>: controller.params: full rule base for 3 joints has 5^6 = 15625 "
+                                     "rules per group: its weights and basis need about 0.875 MB, more than the 0.1 MB "
+                                     "of memory available; use layout='per_joint' or fewer levels"):
+        build(sc)

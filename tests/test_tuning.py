@@ -251,3 +251,19 @@ def test_design_bound_errors():
     with pytest.raises(ConfigError, match=re.escape("controller.params.error_bound is a design bound of preset = "
                                                     "'tuned'")):
         build(load_scenario(path, overrides={"controller.params": {"error_bound": 0.3}}))
+
+
+def test_tuned_preset_derives_its_settings_for_the_layout_that_runs():
+    # layout = "full" on 3 joints: derived for the full grid (was: for per_joint, then run on the full grid)
+    from afcontrol.scenario import build, scenario_from_dict
+
+    data = {"robot": {"source": str(REPO / "urdf" / "three_link.urdf")}, "plant": {"error": {"kind": "scale", "p": 0.5}},
+            "controller": {"params": {"preset": "tuned", "layout": "full"}},
+            "trajectory": {"kind": "sinusoid", "amplitude": 0.5, "frequency": 0.2}, "timing": {"duration": 10.0}}
+    full = build(scenario_from_dict(data))
+    data["controller"]["params"].pop("layout")
+    per_joint = build(scenario_from_dict(data))
+    assert (full.controller.layout, full.tuning.numbers["layout"]) == ("full", "full")
+    assert (per_joint.controller.layout, per_joint.tuning.numbers["layout"]) == ("per_joint", "per_joint")
+    assert full.controller.eta1 == full.tuning.numbers["eta"] != per_joint.tuning.numbers["eta"]
+    assert full.tuning.numbers["rules"] == [15625, 15625]

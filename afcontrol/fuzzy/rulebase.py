@@ -61,6 +61,27 @@ LAYOUTS = ("full", "per_joint")
 DEFAULT_MAX_RULES = 20_000
 
 
+def available_memory() -> int:
+    """Bytes of memory available now (Linux ``MemAvailable``; else the physical memory; else unbounded)."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        import os
+
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, OSError, ValueError):
+        return 1 << 62
+
+
+def _gb(nbytes: int) -> str:
+    return f"{nbytes / 1e9:.3g} GB" if nbytes >= 1e9 else f"{nbytes / 1e6:.3g} MB"
+
+
 def _check_layout(layout: object) -> str:
     if not isinstance(layout, str) or layout not in LAYOUTS:
         raise ConfigError(f"layout must be 'full' or 'per_joint', got {layout!r}")
@@ -184,6 +205,16 @@ class RuleBase:
             raise ConfigError(
                 f"per_joint rule base has {lmax}^{k} = {stored} rules per group, more than "
                 f"max_rules = {max_rules}; use fewer levels or pass a larger max_rules"
+            )
+
+        groups, outputs = group_inputs.shape[0], group_outputs.shape[1]
+        need = 8 * groups * stored * (2 * outputs + 1)  # θ (G, R, m) and a copy while packed, F (G, R); bytes
+        available = available_memory()
+        if need > available:
+            raise ConfigError(
+                f"{layout} rule base for {n} joints has {lmax}^{k} = {stored} rules per group: its weights and "
+                f"basis need about {_gb(need)}, more than the {_gb(available)} of memory available; use "
+                + ("layout='per_joint' or " if layout == "full" else "") + "fewer levels"
             )
 
         centres = np.zeros((n_in, lmax))
