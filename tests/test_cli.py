@@ -227,3 +227,21 @@ def test_bad_plant_through_the_cli(plant, message, tmp_path, capsys):
     assert main(["run", str(p), "--out", str(tmp_path / "o")]) == 2
     assert capsys.readouterr().err == f"afcontrol: error: {message}\n"
     assert not (tmp_path / "o").exists()
+
+
+def test_run_prints_the_tuned_settings_that_ran(tmp_path, capsys):
+    # one derivation: the printout is the controller's, design bounds included
+    scenario = REPO / "scripts" / "scenarios" / "tuned_two_link_50.toml"
+    out = tmp_path / "out"
+    assert main(["run", str(scenario), "--out", str(out), "--no-plots", "--set", "timing.duration=0.05",
+                 "--set", "outputs.window=[0.0, 0.05]", "--set", "controller.params.error_bound=0.3", "--set", "controller.params.disturbance_bound=2.0"]) == 0
+    text = capsys.readouterr().out
+    assert "  error_bound_p = 0.3\n      design bound error_bound = 0.3\n" in text
+    assert "  max_abs_d_estimate = [2, 2]\n" in text
+    from afcontrol.scenario import build, load_scenario
+
+    setup = build(load_scenario(scenario, overrides={"controller.params.error_bound": 0.3,
+                                                     "controller.params.disturbance_bound": 2.0}))
+    assert setup.tuning.explain() in text
+    assert setup.controller.eta1 == setup.tuning.numbers["eta"]
+    assert f"  eta = {setup.tuning.numbers['eta']:.4g}\n" in text

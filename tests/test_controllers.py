@@ -455,3 +455,15 @@ def test_pd_gravity_law(robot):
     # default gains: about β = 100, α = 20 per joint, scaled by diag M0(q_ref)
     d = PDGravity(robot, DT)
     np.testing.assert_allclose(np.diag(d.kp), 100 * np.diag(robot.mass_matrix(robot.q_ref)), rtol=1e-14)
+
+
+def test_one_parameter_check_for_constructors_and_scenarios():
+    from afcontrol.controllers import SCENARIO_KEYS, unknown_parameters
+
+    assert SCENARIO_KEYS == ("preset", "error_bound", "disturbance_bound", "friction_bound")
+    given = {"alpha": 1.0, "preset": "tuned", "error_bound": 0.3, "alfa": 2.0}
+    unknown, allowed = unknown_parameters("adaptive_fuzzy", given)
+    assert unknown == ["alfa", "error_bound", "preset"] and allowed[:3] == ["alpha", "beta", "Q"]
+    assert unknown_parameters("adaptive_fuzzy", given, scenario=True)[0] == ["alfa"]
+    with raises_exactly(TypeError, "adaptive_fuzzy: unknown parameter(s) preset; allowed: " + ", ".join(allowed)):
+        make_controller("adaptive_fuzzy", None, DT, preset="tuned")

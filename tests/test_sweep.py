@@ -299,3 +299,14 @@ def test_importing_the_sweep_package_stays_light():
             "print(sorted(m for m in ('matplotlib', 'distributed', 'dask', 'pandas', 'pyarrow') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+def test_a_sweep_over_a_tuned_scenario_accepts_the_design_bounds_run_accepts(tmp_path):
+    # one controller-parameter check (afcontrol.controllers.unknown_parameters) for run, scenarios and sweeps
+    path = _write(tmp_path, "design", '[grid]\n"controller.params.error_bound" = [0.3, 0.5]\n',
+                  scenario="tuned_two_link_50")
+    sweep = load_sweep(path)
+    assert [m.params["controller.params.error_bound"] for m in sweep.members] == [0.3, 0.5]
+    bad = _write(tmp_path, "bad", '[grid]\n"controller.params.error_bund" = [0.3]\n', scenario="tuned_two_link_50")
+    with pytest.raises(ConfigError, match=re.escape("unknown parameter 'error_bund' for adaptive_fuzzy")):
+        load_sweep(bad)
