@@ -112,7 +112,7 @@ def tuned_setup(scenario, base=None, **overrides):
     base = _base_setup(scenario) if base is None else base
     tuning = scenario_tuning(scenario, base.robot, base.trajectory, base.timing)
     ctrl = AdaptiveFuzzyController(base.robot, base.timing.dt_control, **{**tuning.params, **overrides})
-    return _with_controller(scenario, base, ctrl), tuning
+    return _with_controller(scenario, base, ctrl, tuning), tuning
 
 
 def preset_setup(scenario, controller: str, base=None):
@@ -135,11 +135,11 @@ def _base_setup(scenario):
     return build(scenario, controller="computed_torque", params={})
 
 
-def _with_controller(scenario, base, controller):
-    """``base`` with another controller and a freshly built plant (same seed, same draws)."""
+def _with_controller(scenario, base, controller, tuning=None):
+    """``base`` with another controller (and the tuning it was made from) and a freshly built plant (same draws)."""
     from afcontrol.scenario.build import build_plant
 
-    return dataclasses.replace(base, controller=controller, plant=build_plant(scenario, base.robot))
+    return dataclasses.replace(base, controller=controller, plant=build_plant(scenario, base.robot), tuning=tuning)
 
 
 def _disturbance_acceleration(result, robot, rows) -> np.ndarray:
