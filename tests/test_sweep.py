@@ -460,3 +460,14 @@ def test_saturated_and_not_tracking_runs_are_flagged_rows_and_counted(tmp_path):
     assert (s["runs"], s["ok"], s["flagged"], s["saturated"], s["not_tracking"], s["failed"]) == (2, 1, 1, 1, 1, 0)
     md = (tmp_path / "out" / "summary.md").read_text()
     assert "| computed_torque | 2 | 0 (0 diverged, 0 errors) | 1 (1 saturated, 1 not tracking) | " in md
+
+
+def test_a_sweep_over_a_tuned_scenario_accepts_the_design_bounds_run_accepts(tmp_path):
+    # one controller-parameter check (afcontrol.controllers.unknown_parameters) for run, scenarios and sweeps
+    path = _write(tmp_path, "design", '[grid]\n"controller.params.error_bound" = [0.3, 0.5]\n',
+                  scenario="tuned_two_link_50")
+    sweep = load_sweep(path)
+    assert [m.params["controller.params.error_bound"] for m in sweep.members] == [0.3, 0.5]
+    bad = _write(tmp_path, "bad", '[grid]\n"controller.params.error_bund" = [0.3]\n', scenario="tuned_two_link_50")
+    with pytest.raises(ConfigError, match=re.escape("unknown parameter 'error_bund' for adaptive_fuzzy")):
+        load_sweep(bad)

@@ -2,23 +2,24 @@
 
 from __future__ import annotations
 
-import inspect
 from pathlib import Path
 from dataclasses import dataclass
 
 import numpy as np
 
-from afcontrol.controllers import REGISTRY, Controller
+from afcontrol.controllers import REGISTRY, Controller, unknown_parameters
+from afcontrol.controllers.presets import PAPER, preset_settings
+from afcontrol.controllers.tuning import DESIGN_KEYS, Tuning
 from afcontrol.errors import AfcontrolError, ConfigError
 from afcontrol.fuzzy import GaussianSets
 from afcontrol.model import RobotModel, load_robot
-from afcontrol.plant import (BandLimitedNoise, Constant, Friction, PaperDisturbance, Payload, Plant, RandomError,
-                             ScaleError, Scaled, Sinusoidal, Step, Sum, Zero)
-from afcontrol.scenario.schema import Scenario, _describe
+from afcontrol.plant import Plant
+from afcontrol.scenario.design import tuning_inputs
+from afcontrol.scenario.parts import build_plant, build_trajectory, joint_vector
+from afcontrol.scenario.schema import Scenario
 from afcontrol.simulation import Result, Timing, simulate
 from afcontrol.simulation.simulator import log_row_size
-from afcontrol.trajectories import (CsvTrajectory, PaperTrajectory, Quintic, Sinusoid, Spline, Trajectory,
-                                    check_limits)
+from afcontrol.trajectories import Trajectory, check_limits
 
 #: Controller parameters that take membership-set specifications.
 SET_PARAMS = ("q_sets", "qd_sets", "qdd_sets")
@@ -37,6 +38,7 @@ class Setup:
     q0: np.ndarray
     v0: np.ndarray
     integrator: str
+    tuning: Tuning | None = None  # the tuned preset's derivation, when the controller was made from it
 
 
 def build_robot(sc: Scenario) -> RobotModel:
@@ -63,97 +65,6 @@ def with_robot_options(sc: Scenario, package_dirs=(), missing_meshes: str | None
     if missing_meshes is not None:
         overrides["robot.missing_meshes"] = missing_meshes
     return sc.with_overrides(overrides) if overrides else sc
-
-
-def _vec(value, n: int, origin: str, key: str) -> np.ndarray:
-    items = list(value) if isinstance(value, (list, tuple, np.ndarray)) else [value]
-    if not all(isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool) for x in items):
-        raise ConfigError(f"{origin}: {key} must be a number or a list of {n} numbers (one per joint), "
-                          f"got {_describe(value)}")
-    a = np.atleast_1d(np.asarray(value, dtype=float))
-    if a.shape == (1,):
-        a = np.full(n, a[0])
-    if a.shape != (n,):
-        raise ConfigError(f"{origin}: {key} must be a number or a list of {n} numbers (one per joint), "
-                          f"got {a.shape[0]} values")
-    return a
-
-
-def build_trajectory(sc: Scenario, robot: RobotModel) -> Trajectory:
-    """The reference named by [trajectory]."""
-    tr, n, o = sc.trajectory, robot.nv, sc.origin
-    pose = robot.coordinates(robot.q_ref)
-    if tr.kind == "paper":
-        if n != 2:
-            raise ConfigError(f"{o}: trajectory.kind = 'paper' needs a 2-joint robot, {robot.name} has {n}")
-        return PaperTrajectory()
-    if tr.kind == "sinusoid":
-        offset = pose if tr.offset == "pose" else _vec(tr.offset, n, o, "trajectory.offset")
-        if isinstance(tr.offset, str) and tr.offset != "pose":
-            raise ConfigError(f"{o}: trajectory.offset must be 'pose' or numbers, got {tr.offset!r}")
-        return Sinusoid(_vec(tr.amplitude, n, o, "trajectory.amplitude"), _vec(tr.frequency, n, o, "trajectory.frequency"),
-                        _vec(tr.phase, n, o, "trajectory.phase"), offset)
-    if tr.kind == "quintic":
-        if tr.goal is None:
-            raise ConfigError(f"{o}: trajectory.kind = 'quintic' needs goal (a list of {n} positions)")
-        start = pose if tr.start == "pose" else _vec(tr.start, n, o, "trajectory.start")
-        return Quintic(start, _vec(tr.goal, n, o, "trajectory.goal"), float(tr.duration), float(tr.t_start))
-    if tr.kind == "spline":
-        if tr.times is None or tr.waypoints is None:
-            raise ConfigError(f"{o}: trajectory.kind = 'spline' needs times and waypoints")
-        return Spline(np.asarray(tr.times, float), np.asarray(tr.waypoints, float), degree=tr.degree)
-    if tr.file is None:
-        raise ConfigError(f"{o}: trajectory.kind = 'csv' needs file (a CSV path relative to the scenario)")
-    traj = CsvTrajectory.from_file(sc.resolve(tr.file))
-    if traj.n != n:
-        raise ConfigError(f"{o}: trajectory file {tr.file!r} has {traj.n} joint columns, the robot has {n}")
-    return traj
-
-
-def build_plant(sc: Scenario, robot: RobotModel) -> Plant:
-    """The true plant named by [plant]; random draws come from the scenario's seed."""
-    p, n, o = sc.plant, robot.nv, sc.origin
-    seeds = np.random.SeedSequence(sc.seed).spawn(2)
-    err = {"none": lambda: None, "scale": lambda: ScaleError(float(p.error.p)),
-           "random": lambda: RandomError(float(p.error.mass), float(p.error.com), float(p.error.inertia))}[p.error.kind]()
-    fr = p.friction
-    if fr.source == "urdf":
-        friction = Friction.from_urdf(robot, fr.smoothing)
-    elif fr.source == "params":
-        friction = Friction(_vec(fr.viscous, n, o, "plant.friction.viscous"), _vec(fr.coulomb, n, o, "plant.friction.coulomb"),
-                            float(fr.smoothing))
-    else:
-        friction = None
-    parts = []
-    for i, d in enumerate(p.disturbance):
-        key = f"plant.disturbance[{i}]"
-        if d.kind == "paper":
-            if n != 2:
-                raise ConfigError(f"{o}: {key}.kind = 'paper' needs a 2-joint robot, {robot.name} has {n}")
-            parts.append(PaperDisturbance())
-        elif d.kind == "sinusoidal":
-            parts.append(Sinusoidal(_vec(d.amplitude, n, o, key + ".amplitude"), _vec(d.frequency, n, o, key + ".frequency"),
-                                    _vec(d.phase, n, o, key + ".phase")))
-        elif d.kind == "constant":
-            parts.append(Constant(_vec(d.value, n, o, key + ".value")))
-        elif d.kind == "step":
-            parts.append(Step(_vec(d.value, n, o, key + ".value"), float(d.t_on)))
-        else:
-            seed = d.seed if d.seed is not None else int(seeds[1].generate_state(1)[0]) + i
-            parts.append(BandLimitedNoise(_vec(d.std, n, o, key + ".std"), float(d.cutoff), seed))
-    dist = Zero(n) if not parts else (parts[0] if len(parts) == 1 else Sum(tuple(parts)))
-    scale = p.disturbance_scale
-    if isinstance(scale, str):
-        if scale != "inertia":
-            raise ConfigError(f"{o}: plant.disturbance_scale must be 'inertia', a number or a list, got {scale!r}")
-        dist = Scaled(dist, np.diag(robot.mass_matrix(robot.q_ref)))
-    elif not (np.ndim(scale) == 0 and float(scale) == 1.0):
-        dist = Scaled(dist, _vec(scale, n, o, "plant.disturbance_scale"))
-    limit = p.torque_limit
-    payloads = [Payload(pl.link, float(pl.mass), tuple(float(x) for x in pl.offset), float(pl.radius), float(pl.t_on))
-                for pl in p.payload]
-    return Plant(robot, error=err, friction=friction, disturbance=dist, torque_limit=limit, payloads=payloads,
-                 rng=np.random.default_rng(seeds[0]))
 
 
 def reference_ranges(trajectory: Trajectory, duration: float, samples: int = 2001):
@@ -208,8 +119,6 @@ def controller_params(sc: Scenario, name: str) -> dict:
         return dict(c.params)
     if name in c.baselines:
         return dict(c.baselines[name])
-    from afcontrol.controllers.presets import PAPER
-
     out = {"preset": "paper"} if name in PAPER else {}
     if name in PAPER:
         out.update({k: c.params[k] for k in SHARED_GAINS if k in c.params})
@@ -219,25 +128,36 @@ def controller_params(sc: Scenario, name: str) -> dict:
 def build_controller(sc: Scenario, robot: RobotModel, trajectory: Trajectory, timing: Timing,
                      name: str | None = None, params: dict | None = None) -> Controller:
     """The controller named by [controller] (or ``name``/``params`` overrides)."""
+    return controller_and_tuning(sc, robot, trajectory, timing, name, params)[0]
+
+
+def controller_and_tuning(sc: Scenario, robot: RobotModel, trajectory: Trajectory, timing: Timing,
+                          name: str | None = None, params: dict | None = None):
+    """The controller, and the :class:`~afcontrol.controllers.tuning.Tuning` it was made from (None unless
+    ``preset = "tuned"``): the settings that run, derived once."""
     o = sc.origin
     name = name or sc.controller.name
     if params is None:
         params = controller_params(sc, name)
     params = dict(params)
-    cls = REGISTRY.get(name)
-    if cls is None:
+    if name not in REGISTRY:
         raise ConfigError(f"{o}: unknown controller {name!r}; choose from {', '.join(sorted(REGISTRY))}")
+    unknown, allowed = unknown_parameters(name, params, scenario=True)
+    if unknown:
+        raise ConfigError(f"{o}: controller.params: unknown parameter {unknown[0]!r} for {name}; "
+                          f"allowed: {', '.join(allowed)}")
     preset = params.pop("preset", None)
-    from afcontrol.controllers.tuning import DESIGN_KEYS
-
     design = {k: params.pop(k) for k in DESIGN_KEYS if k in params}
     if design and preset is None:
         raise ConfigError(f"{o}: controller.params.{sorted(design)[0]} is a design bound of preset = 'tuned'")
+    tuning = None
     if preset is not None:
-        from afcontrol.controllers.presets import preset_params
-
         try:
-            derived = preset_params(preset, name, sc, robot, trajectory, timing, design=design)
+            if design and preset != "tuned":
+                raise ConfigError(f"{', '.join(sorted(design))}: design bounds belong to preset 'tuned', "
+                                  f"not {preset!r}")
+            inputs = tuning_inputs(sc, robot, design, params) if preset == "tuned" else {}
+            derived, tuning = preset_settings(preset, name, robot, trajectory, timing, **inputs)
         except ConfigError as exc:
             raise ConfigError(f"{o}: controller.params: {exc}") from None
         params = {**derived, **params}
@@ -246,13 +166,8 @@ def build_controller(sc: Scenario, robot: RobotModel, trajectory: Trajectory, ti
         for key, rng in zip(SET_PARAMS, ranges[0:1] + ranges[1:2] + ranges[2:3]):
             if key in params:
                 params[key] = _sets_param(params[key], key, rng, robot.nv, o)
-    allowed = [p for p in inspect.signature(cls.__init__).parameters if p not in ("self", "robot", "dt")]
-    unknown = sorted(set(params) - set(allowed))
-    if unknown:
-        raise ConfigError(f"{o}: controller.params: unknown parameter {unknown[0]!r} for {name}; "
-                          f"allowed: {', '.join(allowed)}")
     try:
-        return cls(robot, timing.dt_control, **params)
+        return REGISTRY[name](robot, timing.dt_control, **params), tuning
     except AfcontrolError as exc:
         raise ConfigError(f"{o}: controller.params: {exc}") from None
     except (TypeError, ValueError) as exc:
@@ -276,7 +191,7 @@ def build(sc: Scenario, controller: str | None = None, params: dict | None = Non
     if sc.trajectory.check_limits:
         check_limits(trajectory, timing.duration, robot.lower, robot.upper, robot.velocity_limit, robot.joint_names)
     plant = build_plant(sc, robot)
-    ctrl = build_controller(sc, robot, trajectory, timing, controller, params)
+    ctrl, tuning = controller_and_tuning(sc, robot, trajectory, timing, controller, params)
     try:
         timing.check_log(log_row_size(robot.nv, robot.nq, ctrl.diag.size))
     except AfcontrolError as exc:
@@ -290,14 +205,14 @@ def build(sc: Scenario, controller: str | None = None, params: dict | None = Non
     elif isinstance(init.q, str):
         raise ConfigError(f"{o}: initial.q must be 'reference', 'pose' or a list of {n} numbers, got {init.q!r}")
     else:
-        q0 = _vec(init.q, n, o, "initial.q")
+        q0 = joint_vector(init.q, n, o, "initial.q")
     if isinstance(init.v, str):
         if init.v != "zero":
             raise ConfigError(f"{o}: initial.v must be 'zero' or a list of {n} numbers, got {init.v!r}")
         v0 = np.zeros(n)
     else:
-        v0 = _vec(init.v, n, o, "initial.v")
-    return Setup(sc, robot, plant, ctrl, trajectory, timing, q0, v0, tm.integrator)
+        v0 = joint_vector(init.v, n, o, "initial.v")
+    return Setup(sc, robot, plant, ctrl, trajectory, timing, q0, v0, tm.integrator, tuning)
 
 
 def run_setup(setup: Setup, *, progress="auto", callback=None, callback_every: int = 0) -> Result:
