@@ -183,7 +183,7 @@ def _check_seeds(values: dict, origin: str) -> None:
     seeds = [("seed", values.get("seed", 0))]
     plant = values.get("plant")
     if plant is not None:
-        seeds += [(f"plant.disturbance[{i}].seed", d.seed) for i, d in enumerate(plant.disturbance)]
+        seeds += [(f"plant.disturbance[{i}].seed", getattr(d, "seed", None)) for i, d in enumerate(plant.disturbance)]
     for key, seed in seeds:
         if seed is not None and seed < 0:
             raise ConfigError(f"{origin}: {key} must be an integer >= 0, got {seed}")
