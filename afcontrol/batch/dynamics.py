@@ -17,7 +17,7 @@ computed by one of four routes (chosen by ``dynamics``):
   of its own calls ``pin.aba`` on its plant, exactly as the single simulator.
 * ``"scaled"``: for plants that differ from the nominal model by a
   :class:`~afcontrol.plant.ScaleError` only (M = (1+p) M0, h = (1+p) h0, no
-  armature), ABA_p(q, q̇, τ) = ABA_0(q, q̇, τ / (1+p)): one ``abaInParallel``
+  armature, no base model of their own), ABA_p(q, q̇, τ) = ABA_0(q, q̇, τ / (1+p)): one ``abaInParallel``
   call on the nominal model for the whole batch, whatever the p's.
 * ``"auto"`` (default): ``"lanes"`` when the joints allow it, else ``"scaled"``
   when it applies and the plants are not all the same model, else ``"grouped"``.
@@ -111,7 +111,8 @@ class PlantBatch:
             groups.setdefault(_model_key(p.model), []).append(b)
         self.groups = list(groups.values())
         scalable = (not np.any(np.asarray(robot.model.armature) != 0.0)
-                    and all(p.error is None or type(p.error) is ScaleError for p in self.plants))
+                    and all(p.base_is_nominal and (p.error is None or type(p.error) is ScaleError)
+                            for p in self.plants))
         if dynamics == "scaled" and not scalable:
             raise SimulationError("dynamics='scaled' needs plants that differ from the nominal model by a "
                                   "ScaleError only (and no armature)")

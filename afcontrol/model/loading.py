@@ -16,7 +16,7 @@ from afcontrol.model.urdf_source import UrdfSource, parse_urdf, read_urdf_file
 
 
 def load_robot(source: str | os.PathLike, *, joints=None, locked=None, pose=None, package_dirs=(),
-               missing_meshes: str = "error", base_dir=None) -> RobotModel:
+               missing_meshes: str = "error", base_dir=None, armature=None, gravity=None) -> RobotModel:
     """Build the nominal model of an arm.
 
     Args:
@@ -34,6 +34,13 @@ def load_robot(source: str | os.PathLike, *, joints=None, locked=None, pose=None
             meshes and list them in ``RobotModel.missing_meshes``; viewers use
             this and draw simple geometry instead).
         base_dir: Folder for relative mesh paths of an XML string.
+        armature: Rotor inertia added to each controlled joint's diagonal of
+            M(q) (kg·m² or kg): a number (every joint), a list of nv numbers, or
+            ``"srdf"`` for the rotor parameters of an example-robot-data SRDF
+            (armature = rotor inertia × gear ratio², Pinocchio's convention).
+            Default: what the Pinocchio model carries (zero from a URDF).
+        gravity: Gravity vector (3,), m/s², in the world frame; default
+            Pinocchio's (0, 0, −9.81).
 
     Raises:
         ModelFileNotFoundError, MeshNotFoundError, ModelError,
@@ -60,7 +67,7 @@ def load_robot(source: str | os.PathLike, *, joints=None, locked=None, pose=None
         name, srdf, posture = text, files.srdf, files.posture
         default_locked = ARMS[text].locked if text in ARMS else ()
     return build_robot(src, name=name, joints=joints, locked=locked, pose=pose, srdf=srdf, posture=posture,
-                       default_locked=default_locked)
+                       default_locked=default_locked, armature=armature, gravity=gravity)
 
 
 def _looks_like_path(text: str) -> bool:
@@ -68,7 +75,7 @@ def _looks_like_path(text: str) -> bool:
 
 
 def build_robot(src: UrdfSource, *, name: str, joints=None, locked=None, pose=None, srdf: str = "",
-                posture: str = "", default_locked=()) -> RobotModel:
+                posture: str = "", default_locked=(), armature=None, gravity=None) -> RobotModel:
     """Build a :class:`RobotModel` from a checked :class:`UrdfSource` (see :func:`load_robot`)."""
     with _captured_stderr() as said:
         try:
@@ -126,11 +133,49 @@ def build_robot(src: UrdfSource, *, name: str, joints=None, locked=None, pose=No
     else:
         model, q_red = full, q_ref
     model.name = name
+    if armature is not None:
+        model.armature = _armature(armature, model, srdf, src.origin)
+    if gravity is not None:
+        model.gravity = pin.Motion(_gravity(gravity), np.zeros(3))
     robot = RobotModel(model, visual, name=name, origin=src.origin, urdf_xml=src.xml, q_ref=q_red,
                       locked=locked_values, missing_meshes=src.missing_meshes,
                       has_visual_meshes=src.has_visual_meshes, package_dirs=src.package_dirs)
     _check_inertia_matrix(model, q_red, src.origin)
     return robot
+
+
+def _armature(spec, model, srdf: str, origin: str) -> np.ndarray:
+    """The armature vector (nv,) of a spec: a number, nv numbers, or "srdf" (rotor parameters)."""
+    if isinstance(spec, str):
+        if spec != "srdf":
+            raise ModelError(f"armature must be a number, a list of {model.nv} numbers or 'srdf', got {spec!r}")
+        if not srdf:
+            raise ModelError(f"armature = 'srdf' but {origin} comes with no SRDF (only example-robot-data robots do)")
+        m = pin.Model(model)
+        try:
+            pin.loadRotorParameters(m, srdf, False)
+        except (RuntimeError, ValueError):  # Pinocchio: "no rotor params found in the SRDF file"
+            pass
+        values = np.asarray(m.rotorInertia, float) * np.asarray(m.rotorGearRatio, float) ** 2
+        if not np.any(values > 0):
+            raise ModelError(f"armature = 'srdf' but {srdf} gives no rotor parameters for the controlled joints")
+        return values
+    a = np.atleast_1d(np.asarray(spec, dtype=float))
+    if a.shape == (1,):
+        a = np.full(model.nv, a[0])
+    if a.shape != (model.nv,):
+        raise ModelError(f"armature must be a number or a list of {model.nv} numbers (one per controlled joint), "
+                         f"got {a.shape[0]} values")
+    if not np.all(np.isfinite(a)) or np.any(a < 0):
+        raise ModelError(f"armature must be finite and >= 0 (kg·m² or kg), got {a.tolist()}")
+    return a
+
+
+def _gravity(g) -> np.ndarray:
+    a = np.asarray(g, dtype=float)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ModelError(f"gravity must be 3 finite numbers (m/s², world frame), got {np.asarray(g).tolist()}")
+    return a
 
 
 def _check_inertia_matrix(model, q, origin: str) -> None:

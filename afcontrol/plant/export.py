@@ -30,6 +30,11 @@ def plant_urdf(plant, robot) -> str:
 
     if not robot.urdf_xml:
         raise ModelError("the robot has no URDF text to export (it was not loaded from a URDF)")
+    if not plant.base_is_nominal:
+        raise ModelError("the plant has a base model of its own (plant.source or armature outside the model), "
+                         "which a URDF of the nominal arm's joints cannot carry; export that model's URDF instead")
+    if np.any(np.asarray(plant.model.armature) != 0.0):
+        raise ModelError("the plant has armature (rotor inertia), which a URDF cannot carry")
     urdf = yourdfpy.URDF.load(io.StringIO(robot.urdf_xml), filename_handler=yourdfpy.filename_handler_null,
                               load_meshes=False, build_scene_graph=False)
     joints = {j.name: j for j in urdf.robot.joints}

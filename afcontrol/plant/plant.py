@@ -17,7 +17,8 @@ import numba
 import numpy as np
 import pinocchio as pin
 
-from afcontrol.errors import DimensionError, PhysicsError
+from afcontrol.errors import DimensionError, ModelError, PhysicsError
+from afcontrol.model.structure import joint_mismatch
 from afcontrol.plant.disturbance import Disturbance, Zero
 from afcontrol.plant.friction import Friction
 from afcontrol.plant.parameters import Payload, check_physical
@@ -57,6 +58,11 @@ class Plant:
 
     Args:
         robot: The nominal :class:`~afcontrol.model.RobotModel` (only copied).
+        base: The true robot's own ``pin.Model`` before ``error`` (e.g. from an
+            identified URDF, or the nominal model with armature the controller
+            does not know): same joints as ``robot`` (names, kinds, axes, tree;
+            checked), any masses, inertias, placements, armature and gravity.
+            Default: the nominal model.
         error: A parameter error with ``apply(model, rng)`` (:class:`ScaleError`,
             :class:`RandomError`), or ``None`` for the exact model.
         friction: :class:`Friction`, or ``None``.
@@ -67,13 +73,20 @@ class Plant:
         rng: numpy Generator, required by random parameter errors.
     """
 
-    def __init__(self, robot, *, error=None, friction: Friction | None = None,
+    def __init__(self, robot, *, base: pin.Model | None = None, error=None, friction: Friction | None = None,
                  disturbance: Disturbance | None = None, torque_limit=None, payloads=(), rng=None):
         n = robot.nv
         self.robot_name = robot.name
         self.nq, self.nv = robot.nq, n
         self.error = error
-        model = pin.Model(robot.model) if error is None else error.apply(robot.model, rng)
+        if base is not None:
+            mismatch = joint_mismatch(robot.model, base)
+            if mismatch:
+                raise ModelError(f"the plant's base model does not have the joints of {robot.name}: {mismatch}")
+        #: True when the plant is the nominal model plus ``error`` (no ``base`` of its own).
+        self.base_is_nominal = base is None
+        source = robot.model if base is None else base
+        model = pin.Model(source) if error is None else error.apply(source, rng)
         check_physical(model)
         self.model = model
         self.data = model.createData()

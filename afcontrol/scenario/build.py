@@ -8,15 +8,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from afcontrol.controllers import REGISTRY, Controller
-from afcontrol.errors import AfcontrolError, ConfigError
+from afcontrol.errors import AfcontrolError, ConfigError, ModelError, UnknownNameError
 from afcontrol.fuzzy import GaussianSets
 from afcontrol.model import RobotModel, load_robot
+from afcontrol.model.structure import joint_mismatch
 from afcontrol.plant import (BandLimitedNoise, Constant, Friction, PaperDisturbance, Payload, Plant, RandomError,
                              ScaleError, Scaled, Sinusoidal, Step, Sum, Zero)
 from afcontrol.scenario.schema import Scenario
 from afcontrol.simulation import Result, Timing, simulate
-from afcontrol.trajectories import (CsvTrajectory, PaperTrajectory, Quintic, Sinusoid, Spline, Trajectory,
-                                    check_limits)
+from afcontrol.trajectories import (CsvTrajectory, PaperTrajectory, Quintic, Sinusoid, Spline, SumOfSines,
+                                    Trajectory, check_limits)
 
 #: Controller parameters that take membership-set specifications.
 SET_PARAMS = ("q_sets", "qd_sets", "qdd_sets")
@@ -37,14 +38,64 @@ class Setup:
     integrator: str
 
 
-def build_robot(sc: Scenario) -> RobotModel:
-    """The nominal model named by [robot] (paths relative to the scenario file)."""
+def _source(sc: Scenario, src: str) -> str:
+    """A robot source of the scenario: a path (relative to the scenario file) or a robot name."""
+    return str(sc.resolve(src)) if src.endswith((".urdf", ".xml")) or "/" in src else src
+
+
+def _gravity(sc: Scenario):
+    g = sc.robot.gravity
+    if g is not None and not (len(g) == 3 and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in g)):
+        raise ConfigError(f"{sc.origin}: robot.gravity must be 3 numbers (m/s², world frame), got {g!r}")
+    return g
+
+
+def _load(sc: Scenario, src: str, armature, **kwargs) -> RobotModel:
+    """load_robot with [robot]'s meshes and gravity; an armature problem is named as robot.armature."""
     r = sc.robot
-    src = r.source
-    if src.endswith((".urdf", ".xml")) or "/" in src:
-        src = str(sc.resolve(src))
-    return load_robot(src, joints=r.joints, locked=r.locked, pose=r.pose,
-                      package_dirs=[str(sc.resolve(d)) for d in r.package_dirs])
+    try:
+        return load_robot(_source(sc, src), package_dirs=[str(sc.resolve(d)) for d in r.package_dirs],
+                          armature=armature, gravity=_gravity(sc), **kwargs)
+    except ModelError as exc:
+        if armature is not None and str(exc).startswith("armature"):
+            raise ConfigError(f"{sc.origin}: robot.{exc}") from None
+        raise
+
+
+def build_robot(sc: Scenario) -> RobotModel:
+    """The nominal model named by [robot] (paths relative to the scenario file).
+
+    ``robot.armature`` goes into it unless ``robot.armature_in_model = false``;
+    ``robot.gravity`` always does.
+    """
+    r = sc.robot
+    return _load(sc, r.source, r.armature if r.armature_in_model else None, joints=r.joints, locked=r.locked,
+                 pose=r.pose)
+
+
+def build_plant_base(sc: Scenario, robot: RobotModel) -> RobotModel | None:
+    """The true robot's own model before [plant.error], or ``None`` for the nominal model.
+
+    It is ``plant.source`` (loaded with the nominal model's controlled joints,
+    the other joints held where the nominal model holds them, and the
+    nominal arm's armature), or, with ``robot.armature_in_model = false``, the
+    nominal arm with the armature only the plant has.
+    """
+    r, p, o = sc.robot, sc.plant, sc.origin
+    hidden = r.armature is not None and not r.armature_in_model
+    if p.source is None and not hidden:
+        return None
+    armature = r.armature if hidden else robot.model.armature.copy()
+    if p.source is None:
+        return _load(sc, r.source, armature, joints=r.joints, locked=r.locked, pose=r.pose)
+    try:
+        truth = _load(sc, p.source, armature, joints=list(robot.joint_names), pose=dict(robot.locked))
+    except UnknownNameError as exc:
+        raise ConfigError(f"{o}: plant.source {p.source!r} does not have the joints of {robot.name}: {exc}") from None
+    mismatch = joint_mismatch(robot.model, truth.model)
+    if mismatch:
+        raise ConfigError(f"{o}: plant.source {p.source!r} does not have the joints of {robot.name}: {mismatch}")
+    return truth
 
 
 def _vec(value, n: int, origin: str, key: str) -> np.ndarray:
@@ -71,6 +122,8 @@ def build_trajectory(sc: Scenario, robot: RobotModel) -> Trajectory:
             raise ConfigError(f"{o}: trajectory.offset must be 'pose' or numbers, got {tr.offset!r}")
         return Sinusoid(_vec(tr.amplitude, n, o, "trajectory.amplitude"), _vec(tr.frequency, n, o, "trajectory.frequency"),
                         _vec(tr.phase, n, o, "trajectory.phase"), offset)
+    if tr.kind == SumOfSines.kind:
+        return _sum_of_sines(tr, n, o, pose)
     if tr.kind == "quintic":
         if tr.goal is None:
             raise ConfigError(f"{o}: trajectory.kind = 'quintic' needs goal (a list of {n} positions)")
@@ -79,13 +132,33 @@ def build_trajectory(sc: Scenario, robot: RobotModel) -> Trajectory:
     if tr.kind == "spline":
         if tr.times is None or tr.waypoints is None:
             raise ConfigError(f"{o}: trajectory.kind = 'spline' needs times and waypoints")
-        return Spline(np.asarray(tr.times, float), np.asarray(tr.waypoints, float), degree=tr.degree)
+        try:
+            return Spline(np.asarray(tr.times, float), np.asarray(tr.waypoints, float), degree=tr.degree,
+                          end=tr.end_condition)
+        except ConfigError as exc:
+            raise ConfigError(f"{o}: trajectory: {exc}") from None
     if tr.file is None:
         raise ConfigError(f"{o}: trajectory.kind = 'csv' needs file (a CSV path relative to the scenario)")
-    traj = CsvTrajectory.from_file(sc.resolve(tr.file))
+    traj = CsvTrajectory.from_file(sc.resolve(tr.file), end=tr.end_condition)
     if traj.n != n:
         raise ConfigError(f"{o}: trajectory file {tr.file!r} has {traj.n} joint columns, the robot has {n}")
     return traj
+
+
+def _sum_of_sines(tr, n: int, o: str, pose) -> SumOfSines:
+    """[trajectory] kind = "sum_of_sines": per joint lists of amplitudes, frequencies (Hz), phases; offset."""
+    for key in ("amplitude", "frequency"):
+        value = getattr(tr, key)
+        if not isinstance(value, list) or len(value) != n:
+            raise ConfigError(f"{o}: trajectory.{key} of kind 'sum_of_sines' must be a list of {n} entries "
+                              f"(one per joint, each a number or a list of numbers)")
+    if isinstance(tr.offset, str) and tr.offset != "pose":
+        raise ConfigError(f"{o}: trajectory.offset must be 'pose' or numbers, got {tr.offset!r}")
+    offset = pose if tr.offset == "pose" else _vec(tr.offset, n, o, "trajectory.offset")
+    try:
+        return SumOfSines(tr.amplitude, tr.frequency, tr.phase, offset)
+    except AfcontrolError as exc:
+        raise ConfigError(f"{o}: trajectory: {exc}") from None
 
 
 def build_plant(sc: Scenario, robot: RobotModel) -> Plant:
@@ -94,9 +167,10 @@ def build_plant(sc: Scenario, robot: RobotModel) -> Plant:
     seeds = np.random.SeedSequence(sc.seed).spawn(2)
     err = {"none": lambda: None, "scale": lambda: ScaleError(float(p.error.p)),
            "random": lambda: RandomError(float(p.error.mass), float(p.error.com), float(p.error.inertia))}[p.error.kind]()
+    truth = build_plant_base(sc, robot)
     fr = p.friction
-    if fr.source == "urdf":
-        friction = Friction.from_urdf(robot, fr.smoothing)
+    if fr.source == "urdf":  # the true robot's URDF: plant.source where given
+        friction = Friction.from_urdf(truth or robot, fr.smoothing)
     elif fr.source == "params":
         friction = Friction(_vec(fr.viscous, n, o, "plant.friction.viscous"), _vec(fr.coulomb, n, o, "plant.friction.coulomb"),
                             float(fr.smoothing))
@@ -130,7 +204,7 @@ def build_plant(sc: Scenario, robot: RobotModel) -> Plant:
     limit = p.torque_limit
     payloads = [Payload(pl.link, float(pl.mass), tuple(float(x) for x in pl.offset), float(pl.radius), float(pl.t_on))
                 for pl in p.payload]
-    return Plant(robot, error=err, friction=friction, disturbance=dist, torque_limit=limit, payloads=payloads,
+    return Plant(robot, base=None if truth is None else truth.model, error=err, friction=friction, disturbance=dist, torque_limit=limit, payloads=payloads,
                  rng=np.random.default_rng(seeds[0]))
 
 

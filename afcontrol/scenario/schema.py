@@ -35,6 +35,9 @@ class RobotSection:
     locked: Optional[list] = None
     pose: Optional[dict] = None
     package_dirs: list = field(default_factory=list)
+    armature: Union[int, float, list, str, None] = None  # rotor inertia per joint, or "srdf"
+    armature_in_model: bool = True  # false: only the plant has it (an unmodelled rotor inertia)
+    gravity: Optional[list] = None  # (3,) m/s², model and plant
 
 
 @dataclass(frozen=True)
@@ -86,8 +89,13 @@ class PayloadSection:
 
 @dataclass(frozen=True)
 class PlantSection:
-    """[plant]: how the true robot differs from the nominal model."""
+    """[plant]: how the true robot differs from the nominal model.
 
+    ``source``: the true robot's own URDF (or robot name), with the nominal
+    model's joints; ``error`` then applies on top of it.
+    """
+
+    source: Optional[str] = None
     error: ErrorSection = field(default_factory=ErrorSection)
     friction: FrictionSection = field(default_factory=FrictionSection)
     disturbance: list = field(default_factory=list)  # of DisturbanceSection
@@ -113,9 +121,9 @@ class ControllerSection:
 
 @dataclass(frozen=True)
 class TrajectorySection:
-    """[trajectory]: kind = "paper" | "sinusoid" | "quintic" | "spline" | "csv"."""
+    """[trajectory]: kind = "paper" | "sinusoid" | "sum_of_sines" | "quintic" | "spline" | "csv"."""
 
-    kind: Literal["paper", "sinusoid", "quintic", "spline", "csv"] = "paper"
+    kind: Literal["paper", "sinusoid", "sum_of_sines", "quintic", "spline", "csv"] = "paper"
     amplitude: NumberOrList = 0.0
     frequency: NumberOrList = 0.0
     phase: NumberOrList = 0.0
@@ -127,6 +135,7 @@ class TrajectorySection:
     times: Optional[list] = None
     waypoints: Optional[list] = None
     degree: int = 3
+    end_condition: Literal["clamped", "not-a-knot"] = "clamped"  # cubic spline / csv ends
     file: Optional[str] = None
     check_limits: bool = True
 

@@ -8,9 +8,10 @@ rad/s² (revolute joints) and s.
 Kinds:
     :class:`PaperTrajectory`: the paper's section 4 reference, [sin t, 2 sin t].
     :class:`Sinusoid`: one sine per joint.
+    :class:`SumOfSines`: several sines per joint.
     :class:`Quintic`: rest-to-rest quintic between two poses.
-    :class:`Spline`: rest-to-rest spline through timed waypoints.
-    :class:`CsvTrajectory`: a :class:`Spline` through the rows of a CSV file.
+    :class:`Spline`: spline through timed waypoints (rest-to-rest, not-a-knot, or Hermite with velocities).
+    :class:`CsvTrajectory`: a :class:`Spline` through the rows of a CSV file (optional ``qd_`` columns).
 
 :func:`check_limits` checks a reference against position and velocity limits.
 """
@@ -22,6 +23,7 @@ from afcontrol.trajectories.paper import PaperTrajectory
 from afcontrol.trajectories.quintic import Quintic
 from afcontrol.trajectories.sinusoid import Sinusoid
 from afcontrol.trajectories.spline import Spline
+from afcontrol.trajectories.sum_of_sines import SumOfSines
 
 __all__ = [
     "CsvTrajectory",
@@ -29,6 +31,7 @@ __all__ = [
     "Quintic",
     "Sinusoid",
     "Spline",
+    "SumOfSines",
     "Trajectory",
     "TrajectoryPoint",
     "TrajectorySamples",

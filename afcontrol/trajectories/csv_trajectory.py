@@ -16,13 +16,19 @@ from afcontrol.errors import TrajectoryError
 from afcontrol.trajectories._validation import as_joint_names
 from afcontrol.trajectories.spline import Spline
 
+#: Header prefix of a velocity column: ``qd_<joint>`` (rad/s).
+VELOCITY_PREFIX = "qd_"
+
 
 class CsvTrajectory(Spline):
     """Positions tabulated at strictly increasing times, interpolated smoothly.
 
     The file layout is a header row ``t,<joint 1>,...,<joint n>`` followed by
     one row per instant: time in s, then one position per joint in rad. The
-    header names become :attr:`joint_names`.
+    header names become :attr:`joint_names`. Velocity columns
+    ``qd_<joint>`` (rad/s, for every joint or none, anywhere after ``t``) make
+    the reference pass through those velocities too: a cubic Hermite spline
+    (C¹), so the ends need not be at rest.
 
     Velocities and accelerations come from the same clamped spline as
     :class:`Spline` (``degree=3``: C², zero velocity at the first and last
@@ -32,13 +38,16 @@ class CsvTrajectory(Spline):
     a measurement: the tracked reference must pass exactly through the
     tabulated poses, and a smoothing spline would need a noise level that a
     reference file does not have. Filter noisy recorded data before writing it.
-    The clamped ends mean the table should start and end at rest.
+    The clamped ends mean the table should start and end at rest; give
+    velocity columns or ``end="not-a-knot"`` (see :class:`Spline`) otherwise.
 
     Args:
         times: Row times, shape (K,), K >= 2, strictly increasing, s.
         positions: Joint positions, shape (K, n), rad.
         joint_names: n distinct names, one per column.
         path: The file the table was read from, if any (kept for metadata).
+        end: ``"clamped"`` or ``"not-a-knot"`` (see :class:`Spline`).
+        velocities: Joint velocities at the rows, shape (K, n), rad/s, or ``None``.
 
     Attributes:
         joint_names: The joint names, tuple of n str.
@@ -57,9 +66,11 @@ class CsvTrajectory(Spline):
         joint_names: Sequence[str],
         *,
         path: str | os.PathLike[str] | None = None,
+        end: str = "clamped",
+        velocities: ArrayLike | None = None,
     ) -> None:
         owner = type(self).__name__
-        self._setup(owner, times, positions, 3, points_name="positions")
+        self._setup(owner, times, positions, 3, points_name="positions", end=end, velocities=velocities)
         self.joint_names = as_joint_names(joint_names, self.n, owner)
         self.path = None if path is None else Path(path)
 
@@ -69,7 +80,7 @@ class CsvTrajectory(Spline):
         return self._points
 
     @classmethod
-    def from_file(cls, path: str | os.PathLike[str]) -> CsvTrajectory:
+    def from_file(cls, path: str | os.PathLike[str], *, end: str = "clamped") -> CsvTrajectory:
         """Read a trajectory CSV (comma separated, UTF-8, header row first).
 
         Blank lines are skipped. Row numbers in messages are line numbers in
@@ -77,6 +88,7 @@ class CsvTrajectory(Spline):
 
         Args:
             path: The CSV file.
+            end: End condition without velocity columns (see :class:`Spline`).
 
         Returns:
             The interpolated trajectory, with ``path`` and ``joint_names`` set.
@@ -158,7 +170,23 @@ class CsvTrajectory(Spline):
                     f"{where}, row {number}: time {float(table[k, 0])!r} s is not greater than "
                     f"{float(table[k - 1, 0])!r} s on row {data[k - 1][0]}"
                 )
-        return cls(table[:, 0], table[:, 1:], names, path=source)
+        speed = [k for k, name in enumerate(names) if name.startswith(VELOCITY_PREFIX)]
+        if not speed:
+            return cls(table[:, 0], table[:, 1:], names, path=source, end=end)
+        joints = [name for name in names if not name.startswith(VELOCITY_PREFIX)]
+        for k in speed:
+            if names[k][len(VELOCITY_PREFIX):] not in joints:
+                raise TrajectoryError(f"{where}, row {header_number}: velocity column {names[k]!r} names no "
+                                      f"position column (joints: {', '.join(joints)})")
+        missing = [j for j in joints if VELOCITY_PREFIX + j not in names]
+        if missing:
+            raise TrajectoryError(f"{where}, row {header_number}: velocity columns must be given for every joint "
+                                  f"or none; missing {VELOCITY_PREFIX + missing[0]!r}")
+        if end != "clamped":
+            raise TrajectoryError(f"{where}: velocity columns fix the end velocities; end = {end!r} does not apply")
+        q = table[:, [1 + names.index(j) for j in joints]]
+        v = table[:, [1 + names.index(VELOCITY_PREFIX + j) for j in joints]]
+        return cls(table[:, 0], q, joints, path=source, velocities=v)
 
     def to_file(self, path: str | os.PathLike[str]) -> None:
         """Write the table in the layout :meth:`from_file` reads (exact float round trip).
@@ -168,9 +196,11 @@ class CsvTrajectory(Spline):
         """
         with Path(path).open("w", newline="", encoding="utf-8") as handle:
             writer = csv.writer(handle)
-            writer.writerow(["t", *self.joint_names])
-            for t, row in zip(self.times, self._points):
-                writer.writerow([repr(float(t)), *(repr(float(q)) for q in row)])
+            vel = [] if self.velocities is None else [VELOCITY_PREFIX + j for j in self.joint_names]
+            writer.writerow(["t", *self.joint_names, *vel])
+            speeds = self.velocities if self.velocities is not None else np.zeros((self.times.shape[0], 0))
+            for t, row, vrow in zip(self.times, self._points, speeds):
+                writer.writerow([repr(float(t)), *(repr(float(q)) for q in row), *(repr(float(v)) for v in vrow)])
 
     def to_dict(self) -> dict[str, Any]:
         """Return ``{"kind": "csv", "path", "joint_names", "times", "positions", ...}``."""
@@ -180,8 +210,10 @@ class CsvTrajectory(Spline):
             "path": None if self.path is None else str(self.path),
             "joint_names": list(self.joint_names),
             "degree": self.degree,
+            "end": self.end,
             "times": self.times.tolist(),
             "positions": self._points.tolist(),
+            **({} if self.velocities is None else {"velocities": self.velocities.tolist()}),
         }
 
     def __repr__(self) -> str:

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
-from scipy.interpolate import CubicSpline, make_interp_spline
+from scipy.interpolate import CubicHermiteSpline, CubicSpline, make_interp_spline
 
 from afcontrol.errors import ConfigError, DimensionError
 from afcontrol.trajectories._validation import (
@@ -57,10 +57,18 @@ def _ppoly_into(t, breaks, coeffs, q_first, q_last, qd, vd, ad):  # pragma: no c
         ad[j] = 2.0 * half_ddp
 
 
-def _clamped_coefficients(times: FloatArray, waypoints: FloatArray, degree: int) -> FloatArray:
-    """PPoly coefficients, shape (degree+1, K−1, n), of the rest-to-rest interpolant."""
+#: End conditions of the cubic spline: rest at both ends, or scipy's not-a-knot (q⃛ continuous at the second
+#: and the last-but-one knot, so a cubic polynomial is reproduced exactly).
+END_CONDITIONS = ("clamped", "not-a-knot")
+
+
+def _clamped_coefficients(times: FloatArray, waypoints: FloatArray, degree: int, end: str = "clamped",
+                          velocities: FloatArray | None = None) -> FloatArray:
+    """PPoly coefficients, shape (degree+1, K−1, n), of the interpolant (rest-to-rest unless told otherwise)."""
+    if velocities is not None:
+        return np.ascontiguousarray(CubicHermiteSpline(times, waypoints, velocities, axis=0).c)
     if degree == 3:
-        return np.ascontiguousarray(CubicSpline(times, waypoints, axis=0, bc_type="clamped").c)
+        return np.ascontiguousarray(CubicSpline(times, waypoints, axis=0, bc_type=end).c)
     zero = np.zeros(waypoints.shape[1])
     rest = [(1, zero), (2, zero)]
     bspline = make_interp_spline(times, waypoints, k=5, bc_type=(rest, rest), axis=0)
@@ -88,32 +96,51 @@ class Spline(Trajectory):
     holds, at the price of a larger overshoot between distant waypoints. With
     two waypoints it is exactly :class:`Quintic`.
 
+    ``end="not-a-knot"`` (cubic only) replaces the rest conditions by
+    scipy's not-a-knot ones: the end velocities are whatever the data imply,
+    and a cubic polynomial sampled at the knots is reproduced exactly.
+    ``velocities`` (shape (K, n)) gives q̇ at every knot instead: the
+    piecewise cubic Hermite interpolant, C¹ (q̈ jumps at the knots), through
+    the given positions *and* velocities.
+
     Outside [times[0], times[-1]] the first (last) waypoint is held with zero
-    velocity and acceleration. Evaluation uses the piecewise-polynomial
+    velocity and acceleration (a jump in q̇ where the ends do not rest). Evaluation uses the piecewise-polynomial
     coefficients in a small compiled kernel (no allocation per call).
 
     Args:
         times: Knot times t_k, shape (K,), K >= 2, strictly increasing, s.
         waypoints: Poses q_k at those times, shape (K, n), rad.
         degree: 3 or 5, see above.
+        end: ``"clamped"`` (rest, default) or ``"not-a-knot"`` (degree 3).
+        velocities: q̇ at each knot, shape (K, n), rad/s (degree 3, clamped), or ``None``.
 
     Raises:
-        DimensionError: If ``waypoints`` is not of shape (K, n).
+        DimensionError: If ``waypoints`` or ``velocities`` is not of shape (K, n).
         TrajectoryError: If a value is not finite, K < 2 or the times do not
             strictly increase.
-        ConfigError: If ``degree`` is neither 3 nor 5.
+        ConfigError: If ``degree`` is neither 3 nor 5, or ``end``/``velocities``
+            do not go with it.
     """
 
-    def __init__(self, times: ArrayLike, waypoints: ArrayLike, *, degree: int = 3) -> None:
+    def __init__(self, times: ArrayLike, waypoints: ArrayLike, *, degree: int = 3, end: str = "clamped",
+                 velocities: ArrayLike | None = None) -> None:
         owner = type(self).__name__
-        self._setup(owner, times, waypoints, degree, points_name="waypoints")
+        self._setup(owner, times, waypoints, degree, points_name="waypoints", end=end, velocities=velocities)
 
     def _setup(
-        self, owner: str, times: ArrayLike, points: ArrayLike, degree: int, points_name: str
+        self, owner: str, times: ArrayLike, points: ArrayLike, degree: int, points_name: str,
+        end: str = "clamped", velocities: ArrayLike | None = None,
     ) -> None:
         """Validate, fit and store; shared with :class:`CsvTrajectory`."""
         if isinstance(degree, bool) or degree not in (3, 5):
             raise ConfigError(f"{owner}: degree must be 3 or 5, got {degree!r}")
+        if end not in END_CONDITIONS:
+            raise ConfigError(f"{owner}: end must be one of {', '.join(map(repr, END_CONDITIONS))}, got {end!r}")
+        if end != "clamped" and degree != 3:
+            raise ConfigError(f"{owner}: end = {end!r} is for the cubic spline (degree 3), got degree {degree}")
+        if velocities is not None and (degree != 3 or end != "clamped"):
+            raise ConfigError(f"{owner}: given velocities make a cubic Hermite spline; "
+                              f"they go with neither degree 5 nor end = 'not-a-knot'")
         ts = as_knot_times(times, "times", owner)
         qs = as_float_array(points, points_name, owner)
         if qs.ndim != 2 or qs.shape[0] != ts.shape[0] or qs.shape[1] == 0:
@@ -122,11 +149,20 @@ class Spline(Trajectory):
                 f"({ts.shape[0]}, n) with n >= 1, got shape {qs.shape}"
             )
         require_finite(qs, points_name, owner)
+        vs = None
+        if velocities is not None:
+            vs = as_float_array(velocities, "velocities", owner)
+            if vs.shape != qs.shape:
+                raise DimensionError(f"{owner}: velocities must have the shape of {points_name} {qs.shape}, "
+                                     f"got shape {vs.shape}")
+            require_finite(vs, "velocities", owner)
         self.n = qs.shape[1]
         self.degree = int(degree)
+        self.end = end
         self.times = frozen(ts)
         self._points = frozen(qs)
-        self._coeffs = frozen(_clamped_coefficients(ts, qs, self.degree))
+        self.velocities = None if vs is None else frozen(vs)
+        self._coeffs = frozen(_clamped_coefficients(ts, qs, self.degree, end, vs))
         self._q_first = frozen(qs[0])
         self._q_last = frozen(qs[-1])
 
@@ -145,14 +181,18 @@ class Spline(Trajectory):
         _ppoly_into(t, self.times, self._coeffs, self._q_first, self._q_last, qd, vd, ad)
 
     def to_dict(self) -> dict[str, Any]:
-        """Return ``{"kind": "spline", "n", "degree", "times", "waypoints"}``."""
-        return {
+        """Return ``{"kind": "spline", "n", "degree", "end", "times", "waypoints"}`` (and ``"velocities"`` if given)."""
+        out = {
             "kind": "spline",
             "n": self.n,
             "degree": self.degree,
+            "end": self.end,
             "times": self.times.tolist(),
             "waypoints": self._points.tolist(),
         }
+        if self.velocities is not None:
+            out["velocities"] = self.velocities.tolist()
+        return out
 
     def __repr__(self) -> str:
         return (
