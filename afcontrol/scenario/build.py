@@ -76,25 +76,28 @@ def build_robot(sc: Scenario) -> RobotModel:
 def build_plant_base(sc: Scenario, robot: RobotModel) -> RobotModel | None:
     """The true robot's own model before [plant.error], or ``None`` for the nominal model.
 
-    It is ``plant.source`` (loaded with the nominal model's controlled joints,
-    the other joints held where the nominal model holds them, and the
-    nominal arm's armature), or, with ``robot.armature_in_model = false``, the
+    It is ``plant.source`` (its joints must be the nominal arm's: the same
+    controlled ones, checked by :func:`~afcontrol.model.structure.joint_mismatch`,
+    and the same locked ones, held where the nominal model holds them; with
+    the nominal arm's armature), or, with ``robot.armature_in_model = false``, the
     nominal arm with the armature only the plant has.
     """
     r, p, o = sc.robot, sc.plant, sc.origin
     hidden = r.armature is not None and not r.armature_in_model
-    if p.source is None and not hidden:
-        return None
-    armature = r.armature if hidden else robot.model.armature.copy()
     if p.source is None:
-        return _load(sc, r.source, armature, joints=r.joints, locked=r.locked, pose=r.pose)
+        return _load(sc, r.source, r.armature, joints=r.joints, locked=r.locked, pose=r.pose) if hidden else None
     try:
-        truth = _load(sc, p.source, armature, joints=list(robot.joint_names), pose=dict(robot.locked))
+        truth = _load(sc, p.source, None, locked=list(robot.locked), pose=dict(robot.locked))
     except UnknownNameError as exc:
         raise ConfigError(f"{o}: plant.source {p.source!r} does not have the joints of {robot.name}: {exc}") from None
     mismatch = joint_mismatch(robot.model, truth.model)
     if mismatch:
         raise ConfigError(f"{o}: plant.source {p.source!r} does not have the joints of {robot.name}: {mismatch}")
+    if hidden:
+        armature = _load(sc, r.source, r.armature, joints=r.joints, locked=r.locked, pose=r.pose).model.armature
+    else:
+        armature = robot.model.armature
+    truth.model.armature = np.array(armature, dtype=float)  # the freshly loaded model, shared with nobody
     return truth
 
 
