@@ -54,7 +54,7 @@ class OutputDir:
     #: Files a run may write; a stale one from an earlier run into the same folder is removed on commit.
     ARTIFACTS = ("result.npz", "result.csv", "metrics.json", "metrics.md", "plots/tracking.png", "plots/error.png",
                  "plots/torques.png", "plots/estimate.png", "compare_error.png", "compare_tracking.png",
-                 "compare_torque.png")
+                 "compare_torque.png", "scenario.toml")
 
     def __init__(self, final: Path):
         self.final = Path(final)
@@ -160,10 +160,30 @@ def _default_out(sc, given) -> Path:
     return Path(given) if given else Path("results") / sc.name
 
 
-def cmd_run(args) -> int:
-    from afcontrol.scenario import build, load_scenario, run_setup
+def _scenario_of(args):
+    """The scenario of ``run``/``compare`` and, for a robot (URDF path or name), the scenario.toml text to write.
 
-    sc = load_scenario(args.scenario, overrides=parse_sets(args.set))
+    A robot gets :func:`afcontrol.scenario.default.default_scenario` (with the
+    ``--set`` overrides in it), read back from the text it is written as.
+    """
+    from afcontrol.scenario import load_scenario
+    from afcontrol.scenario.default import default_scenario, names_a_robot
+
+    if not names_a_robot(args.scenario):
+        return load_scenario(args.scenario, overrides=parse_sets(args.set)), None
+    generated = default_scenario(args.scenario, overrides=parse_sets(args.set))
+    return generated.scenario(_default_out(generated, args.out) / "scenario.toml"), generated.text
+
+
+def _wrote_scenario(out_dir) -> None:
+    print(f"wrote the scenario used to {out_dir / 'scenario.toml'} (rerun or edit it: "
+          f"afcontrol run {out_dir / 'scenario.toml'})")
+
+
+def cmd_run(args) -> int:
+    from afcontrol.scenario import build, run_setup
+
+    sc, text = _scenario_of(args)
     setup = build(sc, controller=args.controller)
     if not (args.fps > 0):
         raise ConfigError(f"--fps must be positive, got {args.fps:g}")
@@ -198,10 +218,14 @@ def cmd_run(args) -> int:
         with OutputDir(out_dir) as out:
             md = write_run(result, out, plots=not args.no_plots and sc.outputs.plots, csv=args.csv or sc.outputs.csv,
                            window=sc.outputs.window)
+            if text is not None:
+                out.path("scenario.toml").write_text(text, encoding="utf-8")
         _print_metrics(md, result)
         status = "completed" if result.success else f"FAILED: {result.message} (kept {result.t.size} rows)"
         print(f"{status}; wall time {result.metadata['wall_time']:.2f} s "
               f"(real-time factor {result.metadata['real_time_factor']:.1f}); wrote {out_dir}/")
+        if text is not None:
+            _wrote_scenario(out_dir)
         if html is not None:
             from afcontrol.viz import export_html
 
@@ -243,10 +267,13 @@ def _wait_for_ctrl_c(server) -> None:
 def cmd_compare(args) -> int:
     from afcontrol.controllers import REGISTRY
     from afcontrol.metrics import compute_metrics, metrics_table
-    from afcontrol.scenario import build, load_scenario, run_setup
+    from afcontrol.scenario import build, run_setup
 
-    sc = load_scenario(args.scenario, overrides=parse_sets(args.set))
+    from afcontrol.scenario.default import COMPARE_CONTROLLERS
+
+    sc, text = _scenario_of(args)
     check_out_dir(_default_out(sc, args.out))
+    args.controllers = args.controllers or list(COMPARE_CONTROLLERS)
     for name in args.controllers:
         if name not in REGISTRY:
             raise ConfigError(f"unknown controller {name!r}; choose from {', '.join(sorted(REGISTRY))}")
@@ -274,6 +301,8 @@ def cmd_compare(args) -> int:
         out.path("metrics.json").write_text(json.dumps(js, indent=2))
         for name, res in results.items():
             res.save(out.path(f"{name}.npz"))
+        if text is not None:
+            out.path("scenario.toml").write_text(text, encoding="utf-8")
         plottable = {k: r for k, r in results.items() if r.t.size >= 2}
         if not args.no_plots and plottable:
             from afcontrol.plots import plot_compare
@@ -283,6 +312,8 @@ def cmd_compare(args) -> int:
             plot_compare(plottable, out.path("compare_torque.png"), quantity="torque")
     print(table)
     print(f"wrote {out_dir}/")
+    if text is not None:
+        _wrote_scenario(out_dir)
     return 0 if all(r.success for r in results.values()) else 1
 
 

@@ -25,7 +25,9 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--package-dir", action="append", default=[], help="extra folder for package:// meshes")
 
     def run_like(sp):
-        sp.add_argument("scenario", help="scenario TOML file")
+        sp.add_argument("scenario", metavar="SCENARIO|ROBOT",
+                        help="scenario TOML file, or a robot (URDF path or example-robot-data name) to run its "
+                             "default scenario, written to the output folder as scenario.toml")
         sp.add_argument("--out", help="output folder (default: results/<scenario name>)")
         sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a scenario key, e.g. --set plant.error.p=0.5 (VALUE is TOML)")
@@ -42,7 +44,7 @@ def _parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("compare", help="run one scenario under several controllers")
     run_like(s)
-    s.add_argument("--controllers", nargs="+", required=True, help="registry names")
+    s.add_argument("--controllers", nargs="+", help="registry names (default: adaptive_fuzzy robust computed_torque)")
 
     s = sub.add_parser("paper", help="reproduce the paper's section 4 (Figures 4 and 5)")
     s.add_argument("--out", default="results/paper", help="output folder (default results/paper)")

@@ -1,0 +1,181 @@
+"""The default scenario of a robot alone: what ``afcontrol run ROBOT`` runs.
+
+From a URDF path or an example-robot-data name this builds scenario data —
+a start pose inside the limits, per-joint sines inside the position and
+velocity limits, 20 % mass/inertia error, the URDF's friction, an
+inertia-scaled disturbance and the tuned adaptive fuzzy controller — and
+writes it as commented TOML (:mod:`afcontrol.scenario.toml_text`). The
+scenario that runs is read back from that text by the normal loader, so the
+``scenario.toml`` written next to the results is exactly what ran.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+from afcontrol.scenario.schema import Scenario, apply_overrides, scenario_from_dict
+from afcontrol.scenario.toml_text import dumps
+
+#: Controllers ``afcontrol compare ROBOT`` runs by default.
+COMPARE_CONTROLLERS = ("adaptive_fuzzy", "robust", "computed_torque")
+#: Largest sine amplitude: rad for revolute and continuous joints, m for prismatic ones.
+MAX_AMPLITUDE = {"revolute": 0.25, "prismatic": 0.05}
+#: Fraction of the distance to the nearer position limit a sine may use.
+POSITION_SHARE = 0.5
+#: Fraction of the velocity limit the sine's peak velocity may reach.
+VELOCITY_SHARE = 0.5
+#: A reference pose closer than this fraction of the range to a limit is replaced by mid-range.
+POSE_MARGIN = 0.1
+
+
+def names_a_robot(argument: str) -> bool:
+    """Whether a ``run``/``compare`` argument is a robot (URDF path or name) rather than a scenario file.
+
+    A ``.urdf`` or ``.xml`` path is a robot; an existing file otherwise is a
+    scenario; a missing ``.toml`` path is a (missing) scenario; anything else
+    is a robot name.
+    """
+    suffix = Path(argument).suffix.lower()
+    if suffix in (".urdf", ".xml"):
+        return True
+    return not os.path.isfile(argument) and suffix != ".toml"
+
+
+def _floor(x: float, digits: int = 4) -> float:
+    """x rounded down to ``digits`` decimals (so a bound computed from it still holds)."""
+    return math.floor(x * 10 ** digits) / 10 ** digits
+
+
+def start_pose(robot) -> np.ndarray:
+    """Joint coordinates (nv,) to start from: the reference pose (SRDF where there is one), else mid-range.
+
+    A joint whose reference value lies within :data:`POSE_MARGIN` of its range
+    from a limit (or outside the limits) starts at mid-range instead;
+    unbounded joints keep the reference value.
+    """
+    ref = robot.coordinates(robot.q_ref)
+    pose = ref.copy()
+    for i, (lo, hi) in enumerate(zip(robot.lower, robot.upper)):
+        if np.isfinite(lo) and np.isfinite(hi):
+            margin = POSE_MARGIN * (hi - lo)
+            if not (lo + margin <= ref[i] <= hi - margin):
+                pose[i] = 0.5 * (lo + hi)
+    return pose
+
+
+def sine_parameters(robot, pose) -> tuple[list, list, list]:
+    """Amplitude, frequency (Hz) and phase (rad) per joint of sines around ``pose`` inside the limits.
+
+    A_i = min(cap, 0.5 · distance to the nearer limit) (cap 0.25 rad, or
+    0.05 m for a prismatic joint; continuous joints get the cap) and
+    f_i = min(0.2 + 0.05 i, 0.5 · v_max / (2π A_i)), both rounded down, so
+    that |q − pose| ≤ A_i and the peak speed 2π f_i A_i stays within half
+    the velocity limit.
+    """
+    amps, freqs, phases = [], [], []
+    for i, j in enumerate(robot.joints):
+        cap = MAX_AMPLITUDE["prismatic" if j.type.startswith("JointModelP") else "revolute"]
+        room = min(pose[i] - robot.lower[i], robot.upper[i] - pose[i])
+        a = _floor(min(cap, POSITION_SHARE * room))
+        f = 0.2 + 0.05 * (i % 7)
+        if a > 0 and np.isfinite(j.velocity):
+            f = min(f, _floor(VELOCITY_SHARE * j.velocity / (2 * math.pi * a)))
+        amps.append(a)
+        freqs.append(round(f, 4))
+        phases.append(round(0.7 * (i % 9), 4))
+    return amps, freqs, phases
+
+
+@dataclass(frozen=True)
+class DefaultScenario:
+    """Scenario data for a robot alone, and its commented TOML text.
+
+    Attributes:
+        data: The scenario as a mapping (what ``tomllib`` reads from :attr:`text`).
+        text: The commented TOML.
+    """
+
+    data: dict
+    text: str
+
+    @property
+    def name(self) -> str:
+        return self.data["name"]
+
+    def scenario(self, path) -> Scenario:
+        """The scenario read back from :attr:`text`, as if loaded from ``path`` (where it will be written)."""
+        return scenario_from_dict(tomllib.loads(self.text), path=str(path))
+
+
+_COMMENTS = {
+    "name": "Results go to results/<name> unless --out is given.",
+    "robot": "source: a URDF path (written absolute) or an example-robot-data name.",
+    "robot.pose": "Start pose (rad or m): the robot's reference pose where it lies inside the limits,\n"
+                  "else the middle of the joint's range. The sines below oscillate around it.",
+    "plant": "The true robot: the nominal model with 20 % more mass and inertia, the URDF's joint friction\n"
+             "(<dynamics damping friction>, zero where the URDF gives none), and a sinusoidal disturbance\n"
+             "scaled per joint by diag M0(q_ref), i.e. about 0.5 rad/s^2 on every joint.",
+    "controller": "The tuned adaptive fuzzy controller (its settings are derived from this scenario).",
+    "controller.baselines": "Used by `afcontrol compare` (and --controller): the paper's parameters.",
+    "trajectory": "One sine per joint around the start pose: amplitude = min(0.25 rad (0.05 m prismatic),\n"
+                  "half the distance to the nearer limit); 2*pi*frequency*amplitude <= half the velocity limit.",
+    "initial": "Start on the reference: q(0) = q_d(0), zero velocity.",
+    "timing": "Seconds.",
+}
+
+
+def default_scenario(source: str, *, overrides: dict | None = None, robot=None) -> DefaultScenario:
+    """The default scenario of a robot (see the module docstring).
+
+    Args:
+        source: A URDF path (written absolute) or an example-robot-data name.
+        overrides: Dotted keys set in the data before it is written
+            (``--set``), so the text holds them too.
+        robot: The loaded :class:`~afcontrol.model.RobotModel` of ``source``
+            (loaded here when not given).
+    """
+    from afcontrol.model import load_robot
+
+    is_path = Path(source).suffix.lower() in (".urdf", ".xml") or os.sep in source or "/" in source
+    src = str(Path(source).resolve()) if is_path else source
+    if robot is None:
+        robot = load_robot(src)
+    pose = start_pose(robot)
+    amps, freqs, phases = sine_parameters(robot, pose)
+    stem = Path(source).stem if is_path else source
+    name = re.sub(r"[^A-Za-z0-9_.-]", "_", stem).strip(".") or "robot"
+    data = {
+        "name": name,
+        "description": f"default scenario of {stem}: tuned adaptive fuzzy, 20 % error, URDF friction, "
+                       f"inertia-scaled disturbance, sines inside the limits",
+        "seed": 0,
+        "robot": {"source": src, "pose": {j: round(float(v), 6) for j, v in zip(robot.joint_names, pose)}},
+        "plant": {"disturbance_scale": "inertia",
+                  "error": {"kind": "scale", "p": 0.2},
+                  "friction": {"source": "urdf"},
+                  "disturbance": [{"kind": "sinusoidal", "amplitude": 0.5, "frequency": 0.5, "phase": 1.0}]},
+        "controller": {"name": "adaptive_fuzzy", "params": {"preset": "tuned"},
+                       "baselines": {"robust": {"preset": "paper"}, "computed_torque": {"preset": "paper"}}},
+        "trajectory": {"kind": "sinusoid", "amplitude": amps, "frequency": freqs, "phase": phases,
+                       "offset": "pose"},
+        "initial": {"q": "reference"},
+        "timing": {"duration": 10.0, "dt_sim": 0.001, "dt_control": 0.001},
+    }
+    if overrides:
+        data = apply_overrides(data, overrides, "--set")
+    header = (f"afcontrol scenario generated for {stem} ({robot.nv} joints: {', '.join(robot.joint_names)}).\n"
+              f"Rerun it as is with `afcontrol run <this file>`; edit it to make it yours\n"
+              f"(every key is described in the README's scenario key table).")
+    return DefaultScenario(data, dumps(data, _COMMENTS, header))
