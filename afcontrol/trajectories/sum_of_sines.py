@@ -101,11 +101,11 @@ class SumOfSines(Trajectory):
             raise DimensionError(f"{owner}: {what} has {len(value)} entries but amplitude has {n} (one per joint)")
         out = []
         for i, (v, a) in enumerate(zip(value, amps)):
-            arr = np.atleast_1d(as_float_array(v, what, owner))
-            if arr.shape == (1,):
-                arr = np.full(a.size, arr[0])
+            arr = as_float_array(v, what, owner)
+            if arr.ndim == 0:  # a number: shared by the joint's terms (a list must match term by term)
+                arr = np.full(a.size, float(arr))
             if arr.shape != a.shape:
-                raise DimensionError(f"{owner}: joint {i + 1} has {a.size} amplitudes but {arr.size} {what}")
+                raise DimensionError(f"{owner}: joint {i + 1} has {a.size} amplitude(s) but {arr.size} {what}")
             out.append(arr)
         return out
 
