@@ -49,7 +49,7 @@ duration = 0.1
 BAD = [
     ("unknown_key", BASE + "[plant]\nfrction = 1\n",
      "{f}: unknown key 'plant.frction'; allowed keys in [plant]: error, friction, disturbance, disturbance_scale, "
-     "torque_limit, payload"),
+     "torque_limit, payload, source"),
     ("unknown_top", "colour = 1\n" + BASE,
      "{f}: unknown key 'colour'; allowed keys: robot, name, description, seed, plant, controller, trajectory, "
      "initial, timing, outputs"),

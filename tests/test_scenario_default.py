@@ -120,3 +120,10 @@ def test_toml_writer_round_trips_values_bit_for_bit():
     assert text.startswith("# head\n") and "# a comment\n# on two lines\n[table]\n" in text
     with pytest.raises(ValueError, match="^TOML scenarios hold finite numbers only, got inf$"):
         dumps({"x": float("inf")})
+
+
+def test_an_srdf_with_rotor_parameters_gives_the_armature(tmp_path):
+    talos = default_scenario("talos_arm")
+    assert talos.data["robot"]["armature"] == "srdf"
+    np.testing.assert_allclose(build_robot(talos.scenario(tmp_path / "t.toml")).model.armature, np.full(6, 0.1))
+    assert "armature" not in default_scenario("panda").data["robot"]  # panda's SRDF has none

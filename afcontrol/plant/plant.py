@@ -193,7 +193,10 @@ class Plant:
     def to_dict(self) -> dict:
         """Description as JSON-able data (stored in results)."""
         err = None if self.error is None else {"kind": type(self.error).__name__, **self.error.__dict__}
-        return {"error": err, "friction": self.friction.to_dict(), "disturbance": self.disturbance.to_dict(),
+        return {"error": err, "base": "nominal" if self.base_is_nominal else "own",
+                "armature": np.asarray(self.model.armature, float).tolist(),
+                "gravity": np.asarray(self.model.gravity.linear, float).tolist(),
+                "friction": self.friction.to_dict(), "disturbance": self.disturbance.to_dict(),
                 "torque_limit": self.torque_limit.tolist(),
                 "payloads": [{**p.__dict__, "offset": list(p.offset)} for p in self.payloads]}
 

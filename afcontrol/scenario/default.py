@@ -98,6 +98,14 @@ def sine_parameters(robot, pose) -> tuple[list, list, list]:
     return amps, freqs, phases
 
 
+def _srdf_has_rotors(name: str) -> bool:
+    """Whether an example-robot-data robot's SRDF gives rotor parameters (then the armature is read from it)."""
+    from afcontrol.model import robot_files
+
+    srdf = robot_files(name).srdf
+    return bool(srdf) and "rotor_params" in Path(srdf).read_text(encoding="utf-8", errors="replace")
+
+
 @dataclass(frozen=True)
 class DefaultScenario:
     """Scenario data for a robot alone, and its commented TOML text.
@@ -122,6 +130,7 @@ class DefaultScenario:
 _COMMENTS = {
     "name": "Results go to results/<name> unless --out is given.",
     "robot": "source: a URDF path (written absolute) or an example-robot-data name.",
+    "robot.armature": "Rotor inertia from the SRDF's rotor parameters (inertia x gear ratio^2), in the model and the plant.",
     "robot.pose": "Start pose (rad or m): the robot's reference pose where it lies inside the limits,\n"
                   "else the middle of the joint's range. The sines below oscillate around it.",
     "plant": "The true robot: the nominal model with 20 % more mass and inertia, the URDF's joint friction\n"
@@ -173,6 +182,8 @@ def default_scenario(source: str, *, overrides: dict | None = None, robot=None) 
         "initial": {"q": "reference"},
         "timing": {"duration": 10.0, "dt_sim": 0.001, "dt_control": 0.001},
     }
+    if not is_path and _srdf_has_rotors(src):
+        data["robot"]["armature"] = "srdf"
     if overrides:
         data = apply_overrides(data, overrides, "--set")
     header = (f"afcontrol scenario generated for {stem} ({robot.nv} joints: {', '.join(robot.joint_names)}).\n"

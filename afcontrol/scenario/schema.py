@@ -95,13 +95,13 @@ class PlantSection:
     model's joints; ``error`` then applies on top of it.
     """
 
-    source: Optional[str] = None
     error: ErrorSection = field(default_factory=ErrorSection)
     friction: FrictionSection = field(default_factory=FrictionSection)
     disturbance: list = field(default_factory=list)  # of DisturbanceSection
     disturbance_scale: Union[str, int, float, list] = 1.0  # "inertia" = diag M0(q_ref)
     torque_limit: Union[str, list, None] = None  # "urdf" or per-joint N·m
     payload: list = field(default_factory=list)  # of PayloadSection
+    source: Optional[str] = None  # the true robot's own URDF (or robot name)
 
 
 @dataclass(frozen=True)
