@@ -56,7 +56,7 @@ BAD = [
     ("wrong_type", BASE.replace("duration = 0.1", 'duration = "long"'),
      "{f}: timing.duration must be an integer or a number, got 'long' (a string)"),
     ("wrong_literal", BASE.replace('kind = "paper"', 'kind = "circle"'),
-     "{f}: trajectory.kind must be one of 'paper', 'sinusoid', 'quintic', 'spline', 'csv', got 'circle' (a string)"),
+     "{f}: trajectory.kind must be one of 'paper', 'sinusoid', 'quintic', 'spline', 'csv', 'sum_of_sines', got 'circle' (a string)"),
     ("missing_robot", 'name = "x"\n[timing]\nduration = 1.0\n',
      "{f}: missing required table [robot] (with source = a URDF path or robot name)"),
     ("not_multiple", BASE.replace("duration = 0.1", "duration = 0.1\ndt_sim = 0.001\ndt_control = 0.0025"),

@@ -121,9 +121,9 @@ class ControllerSection:
 
 @dataclass(frozen=True)
 class TrajectorySection:
-    """[trajectory]: kind = "paper" | "sinusoid" | "sum_of_sines" | "quintic" | "spline" | "csv"."""
+    """[trajectory]: kind = "paper" | "sinusoid" | "quintic" | "spline" | "csv" | "sum_of_sines"."""
 
-    kind: Literal["paper", "sinusoid", "sum_of_sines", "quintic", "spline", "csv"] = "paper"
+    kind: Literal["paper", "sinusoid", "quintic", "spline", "csv", "sum_of_sines"] = "paper"
     amplitude: NumberOrList = 0.0
     frequency: NumberOrList = 0.0
     phase: NumberOrList = 0.0
