@@ -130,7 +130,8 @@ class DefaultScenario:
 _COMMENTS = {
     "name": "Results go to results/<name> unless --out is given.",
     "robot": "source: a URDF path (written absolute) or an example-robot-data name.",
-    "robot.armature": "Rotor inertia from the SRDF's rotor parameters (inertia x gear ratio^2), in the model and the plant.",
+    "robot.armature": "Rotor inertia from the SRDF's rotor parameters (inertia x gear ratio^2),\n"
+                      "in the model and the plant.",
     "robot.pose": "Start pose (rad or m): the robot's reference pose where it lies inside the limits,\n"
                   "else the middle of the joint's range. The sines below oscillate around it.",
     "plant": "The true robot: the nominal model with 20 % more mass and inertia, the URDF's joint friction\n"

@@ -76,7 +76,8 @@ class SumOfSines(Trajectory):
         phases = self._per_term(phase, amps, "phases", owner, per_joint_required=False)
         off = as_float_array(offset, "offset", owner)
         if off.ndim > 1 or (off.ndim == 1 and off.shape != (n,)):
-            raise DimensionError(f"{owner}: offset must be a number or {n} numbers (one per joint), got shape {off.shape}")
+            raise DimensionError(f"{owner}: offset must be a number or {n} numbers (one per joint), "
+                                 f"got shape {off.shape}")
         width = max(a.size for a in amps)
         A, F, P = (np.zeros((n, width)) for _ in range(3))
         for i in range(n):
