@@ -56,3 +56,12 @@ def test_a_missing_urdf_or_unknown_robot_is_a_one_line_error(tmp_path, capsys):
     assert main(["run", "pandaa", "--out", str(tmp_path / "x")]) == 2
     assert "unknown robot 'pandaa'" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_rerunning_the_written_scenario_into_its_own_folder_keeps_it(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", str(TWO_LINK_URDF), *SHORT]) == 0  # default folder results/two_link
+    written = tmp_path / "results" / "two_link" / "scenario.toml"
+    text = written.read_text()
+    assert main(["run", str(written), *SHORT[2:]]) == 0  # same name, same folder
+    assert written.read_text() == text

@@ -54,7 +54,7 @@ class OutputDir:
     #: Files a run may write; a stale one from an earlier run into the same folder is removed on commit.
     ARTIFACTS = ("result.npz", "result.csv", "metrics.json", "metrics.md", "plots/tracking.png", "plots/error.png",
                  "plots/torques.png", "plots/estimate.png", "compare_error.png", "compare_tracking.png",
-                 "compare_torque.png", "scenario.toml")
+                 "compare_torque.png")
 
     def __init__(self, final: Path):
         self.final = Path(final)
