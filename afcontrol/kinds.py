@@ -43,6 +43,8 @@ FORMS = {
     "list": "a (nested) list of numbers → float array",
     "path": "a file path, relative to the scenario file → pathlib.Path",
     "seed": "an integer; absent: drawn from the scenario's seed → int",
+    "choice": "one of the key's ``choices`` (strings) → str",
+    "terms": "per joint a number or a list of numbers (joints may differ in length) → list, as written",
 }
 
 
@@ -53,14 +55,18 @@ class Key:
     Attributes:
         form: One of :data:`FORMS`.
         default: Value when the key is absent (in scenario form, before conversion), or :data:`REQUIRED`.
+        choices: The allowed strings of a ``"choice"`` key.
     """
 
     form: str
     default: Any = REQUIRED
+    choices: tuple = ()
 
     def __post_init__(self):
         if self.form not in FORMS:
             raise ValueError(f"Key form must be one of {', '.join(FORMS)}, got {self.form!r}")
+        if (self.form == "choice") != bool(self.choices):
+            raise ValueError("a Key has choices exactly when its form is 'choice'")
 
 
 class Kind:

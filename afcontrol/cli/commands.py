@@ -88,12 +88,33 @@ def _print_metrics(md: dict, result) -> None:
         print(f"{j:24s} {md['rms_error_window'][i]:17.3e} {md['max_error'][i]:10.3e} {md['rms_torque'][i]:10.3f}")
 
 
-def cmd_run(args) -> int:
-    from afcontrol.scenario import build, load_scenario, run_setup
-    from afcontrol.scenario.build import with_robot_options
+def _scenario_of(args):
+    """The scenario of ``run``/``compare`` and, for a robot (URDF path or name), the scenario.toml text to write.
 
-    sc = with_robot_options(load_scenario(args.scenario, overrides=parse_sets(args.set)), args.package_dir,
-                            args.missing_meshes)
+    A robot gets :func:`afcontrol.scenario.default.default_scenario` (with the
+    ``--set`` overrides in it), read back from the text it is written as.
+    """
+    from afcontrol.scenario import load_scenario
+    from afcontrol.scenario.build import with_robot_options
+    from afcontrol.scenario.default import default_scenario, names_a_robot
+
+    if not names_a_robot(args.scenario):
+        sc, text = load_scenario(args.scenario, overrides=parse_sets(args.set)), None
+    else:
+        generated = default_scenario(args.scenario, overrides=parse_sets(args.set))
+        sc, text = generated.scenario(default_out(generated.name, args.out) / "scenario.toml"), generated.text
+    return with_robot_options(sc, args.package_dir, args.missing_meshes), text
+
+
+def _wrote_scenario(out_dir) -> None:
+    print(f"wrote the scenario used to {out_dir / 'scenario.toml'} (rerun or edit it: "
+          f"afcontrol run {out_dir / 'scenario.toml'})")
+
+
+def cmd_run(args) -> int:
+    from afcontrol.scenario import build, run_setup
+
+    sc, text = _scenario_of(args)
     setup = build(sc, controller=args.controller)
     if not (args.fps > 0):
         raise ConfigError(f"--fps must be positive, got {args.fps:g}")
@@ -126,10 +147,14 @@ def cmd_run(args) -> int:
         with OutputDir(out_dir) as out:
             md = write_run(result, out, plots=not args.no_plots and sc.outputs.plots, csv=args.csv or sc.outputs.csv,
                            window=sc.outputs.window)
+            if text is not None:
+                out.path("scenario.toml").write_text(text, encoding="utf-8")
         _print_metrics(md, result)
         status = md.get("summary") or f"FAILED: {result.message} (kept 0 rows)"
         print(f"{status}; wall time {result.metadata['wall_time']:.2f} s "
               f"(real-time factor {result.metadata['real_time_factor']:.1f}); wrote {out_dir}/")
+        if text is not None:
+            _wrote_scenario(out_dir)
         if html is not None:
             from afcontrol.viz import export_html
 
@@ -164,12 +189,13 @@ def _wait_for_ctrl_c(server) -> None:
 def cmd_compare(args) -> int:
     from afcontrol.controllers import REGISTRY
     from afcontrol.metrics import compute_metrics, metrics_table
-    from afcontrol.scenario import build, load_scenario, run_setup
-    from afcontrol.scenario.build import with_robot_options
+    from afcontrol.scenario import build, run_setup
 
-    sc = with_robot_options(load_scenario(args.scenario, overrides=parse_sets(args.set)), args.package_dir,
-                            args.missing_meshes)
+    from afcontrol.scenario.default import COMPARE_CONTROLLERS
+
+    sc, text = _scenario_of(args)
     check_out_dir(default_out(sc.name, args.out))
+    args.controllers = args.controllers or list(COMPARE_CONTROLLERS)
     for name in args.controllers:
         if name not in REGISTRY:
             raise ConfigError(f"unknown controller {name!r}; choose from {', '.join(sorted(REGISTRY))}")
@@ -193,6 +219,8 @@ def cmd_compare(args) -> int:
         out.path("metrics.json").write_text(json.dumps(js, indent=2))
         for name, res in results.items():
             res.save(out.path(f"{name}.npz"))
+        if text is not None:
+            out.path("scenario.toml").write_text(text, encoding="utf-8")
         plottable = {k: r for k, r in results.items() if r.t.size >= 2}
         if not args.no_plots and plottable:
             from afcontrol.plots import plot_compare
@@ -202,6 +230,8 @@ def cmd_compare(args) -> int:
             plot_compare(plottable, out.path("compare_torque.png"), quantity="torque")
     print(table)
     print(f"wrote {out_dir}/")
+    if text is not None:
+        _wrote_scenario(out_dir)
     return 0 if all(r.success for r in results.values()) else 1
 
 

@@ -15,7 +15,7 @@ from afcontrol.fuzzy import GaussianSets
 from afcontrol.model import RobotModel, load_robot
 from afcontrol.plant import Plant
 from afcontrol.scenario.design import tuning_inputs
-from afcontrol.scenario.parts import build_plant, build_trajectory, joint_vector
+from afcontrol.scenario.parts import build_plant, build_trajectory, joint_vector, load_robot_of
 from afcontrol.scenario.schema import Scenario
 from afcontrol.simulation import Result, Timing, simulate
 from afcontrol.simulation.simulator import log_row_size
@@ -42,13 +42,14 @@ class Setup:
 
 
 def build_robot(sc: Scenario) -> RobotModel:
-    """The nominal model named by [robot] (paths relative to the scenario file)."""
+    """The nominal model named by [robot] (paths relative to the scenario file).
+
+    ``robot.armature`` goes into it unless ``robot.armature_in_model = false``;
+    ``robot.gravity`` always does.
+    """
     r = sc.robot
-    src = r.source
-    if src.endswith((".urdf", ".xml")) or "/" in src:
-        src = str(sc.resolve(src))
-    return load_robot(src, joints=r.joints, locked=r.locked, pose=r.pose,
-                      package_dirs=[str(sc.resolve(d)) for d in r.package_dirs], missing_meshes=r.missing_meshes)
+    return load_robot_of(sc, r.source, r.armature if r.armature_in_model else None, joints=r.joints,
+                         locked=r.locked, pose=r.pose)
 
 
 def with_robot_options(sc: Scenario, package_dirs=(), missing_meshes: str | None = None) -> Scenario:

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from afcontrol.errors import ConfigError
-from afcontrol.model import RobotModel
+from afcontrol.errors import ConfigError, ModelError, UnknownNameError
+from afcontrol.model import RobotModel, load_robot
+from afcontrol.model.structure import joint_mismatch
 from afcontrol.plant import DISTURBANCES, ERRORS, FRICTIONS, Disturbance, Friction, Payload, Plant, Scaled, Sum, Zero
 from afcontrol.scenario.schema import Scenario, _describe
 from afcontrol.trajectories import TRAJECTORIES, Trajectory
@@ -101,14 +102,67 @@ def build_disturbance(sc: Scenario, robot: RobotModel) -> Disturbance:
     return dist
 
 
+def _source(sc: Scenario, src: str) -> str:
+    """A robot source of the scenario: a path (relative to the scenario file) or a robot name."""
+    return str(sc.resolve(src)) if src.endswith((".urdf", ".xml")) or "/" in src else src
+
+
+def _gravity(sc: Scenario):
+    g = sc.robot.gravity
+    if g is not None and not (len(g) == 3 and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in g)):
+        raise ConfigError(f"{sc.origin}: robot.gravity must be 3 numbers (m/s², world frame), got {g!r}")
+    return g
+
+
+def load_robot_of(sc: Scenario, src: str, armature, **kwargs) -> RobotModel:
+    """load_robot with [robot]'s meshes and gravity; an armature problem is named as robot.armature."""
+    r = sc.robot
+    try:
+        return load_robot(_source(sc, src), package_dirs=[str(sc.resolve(d)) for d in r.package_dirs],
+                          missing_meshes=r.missing_meshes, armature=armature, gravity=_gravity(sc), **kwargs)
+    except ModelError as exc:
+        if armature is not None and str(exc).startswith("armature"):
+            raise ConfigError(f"{sc.origin}: robot.{exc}") from None
+        raise
+
+
+def build_plant_base(sc: Scenario, robot: RobotModel) -> RobotModel | None:
+    """The true robot's own model before [plant.error], or ``None`` for the nominal model.
+
+    It is ``plant.source`` (its joints must be the nominal arm's: the same
+    controlled ones, checked by :func:`~afcontrol.model.structure.joint_mismatch`,
+    and the same locked ones, held where the nominal model holds them; with
+    the nominal arm's armature), or, with ``robot.armature_in_model = false``, the
+    nominal arm with the armature only the plant has.
+    """
+    r, p, o = sc.robot, sc.plant, sc.origin
+    hidden = r.armature is not None and not r.armature_in_model
+    if p.source is None:
+        return load_robot_of(sc, r.source, r.armature, joints=r.joints, locked=r.locked, pose=r.pose) if hidden else None
+    try:
+        truth = load_robot_of(sc, p.source, None, locked=list(robot.locked), pose=dict(robot.locked))
+    except UnknownNameError as exc:
+        raise ConfigError(f"{o}: plant.source {p.source!r} does not have the joints of {robot.name}: {exc}") from None
+    mismatch = joint_mismatch(robot.model, truth.model)
+    if mismatch:
+        raise ConfigError(f"{o}: plant.source {p.source!r} does not have the joints of {robot.name}: {mismatch}")
+    if hidden:
+        armature = load_robot_of(sc, r.source, r.armature, joints=r.joints, locked=r.locked, pose=r.pose).model.armature
+    else:
+        armature = robot.model.armature
+    truth.model.armature = np.array(armature, dtype=float)  # the freshly loaded model, shared with nobody
+    return truth
+
+
 def build_plant(sc: Scenario, robot: RobotModel) -> Plant:
     """The true plant named by [plant]; random draws come from the scenario's seed."""
     p = sc.plant
     seeds = np.random.SeedSequence(sc.seed).spawn(2)
     err = build_error(sc, robot)
-    friction = build_friction(sc, robot)
+    truth = build_plant_base(sc, robot)
+    friction = build_friction(sc, truth or robot)  # source = "urdf": the true robot's URDF
     dist = build_disturbance(sc, robot)
     payloads = [Payload(pl.link, float(pl.mass), tuple(float(x) for x in pl.offset), float(pl.radius), float(pl.t_on))
                 for pl in p.payload]
-    return Plant(robot, error=err, friction=friction, disturbance=dist, torque_limit=p.torque_limit,
-                 payloads=payloads, rng=np.random.default_rng(seeds[0]))
+    return Plant(robot, base=None if truth is None else truth.model, error=err, friction=friction, disturbance=dist,
+                 torque_limit=p.torque_limit, payloads=payloads, rng=np.random.default_rng(seeds[0]))

@@ -35,6 +35,9 @@ class RobotSection:
     pose: Optional[dict] = None
     package_dirs: list = field(default_factory=list)
     missing_meshes: Literal["error", "warn", "skip"] = "warn"
+    armature: Union[int, float, list, str, None] = None  # rotor inertia per joint, or "srdf"
+    armature_in_model: bool = True  # false: only the plant has it (an unmodelled rotor inertia)
+    gravity: Optional[list] = None  # (3,) m/s², model and plant
 
 
 #: Sections whose keys are chosen by their kind (the kinds and their keys: :mod:`afcontrol.kinds`).
@@ -63,7 +66,11 @@ class PayloadSection:
 
 @dataclass(frozen=True)
 class PlantSection:
-    """[plant]: how the true robot differs from the nominal model."""
+    """[plant]: how the true robot differs from the nominal model.
+
+    ``source``: the true robot's own URDF (or robot name), with the nominal
+    model's joints; ``error`` then applies on top of it.
+    """
 
     error: Any = field(default_factory=ERROR.default_section, metadata={"kinds": ERROR})
     friction: Any = field(default_factory=FRICTION.default_section, metadata={"kinds": FRICTION})
@@ -71,6 +78,7 @@ class PlantSection:
     disturbance_scale: Union[str, int, float, list] = 1.0  # "inertia" = diag M0(q_ref)
     torque_limit: Union[str, list, None] = None  # "urdf" or per-joint N·m
     payload: list = field(default_factory=list)  # of PayloadSection
+    source: Optional[str] = None  # the true robot's own URDF (or robot name)
 
 
 @dataclass(frozen=True)

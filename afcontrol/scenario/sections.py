@@ -12,7 +12,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Optional, Union
+from typing import Literal, Optional, Union
 
 from afcontrol.kinds import REQUIRED, Registry
 
@@ -25,7 +25,13 @@ FORM_TYPES = {
     "list": list,
     "path": str,
     "seed": Optional[int],
+    "terms": list,
 }
+
+
+def form_type(key) -> type:
+    """The TOML type a :class:`~afcontrol.kinds.Key` accepts (a ``Literal`` of its choices for ``"choice"``)."""
+    return Literal[tuple(key.choices)] if key.form == "choice" else FORM_TYPES[key.form]
 
 
 @dataclass(frozen=True)
@@ -55,7 +61,7 @@ class KindedSection:
             return cached[1]
         fields = [(self.tag, str, field(default=kind))]
         for name, key in cls.keys.items():
-            fields.append((name, FORM_TYPES[key.form], _field(key.default)))
+            fields.append((name, form_type(key), _field(key.default)))
         fields += [(name, tp, field(default=default)) for name, tp, default in self.common]
         title = "".join(p.capitalize() for p in f"{kind}_{self.name}".replace(".", "_").split("_"))
         made = dataclasses.make_dataclass(f"{title}Section", fields, frozen=True, kw_only=True)
@@ -85,7 +91,7 @@ class KindedSection:
         for _, cls in self.registry.items():
             for name, key in cls.keys.items():
                 if name not in [f[0] for f in fields]:
-                    fields.append((name, FORM_TYPES[key.form], _field(None if key.default is REQUIRED else key.default)))
+                    fields.append((name, form_type(key), _field(None if key.default is REQUIRED else key.default)))
         fields += [(name, tp, field(default=default)) for name, tp, default in self.common]
         made = dataclasses.make_dataclass(title, fields, frozen=True)
         made.__doc__ = (f"[{self.name}]: every key over the kinds {', '.join(self.registry)} (for documentation; a "
