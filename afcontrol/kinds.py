@@ -44,7 +44,7 @@ FORMS = {
     "path": "a file path, relative to the scenario file → pathlib.Path",
     "seed": "an integer; absent: drawn from the scenario's seed → int",
     "choice": "one of the key's ``choices`` (strings) → str",
-    "terms": "per joint a number or a list of numbers (joints may differ in length) → list, as written",
+    "terms": "a number, or per joint a number or a list of numbers (joints may differ in length) → as written",
 }
 
 

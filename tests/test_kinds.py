@@ -115,7 +115,7 @@ def test_registry_refuses_a_class_without_kind_or_keys():
     with raises_exactly(ValueError, "thing kind 'bad': keys must be a dict of name -> Key"):
         reg.add(BadKeys)
     with raises_exactly(ValueError, "Key form must be one of number, integer, per_joint, per_joint_or_pose, list, "
-                                    "path, seed, got 'vector'"):
+                                    "path, seed, choice, terms, got 'vector'"):
         Key("vector")
     reg.add(type("Good", (Kind,), {"kind": "good", "keys": {}}))
     with pytest.raises(ValueError, match="already registered by Good"):
@@ -163,4 +163,4 @@ def test_registries_hold_the_documented_kinds():
     assert list(ERRORS) == ["none", "scale", "random"]
     assert list(FRICTIONS) == ["none", "params", "urdf"]
     assert list(DISTURBANCES) == ["paper", "sinusoidal", "constant", "step", "noise"]
-    assert list(TRAJECTORIES) == ["paper", "sinusoid", "quintic", "spline", "csv"]
+    assert list(TRAJECTORIES) == ["paper", "sinusoid", "quintic", "spline", "csv", "sum_of_sines"]

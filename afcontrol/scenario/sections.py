@@ -25,7 +25,7 @@ FORM_TYPES = {
     "list": list,
     "path": str,
     "seed": Optional[int],
-    "terms": list,
+    "terms": Union[int, float, list],
 }
 
 
