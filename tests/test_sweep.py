@@ -403,3 +403,128 @@ def test_saturated_and_not_tracking_runs_are_flagged_rows_and_counted(tmp_path):
     assert (s["runs"], s["ok"], s["flagged"], s["saturated"], s["not_tracking"], s["failed"]) == (2, 1, 1, 1, 1, 0)
     md = (tmp_path / "out" / "summary.md").read_text()
     assert "| computed_torque | 2 | 0 (0 diverged, 0 errors) | 1 (1 saturated, 1 not tracking) | " in md
+
+
+def _listening(pids) -> list[str]:
+    """Local addresses ("ip:port") of the TCP sockets in LISTEN state held by these processes."""
+    import ipaddress
+
+    inodes = set()
+    for pid in pids:
+        try:
+            for fd in os.listdir(f"/proc/{pid}/fd"):
+                try:
+                    link = os.readlink(f"/proc/{pid}/fd/{fd}")
+                except OSError:
+                    continue
+                if link.startswith("socket:["):
+                    inodes.add(link[8:-1])
+        except OSError:
+            continue
+    found = []
+    for table, v6 in (("/proc/net/tcp", False), ("/proc/net/tcp6", True)):
+        try:
+            lines = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            cols = line.split()
+            if cols[3] != "0A" or cols[9] not in inodes:  # 0A: LISTEN
+                continue
+            hexip, hexport = cols[1].split(":")
+            raw = bytes.fromhex(hexip)
+            ip = ipaddress.IPv6Address(b"".join(raw[i:i + 4][::-1] for i in range(0, 16, 4))) if v6 else \
+                ipaddress.IPv4Address(raw[::-1])
+            found.append(f"{ip}:{int(hexport, 16)}")
+    return found
+
+
+def _free_ports(n: int) -> list[int]:
+    import socket
+
+    socks = [socket.socket() for _ in range(n)]
+    for s in socks:
+        s.bind(("127.0.0.1", 0))
+    ports = [s.getsockname()[1] for s in socks]
+    for s in socks:
+        s.close()
+    return ports
+
+
+def _readme_dask_commands(port: int, dashboard: int) -> list[list[str]]:
+    import shlex
+
+    readme = (REPO / "README.md").read_text()
+    block = readme[readme.index("**On a Dask cluster, bound to loopback.**"):]
+    block = block[block.index("```bash\n") + 8:]
+    block = block[:block.index("\n```")]
+    cmds = [line for line in block.splitlines() if line.startswith("dask ")]
+    assert [c.split()[1] for c in cmds] == ["scheduler", "worker"]
+    return [shlex.split(c.replace("8786", str(port)).replace("8787", str(dashboard)).replace("--nworkers 2",
+                                                                                              "--nworkers 1"))
+            for c in cmds]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_readme_dask_recipe_listens_on_loopback_only_and_losing_the_scheduler_prints_no_traceback(tmp_path):
+    pytest.importorskip("distributed")
+    import shutil
+
+    if shutil.which("dask") is None:
+        pytest.skip("no `dask` command")
+    port, dashboard = _free_ports(2)
+    sched_cmd, worker_cmd = _readme_dask_commands(port, dashboard)
+    load = max(1.0, os.getloadavg()[0] / (os.cpu_count() or 1))
+    procs = []
+    logs = [open(tmp_path / f"{name}.log", "w") for name in ("scheduler", "worker", "sweep")]
+    try:
+        procs.append(subprocess.Popen(sched_cmd, stdout=logs[0], stderr=subprocess.STDOUT, start_new_session=True))
+        procs.append(subprocess.Popen(worker_cmd, stdout=logs[1], stderr=subprocess.STDOUT, start_new_session=True))
+        deadline = time.monotonic() + 120 * load
+        while time.monotonic() < deadline:
+            sched = _listening({procs[0].pid} | _descendants(procs[0].pid))
+            worker = _listening({procs[1].pid} | _descendants(procs[1].pid))
+            # scheduler: its port and the dashboard; worker: nanny, worker and its dashboard
+            if f"127.0.0.1:{port}" in sched and len(sched) >= 2 and len(worker) >= 3:
+                break
+            time.sleep(0.2)
+        else:
+            pytest.fail(f"the Dask cluster did not start within {120 * load:.0f} s: "
+                        f"{(tmp_path / 'scheduler.log').read_text()[-500:]} {(tmp_path / 'worker.log').read_text()[-500:]}")
+        time.sleep(1.0)
+        every = _listening({procs[0].pid, procs[1].pid} | _descendants(procs[0].pid) | _descendants(procs[1].pid))
+        assert f"127.0.0.1:{dashboard}" in every
+        assert [a for a in every if not a.startswith("127.0.0.1:")] == []
+
+        os.killpg(procs[1].pid, signal.SIGKILL)  # no worker: the sweep waits until the scheduler is lost
+        procs[1].wait()
+        body = '[grid]\n"plant.error.p" = [0.0, 0.1]\n[overrides]\n"timing.duration" = 5.0\n'
+        path = _write(tmp_path, "dk", body, scenario="paper_ct_20")
+        sweep = subprocess.Popen([sys.executable, "-m", "afcontrol.cli.main", "sweep", str(path), "--out",
+                                  str(tmp_path / "out"), "--scheduler", f"tcp://127.0.0.1:{port}"],
+                                 stdout=logs[2], stderr=subprocess.PIPE, text=True, start_new_session=True)
+        procs.append(sweep)
+        deadline = time.monotonic() + 120 * load
+        while time.monotonic() < deadline and "running 2 on" not in (tmp_path / "sweep.log").read_text():
+            if sweep.poll() is not None:
+                pytest.fail(f"the sweep ended early: {sweep.stderr.read()}")
+            time.sleep(0.2)
+        time.sleep(1.0)
+        procs[0].send_signal(signal.SIGKILL)  # lose the scheduler
+        procs[0].wait()
+        err = sweep.communicate(timeout=120 * load)[1]
+        assert sweep.returncode == 2
+        assert "Traceback" not in err, err
+        last = err.strip().splitlines()[-1]
+        assert last.startswith(f"afcontrol: error: the sweep's engine (the Dask cluster at tcp://127.0.0.1:{port} ")
+        assert last.endswith("the 0 finished runs are in " + str(tmp_path / "out" / "results.csv")
+                             + ": run again with --resume to continue")
+    finally:
+        for proc in procs:
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            proc.wait()
+        for log in logs:
+            log.close()

@@ -13,6 +13,7 @@ Both yield ``(task index, result)`` as tasks finish, in completion order.
 
 from __future__ import annotations
 
+import logging
 import os
 import time
 
@@ -80,6 +81,29 @@ class LocalEngine:
         self._pool.shutdown(wait=not cancel, cancel_futures=cancel)
 
 
+class _OneLine(logging.Filter):
+    """Log records without their traceback: an exception becomes ``<Type>: <message>`` on the record's line."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.exc_info:
+            etype, value = record.exc_info[0], record.exc_info[1]
+            if etype is not None and not str(record.getMessage()).strip():
+                record.msg, record.args = f"{etype.__name__}: {value}", ()
+        record.exc_info = record.exc_text = record.stack_info = None
+        return True
+
+
+def one_line_dask_logs() -> None:
+    """Make Dask's log lines one line each: no traceback (losing the scheduler logs two before our message).
+
+    Installs :class:`_OneLine` on the handlers of the ``distributed`` logger and of the root logger (once).
+    """
+    for logger in (logging.getLogger("distributed"), logging.getLogger()):
+        for handler in logger.handlers:
+            if not any(isinstance(f, _OneLine) for f in handler.filters):
+                handler.addFilter(_OneLine())
+
+
 class DaskEngine:
     """An existing Dask distributed cluster.
 
@@ -95,6 +119,7 @@ class DaskEngine:
             from distributed import Client
         except ImportError:
             raise ConfigError("--scheduler needs dask.distributed: pip install 'afcontrol[sweep]'") from None
+        one_line_dask_logs()
         try:
             self.client = Client(address, timeout=timeout)
         except (OSError, TimeoutError, ValueError) as exc:
