@@ -46,12 +46,15 @@ def run_cases(echo=print) -> dict:
 
 
 def claims(results: dict) -> list[dict]:
-    """The paper's claims, each with the measured numbers and a verdict."""
-    from afcontrol.metrics import compute_metrics
+    """The paper's claims, each with the measured numbers and a verdict (a diverged case makes its claims fail)."""
+    from afcontrol.metrics import COMPLETED, compute_metrics
 
     m = {k: compute_metrics(r, window=WINDOW) for k, r in results.items()}
-    rms = {k: np.asarray(v.rms_error_window) for k, v in m.items()}
-    chat = {k: np.asarray(v.chattering) for k, v in m.items()}
+    # a diverged case has no window metrics: NaN, so every claim on it reads "does not hold"
+    rms = {k: np.asarray(v.rms_error_window if v.rms_error_window is not None else [np.nan] * v.n, dtype=float)
+           for k, v in m.items()}
+    chat = {k: np.asarray(v.chattering, dtype=float) if v.status == COMPLETED else np.full(v.n, np.nan)
+            for k, v in m.items()}
 
     def fmt(a):
         return "[" + ", ".join(f"{x:.2e}" for x in a) + "]"

@@ -1,4 +1,4 @@
-"""afcontrol.reproduce.beyond: a run that diverged is marked in its tables and fails its targets (no crash)."""
+"""afcontrol.reproduce (beyond.py, paper.py): a run that diverged is marked in the tables and fails its targets and claims, no crash."""
 
 from __future__ import annotations
 
@@ -42,3 +42,20 @@ def test_a_diverged_run_is_marked_and_fails_its_targets():
     assert "| paper AFC | 1.00e-03, 2.00e-03 |" in text and text.count("| completed |") >= 3
     assert ("| arm | j1 | – | 1.00e-03 | 1.00e-03 | – | – | tuned: FAILED (diverged); CT: completed; "
             "robust: completed, NOT TRACKING |") in text
+
+
+def test_a_diverged_paper_case_makes_its_claims_fail_not_crash():
+    import dataclasses
+
+    from afcontrol.reproduce.paper import claims, run_cases
+
+    results = run_cases(echo=None)
+    base = {c["id"]: c["holds"] for c in claims(results)}
+    assert base["afc_20_tracks"] and base["afc_500_inputs_worse"]
+    bad = dict(results)
+    bad["paper_afc_50_a500"] = dataclasses.replace(results["paper_afc_50_a500"], success=False,
+                                                   message="simulation diverged at t = 9.0000 s")
+    after = {c["id"]: c["holds"] for c in claims(bad)}
+    assert after["afc_500_removes"] is False and after["afc_500_inputs_worse"] is False
+    assert {k: v for k, v in after.items() if k not in ("afc_500_removes", "afc_500_inputs_worse")} == \
+        {k: v for k, v in base.items() if k not in ("afc_500_removes", "afc_500_inputs_worse")}
