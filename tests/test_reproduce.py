@@ -1,4 +1,5 @@
-"""afcontrol.reproduce (beyond.py, paper.py): a run that diverged is marked in the tables and fails its targets and claims, no crash."""
+"""afcontrol.reproduce (beyond.py, paper.py): a diverged run is marked in the tables and fails its targets and
+claims instead of crashing them."""
 
 from __future__ import annotations
 
@@ -38,7 +39,7 @@ def test_a_diverged_run_is_marked_and_fails_its_targets():
     assert {"rms_50", "chattering_50", "frozen_r2_50", "decreasing_50", "adaptation_works_50", "arm_arm_better",
             "arm_arm_calm"} <= failed
     text = markdown({**m, "targets": tg}, "explain", 1.0)
-    assert "| tuned AFC | –, – | –, – | –, – | –, – | –, – | –, – | –, – | –, – | FAILED (diverged) |" in text
+    assert "| tuned AFC | " + " | ".join(["–, –"] * 8) + " | FAILED (diverged) |" in text
     assert "| paper AFC | 1.00e-03, 2.00e-03 |" in text and text.count("| completed |") >= 3
     assert ("| arm | j1 | – | 1.00e-03 | 1.00e-03 | – | – | tuned: FAILED (diverged); CT: completed; "
             "robust: completed, NOT TRACKING |") in text

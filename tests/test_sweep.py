@@ -490,7 +490,8 @@ def test_readme_dask_recipe_listens_on_loopback_only_and_losing_the_scheduler_pr
             time.sleep(0.2)
         else:
             pytest.fail(f"the Dask cluster did not start within {120 * load:.0f} s: "
-                        f"{(tmp_path / 'scheduler.log').read_text()[-500:]} {(tmp_path / 'worker.log').read_text()[-500:]}")
+                        f"{(tmp_path / 'scheduler.log').read_text()[-500:]} "
+                        f"{(tmp_path / 'worker.log').read_text()[-500:]}")
         time.sleep(1.0)
         every = _listening({procs[0].pid, procs[1].pid} | _descendants(procs[0].pid) | _descendants(procs[1].pid))
         assert f"127.0.0.1:{dashboard}" in every
