@@ -1,7 +1,7 @@
 """Performance metrics of a run: tracking error, torque effort, chattering, estimate quality.
 
 Metrics consume a :class:`~afcontrol.simulation.Result`; they never drive a
-simulation. This module needs numpy only (no matplotlib).
+simulation. This module needs numpy (and the plant's sat(τ) kernel); never matplotlib.
 
 Notation: the result logs K rows at times t_k (s) with the spacing
 dt_log = dt_control · log_every (``metadata['timing']``); e_k ∈ Rⁿ is the
@@ -228,7 +228,7 @@ class Metrics:
         commanded 3208 N·m); NOT TRACKING: joint1 window RMS e 1.74 rad >
         0.5 × reference RMS 0.666 rad; events: payload of ...``.
         """
-        parts = [COMPLETED if self.status == COMPLETED else f"FAILED: {self.message} (kept {self.rows} rows)"]
+        parts = [COMPLETED if self.status == COMPLETED else failure_line(self.message, self.rows)]
         if SATURATED in self.flags:
             sat = [f"{name} {100 * x:.1f} % of steps (peak applied {a:.4g} N·m, commanded {c:.4g} N·m)"
                    for name, x, a, c in zip(self.joint_names, self.saturated_fraction, self.peak_applied_torque,
@@ -375,6 +375,11 @@ def compute_metrics(result, window: tuple[float, float] | None = None) -> Metric
         rows=int(K),
         events=tuple(str(x) for x in meta.get("events") or ()),
     )
+
+
+def failure_line(message: str, rows: int) -> str:
+    """The status line of a run that stopped early: ``FAILED: <message> (kept <rows> rows)``."""
+    return f"FAILED: {message} (kept {rows} rows)"
 
 
 def torque_limits(result, n: int) -> np.ndarray:
@@ -623,5 +628,5 @@ def _md(text: str) -> str:
 
 __all__ = ["ARRAY_FIELDS", "COMPLETED", "DEFAULT_TABLE_FIELDS", "DIVERGED", "GROWTH_FLOOR", "GROWTH_RATIO",
            "NOT_TRACKING", "SATURATED", "TABLE_COLUMNS", "TRACKING_FLOOR", "TRACKING_RATIO", "WINDOW_FIELDS", "Metrics",
-           "compute_metrics", "metrics_json", "metrics_table", "not_tracking_joints", "r2_score", "torque_limits",
-           "tracking_error", "tracking_scale", "window_rms"]
+           "compute_metrics", "failure_line", "metrics_json", "metrics_table", "not_tracking_joints", "r2_score",
+           "torque_limits", "tracking_error", "tracking_scale", "window_rms"]

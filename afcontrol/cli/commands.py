@@ -157,6 +157,7 @@ def _default_out(sc, given) -> Path:
 
 
 def cmd_run(args) -> int:
+    from afcontrol.metrics import failure_line
     from afcontrol.scenario import build, load_scenario, run_setup
 
     sc = load_scenario(args.scenario, overrides=parse_sets(args.set))
@@ -195,7 +196,7 @@ def cmd_run(args) -> int:
             md = write_run(result, out, plots=not args.no_plots and sc.outputs.plots, csv=args.csv or sc.outputs.csv,
                            window=sc.outputs.window)
         _print_metrics(md, result)
-        status = md.get("summary") or f"FAILED: {result.message} (kept 0 rows)"
+        status = md.get("summary") or failure_line(result.message, 0)
         print(f"{status}; wall time {result.metadata['wall_time']:.2f} s "
               f"(real-time factor {result.metadata['real_time_factor']:.1f}); wrote {out_dir}/")
         if html is not None:
@@ -238,7 +239,7 @@ def _wait_for_ctrl_c(server) -> None:
 
 def cmd_compare(args) -> int:
     from afcontrol.controllers import REGISTRY
-    from afcontrol.metrics import compute_metrics, metrics_table
+    from afcontrol.metrics import compute_metrics, failure_line, metrics_table
     from afcontrol.scenario import build, load_scenario, run_setup
 
     sc = load_scenario(args.scenario, overrides=parse_sets(args.set))
@@ -256,7 +257,7 @@ def cmd_compare(args) -> int:
             metrics[name] = compute_metrics(res, window=sc.outputs.window)
             print(f"  {name}: {metrics[name].summary_line()}")
         else:
-            print(f"  {name}: FAILED: {res.message} (kept 0 rows)")
+            print(f"  {name}: {failure_line(res.message, 0)}")
     out_dir = _default_out(sc, args.out)
     with OutputDir(out_dir) as out:
         table = metrics_table(metrics) if metrics else "no run logged a row\n"
