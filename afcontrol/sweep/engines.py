@@ -77,8 +77,13 @@ class LocalEngine:
             yield futures[fut], fut.result()
 
     def close(self, cancel: bool = False) -> None:
-        """Shut the pool down; ``cancel``: drop the tasks not started yet and do not wait for the running ones."""
+        """Shut the pool down; ``cancel``: drop the tasks not started yet and do not wait for the running ones.
+
+        Running workers still end when this process does (they wait for EOF on :attr:`_alive`).
+        """
         self._pool.shutdown(wait=not cancel, cancel_futures=cancel)
+        if not cancel:
+            self._alive.close()
 
 
 class _OneLine(logging.Filter):
