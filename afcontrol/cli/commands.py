@@ -112,6 +112,7 @@ def _wrote_scenario(out_dir) -> None:
 
 
 def cmd_run(args) -> int:
+    from afcontrol.metrics import failure_line
     from afcontrol.scenario import build, run_setup
 
     sc, text = _scenario_of(args)
@@ -150,7 +151,7 @@ def cmd_run(args) -> int:
             if text is not None:
                 out.path("scenario.toml").write_text(text, encoding="utf-8")
         _print_metrics(md, result)
-        status = md.get("summary") or f"FAILED: {result.message} (kept 0 rows)"
+        status = md.get("summary") or failure_line(result.message, 0)
         print(f"{status}; wall time {result.metadata['wall_time']:.2f} s "
               f"(real-time factor {result.metadata['real_time_factor']:.1f}); wrote {out_dir}/")
         if text is not None:
@@ -188,7 +189,7 @@ def _wait_for_ctrl_c(server) -> None:
 
 def cmd_compare(args) -> int:
     from afcontrol.controllers import REGISTRY
-    from afcontrol.metrics import compute_metrics, metrics_table
+    from afcontrol.metrics import compute_metrics, failure_line, metrics_table
     from afcontrol.scenario import build, run_setup
 
     from afcontrol.scenario.default import COMPARE_CONTROLLERS
@@ -209,7 +210,7 @@ def cmd_compare(args) -> int:
             metrics[name] = compute_metrics(res, window=sc.outputs.window)
             print(f"  {name}: {metrics[name].summary_line()}")
         else:
-            print(f"  {name}: FAILED: {res.message} (kept 0 rows)")
+            print(f"  {name}: {failure_line(res.message, 0)}")
     out_dir = default_out(sc.name, args.out)
     with OutputDir(out_dir) as out:
         table = metrics_table(metrics) if metrics else "no run logged a row\n"
