@@ -30,7 +30,7 @@ def _parser() -> argparse.ArgumentParser:
                         help="a mesh that is missing or not a mesh file: stop, warn once and go on, or go on "
                              f"silently (default: {default or 'the scenario key robot.missing_meshes, warn'})")
 
-    robot_flags(s, default="warn")
+    robot_flags(s, default="error")
 
     def run_like(sp):
         sp.add_argument("scenario", help="scenario TOML file")

@@ -81,7 +81,13 @@ class UrdfSource:
 
 
 def mesh_report(origin: str, missing_meshes=(), rejected_meshes=()) -> str:
-    """``"ORIGIN: 2 meshes not found ('a.stl', 'b.stl'); 1 mesh file refused ('c.obj' (why))"``, or ``""``.
+    """``"ORIGIN: 2 meshes not found ('a.stl', 'b.stl'); 1 mesh file refused ('c.obj' (why))"``, or ``""``."""
+    parts = mesh_problems(missing_meshes, rejected_meshes)
+    return f"{origin}: {'; '.join(parts)}" if parts else ""
+
+
+def mesh_problems(missing_meshes=(), rejected_meshes=()) -> list[str]:
+    """The phrases of :func:`mesh_report`, one per kind of problem (each file named once).
 
     Args:
         missing_meshes: ``(filename as written, paths searched)`` pairs.
@@ -95,7 +101,7 @@ def mesh_report(origin: str, missing_meshes=(), rejected_meshes=()) -> str:
                      f"({', '.join(repr(m) for m in missing)})")
     if rejected:
         parts.append(f"{len(rejected)} mesh file{'s' if len(rejected) != 1 else ''} refused ({', '.join(rejected)})")
-    return f"{origin}: {'; '.join(parts)}" if parts else ""
+    return parts
 
 
 def read_urdf_file(path: str | os.PathLike, package_dirs=(), missing_meshes: str = "error",

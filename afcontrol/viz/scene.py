@@ -44,7 +44,7 @@ import numpy as np
 import pinocchio as pin
 
 from afcontrol.errors import VisualizationError
-from afcontrol.model.urdf_source import MESH_EXTENSIONS, mesh_report
+from afcontrol.model.urdf_source import MESH_EXTENSIONS, mesh_problems
 
 log = logging.getLogger("afcontrol.viz")
 
@@ -111,17 +111,12 @@ def missing_meshes_message(robot, missing=None, unsupported=()) -> str:
         robot: The :class:`~afcontrol.model.RobotModel`.
         missing: Mesh filenames as written in the URDF (default: ``robot.missing_meshes``).
         unsupported: Names of geometry objects that cannot be drawn.
+
+    Mesh files the loader refused (``robot.rejected_meshes``) are named too.
     """
     if missing is None:
         missing = [m[0] if isinstance(m, (tuple, list)) else str(m) for m in robot.missing_meshes]
-    missing = list(dict.fromkeys(missing))
-    parts = []
-    if missing:
-        parts.append(f"{len(missing)} mesh{'es' if len(missing) != 1 else ''} not found "
-                     f"({', '.join(repr(m) for m in missing)})")
-    rejected = getattr(robot, "rejected_meshes", ())
-    if rejected:
-        parts.append(mesh_report("", (), rejected)[2:])
+    parts = mesh_problems([(m, ()) for m in missing], getattr(robot, "rejected_meshes", ()))
     if unsupported:
         parts.append(f"cannot draw {', '.join(repr(u) for u in unsupported)}")
     nvis = 0 if robot.visual_model is None else len(robot.visual_model.geometryObjects)
