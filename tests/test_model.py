@@ -461,7 +461,7 @@ def test_a_file_that_looks_like_a_mesh_but_does_not_load_is_dropped(tmp_path):
     stl.write_bytes(b"solid x\n facet normal 0 0 1\n garbage\nendsolid\n")
     urdf = tmp_path / "arm.urdf"
     urdf.write_text(_with_mesh("meshes/ball.stl"))
-    with pytest.raises(ModelError, match=re.escape(f"is not a mesh file: {stl.resolve()} (the mesh loader cannot")):
+    with pytest.raises(ModelError, match=re.escape(f"{urdf}: mesh {stl.resolve()} is not a mesh file (the mesh loader cannot")):
         load_robot(urdf)
     robot = load_robot(urdf, missing_meshes="skip")
     assert robot.rejected_meshes == ((str(stl.resolve()), "(the mesh loader cannot read it)"),)

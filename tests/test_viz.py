@@ -48,7 +48,7 @@ from conftest import REPO, margin, raises_exactly
 
 CHROMIUM = os.environ.get("AFCONTROL_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
 #: Flags that work as root in a container with no GPU and no network (see docs/ecosystem notes).
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                   "--disable-background-networking", "--disable-component-update", "--disable-sync",
                   "--enable-unsafe-swiftshader"]
 FPS = 15
@@ -99,28 +99,35 @@ def browser():
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_FLAGS[1:], timeout=ms(30))
+        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_FLAGS, timeout=ms(30))
         yield b
         b.close()
 
 
-def chromium_screenshot(html: Path, png: Path, tmp: Path, attempts: int = 2) -> np.ndarray:
-    """Render a page with the Chromium command line (virtual time, so the whole scene is loaded) -> RGB array.
+def render_page(browser, html: Path, robot_meshes: int = 0) -> np.ndarray:
+    """Render a page in Chromium once its scene is loaded -> RGB array (1024×768).
 
-    Chromium now and then exits without writing the file ("Failed to send
-    GetTerminationStatus message to zygote" on a busy machine): one retry, with a fresh profile.
+    Waits for the viewer and, with ``robot_meshes``, for the animation and
+    at least that many robot meshes (:func:`wait_for_meshes`), with limits
+    that scale with the machine. (The Chromium command line's ``--screenshot
+    --virtual-time-budget`` used here before could hang for good on a loaded
+    machine, and ``subprocess.run``'s timeout then waited on the pipes its
+    child processes kept open.)
     """
-    errors = []
-    for attempt in range(attempts):
-        profile = tmp / f"profile-{png.stem}-{attempt}"
-        profile.mkdir()
-        cmd = [CHROMIUM, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", f"--screenshot={png}",
-               "--window-size=1024,768", "--virtual-time-budget=10000", html.resolve().as_uri()]
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=margin(90))
-        if png.is_file():
-            return np.asarray(Image.open(png).convert("RGB"))
-        errors.append(f"exit {proc.returncode}: {proc.stderr[-1000:]}")
-    raise AssertionError(f"chromium wrote no screenshot of {html}: {errors}")
+    import io
+
+    if robot_meshes:
+        page = open_static(browser, html, robot_meshes)
+    else:
+        page = browser.new_page(viewport={"width": 1024, "height": 768})
+        page.goto(html.resolve().as_uri(), timeout=ms(60))
+        page.wait_for_function("() => window.viewer !== undefined", timeout=ms(60))
+    try:
+        page.evaluate("() => viewer.render()")
+        page.wait_for_timeout(200)
+        return np.asarray(Image.open(io.BytesIO(page.screenshot(timeout=ms(30)))).convert("RGB"))
+    finally:
+        page.close()
 
 
 def robot_pixels(rgb: np.ndarray) -> int:
@@ -526,9 +533,12 @@ def test_export_writes_self_contained_html_atomically(pages, tmp_path, two_link,
 
 
 @pytest.mark.parametrize("name", ["two_link", "panda"])
-def test_exported_page_draws_the_robot(name, pages, blank_page, tmp_path):
-    blank = robot_pixels(chromium_screenshot(blank_page, tmp_path / "blank.png", tmp_path))
-    drawn = robot_pixels(chromium_screenshot(pages[name][0], tmp_path / f"{name}.png", tmp_path))
+def test_exported_page_draws_the_robot(name, pages, blank_page, browser, request):
+    robot = request.getfixturevalue(name)
+    start = time.monotonic()
+    blank = robot_pixels(render_page(browser, blank_page))
+    drawn = robot_pixels(render_page(browser, pages[name][0], len(robot.visual_model.geometryObjects)))
+    print(f"{name}: page of {pages[name][1] / 1e6:.2f} MB rendered in {time.monotonic() - start:.1f} s")
     assert blank < 400, f"the empty scene has {blank} robot-coloured pixels (the axes at the origin)"
     assert drawn > max(blank + 1000, 5 * blank), f"{name}: only {drawn} robot-coloured pixels (blank page: {blank})"
 

@@ -166,7 +166,7 @@ def _visual_geometry(full: pin.Model, src: UrdfSource, missing_meshes: str):
                 raise ModelError(f"Pinocchio cannot load the visual geometry of {src.origin}: {first}") from None
             why = "(the mesh loader cannot read it)"
             if missing_meshes == "error":
-                raise ModelError(f"mesh {bad!r} of {src.origin} is not a mesh file: {bad} {why}") from None
+                raise ModelError(f"{src.origin}: mesh {bad} is not a mesh file {why}") from None
             src = _without_mesh(src, bad, why)
 
 
