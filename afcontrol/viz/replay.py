@@ -9,15 +9,16 @@ continuous joints never spin through a wrap). The browser's "Animations"
 panel plays, pauses and scrubs it (``time``).
 
 An exported HTML file contains the Meshcat viewer, every mesh and the
-animation: open it anywhere, no server needed. Its size is
+animation: open it anywhere, no server needed. Each mesh file is decimated to
+at most ``max_faces`` triangles (default
+:data:`~afcontrol.viz.scene.EXPORT_MAX_FACES` = 2000; the look stays) and
+sent as binary triangles, so its size is about
 
-    0.85 MB (viewer JavaScript) + 4/3 × meshes + about 124 B × nodes × frames,
+    0.85 MB (viewer JavaScript) + 35 B × triangles (robot and ghost, base64) + 124 B × nodes × frames,
 
-nodes = 2 × geometries with the ghost. Measured: the 2-link arm (primitives,
-10 nodes) 0.88 MB at 1 fps, 0.93 MB for 3 s at 15 fps, 1.1 MB at 60 fps;
-the Panda (22 nodes) 19.4 MB at 1 fps, 19.5 MB for 3 s at 15 fps, 19.9 MB at
-60 fps, of which 14 MB are its Collada meshes and 4.4 MB the ghost's
-(binary triangles). The meshes dominate; the run length barely matters.
+nodes = 2 × geometries with the ghost. Measured (runs of 2-3 s at 15 fps):
+the 2-link arm (primitives) 0.9 MB; the Panda 2.3 MB (19.5 MB when its
+Collada files were inlined whole; 9.8 MB with ``max_faces=None``).
 
 Viewing remotely: copy the HTML file, or see :mod:`afcontrol.viz.server`
 (``ssh -L 7000:127.0.0.1:7000 host``, then open http://127.0.0.1:7000/static/).
