@@ -127,3 +127,13 @@ def test_an_srdf_with_rotor_parameters_gives_the_armature(tmp_path):
     assert talos.data["robot"]["armature"] == "srdf"
     np.testing.assert_allclose(build_robot(talos.scenario(tmp_path / "t.toml")).model.armature, np.full(6, 0.1))
     assert "armature" not in default_scenario("panda").data["robot"]  # panda's SRDF has none
+
+
+def test_a_urdf_without_srdf_starts_at_mid_range(tmp_path):
+    xml = TWO_LINK_URDF.read_text().replace('lower="-6.283185307179586" upper="6.283185307179586"',
+                                            'lower="-0.5" upper="3.0"', 1)
+    path = tmp_path / "asym.urdf"
+    path.write_text(xml)
+    sc = default_scenario(str(path)).scenario(tmp_path / "scenario.toml")
+    assert sc.robot.pose == {"joint1": 1.25, "joint2": 0.0}  # 0 lies inside [-0.5, 3] but there is no SRDF pose
+    assert sc.trajectory.amplitude == [0.25, 0.25]

@@ -58,19 +58,21 @@ def _floor(x: float, digits: int = 4) -> float:
     return math.floor(x * 10 ** digits) / 10 ** digits
 
 
-def start_pose(robot) -> np.ndarray:
-    """Joint coordinates (nv,) to start from: the reference pose (SRDF where there is one), else mid-range.
+def start_pose(robot, has_reference: bool) -> np.ndarray:
+    """Joint coordinates (nv,) to start from: the SRDF reference pose where there is one, else mid-range.
 
-    A joint whose reference value lies within :data:`POSE_MARGIN` of its range
-    from a limit (or outside the limits) starts at mid-range instead;
-    unbounded joints keep the reference value.
+    With a reference (``has_reference``), a joint whose reference value lies
+    within :data:`POSE_MARGIN` of its range from a limit (or outside the
+    limits) starts at mid-range instead. Without one, every bounded joint
+    starts at mid-range. Unbounded joints keep the reference value (0 without
+    an SRDF).
     """
     ref = robot.coordinates(robot.q_ref)
     pose = ref.copy()
     for i, (lo, hi) in enumerate(zip(robot.lower, robot.upper)):
         if np.isfinite(lo) and np.isfinite(hi):
             margin = POSE_MARGIN * (hi - lo)
-            if not (lo + margin <= ref[i] <= hi - margin):
+            if not (has_reference and lo + margin <= ref[i] <= hi - margin):
                 pose[i] = 0.5 * (lo + hi)
     return pose
 
@@ -98,11 +100,15 @@ def sine_parameters(robot, pose) -> tuple[list, list, list]:
     return amps, freqs, phases
 
 
-def _srdf_has_rotors(name: str) -> bool:
-    """Whether an example-robot-data robot's SRDF gives rotor parameters (then the armature is read from it)."""
+def _files(name: str):
     from afcontrol.model import robot_files
 
-    srdf = robot_files(name).srdf
+    return robot_files(name)
+
+
+def _srdf_has_rotors(name: str) -> bool:
+    """Whether an example-robot-data robot's SRDF gives rotor parameters (then the armature is read from it)."""
+    srdf = _files(name).srdf
     return bool(srdf) and "rotor_params" in Path(srdf).read_text(encoding="utf-8", errors="replace")
 
 
@@ -132,8 +138,8 @@ _COMMENTS = {
     "robot": "source: a URDF path (written absolute) or an example-robot-data name.",
     "robot.armature": "Rotor inertia from the SRDF's rotor parameters (inertia x gear ratio^2),\n"
                       "in the model and the plant.",
-    "robot.pose": "Start pose (rad or m): the robot's reference pose where it lies inside the limits,\n"
-                  "else the middle of the joint's range. The sines below oscillate around it.",
+    "robot.pose": "Start pose (rad or m): the SRDF's reference pose where there is one and it lies inside the\n"
+                  "limits, else the middle of the joint's range. The sines below oscillate around it.",
     "plant": "The true robot: the nominal model with 20 % more mass and inertia, the URDF's joint friction\n"
              "(<dynamics damping friction>, zero where the URDF gives none), and a sinusoidal disturbance\n"
              "scaled per joint by diag M0(q_ref), i.e. about 0.5 rad/s^2 on every joint.",
@@ -162,7 +168,7 @@ def default_scenario(source: str, *, overrides: dict | None = None, robot=None) 
     src = str(Path(source).resolve()) if is_path else source
     if robot is None:
         robot = load_robot(src)
-    pose = start_pose(robot)
+    pose = start_pose(robot, has_reference=not is_path and bool(_files(src).posture))
     amps, freqs, phases = sine_parameters(robot, pose)
     stem = Path(source).stem if is_path else source
     name = re.sub(r"[^A-Za-z0-9_.-]", "_", stem).strip(".") or "robot"
