@@ -164,3 +164,19 @@ def test_registries_hold_the_documented_kinds():
     assert list(FRICTIONS) == ["none", "params", "urdf"]
     assert list(DISTURBANCES) == ["paper", "sinusoidal", "constant", "step", "noise"]
     assert list(TRAJECTORIES) == ["paper", "sinusoid", "quintic", "spline", "csv"]
+
+
+def test_an_override_that_changes_the_kind_drops_the_old_kinds_keys():
+    base = scenario_from_dict({**BASE, "plant": {"error": {"kind": "scale", "p": 0.2}}})
+    sc = base.with_overrides({"plant.error.kind": "random", "plant.error.mass": 0.3})
+    assert (sc.plant.error.kind, sc.plant.error.mass, sc.plant.error.inertia) == ("random", 0.3, 0.2)
+    assert sc.raw["plant"]["error"] == {"kind": "random", "mass": 0.3}
+    # a key the overrides set themselves is still checked against the new kind
+    with raises_exactly(ConfigError, "<scenario>: plant.error.p is a key of kind = 'scale', not of kind = 'random'; "
+                                     "allowed keys with kind = 'random': kind, mass, com, inertia"):
+        base.with_overrides({"plant.error.kind": "random", "plant.error.p": 0.3})
+    with raises_exactly(ConfigError, "<scenario>: plant.error.p is a key of kind = 'scale', not of kind = 'random'; "
+                                     "allowed keys with kind = 'random': kind, mass, com, inertia"):
+        base.with_overrides({"plant": {"error": {"kind": "random", "p": 0.3}}})
+    # the same kind keeps every key
+    assert base.with_overrides({"plant.error.kind": "scale"}).plant.error.p == 0.2

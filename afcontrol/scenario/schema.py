@@ -197,7 +197,46 @@ def apply_overrides(data: dict, overrides: dict, origin: str) -> dict:
                 raise ConfigError(f"{origin}: cannot set {key!r}: {'.'.join(parts[:i + 1])!r} is not a table")
             node = nxt
         node[parts[-1]] = value
+    _drop_replaced_kind_keys(out, data, overrides)
     return out
+
+
+def _drop_replaced_kind_keys(out: dict, data: dict, overrides: dict) -> None:
+    """An override that changes a section's kind replaces the kind: the old kind's keys the new kind does not
+    take are dropped; a key the overrides set themselves is kept (and checked)."""
+    for spec in (ERROR, FRICTION, TRAJECTORY):
+        path = spec.name.split(".")
+        new, old = _table_at(out, path), _table_at(data, path)
+        if new is None or old is None:
+            continue
+        kind, was = new.get(spec.tag, spec.default), old.get(spec.tag, spec.default)
+        if kind == was or kind not in spec.registry:
+            continue
+        allowed = {f.name for f in dataclasses.fields(spec.section_class(kind))}
+        given = _keys_set_by(overrides, path)
+        for key in [k for k in new if k not in allowed and k not in given and k in old]:
+            del new[key]
+
+
+def _keys_set_by(overrides: dict, path: list) -> set:
+    """Keys of the table at ``path`` that the overrides set (dotted, or as part of a table they set)."""
+    out = set()
+    for key, value in overrides.items():
+        parts = key.split(".")
+        if len(parts) == len(path) + 1 and parts[:-1] == path:
+            out.add(parts[-1])
+        elif path[:len(parts)] == parts and isinstance(value, dict):
+            out |= set(_table_at(value, path[len(parts):]) or ())
+    return out
+
+
+def _table_at(data: dict, path: list):
+    node = data
+    for part in path:
+        node = node.get(part) if isinstance(node, dict) else None
+        if node is None:
+            return None
+    return node if isinstance(node, dict) else None
 
 
 def _type_name(tp) -> str:
