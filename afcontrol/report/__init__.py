@@ -1,0 +1,22 @@
+"""One page per run: ``report.html``, the arm in 3D beside its ghost, the plots under one time cursor, the numbers.
+
+Optional (it needs meshcat, like :mod:`afcontrol.viz`); nothing in the core
+imports it. Each page is a single self-contained file that opens from disk,
+offline, in any current browser: the Meshcat scene of
+:func:`afcontrol.viz.export_html`, uPlot (vendored, ``vendor/``) for the
+plots, the run's data, all inlined and gzip-compressed.
+
+* :func:`write_run_report`: ``afcontrol run``.
+* :func:`write_compare_report`: ``afcontrol compare`` (one arm per controller, switchable).
+* :func:`write_paper_report`: ``afcontrol paper`` (claims, figures, each case's replay).
+* :func:`write_sweep_report`: ``afcontrol sweep`` (summary, error-vs-parameter plots, a few members' replays).
+
+In the page, ``window.afReport`` holds the state (``ready``, ``time``,
+``frame``, ``run``, the uPlot instances ``plots``) for scripts and tests.
+"""
+
+from afcontrol.report.reports import (DEFAULT_FPS, MAX_FRAMES, SWEEP_REPLAYS, write_compare_report,
+                                      write_paper_report, write_run_report, write_sweep_report)
+
+__all__ = ["DEFAULT_FPS", "MAX_FRAMES", "SWEEP_REPLAYS", "write_compare_report", "write_paper_report",
+           "write_run_report", "write_sweep_report"]

@@ -1,0 +1,287 @@
+// afcontrol report page: one time cursor for the Meshcat scene and the uPlot plots.
+// Data: #af-scene (gzip+base64 Meshcat commands) and #af-data (gzip+base64 JSON, see afcontrol/report/data.py).
+// State for tests and users: window.afReport = {ready, time, frame, run, plots: [uPlot], data, errors}.
+(function () {
+  "use strict";
+  const R = window.afReport = {ready: false, time: 0, frame: 0, run: 0, plots: [], data: null, errors: []};
+  const COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf",
+                  "#bcbd22", "#7f7f7f"];
+  let playing = false, lastWall = null, syncing = false;
+
+  function bytesOf(b64) {
+    const bin = atob(b64);
+    const out = new Uint8Array(bin.length);
+    for (let i = 0; i < bin.length; i++) out[i] = bin.charCodeAt(i);
+    return out;
+  }
+
+  async function gunzip(b64) {
+    const stream = new Blob([bytesOf(b64)]).stream().pipeThrough(new DecompressionStream("gzip"));
+    return new Uint8Array(await new Response(stream).arrayBuffer());
+  }
+
+  async function loadScene() {
+    const el = document.getElementById("af-scene");
+    if (!el) return;
+    const bytes = await gunzip(el.textContent.trim());
+    const view = new DataView(bytes.buffer, bytes.byteOffset, bytes.byteLength);
+    for (let off = 0; off < bytes.length;) {
+      const n = view.getUint32(off, true);
+      off += 4;
+      viewer.handle_command_bytearray(bytes.slice(off, off + n));  // a copy: typed arrays inside need alignment
+      off += n;
+    }
+  }
+
+  function nodeObjects(which) {
+    return R.data.nodes.map((name) => viewer.scene_tree.find(["afcontrol", which, name]).object);
+  }
+
+  function applyPoses(objects, flat, frame) {
+    const G = objects.length;
+    for (let g = 0; g < G; g++) {
+      const k = (frame * G + g) * 7;
+      objects[g].position.set(flat[k], flat[k + 1], flat[k + 2]);
+      objects[g].quaternion.set(flat[k + 3], flat[k + 4], flat[k + 5], flat[k + 6]);
+    }
+  }
+
+  function fmt(t) { return t.toFixed(3); }
+
+  function setTime(t, from) {
+    const D = R.data, run = D.runs[R.run];
+    t = Math.min(Math.max(Number(t), D.t0), D.t1);
+    R.time = t;
+    const F = run.poses.frames;
+    const frame = Math.min(Math.max(Math.round((t - D.t0) * D.fps), 0), F - 1);
+    R.frame = frame;
+    if (R.robot.length) applyPoses(R.robot, run.poses.robot, frame);
+    if (R.ghost.length) applyPoses(R.ghost, run.poses.ghost, frame);
+    viewer.set_dirty();
+    const bar = document.getElementById("af-scrub");
+    if (from !== "scrub") bar.value = String(t);
+    document.getElementById("af-time").textContent = `t = ${fmt(t)} s`;
+    const frameT = D.t0 + frame / D.fps;
+    document.getElementById("af-frame").textContent =
+      frameT < t - 1.5 / D.fps ? `(the run stopped at ${fmt(D.t0 + (F - 1) / D.fps)} s)` : "";
+    for (const u of R.plots) moveCursor(u);
+  }
+
+  function moveCursor(u) {
+    const line = u.afCursor;
+    const x = u.valToPos(R.time, "x");
+    const inside = R.time >= u.scales.x.min && R.time <= u.scales.x.max;
+    line.style.display = inside ? "block" : "none";
+    line.style.left = `${x}px`;
+    line.dataset.time = String(R.time);
+  }
+
+  function plotWidth() {
+    return Math.max(320, document.getElementById("af-plots").clientWidth - 8);
+  }
+
+  function makePlot(spec, container, opts) {
+    const box = document.createElement("div");
+    box.className = "af-plot";
+    box.dataset.plot = spec.id;
+    container.appendChild(box);
+    const series = [{label: "t (s)", value: (u, v) => v == null ? "" : v.toFixed(4)}];
+    for (const s of spec.series) {
+      series.push({label: s.label, stroke: COLORS[s.color % COLORS.length], width: s.style === "dash" ? 1.3 : 1.1,
+                   dash: s.style === "dash" ? [6, 4] : undefined, spanGaps: false,
+                   points: opts && opts.points ? {show: true, size: 6} : {show: false},
+                   paths: opts && opts.points ? () => null : undefined,
+                   value: (u, v) => v == null ? "–" : v.toPrecision(5)});
+    }
+    const u = new uPlot({
+      title: spec.title, width: plotWidth(), height: 230,
+      scales: {x: {time: false}, y: opts && opts.log ? {distr: 3} : {}},
+      series: series,
+      axes: [{label: spec.xlabel || "t (s)"},
+             {label: spec.unit, size: 70, values: (u, vals) => vals.map((v) => v == null ? "" : +v.toPrecision(3))}],
+      cursor: {sync: {key: opts && opts.nosync ? "af-own-" + spec.id : "af"}, drag: {x: true, y: false}},
+      legend: {live: true},
+      hooks: {setScale: [(u, key) => { if (key === "x") { if (u.afCursor) moveCursor(u); syncX(u); } }]},
+    }, [spec.x, ...spec.series.map((s) => s.values)], box);
+    u.afSpec = spec;
+    const line = document.createElement("div");
+    line.className = "af-cursor";
+    u.over.appendChild(line);
+    u.afCursor = line;
+    let downX = null;
+    u.over.addEventListener("mousedown", (e) => { downX = e.clientX; });
+    u.over.addEventListener("click", (e) => {
+      if (downX !== null && Math.abs(e.clientX - downX) > 3) return;  // a drag zooms, a click seeks
+      if (opts && opts.onClick) opts.onClick(u, e);
+      else setTime(u.posToVal(e.offsetX, "x"));
+    });
+    return u;
+  }
+
+  function syncX(src) {
+    if (syncing || !src.afTime) return;
+    syncing = true;
+    for (const u of R.plots) {
+      if (u !== src && u.afTime) u.setScale("x", {min: src.scales.x.min, max: src.scales.x.max});
+    }
+    syncing = false;
+  }
+
+  function buildPlots() {
+    for (const u of R.plots) u.destroy();
+    R.plots = [];
+    const box = document.getElementById("af-plots");
+    box.innerHTML = "";
+    const D = R.data;
+    if (D.overview) {
+      const u = makePlot(D.overview, box);
+      u.afTime = true;
+      R.plots.push(u);
+    }
+    for (const spec of D.runs[R.run].plots) {
+      const u = makePlot(spec, box);
+      u.afTime = true;
+      R.plots.push(u);
+    }
+  }
+
+  function selectRun(i) {
+    const D = R.data;
+    R.run = Math.min(Math.max(Number(i), 0), D.runs.length - 1);
+    const run = D.runs[R.run];
+    const sel = document.getElementById("af-run");
+    if (sel) sel.value = String(R.run);
+    const badge = document.getElementById("af-status");
+    badge.className = `af-badge af-${run.status.kind}`;
+    badge.textContent = `${run.label}: ${run.status.text}`;
+    buildPlots();
+    setTime(R.time);
+  }
+
+  function tick(now) {
+    if (!playing) return;
+    const D = R.data;
+    const dt = lastWall === null ? 0 : (now - lastWall) / 1000;
+    lastWall = now;
+    const speed = Number(document.getElementById("af-speed").value) || 1;
+    let t = R.time + dt * speed;
+    if (t >= D.t1) { t = D.t1; setPlaying(false); }
+    setTime(t);
+    if (playing) requestAnimationFrame(tick);
+  }
+
+  function setPlaying(on) {
+    const D = R.data;
+    playing = on;
+    document.getElementById("af-play").textContent = on ? "❚❚ pause" : "▶ play";
+    if (on) {
+      if (R.time >= D.t1) setTime(D.t0);
+      lastWall = null;
+      requestAnimationFrame(tick);
+    }
+  }
+
+  function buildControls() {
+    const D = R.data;
+    const bar = document.getElementById("af-scrub");
+    bar.min = String(D.t0);
+    bar.max = String(D.t1);
+    bar.step = String(1 / (D.fps * 4));
+    bar.addEventListener("input", () => setTime(Number(bar.value), "scrub"));
+    document.getElementById("af-play").addEventListener("click", () => setPlaying(!playing));
+    const sel = document.getElementById("af-run");
+    if (sel) sel.addEventListener("change", () => selectRun(sel.value));
+    for (const a of document.querySelectorAll("[data-run]")) {
+      a.addEventListener("click", (e) => {
+        e.preventDefault();
+        selectRun(a.dataset.run);
+        document.getElementById("af-viewer").scrollIntoView({behavior: "instant", block: "start"});
+      });
+    }
+    window.addEventListener("resize", () => { for (const u of R.plots.concat(R.extra)) u.setSize({width: plotWidth(), height: 230}); });
+  }
+
+  function buildSweep() {
+    R.extra = [];
+    const S = R.data.sweep;
+    if (!S) return;
+    const box = document.getElementById("af-sweep-plots");
+    const info = document.getElementById("af-member");
+    for (const spec of S.plots) {
+      const u = makePlot(spec, box, {points: true, log: true, nosync: true, onClick: (u, e) => {
+        let best = null;
+        for (let i = 1; i < u.series.length; i++) {
+          if (!u.series[i].show) continue;
+          const ys = u.data[i];
+          for (let k = 0; k < ys.length; k++) {
+            if (ys[k] == null) continue;
+            const dx = u.valToPos(u.data[0][k], "x") - e.offsetX, dy = u.valToPos(ys[k], "y") - e.offsetY;
+            const d = dx * dx + dy * dy;
+            if (best === null || d < best.d) best = {d: d, member: spec.members[i - 1][k]};
+          }
+        }
+        if (best !== null && best.d < 400) showMember(best.member, info);
+      }});
+      R.extra.push(u);
+    }
+  }
+
+  function showMember(m, info) {
+    const S = R.data.sweep;
+    const row = S.members[String(m)];
+    info.innerHTML = "";
+    const h = document.createElement("div");
+    h.textContent = `member ${m}: ${row.text}`;
+    info.appendChild(h);
+    R.member = m;
+    if (row.run !== null && row.run !== undefined) {
+      const a = document.createElement("a");
+      a.href = "#af-viewer";
+      a.textContent = "▶ show its replay";
+      a.addEventListener("click", (e) => { e.preventDefault(); selectRun(row.run);
+        document.getElementById("af-viewer").scrollIntoView({behavior: "instant"}); });
+      info.appendChild(a);
+    } else {
+      const s = document.createElement("div");
+      s.textContent = `no replay embedded (size budget); rerun it with: ${row.command}`;
+      info.appendChild(s);
+    }
+  }
+
+  async function main() {
+    try {
+      const t0 = performance.now();
+      R.timings = {};
+      const raw = await gunzip(document.getElementById("af-data").textContent.trim());
+      R.data = JSON.parse(new TextDecoder().decode(raw));
+      R.robot = [];
+      R.ghost = [];
+      R.extra = [];
+      buildControls();
+      buildSweep();
+      R.time = R.data.t0;
+      selectRun(0);
+      R.timings.interactive = performance.now();  // controls and plots work; the scene follows
+      R.interactive = true;
+      await new Promise((resolve) => setTimeout(resolve, 0));
+      await loadScene();
+      R.robot = nodeObjects("robot");
+      R.ghost = R.data.ghost ? nodeObjects("ghost") : [];
+      viewer.set_3d_pane_size();
+      setTime(R.time);
+      R.timings.ready = performance.now();
+      R.timings.setup = R.timings.ready - t0;
+      R.ready = true;
+      document.body.classList.add("af-ready");
+    } catch (err) {
+      R.errors.push(String(err && err.stack || err));
+      const box = document.getElementById("af-error");
+      box.style.display = "block";
+      box.textContent = `This page could not be set up: ${err}. It needs a browser with DecompressionStream ` +
+        `(Chrome/Edge 80+, Firefox 113+, Safari 16.4+).`;
+    }
+  }
+
+  if (document.readyState === "loading") document.addEventListener("DOMContentLoaded", main);
+  else main();
+})();

@@ -1,0 +1,222 @@
+"""What a report page shows, as plain JSON-able data (no meshcat, no browser).
+
+A page holds one or more *runs* (a run, the controllers of a comparison, the
+cases of the paper, some members of a sweep). For each run:
+
+* ``plots``: the time series of the page's plots, each a list of exact
+  samples of the result (the min/max envelope of every line when the run is
+  longer than :data:`MAX_POINTS` rows, as :mod:`afcontrol.plots` draws them):
+  q vs q_d, e, τ (commanded, and applied sat(τ) when the plant's torque limit
+  cut it), and for the adaptive controllers f̂ vs f and ‖θ‖;
+* ``poses``: for every animation frame (t0 + j / fps), the world pose of each
+  geometry of the arm (from q) and of its ghost (from q_d), 7 numbers each:
+  position (m) and quaternion (x, y, z, w);
+* ``status``: how the run ended, marked on the page when it failed, saturated
+  or did not track.
+
+Non-finite values (a diverged run) become ``None`` (a gap in the plot).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: Largest number of samples per plot line (beyond that: each bucket's min and max).
+MAX_POINTS = 1500
+#: Significant digits of the plotted values (the page holds the result's numbers to this precision).
+DIGITS = 7
+
+
+def numbers(values, digits: int = DIGITS) -> list:
+    """Floats rounded to ``digits`` significant digits, non-finite as ``None`` (JSON has no NaN)."""
+    fmt = f"%.{digits}g"
+    return [float(fmt % v) if math.isfinite(v) else None for v in np.asarray(values, dtype=float).ravel().tolist()]
+
+
+def envelope_indices(columns, max_points: int = MAX_POINTS) -> np.ndarray:
+    """Row indices that keep every line's extremes: all rows, or each bucket's argmin and argmax.
+
+    Args:
+        columns: Lines of one plot, (K, S) (S lines of K samples).
+        max_points: Target number of indices (about; first and last rows are always in).
+
+    Returns:
+        Increasing indices into the K rows.
+    """
+    y = np.asarray(columns, dtype=float)
+    K = y.shape[0]
+    if K <= max_points:
+        return np.arange(K)
+    S = max(1, y.shape[1])
+    nb = max(50, max_points // (2 * S))
+    b = math.ceil(K / nb)
+    nb = K // b
+    blocks = np.where(np.isfinite(y[: nb * b]), y[: nb * b], np.nan).reshape(nb, b, S)
+    base = (np.arange(nb) * b)[:, None]
+    with np.errstate(invalid="ignore"):
+        filled_lo = np.where(np.isnan(blocks), np.inf, blocks)
+        filled_hi = np.where(np.isnan(blocks), -np.inf, blocks)
+    lo = (base + np.argmin(filled_lo, axis=1)).ravel()
+    hi = (base + np.argmax(filled_hi, axis=1)).ravel()
+    bad = np.flatnonzero(~np.isfinite(y).all(axis=1))[:1]  # the first non-finite row: where the gap starts
+    return np.unique(np.concatenate([lo, hi, np.arange(nb * b, K), [0, K - 1], bad]))
+
+
+def applied_torque(result) -> np.ndarray | None:
+    """sat(τ) with the plant's torque limit (``metadata['plant']['torque_limit']``), or None when τ was never cut."""
+    limit = ((result.metadata or {}).get("plant") or {}).get("torque_limit")
+    if limit is None or isinstance(limit, str):
+        return None
+    lim = np.asarray(limit, dtype=float).ravel()
+    if lim.shape != (result.tau.shape[1],) or not np.any(lim > 0):
+        return None
+    lim = np.where(lim > 0, lim, np.inf)
+    tau = np.asarray(result.tau, dtype=float)
+    applied = np.clip(tau, -lim, lim)
+    with np.errstate(invalid="ignore"):
+        if not np.any(np.abs(applied - tau) > 0):
+            return None
+    return applied
+
+
+def _plot(pid: str, title: str, unit: str, t, lines) -> dict:
+    """One plot: ``lines`` is a list of (label, values (K,), style, colour index), style "solid" or "dash"."""
+    cols = np.column_stack([np.asarray(v, dtype=float) for _, v, _, _ in lines])
+    idx = envelope_indices(cols)
+    return {"id": pid, "title": title, "unit": unit, "x": numbers(np.asarray(t, dtype=float)[idx]),
+            "series": [{"label": label, "style": style, "color": int(c),
+                        "values": numbers(np.asarray(v, dtype=float)[idx])} for label, v, style, c in lines]}
+
+
+def run_plots(result) -> list[dict]:
+    """The plots of one run (see the module docstring); a line per joint, legend labels name the joint."""
+    from afcontrol.metrics import tracking_error
+
+    t = result.t
+    names = list(result.joint_names) or [f"joint{j + 1}" for j in range(result.n)]
+    plots = [
+        _plot("q", "Joint positions: q (solid) vs reference q_d (dashed)", "rad", t,
+              [line for j, name in enumerate(names)
+               for line in ((f"{name} q", result.q[:, j], "solid", j), (f"{name} q_d", result.q_d[:, j], "dash", j))]),
+        _plot("e", "Tracking error e = q − q_d", "rad", t,
+              [(f"{name} e", col, "solid", j) for j, (name, col) in enumerate(zip(names, tracking_error(result).T))]),
+    ]
+    applied = applied_torque(result)
+    tau_lines = [(f"{name} τ", result.tau[:, j], "solid", j) for j, name in enumerate(names)]
+    title = "Commanded torque τ"
+    if applied is not None:
+        tau_lines = [line for j, name in enumerate(names)
+                     for line in ((f"{name} τ commanded", result.tau[:, j], "solid", j),
+                                  (f"{name} sat(τ) applied", applied[:, j], "dash", j))]
+        title = "Torque: commanded τ (solid) and applied sat(τ) (dashed): the torque limit cut it"
+    plots.append(_plot("tau", title, "N·m", t, tau_lines))
+    diag = result.diagnostics
+    if "fhat" in diag:
+        fhat = np.asarray(diag["fhat"], dtype=float)
+        plots.append(_plot("fhat", "Fuzzy estimate f̂ (dashed) vs true uncertainty f (solid), eq. (6)", "rad/s²", t,
+                           [line for j, name in enumerate(names)
+                            for line in ((f"{name} f", result.f[:, j], "solid", j),
+                                         (f"{name} f̂", fhat[:, j], "dash", j))]))
+    norms = [k for k in sorted(diag) if k.startswith("theta") and k.endswith("_norm") and np.ndim(diag[k]) == 1]
+    if norms:
+        plots.append(_plot("theta", "Norm of the fuzzy weights ‖θ‖", "", t,
+                           [(f"‖θ{k[5:-5]}‖", diag[k], "solid", i) for i, k in enumerate(norms)]))
+    return plots
+
+
+def run_status(result, metrics: dict | None) -> dict:
+    """How the run ended: ``{"kind": "ok" | "warn" | "failed", "text": one line}``.
+
+    Uses the metrics' own status (``label``/``status``/``flags``) when they
+    carry one; otherwise: a run with ``success`` False failed (its message
+    says why), a run whose torque the limit cut is marked "saturated".
+    """
+    metrics = metrics or {}
+    if not result.success:
+        label = metrics.get("label") or "FAILED"
+        return {"kind": "failed", "text": f"{label}: {result.message} (kept {result.t.size} rows)"}
+    if metrics.get("label") is not None:
+        flags = metrics.get("flags") or []
+        label = str(metrics["label"])
+        failed = metrics.get("status") not in (None, "completed")
+        kind = "failed" if failed else ("warn" if flags else "ok")
+        return {"kind": kind, "text": str(metrics.get("summary") or label)}
+    if applied_torque(result) is not None:
+        return {"kind": "warn", "text": "completed, SATURATED: the torque limit cut the commanded torque"}
+    return {"kind": "ok", "text": "completed"}
+
+
+def frame_poses(result, robot, fps: float) -> dict:
+    """Poses of the arm and the ghost at each animation frame.
+
+    Returns:
+        ``{"frames": F, "robot": [...], "ghost": [...]}``: flat lists of
+        F × G × 7 numbers (G geometries; position m, quaternion x, y, z, w).
+    """
+    import pinocchio as pin
+
+    from afcontrol.viz import scene_geometry
+    from afcontrol.viz.replay import result_configurations
+    from afcontrol.viz.scene import geometry_placements
+
+    _, qs, qds = result_configurations(result, robot, fps)
+    geometry = scene_geometry(robot)
+    model, gm = robot.model, geometry.geometry_model
+    data, gd = model.createData(), gm.createData()
+    out = {}
+    for which, configs in (("robot", qs), ("ghost", qds)):
+        rows = []
+        for q in configs:
+            for T in geometry_placements(model, data, gm, gd, q):
+                x, y, z, w = pin.Quaternion(T[:3, :3]).coeffs()  # pinocchio's coeffs are (x, y, z, w)
+                rows.append([T[0, 3], T[1, 3], T[2, 3], x, y, z, w])
+        out[which] = numbers(np.array(rows), 6)
+    out["frames"] = len(qs)
+    return out
+
+
+def toml_text(data: dict) -> str:
+    """A scenario mapping written back as TOML (tables, arrays of tables, strings, numbers, booleans, arrays)."""
+    lines: list[str] = []
+    _toml_table(data, [], lines)
+    return "\n".join(lines).strip() + "\n"
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v) if not isinstance(v, float) or math.isfinite(v) else ("nan" if v != v else
+                                                                              ("inf" if v > 0 else "-inf"))
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items() if x is not None) + "}"
+    return _toml_value(str(v))
+
+
+def _toml_key(k) -> str:
+    k = str(k)
+    return k if k and all(c.isalnum() or c in "_-" for c in k) else _toml_value(k)
+
+
+def _toml_table(data: dict, path: list, lines: list) -> None:
+    def is_tables(v):
+        return isinstance(v, list) and v and all(isinstance(x, dict) for x in v)
+
+    for k, v in data.items():
+        if v is None or isinstance(v, dict) or is_tables(v):
+            continue
+        lines.append(f"{_toml_key(k)} = {_toml_value(v)}")
+    for k, v in data.items():
+        if isinstance(v, dict):
+            lines += ["", "[" + ".".join(_toml_key(p) for p in [*path, k]) + "]"]
+            _toml_table(v, [*path, k], lines)
+        elif is_tables(v):
+            for item in v:
+                lines += ["", "[[" + ".".join(_toml_key(p) for p in [*path, k]) + "]]"]
+                _toml_table(item, [*path, k], lines)

@@ -1,0 +1,212 @@
+"""The four report pages: a run, a comparison, the paper's reproduction, a sweep."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from afcontrol.errors import VisualizationError
+from afcontrol.report import sections
+from afcontrol.report.data import frame_poses, numbers, run_plots, run_status, toml_text
+from afcontrol.report.page import assemble, scene_page, split_commands, write_atomic
+
+#: Animation frames per second of the arm (the plots keep every extreme of the signals).
+DEFAULT_FPS = 25.0
+#: Most animation frames per run (longer runs get a lower frame rate).
+MAX_FRAMES = 1500
+#: Most sweep members whose replay a sweep page embeds.
+SWEEP_REPLAYS = 6
+
+
+def _entry(index: int, label: str, result, metrics) -> dict:
+    md = metrics.to_dict() if hasattr(metrics, "to_dict") else (metrics or None)
+    return {"index": index, "label": str(label), "result": result, "metrics": md, "status": run_status(result, md)}
+
+
+def _overview(entries) -> dict | None:
+    """‖e(t)‖ of every run on one plot, when the runs share their time grid (a prefix of the longest)."""
+    from afcontrol.metrics import tracking_error
+
+    if len(entries) < 2:
+        return None
+    longest = max(entries, key=lambda e: e["result"].t.size)["result"].t
+    lines = []
+    for e in entries:
+        t = e["result"].t
+        if not np.allclose(t, longest[: t.size], rtol=0, atol=1e-9):
+            return None
+        norm = np.full(longest.size, np.nan)
+        with np.errstate(invalid="ignore", over="ignore"):
+            norm[: t.size] = np.linalg.norm(tracking_error(e["result"]), axis=1)
+        lines.append((f"{e['label']} ‖e‖", norm, "solid", e["index"]))
+    from afcontrol.report.data import _plot
+
+    return _plot("overview", "Tracking error norm ‖e(t)‖ of every run (the arm shows the selected run)", "rad",
+                 longest, lines)
+
+
+def _page(path, robot, entries, *, title: str, kind: str, body: str = "", fps: float = DEFAULT_FPS,
+          sweep: dict | None = None):
+    """Build and write the page; returns ``(path, size in bytes)``."""
+    if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+        raise VisualizationError(f"fps must be a positive number of frames per second, got {fps!r}")
+    shown = [e for e in entries if e["result"].t.size >= 1]
+    if not shown:
+        raise VisualizationError("no run logged a single row: there is nothing to show in a report")
+    for i, e in enumerate(shown):
+        e["run"] = i
+    t0 = min(float(e["result"].t[0]) for e in shown)
+    t1 = max(float(e["result"].t[-1]) for e in shown)
+    fps = float(min(fps, MAX_FRAMES / (t1 - t0))) if t1 > t0 else float(fps)
+    from afcontrol.viz import scene_geometry
+
+    page, commands = split_commands(scene_page(shown[0]["result"], robot))
+    data = {"kind": kind, "fps": fps, "t0": t0, "t1": t1, "ghost": True,
+            "nodes": list(scene_geometry(robot).names),
+            "runs": [{"label": e["label"], "status": e["status"], "plots": run_plots(e["result"]),
+                      "poses": frame_poses(e["result"], robot, fps)} for e in shown],
+            "overview": _overview(shown), "sweep": sweep}
+    first = shown[0]["result"]
+    sc = (first.metadata or {}).get("scenario") or {}
+    toml = toml_text(sc["data"]) if isinstance(sc.get("data"), dict) else None
+    body = body + sections.metrics_html(entries) + sections.scenario_html(first, toml)
+    text = assemble(page, commands, data, title=title, header=sections.header_html(entries, robot.name), body=body,
+                    runs=[e["label"] for e in shown])
+    return write_atomic(path, text)
+
+
+def write_run_report(result, robot, path, metrics=None, *, fps: float = DEFAULT_FPS):
+    """``report.html`` of one run: the arm and its ghost, the plots under one time cursor, metrics, scenario.
+
+    Args:
+        result: A :class:`~afcontrol.simulation.Result` of ``robot``.
+        robot: The nominal :class:`~afcontrol.model.RobotModel` of the run.
+        path: The file to write (its folder must exist); written atomically.
+        metrics: The run's metrics (a :class:`~afcontrol.metrics.Metrics` or its ``to_dict()``), or None.
+        fps: Animation frames per second (at most :data:`MAX_FRAMES` per run).
+
+    Returns:
+        ``(path, size in bytes)``.
+
+    Raises:
+        VisualizationError: Empty result, result of another robot, bad fps, missing folder.
+    """
+    controller = ((result.metadata or {}).get("controller") or {}).get("name") or "run"
+    return _page(path, robot, [_entry(0, controller, result, metrics)], kind="run", fps=fps,
+                 title=f"afcontrol report: {robot.name}, {controller}")
+
+
+def write_compare_report(results: dict, robot, path, metrics: dict | None = None, *, fps: float = DEFAULT_FPS):
+    """``report.html`` of a comparison: one arm per controller (a selector switches), all runs' ‖e‖, metrics.
+
+    Args:
+        results: ``{controller name: Result}`` (same scenario, same robot).
+        metrics: ``{controller name: Metrics or dict}`` (missing: none for that run).
+        Others: As :func:`write_run_report`.
+    """
+    metrics = metrics or {}
+    entries = [_entry(i, name, r, metrics.get(name)) for i, (name, r) in enumerate(results.items())]
+    return _page(path, robot, entries, kind="compare", fps=fps,
+                 title=f"afcontrol comparison: {robot.name}, {', '.join(results)}")
+
+
+def write_paper_report(results: dict, robot, path, report: dict, figures=(), metrics: dict | None = None, *,
+                       fps: float = DEFAULT_FPS):
+    """``report.html`` of ``afcontrol paper``: claims and verdicts, figures, and every case's replay.
+
+    Args:
+        results: ``{case name: Result}``.
+        report: The report dict of :func:`afcontrol.reproduce.paper.reproduce` (claims, cases, window).
+        figures: (PNG path, caption) pairs embedded as they are.
+        metrics: ``{case name: Metrics}``.
+    """
+    metrics = metrics or {}
+    entries = [_entry(i, name, r, metrics.get(name)) for i, (name, r) in enumerate(results.items())]
+    shown = {e["label"]: i for i, e in enumerate(e for e in entries if e["result"].t.size >= 1)}
+    body = sections.paper_html(report, figures, shown)
+    return _page(path, robot, entries, kind="paper", fps=fps, body=body,
+                 title="afcontrol: reproduction of the paper's section 4")
+
+
+def sweep_data(rows, param_columns, replay_runs: dict, commands: dict, metric: str = "rms_error_window") -> dict:
+    """The sweep part of the page's data: one scatter plot per varied parameter, member details.
+
+    Args:
+        rows: The results table's rows (dicts).
+        param_columns: The sweep's parameter columns.
+        replay_runs: member index -> index of its run on the page (members with a replay).
+        commands: member index -> a command line that reruns it.
+        metric: The plotted column.
+    """
+    from afcontrol.sweep.summary import plot_axes
+
+    controllers = list(dict.fromkeys(str(r.get("controller")) for r in rows))
+    plots = []
+    finite = [float(r[metric]) for r in rows if r.get("status") == "ok" and isinstance(r.get(metric), (int, float))
+              and math.isfinite(r[metric]) and r[metric] > 0]
+    top = max(finite) * 3 if finite else 1.0
+    for col in plot_axes(rows, param_columns):
+        pts = sorted(rows, key=lambda r: float(r[col]))
+        groups = controllers + ["failed"]
+        series, members = [], []
+        for gi, g in enumerate(groups):
+            ys, ms = [], []
+            for r in pts:
+                ok = r.get("status") == "ok" and isinstance(r.get(metric), (int, float)) and math.isfinite(r[metric]) \
+                    and r[metric] > 0
+                mine = (g == "failed" and not ok) or (g != "failed" and ok and str(r.get("controller")) == g)
+                ys.append((float(r[metric]) if ok else top) if mine else None)
+                ms.append(int(r["member"]))
+            if any(y is not None for y in ys):
+                label = g if g != "failed" else "failed runs (drawn at the top)"
+                series.append({"label": label, "style": "solid", "color": gi if g != "failed" else 1,
+                               "values": numbers(ys)})
+                members.append(ms)
+        plots.append({"id": f"sweep-{col}", "title": f"{metric} against {col}", "unit": f"{metric} (rad)",
+                      "xlabel": col, "x": numbers([float(r[col]) for r in pts]), "series": series,
+                      "members": members})
+    details = {}
+    for r in rows:
+        m = int(r["member"])
+        params = ", ".join(f"{c} = {r.get(c)}" for c in param_columns if c in r)
+        value = r.get(metric)
+        status = r.get("status") or "?"
+        text = f"{r.get('controller')}; {params}; status {status}" + (
+            f"; {metric} = {value:.3e} rad" if isinstance(value, (int, float)) and math.isfinite(value) else "") + (
+            f"; {r.get('error')}" if r.get("error") else "")
+        details[str(m)] = {"text": text, "run": replay_runs.get(m), "command": commands.get(m, "")}
+    return {"plots": plots, "members": details}
+
+
+def write_sweep_report(rows, param_columns, path, *, title: str, summary: dict, replays: dict, robot, commands=None,
+                       fps: float = DEFAULT_FPS):
+    """``report.html`` of a sweep: summary table, error-vs-parameter scatter plots, a few members' replays.
+
+    Args:
+        rows: The results table's rows.
+        param_columns: The sweep's parameter columns.
+        summary: :func:`afcontrol.sweep.summary.summarize` of ``rows``.
+        replays: ``{member index: Result}`` of the members replayed on the page (same robot), at least one.
+        robot: Their robot.
+        commands: ``{member index: command line}`` that reruns each member.
+    """
+    from afcontrol.sweep.summary import SUMMARY_METRICS
+
+    if not replays:
+        raise VisualizationError("a sweep report needs at least one member's result to show")
+    entries = []
+    for i, (m, r) in enumerate(replays.items()):
+        controller = ((r.metadata or {}).get("controller") or {}).get("name") or "?"
+        entries.append(_entry(i, f"member {m} ({controller})", r, None))
+    replay_runs = {m: i for i, m in enumerate(replays) if replays[m].t.size >= 1}
+    header = ["controller", "runs", "failed"] + [f"{w} {n} ({u})" for n, u in SUMMARY_METRICS for w in ("median", "worst")]
+    table = []
+    for c, s in summary.items():
+        cells = [c, str(s["runs"]), f"{s['failed']} ({s['diverged']} diverged, {s['errors']} errors)"]
+        for n, _ in SUMMARY_METRICS:
+            cells += ["n/a" if s[n][w] is None else f"{s[n][w]:.3e}" for w in ("median", "worst")]
+        table.append(cells)
+    body = sections.sweep_html(table, header)
+    data = sweep_data(rows, param_columns, replay_runs, commands or {})
+    return _page(path, robot, entries, kind="sweep", fps=fps, body=body, sweep=data, title=title)
