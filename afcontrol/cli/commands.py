@@ -54,7 +54,7 @@ class OutputDir:
     #: Files a run may write; a stale one from an earlier run into the same folder is removed on commit.
     ARTIFACTS = ("result.npz", "result.csv", "metrics.json", "metrics.md", "plots/tracking.png", "plots/error.png",
                  "plots/torques.png", "plots/estimate.png", "compare_error.png", "compare_tracking.png",
-                 "compare_torque.png")
+                 "compare_torque.png", "report.html")
 
     def __init__(self, final: Path):
         self.final = Path(final)
@@ -175,6 +175,7 @@ def cmd_run(args) -> int:
                               f"{given[0].split('.', 2)[2]}=...")
     out_dir = _default_out(sc, args.out)
     check_out_dir(out_dir)
+    _check_report(args)
     html = check_file_target(args.html, "--html") if args.html else None
     if args.export_plant:
         check_file_target(args.export_plant, "--export-plant")
@@ -198,6 +199,10 @@ def cmd_run(args) -> int:
         with OutputDir(out_dir) as out:
             md = write_run(result, out, plots=not args.no_plots and sc.outputs.plots, csv=args.csv or sc.outputs.csv,
                            window=sc.outputs.window)
+            if not args.no_report and result.t.size:
+                from afcontrol.report import write_run_report
+
+                write_run_report(result, setup.robot, out.path("report.html"), md)
         _print_metrics(md, result)
         status = "completed" if result.success else f"FAILED: {result.message} (kept {result.t.size} rows)"
         print(f"{status}; wall time {result.metadata['wall_time']:.2f} s "
@@ -221,6 +226,14 @@ def cmd_run(args) -> int:
         if server is not None:
             server.stop()
     return 0 if result.success else 1
+
+
+def _check_report(args) -> None:
+    """Unless --no-report: fail now, before any run, when report.html cannot be written."""
+    if not getattr(args, "no_report", True):
+        from afcontrol.report import check_report_available
+
+        check_report_available()
 
 
 def _is_tuned(sc, setup) -> bool:
@@ -247,6 +260,7 @@ def cmd_compare(args) -> int:
 
     sc = load_scenario(args.scenario, overrides=parse_sets(args.set))
     check_out_dir(_default_out(sc, args.out))
+    _check_report(args)
     for name in args.controllers:
         if name not in REGISTRY:
             raise ConfigError(f"unknown controller {name!r}; choose from {', '.join(sorted(REGISTRY))}")
@@ -281,6 +295,10 @@ def cmd_compare(args) -> int:
             plot_compare(plottable, out.path("compare_error.png"), quantity="error")
             plot_compare(plottable, out.path("compare_tracking.png"), quantity="tracking")
             plot_compare(plottable, out.path("compare_torque.png"), quantity="torque")
+        if not args.no_report and any(r.t.size for r in results.values()):
+            from afcontrol.report import write_compare_report
+
+            write_compare_report(results, next(iter(setups.values())).robot, out.path("report.html"), metrics)
     print(table)
     print(f"wrote {out_dir}/")
     return 0 if all(r.success for r in results.values()) else 1
@@ -289,7 +307,9 @@ def cmd_compare(args) -> int:
 def cmd_paper(args) -> int:
     from afcontrol.reproduce.paper import reproduce
 
-    report = reproduce(Path(args.out), beyond=not args.no_beyond, arms=args.arms, html=args.html, echo=print)
+    _check_report(args)
+    report = reproduce(Path(args.out), beyond=not args.no_beyond, arms=args.arms, html=args.html, echo=print,
+                       page=not args.no_report)
     return 0 if report["all_ran"] else 1
 
 

@@ -30,6 +30,7 @@ def _parser() -> argparse.ArgumentParser:
         sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a scenario key, e.g. --set plant.error.p=0.5 (VALUE is TOML)")
         sp.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+        sp.add_argument("--no-report", action="store_true", help="skip report.html (the run in one browser page)")
 
     s = sub.add_parser("run", help="run a scenario: result, metrics and plots")
     run_like(s)
@@ -49,6 +50,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--html", metavar="FILE", help="also export the 20 %% adaptive run as HTML")
     s.add_argument("--no-beyond", action="store_true", help="skip the 'beyond the paper' part")
     s.add_argument("--arms", action="store_true", help="beyond the paper: also the tuned preset on the larger arms")
+    s.add_argument("--no-report", action="store_true", help="skip report.html (claims, figures and replays in one page)")
 
     s = sub.add_parser("view", help="replay a saved result in Meshcat (127.0.0.1) or export it as HTML")
     s.add_argument("result", help="a result.npz written by run")
@@ -62,6 +64,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, default=None, help="local worker processes (default: all cores)")
     s.add_argument("--scheduler", help="Dask scheduler address (tcp://host:port) instead of local processes")
     s.add_argument("--resume", action="store_true", help="skip runs already in the results table")
+    s.add_argument("--no-report", action="store_true", help="skip report.html (summary, plots, a few replays)")
     return p
 
 

@@ -16,7 +16,18 @@ In the page, ``window.afReport`` holds the state (``ready``, ``time``,
 """
 
 from afcontrol.report.reports import (DEFAULT_FPS, MAX_FRAMES, SWEEP_REPLAYS, write_compare_report,
-                                      write_paper_report, write_run_report, write_sweep_report)
+                                      write_paper_report, write_run_report, write_sweep_page, write_sweep_report)
 
-__all__ = ["DEFAULT_FPS", "MAX_FRAMES", "SWEEP_REPLAYS", "write_compare_report", "write_paper_report",
-           "write_run_report", "write_sweep_report"]
+__all__ = ["DEFAULT_FPS", "MAX_FRAMES", "SWEEP_REPLAYS", "check_report_available", "write_compare_report",
+           "write_paper_report", "write_run_report", "write_sweep_page", "write_sweep_report"]
+
+
+def check_report_available() -> None:
+    """Raise a one-line ConfigError when the report cannot be written (meshcat missing)."""
+    from afcontrol.errors import ConfigError
+
+    try:
+        import meshcat  # noqa: F401
+        import umsgpack  # noqa: F401
+    except ImportError:
+        raise ConfigError("report.html needs meshcat: pip install 'afcontrol[viz]', or pass --no-report") from None

@@ -210,3 +210,61 @@ def write_sweep_report(rows, param_columns, path, *, title: str, summary: dict, 
     body = sections.sweep_html(table, header)
     data = sweep_data(rows, param_columns, replay_runs, commands or {})
     return _page(path, robot, entries, kind="sweep", fps=fps, body=body, sweep=data, title=title)
+
+
+def replay_members(rows, budget: int = SWEEP_REPLAYS) -> list[int]:
+    """Members worth a replay on a sweep page: per controller the best and the worst successful run
+    (``rms_error_window``), then the first failed run of each controller, at most ``budget``."""
+    chosen: list[int] = []
+    controllers = list(dict.fromkeys(str(r.get("controller")) for r in rows))
+    for c in controllers:
+        ok = [r for r in rows if str(r.get("controller")) == c and r.get("status") == "ok"
+              and isinstance(r.get("rms_error_window"), (int, float)) and math.isfinite(r["rms_error_window"])]
+        ok.sort(key=lambda r: r["rms_error_window"])
+        for r in ok[:1] + ok[-1:]:
+            if int(r["member"]) not in chosen:
+                chosen.append(int(r["member"]))
+    for c in controllers:
+        bad = [r for r in rows if str(r.get("controller")) == c and r.get("status") == "diverged"]
+        if bad and int(bad[0]["member"]) not in chosen:
+            chosen.append(int(bad[0]["member"]))
+    return chosen[:budget]
+
+
+def rerun_command(sweep, member) -> str:
+    """``afcontrol run <base scenario> --set key=value ...`` for one member (values as TOML)."""
+    import shlex
+
+    from afcontrol.report.data import _toml_value
+
+    sets = " ".join(f"--set {shlex.quote(f'{k}={_toml_value(v)}')}" for k, v in member.overrides.items())
+    return f"afcontrol run {shlex.quote(str(sweep.scenario_path))} {sets}".strip()
+
+
+def write_sweep_page(sweep, rows, path, *, budget: int = SWEEP_REPLAYS, fps: float = DEFAULT_FPS):
+    """The sweep's ``report.html``: reruns up to ``budget`` members (:func:`replay_members`, the robot of the
+    first one) to embed their replays, and writes :func:`write_sweep_report`.
+
+    Returns:
+        ``(path, size in bytes)``, or None when no member could be replayed (every member failed to build).
+    """
+    from afcontrol.scenario import build, run_setup, scenario_from_dict
+    from afcontrol.sweep.summary import summarize
+
+    by_index = {m.index: m for m in sweep.members}
+    replays, robot, robot_key = {}, None, None
+    for idx in replay_members(rows, budget):
+        member = by_index.get(idx)
+        if member is None:
+            continue
+        key = repr(member.scenario.get("robot"))
+        if robot_key not in (None, key):
+            continue  # one scene per page: the members on another robot keep their rerun command
+        setup = build(scenario_from_dict(member.scenario, path=sweep.scenario_path))
+        replays[idx] = run_setup(setup, progress=False)
+        robot, robot_key = setup.robot, key
+    if not replays:
+        return None
+    commands = {m.index: rerun_command(sweep, m) for m in sweep.members}
+    return write_sweep_report(rows, sweep.param_columns, path, title=f"afcontrol sweep {sweep.name}",
+                              summary=summarize(rows), replays=replays, robot=robot, commands=commands, fps=fps)

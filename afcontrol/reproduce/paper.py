@@ -82,8 +82,12 @@ def claims(results: dict) -> list[dict]:
     return out
 
 
-def reproduce(out: Path, *, beyond: bool = True, arms: bool = False, html: str | None = None, echo=print) -> dict:
-    """Run everything, write the figures, tables and report into ``out``; returns the report dict."""
+def reproduce(out: Path, *, beyond: bool = True, arms: bool = False, html: str | None = None, echo=print,
+              page: bool = False) -> dict:
+    """Run everything, write the figures, tables and report into ``out``; returns the report dict.
+
+    ``page``: also write ``report.html`` (claims, figures, each case's replay: :mod:`afcontrol.report`).
+    """
     from afcontrol.cli.commands import OutputDir
     from afcontrol.metrics import compute_metrics, metrics_json, metrics_table
     from afcontrol.reproduce.figures import plot_paper_figure
@@ -116,6 +120,14 @@ def reproduce(out: Path, *, beyond: bool = True, arms: bool = False, html: str |
                   "beyond": beyond_report}
         od.path("report.json").write_text(json.dumps(report, indent=2))
         od.path("report.md").write_text(report_markdown(report, table))
+        if page:
+            from afcontrol.report import write_paper_report
+            from afcontrol.scenario.build import build_robot
+
+            robot = build_robot(_scenario(paper_scenarios()["paper_afc_20"]))
+            figures = [(od.path("figure4.png"), "Figure 4: adaptive fuzzy controller"),
+                       (od.path("figure5.png"), "Figure 5: robust controller")]
+            write_paper_report(results, robot, od.path("report.html"), report, figures, metrics)
     if html:
         from afcontrol.scenario.build import build_robot
         from afcontrol.viz import export_html
@@ -126,7 +138,8 @@ def reproduce(out: Path, *, beyond: bool = True, arms: bool = False, html: str |
     echo("")
     for c in verdicts:
         echo(f"  [{'holds' if c['holds'] else 'DOES NOT HOLD'}] {c['claim']}: {c['evidence']}")
-    echo(f"\nwrote {out}/ (figure4.png, figure5.png, metrics.md, report.md) in {wall:.1f} s")
+    echo(f"\nwrote {out}/ (figure4.png, figure5.png, metrics.md, report.md{', report.html' if page else ''}) "
+         f"in {wall:.1f} s")
     return report
 
 

@@ -13,6 +13,11 @@ def run_sweep_command(args) -> int:
     from afcontrol.sweep.schema import load_sweep
 
     sweep = load_sweep(args.sweep)
-    report = run_sweep(sweep, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume)
+    if not getattr(args, "no_report", True):
+        from afcontrol.report import check_report_available
+
+        check_report_available()
+    report = run_sweep(sweep, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                       page=not getattr(args, "no_report", True))
     print(f"wrote {report.out}/ ({', '.join(p.name for p in report.files)})")
     return 0

@@ -60,7 +60,7 @@ class SweepReport:
 
 
 def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | None = None, resume: bool = False,
-              progress: bool = True, echo=print) -> SweepReport:
+              progress: bool = True, echo=print, page: bool = False) -> SweepReport:
     """Run (or resume) a loaded :class:`~afcontrol.sweep.schema.Sweep`.
 
     Args:
@@ -71,6 +71,7 @@ def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | N
         resume: Continue the table in ``out`` (skip the run_ids it holds).
         progress: Show a progress bar (done/total, rate) on stderr.
         echo: Where the one-line messages go (``print``, or a no-op).
+        page: Also write ``report.html`` (:func:`afcontrol.report.write_sweep_page`: reruns a few members).
 
     Raises:
         ConfigError: A table already exists without ``resume``, it belongs to
@@ -159,6 +160,12 @@ def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | N
     files = write_summary(rows, sweep.param_columns, out, title=f"sweep {sweep.name}", plots=sweep.plots)
     if sweep.table == "parquet" and table.path.exists():
         files.append(write_parquet(table.path, out / "results.parquet"))
+    if page and rows:
+        from afcontrol.report import write_sweep_page
+
+        written = write_sweep_page(sweep, rows, out / "report.html")
+        if written is not None:
+            files.append(written[0])
     report = SweepReport(out=out, table=table.path, total=total, done_before=done_before, ran=ran, failed=failed,
                          sim_steps=steps, wall=wall, engine=where, summary=summarize(rows), files=tuple(files))
     rate = f"{report.steps_per_second:.3g} simulated steps/s" if ran else "nothing to do"

@@ -80,6 +80,11 @@
     return Math.max(320, document.getElementById("af-plots").clientWidth - 8);
   }
 
+  function padded(u, min, max) {  // points at the ends of the axis stay clickable
+    const pad = (max - min) * 0.06 || Math.abs(min) * 0.1 || 1;
+    return [min - pad, max + pad];
+  }
+
   function makePlot(spec, container, opts) {
     const box = document.createElement("div");
     box.className = "af-plot";
@@ -95,7 +100,8 @@
     }
     const u = new uPlot({
       title: spec.title, width: plotWidth(), height: 230,
-      scales: {x: {time: false}, y: opts && opts.log ? {distr: 3} : {}},
+      scales: {x: opts && opts.points ? {time: false, range: padded} : {time: false},
+               y: opts && opts.log ? {distr: 3} : {}},
       series: series,
       axes: [{label: spec.xlabel || "t (s)"},
              {label: spec.unit, size: 70, values: (u, vals) => vals.map((v) => v == null ? "" : +v.toPrecision(3))}],

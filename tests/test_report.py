@@ -1,0 +1,396 @@
+"""report.html: one self-contained page per run, comparison, paper reproduction and sweep, checked in Chromium.
+
+Browser checks load each page from disk with every request that is not the
+page's own file blocked (and recorded), then drive the page's time cursor and
+read the state back (``window.afReport``, the Meshcat scene's objects, the
+uPlot instances). They need ``/usr/bin/chromium`` and Playwright for Python,
+and fail without them. ``AFCONTROL_WRITE_SCREENSHOT=1`` writes ``docs/report.png``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import os
+import sys
+import time
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from PIL import Image
+
+from afcontrol.controllers import make_controller
+from afcontrol.errors import ConfigError, VisualizationError
+from afcontrol.metrics import compute_metrics
+from afcontrol.plant import PaperDisturbance, Plant, ScaleError
+from afcontrol.report import (check_report_available, write_compare_report, write_paper_report, write_run_report,
+                              write_sweep_report)
+from afcontrol.report.data import applied_torque, envelope_indices, run_status, toml_text
+from afcontrol.report.page import split_commands
+from afcontrol.simulation import Timing, simulate
+from afcontrol.trajectories import PaperTrajectory, Sinusoid
+from afcontrol.viz import frame_indices, scene_geometry
+from afcontrol.viz.scene import geometry_placements
+from conftest import REPO, raises_exactly
+from test_viz import CHROMIUM, CHROMIUM_FLAGS, robot_pixels
+
+PAGE_TIMEOUT_MS = 120_000
+FPS = 25.0
+
+
+# -- runs and pages ---------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def afc_run(two_link):
+    """The paper's adaptive fuzzy case (20 % error, paper disturbance), 3 s."""
+    plant = Plant(two_link, error=ScaleError(0.2), disturbance=PaperDisturbance())
+    return simulate(two_link, plant, make_controller("adaptive_fuzzy", two_link, 1e-3), PaperTrajectory(),
+                    Timing(3.0, 1e-3), progress=False)
+
+
+@pytest.fixture(scope="module")
+def failed_run(afc_run):
+    """The same run cut at 1.2 s and marked as diverged."""
+    k = int(np.searchsorted(afc_run.t, 1.2))
+    cut = {f: getattr(afc_run, f)[:k] for f in ("t", "q", "v", "a", "q_d", "v_d", "a_d", "tau", "tau_d", "f")}
+    diags = {name: d[:k] for name, d in afc_run.diagnostics.items()}
+    return dataclasses.replace(afc_run, **cut, diagnostics=diags, success=False,
+                               message="the state is not finite at t = 1.200 s")
+
+
+@pytest.fixture(scope="module")
+def pages(tmp_path_factory, two_link, afc_run, failed_run):
+    out = tmp_path_factory.mktemp("report")
+    run = write_run_report(afc_run, two_link, out / "run.html", compute_metrics(afc_run), fps=FPS)
+    cmp = write_compare_report({"adaptive_fuzzy": afc_run, "diverged copy": failed_run}, two_link, out / "cmp.html",
+                               {"adaptive_fuzzy": compute_metrics(afc_run)}, fps=FPS)
+    return {"run": run, "compare": cmp}
+
+
+@pytest.fixture(scope="module")
+def panda_compare(tmp_path_factory, panda):
+    """The Panda under 3 controllers, 2 s each, in one comparison page."""
+    traj = Sinusoid(amplitude=[0.5, 0.4, 0.5, 0.4, 0.5, 0.5, 0.5], frequency=[0.4] * 7, offset=panda.q_ref)
+    results = {name: simulate(panda, Plant(panda, error=ScaleError(0.2)), make_controller(name, panda, 1e-3), traj,
+                              Timing(2.0, 1e-3), progress=False)
+               for name in ("adaptive_fuzzy", "robust", "computed_torque")}
+    path, size = write_compare_report(results, panda, tmp_path_factory.mktemp("panda") / "report.html",
+                                      {k: compute_metrics(r) for k, r in results.items()})
+    return path, size, results
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_FLAGS[1:], timeout=60_000)
+        yield b
+        b.close()
+
+
+def open_report(browser, path, viewport=(1200, 900)):
+    """The page, loaded offline: every request but the file itself is aborted; returns (page, requests)."""
+    page = browser.new_page(viewport={"width": viewport[0], "height": viewport[1]})
+    requests = []
+    page.on("request", lambda r: requests.append(r.url))
+    uri = path.resolve().as_uri()
+    page.route("**/*", lambda route: route.continue_() if route.request.url == uri else route.abort())
+    start = time.monotonic()
+    page.goto(uri, timeout=PAGE_TIMEOUT_MS)
+    page.wait_for_function("() => window.afReport && (afReport.ready || afReport.errors.length > 0)",
+                           timeout=PAGE_TIMEOUT_MS)
+    page.load_seconds = time.monotonic() - start
+    assert page.evaluate("() => afReport.errors") == []
+    return page, requests
+
+
+def scrub(page, t: float) -> None:
+    page.evaluate("(t) => { const b = document.getElementById('af-scrub'); b.value = String(t); "
+                  "b.dispatchEvent(new Event('input')); }", t)
+
+
+ROBOT_MATRIX = """(name) => { const o = viewer.scene_tree.find(["afcontrol", "robot", name]).object;
+                                o.updateMatrix(); return Array.from(o.matrix.elements); }"""
+
+
+def expected_pose(robot, result, fps, frame, which="q"):
+    """World poses (4×4) of the geometries at animation frame ``frame`` of ``result``."""
+    k = frame_indices(result.t, fps)[frame]
+    q = robot.configuration(getattr(result, which)[k])
+    geometry = scene_geometry(robot)
+    gm = geometry.geometry_model
+    return geometry.names, geometry_placements(robot.model, robot.model.createData(), gm, gm.createData(), q)
+
+
+def shown_pose(page, name) -> np.ndarray:
+    return np.array(page.evaluate(ROBOT_MATRIX, name)).reshape(4, 4).T  # three.js is column-major
+
+
+def cursor_times(page) -> list[float]:
+    """The time under each plot's cursor line, read from its pixel position."""
+    return page.evaluate("() => afReport.plots.map(u => u.posToVal(parseFloat(u.afCursor.style.left), 'x'))")
+
+
+# -- pure functions ---------------------------------------------------------------------------
+def test_envelope_keeps_every_extreme_and_exact_samples():
+    K = 20_000
+    rng = np.random.default_rng(3)
+    y = np.column_stack([np.sin(np.arange(K) * 1e-3) + 0.01 * rng.standard_normal(K), np.zeros(K)])
+    y[12_345, 1] = 7.0  # a single spike
+    y[17_000, 0] = -5.0
+    idx = envelope_indices(y, max_points=1000)
+    assert idx[0] == 0 and idx[-1] == K - 1 and np.all(np.diff(idx) > 0)
+    assert 12_345 in idx and 17_000 in idx
+    assert len(idx) < 2200
+    assert np.array_equal(envelope_indices(y[:900], max_points=1000), np.arange(900))  # short: every row
+
+
+def test_applied_torque_and_status_marking(afc_run, failed_run):
+    assert applied_torque(afc_run) is None  # no torque limit
+    limited = dataclasses.replace(afc_run, metadata={**afc_run.metadata,
+                                                     "plant": {**afc_run.metadata["plant"], "torque_limit": [50.0, 0]}})
+    applied = applied_torque(limited)
+    assert applied[:, 0].max() == 50.0 and afc_run.tau[:, 0].max() > 50.0
+    np.testing.assert_array_equal(applied[:, 1], afc_run.tau[:, 1])  # 0: no limit on joint 2
+    assert run_status(limited, None) == {"kind": "warn",
+                                         "text": "completed, SATURATED: the torque limit cut the commanded torque"}
+    assert run_status(failed_run, None) == {
+        "kind": "failed", "text": f"FAILED: the state is not finite at t = 1.200 s (kept {failed_run.t.size} rows)"}
+    assert run_status(afc_run, compute_metrics(afc_run).to_dict()) == {"kind": "ok", "text": "completed"}
+    # a status from the metrics (when they carry one) wins
+    assert run_status(afc_run, {"status": "completed", "flags": ["not_tracking"], "label": "completed, NOT TRACKING",
+                                "summary": "completed, NOT TRACKING: RMS e 0.3 rad"}) == {
+        "kind": "warn", "text": "completed, NOT TRACKING: RMS e 0.3 rad"}
+
+
+def test_scenario_toml_reads_back(afc_run):
+    from afcontrol.reproduce.cases import paper_scenarios
+
+    data = paper_scenarios()["paper_afc_50_a500"]
+    assert tomllib.loads(toml_text(data)) == data
+
+
+def test_unknown_page_layout_is_refused():
+    with raises_exactly(VisualizationError, "unexpected Meshcat page layout (no drawing commands or no "
+                                            "#meshcat-pane): cannot build the report's scene"):
+        split_commands("<html><body><p>not a meshcat page</p></body></html>")
+
+
+def test_missing_meshcat_is_one_line(monkeypatch):
+    monkeypatch.setitem(sys.modules, "meshcat", None)
+    with raises_exactly(ConfigError, "report.html needs meshcat: pip install 'afcontrol[viz]', or pass --no-report"):
+        check_report_available()
+
+
+def test_empty_result_is_refused(tmp_path, two_link, afc_run):
+    empty = dataclasses.replace(afc_run, **{f: getattr(afc_run, f)[:0] for f in ("t", "q", "v", "a", "q_d", "v_d",
+                                                                                 "a_d", "tau", "tau_d", "f")},
+                                diagnostics={})
+    with raises_exactly(VisualizationError, "no run logged a single row: there is nothing to show in a report"):
+        write_run_report(empty, two_link, tmp_path / "r.html")
+    assert list(tmp_path.iterdir()) == []
+
+
+# -- the run page in Chromium -----------------------------------------------------------------
+def test_run_page_is_small_and_offline(browser, pages):
+    path, size = pages["run"]
+    assert path.stat().st_size == size and size < 3_000_000
+    page, requests = open_report(browser, path)
+    try:
+        assert requests == [path.resolve().as_uri()]  # nothing else was even asked for
+        timings = page.evaluate("() => afReport.timings")
+        load = os.getloadavg()[0] / (os.cpu_count() or 1)
+        assert timings["interactive"] / 1000 < 5.0 * max(1.0, load), timings  # a loaded machine gets more time
+    finally:
+        page.close()
+
+
+def test_scrubbing_moves_the_arm_and_every_cursor(browser, pages, two_link, afc_run):
+    page, _ = open_report(browser, pages["run"][0])
+    try:
+        fps = page.evaluate("() => afReport.data.fps")
+        assert fps == FPS
+        for t in (0.6, 2.28):
+            scrub(page, t)
+            state = page.evaluate("() => ({time: afReport.time, frame: afReport.frame})")
+            assert state["time"] == pytest.approx(t)
+            assert state["frame"] == round(t * fps)
+            names, expected = expected_pose(two_link, afc_run, fps, state["frame"])
+            for name, T in zip(names, expected):
+                np.testing.assert_allclose(shown_pose(page, name), T, atol=1e-5)
+            px = page.evaluate("() => afReport.plots.map(u => (u.scales.x.max - u.scales.x.min) / u.over.clientWidth)")
+            for tc, dt in zip(cursor_times(page), px):
+                assert abs(tc - t) <= dt  # within one pixel
+        assert len(cursor_times(page)) == 5  # q, e, tau, f-hat, theta
+        # clicking a plot moves the arm to that instant
+        box = page.evaluate("() => { afReport.plots[1].over.scrollIntoView({block: 'center'}); "
+                            "const r = afReport.plots[1].over.getBoundingClientRect(); "
+                            "return [r.left, r.top, r.width, r.height]; }")
+        page.mouse.click(box[0] + 0.25 * box[2], box[1] + 0.5 * box[3])
+        t_click = page.evaluate("() => afReport.plots[1].posToVal(afReport.plots[1].over.clientWidth * 0.25, 'x')")
+        state = page.evaluate("() => ({time: afReport.time, frame: afReport.frame})")
+        assert state["time"] == pytest.approx(t_click, abs=0.02)
+        names, expected = expected_pose(two_link, afc_run, fps, state["frame"])
+        np.testing.assert_allclose(shown_pose(page, names[-1]), expected[-1], atol=1e-5)
+    finally:
+        page.close()
+
+
+def test_plots_hold_the_runs_numbers(browser, pages, afc_run):
+    page, _ = open_report(browser, pages["run"][0])
+    try:
+        plots = page.evaluate("() => afReport.plots.map(u => ({id: u.afSpec.id, labels: u.series.map(s => s.label),"
+                              " data: u.data}))")
+    finally:
+        page.close()
+    by_id = {p["id"]: p for p in plots}
+    assert set(by_id) == {"q", "e", "tau", "fhat", "theta"}
+    assert by_id["q"]["labels"][1:] == ["joint1 q", "joint1 q_d", "joint2 q", "joint2 q_d"]
+    truth = {("q", 1): afc_run.q[:, 0], ("q", 4): afc_run.q_d[:, 1], ("tau", 2): afc_run.tau[:, 1],
+             ("fhat", 2): afc_run.diagnostics["fhat"][:, 0], ("e", 2): afc_run.diagnostics["e"][:, 1],
+             ("theta", 1): afc_run.diagnostics["theta1_norm"]}
+    for (pid, col), values in truth.items():
+        x = np.array(by_id[pid]["data"][0])
+        y = np.array(by_id[pid]["data"][col], dtype=float)
+        for i in (0, len(x) // 3, len(x) // 2, len(x) - 1):
+            k = int(np.argmin(np.abs(afc_run.t - x[i])))
+            assert abs(afc_run.t[k] - x[i]) < 1e-9
+            assert y[i] == pytest.approx(values[k], rel=1e-6, abs=1e-12), (pid, col, i)
+    # the torque's largest value (the start-up peak) is in the plot: envelopes keep extremes
+    assert np.nanmax(np.abs(by_id["tau"]["data"][1])) == pytest.approx(np.abs(afc_run.tau[:, 0]).max(), rel=1e-6)
+
+
+def test_screenshot_shows_the_robot(browser, pages):
+    page, _ = open_report(browser, pages["run"][0], viewport=(1100, 1000))
+    try:
+        scrub(page, 1.5)
+        page.wait_for_timeout(300)
+        pane = np.asarray(Image.open(io.BytesIO(page.locator("#meshcat-pane").screenshot())).convert("RGB"))
+        assert robot_pixels(pane) > 1000
+        if os.environ.get("AFCONTROL_WRITE_SCREENSHOT") == "1":
+            out = REPO / "docs" / "report.png"
+            tmp = out.with_name(".report.png.part")
+            tmp.write_bytes(page.screenshot(timeout=30_000))
+            os.replace(tmp, out)
+    finally:
+        page.close()
+
+
+# -- comparison pages -------------------------------------------------------------------------
+def test_compare_page_switches_arms_and_marks_the_failed_run(browser, pages, two_link, afc_run, failed_run):
+    page, _ = open_report(browser, pages["compare"][0])
+    try:
+        failed_rows = page.evaluate("() => Array.from(document.querySelectorAll('#af-metrics tr.af-failed'))"
+                                    ".map(r => r.textContent)")
+        assert failed_rows and "FAILED: the state is not finite at t = 1.200 s" in failed_rows[0]
+        assert "diverged copy" in failed_rows[0]
+        page.select_option("#af-run", "1")
+        scrub(page, 2.5)  # past the failed run's end: its last frame stays, and the page says so
+        state = page.evaluate("() => ({run: afReport.run, frame: afReport.frame, "
+                              "note: document.getElementById('af-frame').textContent, "
+                              "badge: document.getElementById('af-status').className})")
+        n_frames = len(frame_indices(failed_run.t, FPS))
+        assert state["run"] == 1 and state["frame"] == n_frames - 1
+        assert state["note"].startswith("(the run stopped at ") and "af-failed" in state["badge"]
+        names, expected = expected_pose(two_link, failed_run, FPS, n_frames - 1)
+        np.testing.assert_allclose(shown_pose(page, names[-1]), expected[-1], atol=1e-5)
+        page.select_option("#af-run", "0")
+        assert page.evaluate("() => afReport.frame") == 63  # 2.5 s at 25 fps: JavaScript rounds 62.5 up
+        names, expected = expected_pose(two_link, afc_run, FPS, 63)
+        np.testing.assert_allclose(shown_pose(page, names[-1]), expected[-1], atol=1e-5)
+        assert page.evaluate("() => afReport.plots[0].afSpec.id") == "overview"  # ‖e‖ of both runs
+    finally:
+        page.close()
+
+
+def test_panda_comparison_page_size_and_pose(browser, panda_compare, panda):
+    path, size, results = panda_compare
+    assert size < 15_000_000
+    page, requests = open_report(browser, path)
+    try:
+        assert requests == [path.resolve().as_uri()]
+        page.select_option("#af-run", "2")
+        scrub(page, 1.0)
+        frame = page.evaluate("() => afReport.frame")
+        fps = page.evaluate("() => afReport.data.fps")
+        names, expected = expected_pose(panda, results["computed_torque"], fps, frame)
+        for name, T in zip(names, expected):
+            np.testing.assert_allclose(shown_pose(page, name), T, atol=1e-5)
+        names, ghost = expected_pose(panda, results["computed_torque"], fps, frame, which="q_d")
+        shown = np.array(page.evaluate(ROBOT_MATRIX.replace('"robot"', '"ghost"'), names[3])).reshape(4, 4).T
+        np.testing.assert_allclose(shown, ghost[3], atol=1e-5)
+        pane = np.asarray(Image.open(io.BytesIO(page.locator("#meshcat-pane").screenshot())).convert("RGB"))
+        assert robot_pixels(pane) > 1500
+    finally:
+        page.close()
+
+
+# -- paper and sweep pages --------------------------------------------------------------------
+def test_paper_page_links_each_case_to_its_replay(browser, tmp_path, two_link, afc_run, failed_run):
+    png = tmp_path / "figure4.png"
+    Image.new("RGB", (40, 20), (200, 30, 30)).save(png)
+    report = {"window": [1.0, 3.0], "cases": {"paper_afc_20": {"panel": "Fig. 4(a,b)", "description": "ok case"},
+                                              "cut": {"panel": "Fig. 5(a,b)", "description": "cut case"}},
+              "claims": [{"id": "a", "claim": "it tracks", "holds": True, "evidence": "RMS e small"},
+                         {"id": "b", "claim": "it does not", "holds": False, "evidence": "RMS e large"}]}
+    path, _ = write_paper_report({"paper_afc_20": afc_run, "cut": failed_run}, two_link, tmp_path / "report.html",
+                                 report, [(png, "Figure 4")])
+    page, _ = open_report(browser, path)
+    try:
+        verdicts = page.evaluate("() => Array.from(document.querySelectorAll('#af-claims tr')).slice(1)"
+                                 ".map(r => [r.className, r.cells[1].textContent])")
+        assert verdicts == [["af-ok", "holds"], ["af-failed", "DOES NOT HOLD"]]
+        assert page.evaluate("() => document.querySelector('#af-figures img').naturalWidth") == 40
+        page.click("#af-cases a[data-run='1']")
+        assert page.evaluate("() => afReport.run") == 1
+    finally:
+        page.close()
+
+
+def test_sweep_page_points_open_their_member(browser, tmp_path, two_link, afc_run):
+    rows = [{"member": i, "run_id": f"r{i}", "plant.error.p": p, "controller": "adaptive_fuzzy", "status": "ok",
+             "error": "", "rms_error_window": 1e-3 * (1 + 10 * p)} for i, p in enumerate((0.0, 0.25, 0.5))]
+    rows.append({"member": 3, "run_id": "r3", "plant.error.p": 0.75, "controller": "adaptive_fuzzy",
+                 "status": "diverged", "error": "the state is not finite", "rms_error_window": None})
+    summary = {"adaptive_fuzzy": {"runs": 4, "ok": 3, "failed": 1, "diverged": 1, "errors": 0,
+                                  **{m: {"median": 1e-3, "worst": 2e-3} for m in ("rms_error_window",
+                                                                                  "max_error_window", "chattering")}}}
+    path, _ = write_sweep_report(rows, ["plant.error.p"], tmp_path / "report.html", title="sweep test",
+                                 summary=summary, replays={2: afc_run}, robot=two_link,
+                                 commands={i: f"afcontrol run x.toml --set plant.error.p={i}" for i in range(4)})
+    page, _ = open_report(browser, path)
+    try:
+        def click_point(member_pos, series):
+            xy = page.evaluate("([k, s]) => { const u = afReport.extra[0]; u.over.scrollIntoView({block: 'center'}); "
+                               "const r = u.over.getBoundingClientRect();"
+                               " return [r.left + u.valToPos(u.data[0][k], 'x'), r.top + u.valToPos(u.data[s][k], 'y')]; }",
+                               [member_pos, series])
+            page.mouse.click(*xy)
+            return page.evaluate("() => document.getElementById('af-member').textContent")
+
+        text = click_point(2, 1)
+        assert text.startswith("member 2: adaptive_fuzzy; plant.error.p = 0.5; status ok") and "show its replay" in text
+        page.click("#af-member a")
+        assert page.evaluate("() => afReport.run") == 0
+        text = click_point(3, 2)  # the failed member, drawn at the top
+        assert "member 3" in text and "status diverged" in text and "--set plant.error.p=3" in text
+    finally:
+        page.close()
+
+
+# -- the command line -------------------------------------------------------------------------
+def test_cli_run_writes_the_report_unless_told_not_to(tmp_path):
+    from afcontrol.cli.main import main
+
+    scenario = REPO / "scripts" / "scenarios" / "paper_ct_20.toml"
+    args = ["run", str(scenario), "--set", "timing.duration=0.3", "--no-plots"]
+    assert main(args + ["--out", str(tmp_path / "a")]) == 0
+    assert (tmp_path / "a" / "report.html").stat().st_size > 100_000
+    assert main(args + ["--out", str(tmp_path / "a"), "--no-report"]) == 0
+    assert not (tmp_path / "a" / "report.html").exists()  # a stale page of an earlier run is removed
