@@ -47,7 +47,7 @@ def _overview(entries) -> dict | None:
 
 
 def _page(path, robot, entries, *, title: str, kind: str, body: str = "", fps: float = DEFAULT_FPS,
-          sweep: dict | None = None):
+          sweep: dict | None = None, header: str = ""):
     """Build and write the page; returns ``(path, size in bytes)``."""
     if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
         raise VisualizationError(f"fps must be a positive number of frames per second, got {fps!r}")
@@ -67,11 +67,15 @@ def _page(path, robot, entries, *, title: str, kind: str, body: str = "", fps: f
             "runs": [{"label": e["label"], "status": e["status"], "plots": run_plots(e["result"]),
                       "poses": frame_poses(e["result"], robot, fps)} for e in shown],
             "overview": _overview(shown), "sweep": sweep}
-    first = shown[0]["result"]
-    sc = (first.metadata or {}).get("scenario") or {}
-    toml = toml_text(sc["data"]) if isinstance(sc.get("data"), dict) else None
-    body = body + sections.metrics_html(entries) + sections.scenario_html(first, toml)
-    text = assemble(page, commands, data, title=title, header=sections.header_html(entries, robot.name), body=body,
+    scenarios, seen = [], set()
+    for e in shown:  # each distinct scenario once (a comparison shares one; the paper's cases differ)
+        sc = (e["result"].metadata or {}).get("scenario") or {}
+        toml = toml_text(sc["data"]) if isinstance(sc.get("data"), dict) else None
+        if toml not in seen:
+            seen.add(toml)
+            scenarios.append((e["label"], e["result"], toml))
+    body = body + sections.metrics_html(entries) + sections.scenario_html(scenarios)
+    text = assemble(page, commands, data, title=title, header=sections.header_html(entries, robot.name) + header, body=body,
                     runs=[e["label"] for e in shown])
     return write_atomic(path, text)
 
@@ -125,7 +129,12 @@ def write_paper_report(results: dict, robot, path, report: dict, figures=(), met
     entries = [_entry(i, name, r, metrics.get(name)) for i, (name, r) in enumerate(results.items())]
     shown = {e["label"]: i for i, e in enumerate(e for e in entries if e["result"].t.size >= 1)}
     body = sections.paper_html(report, figures, shown)
-    return _page(path, robot, entries, kind="paper", fps=fps, body=body,
+    held = sum(bool(c["holds"]) for c in report["claims"])
+    kind = "ok" if held == len(report["claims"]) else "failed"
+    header = (f'<div><a href="#af-claims" class="af-badge af-{kind}">claims: {held} of {len(report["claims"])} '
+              f'hold</a> · <a href="#af-figures">figures</a> · <a href="#af-cases">cases</a> · '
+              f'<a href="#af-metrics">metrics</a></div>')
+    return _page(path, robot, entries, kind="paper", fps=fps, body=body, header=header,
                  title="afcontrol: reproduction of the paper's section 4")
 
 
@@ -180,7 +189,7 @@ def sweep_data(rows, param_columns, replay_runs: dict, commands: dict, metric: s
 
 
 def write_sweep_report(rows, param_columns, path, *, title: str, summary: dict, replays: dict, robot, commands=None,
-                       fps: float = DEFAULT_FPS):
+                       metrics: dict | None = None, fps: float = DEFAULT_FPS):
     """``report.html`` of a sweep: summary table, error-vs-parameter scatter plots, a few members' replays.
 
     Args:
@@ -190,6 +199,7 @@ def write_sweep_report(rows, param_columns, path, *, title: str, summary: dict, 
         replays: ``{member index: Result}`` of the members replayed on the page (same robot), at least one.
         robot: Their robot.
         commands: ``{member index: command line}`` that reruns each member.
+        metrics: ``{member index: Metrics}`` of the replayed members.
     """
     from afcontrol.sweep.summary import SUMMARY_METRICS
 
@@ -198,7 +208,7 @@ def write_sweep_report(rows, param_columns, path, *, title: str, summary: dict, 
     entries = []
     for i, (m, r) in enumerate(replays.items()):
         controller = ((r.metadata or {}).get("controller") or {}).get("name") or "?"
-        entries.append(_entry(i, f"member {m} ({controller})", r, None))
+        entries.append(_entry(i, f"member {m} ({controller})", r, (metrics or {}).get(m)))
     replay_runs = {m: i for i, m in enumerate(replays) if replays[m].t.size >= 1}
     header = ["controller", "runs", "failed"] + [f"{w} {n} ({u})" for n, u in SUMMARY_METRICS for w in ("median", "worst")]
     table = []
@@ -251,8 +261,11 @@ def write_sweep_page(sweep, rows, path, *, budget: int = SWEEP_REPLAYS, fps: flo
     from afcontrol.scenario import build, run_setup, scenario_from_dict
     from afcontrol.sweep.summary import summarize
 
+    from afcontrol.errors import ConfigError
+    from afcontrol.metrics import compute_metrics
+
     by_index = {m.index: m for m in sweep.members}
-    replays, robot, robot_key = {}, None, None
+    replays, metrics, robot, robot_key = {}, {}, None, None
     for idx in replay_members(rows, budget):
         member = by_index.get(idx)
         if member is None:
@@ -263,8 +276,14 @@ def write_sweep_page(sweep, rows, path, *, budget: int = SWEEP_REPLAYS, fps: flo
         setup = build(scenario_from_dict(member.scenario, path=sweep.scenario_path))
         replays[idx] = run_setup(setup, progress=False)
         robot, robot_key = setup.robot, key
+        if replays[idx].t.size:
+            try:
+                metrics[idx] = compute_metrics(replays[idx], window=sweep.window)
+            except ConfigError:  # a run that stopped before the window: the metrics of what it computed
+                metrics[idx] = compute_metrics(replays[idx])
     if not replays:
         return None
     commands = {m.index: rerun_command(sweep, m) for m in sweep.members}
     return write_sweep_report(rows, sweep.param_columns, path, title=f"afcontrol sweep {sweep.name}",
-                              summary=summarize(rows), replays=replays, robot=robot, commands=commands, fps=fps)
+                              summary=summarize(rows), replays=replays, robot=robot, commands=commands,
+                              metrics=metrics, fps=fps)

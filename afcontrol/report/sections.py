@@ -55,21 +55,27 @@ def metrics_html(entries) -> str:
             f'<tr><th>run</th><th>joint</th>{head}<th>status</th></tr>{"".join(rows)}</table></section>')
 
 
-def scenario_html(result, toml: str | None) -> str:
-    """The scenario as TOML, and the software versions of the run."""
-    meta = result.metadata or {}
-    sc = meta.get("scenario") or {}
+def scenario_html(scenarios) -> str:
+    """Each distinct scenario as TOML (the first one open, the others folded), and the software versions.
+
+    Args:
+        scenarios: (run label, Result, TOML text or None) triples.
+    """
     parts = ['<section class="af-section" id="af-scenario"><h2>Scenario</h2>']
-    if sc.get("name"):
-        parts.append(f"<p><b>{escape(str(sc['name']))}</b> {escape(str(sc.get('description') or ''))}</p>")
-    parts.append(f'<pre class="af-toml">{escape(toml)}</pre>' if toml else "<p>(the result holds no scenario)</p>")
-    versions = meta.get("versions") or {}
+    for i, (label, result, toml) in enumerate(scenarios):
+        meta = result.metadata or {}
+        sc = meta.get("scenario") or {}
+        title = f"{sc.get('name') or label}: {sc.get('description') or ''}".strip(": ")
+        timing = meta.get("timing") or {}
+        inner = (f'<pre class="af-toml">{escape(toml)}</pre>' if toml else "<p>(the result holds no scenario)</p>")
+        if timing:
+            inner += "<p>" + escape(", ".join(f"{k} = {v}" for k, v in timing.items())) + "</p>"
+        parts.append(f'<details{" open" if i == 0 else ""}><summary>{escape(title)} (run {escape(label)})</summary>'
+                     f"{inner}</details>")
+    versions = (scenarios[0][1].metadata or {}).get("versions") or {}
     if versions:
         cells = "".join(f"<tr><td>{escape(str(k))}</td><td>{escape(str(v))}</td></tr>" for k, v in versions.items())
         parts.append(f'<h2>Software</h2><table class="af-table" id="af-versions">{cells}</table>')
-    timing = meta.get("timing") or {}
-    if timing:
-        parts.append("<p>" + escape(", ".join(f"{k} = {v}" for k, v in timing.items())) + "</p>")
     parts.append("</section>")
     return "".join(parts)
 
@@ -103,7 +109,9 @@ def paper_html(report: dict, figures, case_runs: dict) -> str:
                          f'{escape(info["panel"])}, {escape(info["description"])}</li>')
     figs = "".join(figure_html(p, cap) for p, cap in figures)
     w = report.get("window") or ["?", "?"]
-    return (f'<section class="af-section" id="af-claims"><h2>Claims of the paper</h2>'
+    held = sum(bool(c["holds"]) for c in report["claims"])
+    return (f'<section class="af-section" id="af-claims"><h2>Claims of the paper: {held} of '
+            f'{len(report["claims"])} hold</h2>'
             f"<p>Errors measured over t in [{escape(str(w[0]))}, {escape(str(w[1]))}] s.</p>"
             f'<table class="af-table"><tr><th>claim</th><th>verdict</th><th>measured</th></tr>{"".join(rows)}</table>'
             f'</section><section class="af-section" id="af-cases"><h2>Cases (click to replay)</h2><ul>'

@@ -112,6 +112,7 @@
     u.afSpec = spec;
     const line = document.createElement("div");
     line.className = "af-cursor";
+    if (opts && opts.points) line.style.display = "none";  // not a time axis
     u.over.appendChild(line);
     u.afCursor = line;
     let downX = null;
