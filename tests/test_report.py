@@ -394,3 +394,46 @@ def test_cli_run_writes_the_report_unless_told_not_to(tmp_path):
     assert (tmp_path / "a" / "report.html").stat().st_size > 100_000
     assert main(args + ["--out", str(tmp_path / "a"), "--no-report"]) == 0
     assert not (tmp_path / "a" / "report.html").exists()  # a stale page of an earlier run is removed
+
+
+def page_data(path) -> dict:
+    """The JSON data block of a report page, decoded as the browser does."""
+    import base64
+    import gzip
+    import json
+    import re
+
+    text = path.read_text(encoding="utf-8")
+    blob = re.search(r'<script id="af-data" type="application/octet-stream">([^<]*)</script>', text).group(1)
+    return json.loads(gzip.decompress(base64.b64decode(blob)))
+
+
+def test_sweep_writes_a_page_with_its_diverged_member_marked(tmp_path):
+    from afcontrol.sweep.runner import run_sweep
+    from afcontrol.sweep.schema import load_sweep
+
+    sweep_file = tmp_path / "fail.toml"
+    sweep_file.write_text(f'scenario = "{(REPO / "scripts" / "scenarios" / "paper_ct_20.toml").as_posix()}"\n'
+                          '[grid]\n"controller.params.alpha" = [100.0, 1.0e5]\n"plant.error.p" = [0.2, 0.3]\n'
+                          '[overrides]\n"timing.duration" = 0.2\n', encoding="utf-8")
+    report = run_sweep(load_sweep(sweep_file), tmp_path / "out", workers=1, progress=False, echo=lambda *a: None,
+                       page=True)
+    assert tmp_path / "out" / "report.html" in report.files
+    data = page_data(tmp_path / "out" / "report.html")
+    kinds = {run["label"]: run["status"]["kind"] for run in data["runs"]}
+    diverged = [k for k, v in kinds.items() if v == "failed"]
+    assert len(diverged) == 1 and sum(v == "ok" for v in kinds.values()) == 2  # best and worst + first diverged
+    member = int(diverged[0].split()[1])
+    assert data["sweep"]["members"][str(member)]["run"] == list(kinds).index(diverged[0])
+    assert "status diverged" in data["sweep"]["members"][str(member)]["text"]
+    assert data["sweep"]["members"]["0"]["command"].startswith("afcontrol run ")
+
+
+def test_the_core_does_not_import_the_report():
+    import subprocess
+
+    code = ("import sys, afcontrol, afcontrol.simulation, afcontrol.metrics, afcontrol.scenario, afcontrol.sweep; "
+            "assert 'afcontrol.report' not in sys.modules; import afcontrol.report; "
+            "bad = [m for m in sys.modules if m.split('.')[0] in ('meshcat', 'playwright')]; assert not bad, bad")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
