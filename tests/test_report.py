@@ -273,11 +273,6 @@ def test_screenshot_shows_the_robot(browser, pages):
         page.wait_for_timeout(300)
         pane = np.asarray(Image.open(io.BytesIO(page.locator("#meshcat-pane").screenshot())).convert("RGB"))
         assert robot_pixels(pane) > 1000
-        if os.environ.get("AFCONTROL_WRITE_SCREENSHOT") == "1":
-            out = REPO / "docs" / "report.png"
-            tmp = out.with_name(".report.png.part")
-            tmp.write_bytes(page.screenshot(timeout=30_000))
-            os.replace(tmp, out)
     finally:
         page.close()
 
@@ -310,9 +305,10 @@ def test_compare_page_switches_arms_and_marks_the_failed_run(browser, pages, two
 
 
 def test_panda_comparison_page_size_and_pose(browser, panda_compare, panda):
+    """Also writes docs/report.png (the page at 1200 × 1000) when AFCONTROL_WRITE_SCREENSHOT=1."""
     path, size, results = panda_compare
     assert size < 15_000_000
-    page, requests = open_report(browser, path)
+    page, requests = open_report(browser, path, viewport=(1200, 1000))
     try:
         assert requests == [path.resolve().as_uri()]
         page.select_option("#af-run", "2")
@@ -327,6 +323,11 @@ def test_panda_comparison_page_size_and_pose(browser, panda_compare, panda):
         np.testing.assert_allclose(shown, ghost[3], atol=1e-5)
         pane = np.asarray(Image.open(io.BytesIO(page.locator("#meshcat-pane").screenshot())).convert("RGB"))
         assert robot_pixels(pane) > 1500
+        if os.environ.get("AFCONTROL_WRITE_SCREENSHOT") == "1":
+            out = REPO / "docs" / "report.png"
+            tmp = out.with_name(".report.png.part")
+            tmp.write_bytes(page.screenshot(timeout=30_000))
+            os.replace(tmp, out)
     finally:
         page.close()
 
