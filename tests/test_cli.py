@@ -67,7 +67,7 @@ def test_run_writes_result_metrics_and_plots(tmp_path, capsys):
     assert main(["run", str(scenario_file(tmp_path)), "--out", str(out), "--csv"]) == 0
     names = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
     assert names == ["metrics.json", "plots/error.png", "plots/estimate.png", "plots/torques.png",
-                     "plots/tracking.png", "result.csv", "result.npz"]
+                     "plots/tracking.png", "report.html", "result.csv", "result.npz"]  # report.html: issue 13
     res = Result.load(out / "result.npz")
     assert res.t.shape == (500,) and res.success
     m = json.loads((out / "metrics.json").read_text())

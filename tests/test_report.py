@@ -438,3 +438,14 @@ def test_the_core_does_not_import_the_report():
             "bad = [m for m in sys.modules if m.split('.')[0] in ('meshcat', 'playwright')]; assert not bad, bad")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
+
+
+def test_cli_compare_writes_one_page_with_every_controller(tmp_path):
+    from afcontrol.cli.main import main
+
+    scenario = REPO / "scripts" / "scenarios" / "paper_ct_20.toml"
+    assert main(["compare", str(scenario), "--set", "timing.duration=0.3", "--no-plots", "--controllers",
+                 "computed_torque", "robust", "--out", str(tmp_path / "c")]) == 0
+    data = page_data(tmp_path / "c" / "report.html")
+    assert [r["label"] for r in data["runs"]] == ["computed_torque", "robust"]
+    assert data["overview"]["id"] == "overview" and data["kind"] == "compare"
