@@ -21,7 +21,6 @@ except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
 import numpy as np
-import pinocchio as pin
 import pytest
 from PIL import Image
 
@@ -169,7 +168,7 @@ def test_applied_torque_and_status_marking(afc_run, failed_run):
         "kind": "warn", "text": "completed, NOT TRACKING: RMS e 0.3 rad"}
 
 
-def test_scenario_toml_reads_back(afc_run):
+def test_scenario_toml_reads_back():
     from afcontrol.reproduce.cases import paper_scenarios
 
     data = paper_scenarios()["paper_afc_50_a500"]
@@ -369,8 +368,8 @@ def test_sweep_page_points_open_their_member(browser, tmp_path, two_link, afc_ru
     try:
         def click_point(member_pos, series):
             xy = page.evaluate("([k, s]) => { const u = afReport.extra[0]; u.over.scrollIntoView({block: 'center'}); "
-                               "const r = u.over.getBoundingClientRect();"
-                               " return [r.left + u.valToPos(u.data[0][k], 'x'), r.top + u.valToPos(u.data[s][k], 'y')]; }",
+                               "const r = u.over.getBoundingClientRect(); return [r.left + "
+                               "u.valToPos(u.data[0][k], 'x'), r.top + u.valToPos(u.data[s][k], 'y')]; }",
                                [member_pos, series])
             page.mouse.click(*xy)
             return page.evaluate("() => document.getElementById('af-member').textContent")

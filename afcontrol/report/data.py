@@ -81,7 +81,7 @@ def applied_torque(result) -> np.ndarray | None:
     return applied
 
 
-def _plot(pid: str, title: str, unit: str, t, lines) -> dict:
+def plot_spec(pid: str, title: str, unit: str, t, lines) -> dict:
     """One plot: ``lines`` is a list of (label, values (K,), style, colour index), style "solid" or "dash"."""
     cols = np.column_stack([np.asarray(v, dtype=float) for _, v, _, _ in lines])
     idx = envelope_indices(cols)
@@ -97,10 +97,10 @@ def run_plots(result) -> list[dict]:
     t = result.t
     names = list(result.joint_names) or [f"joint{j + 1}" for j in range(result.n)]
     plots = [
-        _plot("q", "Joint positions: q (solid) vs reference q_d (dashed)", "rad", t,
+        plot_spec("q", "Joint positions: q (solid) vs reference q_d (dashed)", "rad", t,
               [line for j, name in enumerate(names)
                for line in ((f"{name} q", result.q[:, j], "solid", j), (f"{name} q_d", result.q_d[:, j], "dash", j))]),
-        _plot("e", "Tracking error e = q − q_d", "rad", t,
+        plot_spec("e", "Tracking error e = q − q_d", "rad", t,
               [(f"{name} e", col, "solid", j) for j, (name, col) in enumerate(zip(names, tracking_error(result).T))]),
     ]
     applied = applied_torque(result)
@@ -111,17 +111,18 @@ def run_plots(result) -> list[dict]:
                      for line in ((f"{name} τ commanded", result.tau[:, j], "solid", j),
                                   (f"{name} sat(τ) applied", applied[:, j], "dash", j))]
         title = "Torque: commanded τ (solid) and applied sat(τ) (dashed): the torque limit cut it"
-    plots.append(_plot("tau", title, "N·m", t, tau_lines))
+    plots.append(plot_spec("tau", title, "N·m", t, tau_lines))
     diag = result.diagnostics
     if "fhat" in diag:
         fhat = np.asarray(diag["fhat"], dtype=float)
-        plots.append(_plot("fhat", "Fuzzy estimate f̂ (dashed) vs true uncertainty f (solid), eq. (6)", "rad/s²", t,
+        title = "Fuzzy estimate f̂ (dashed) vs true uncertainty f (solid), eq. (6)"
+        plots.append(plot_spec("fhat", title, "rad/s²", t,
                            [line for j, name in enumerate(names)
                             for line in ((f"{name} f", result.f[:, j], "solid", j),
                                          (f"{name} f̂", fhat[:, j], "dash", j))]))
     norms = [k for k in sorted(diag) if k.startswith("theta") and k.endswith("_norm") and np.ndim(diag[k]) == 1]
     if norms:
-        plots.append(_plot("theta", "Norm of the fuzzy weights ‖θ‖", "", t,
+        plots.append(plot_spec("theta", "Norm of the fuzzy weights ‖θ‖", "", t,
                            [(f"‖θ{k[5:-5]}‖", diag[k], "solid", i) for i, k in enumerate(norms)]))
     return plots
 
@@ -184,7 +185,7 @@ def toml_text(data: dict) -> str:
     return "\n".join(lines).strip() + "\n"
 
 
-def _toml_value(v) -> str:
+def toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, (int, float)):
@@ -193,15 +194,15 @@ def _toml_value(v) -> str:
     if isinstance(v, str):
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
     if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
-        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items() if x is not None) + "}"
-    return _toml_value(str(v))
+        return "{" + ", ".join(f"{_toml_key(k)} = {toml_value(x)}" for k, x in v.items() if x is not None) + "}"
+    return toml_value(str(v))
 
 
 def _toml_key(k) -> str:
     k = str(k)
-    return k if k and all(c.isalnum() or c in "_-" for c in k) else _toml_value(k)
+    return k if k and all(c.isalnum() or c in "_-" for c in k) else toml_value(k)
 
 
 def _toml_table(data: dict, path: list, lines: list) -> None:
@@ -211,7 +212,7 @@ def _toml_table(data: dict, path: list, lines: list) -> None:
     for k, v in data.items():
         if v is None or isinstance(v, dict) or is_tables(v):
             continue
-        lines.append(f"{_toml_key(k)} = {_toml_value(v)}")
+        lines.append(f"{_toml_key(k)} = {toml_value(v)}")
     for k, v in data.items():
         if isinstance(v, dict):
             lines += ["", "[" + ".".join(_toml_key(p) for p in [*path, k]) + "]"]

@@ -40,9 +40,9 @@ def _overview(entries) -> dict | None:
         with np.errstate(invalid="ignore", over="ignore"):
             norm[: t.size] = np.linalg.norm(tracking_error(e["result"]), axis=1)
         lines.append((f"{e['label']} ‖e‖", norm, "solid", e["index"]))
-    from afcontrol.report.data import _plot
+    from afcontrol.report.data import plot_spec
 
-    return _plot("overview", "Tracking error norm ‖e(t)‖ of every run (the arm shows the selected run)", "rad",
+    return plot_spec("overview", "Tracking error norm ‖e(t)‖ of every run (the arm shows the selected run)", "rad",
                  longest, lines)
 
 
@@ -75,8 +75,8 @@ def _page(path, robot, entries, *, title: str, kind: str, body: str = "", fps: f
             seen.add(toml)
             scenarios.append((e["label"], e["result"], toml))
     body = body + sections.metrics_html(entries) + sections.scenario_html(scenarios)
-    text = assemble(page, commands, data, title=title, header=sections.header_html(entries, robot.name) + header, body=body,
-                    runs=[e["label"] for e in shown])
+    text = assemble(page, commands, data, title=title, header=sections.header_html(entries, robot.name) + header,
+                    body=body, runs=[e["label"] for e in shown])
     return write_atomic(path, text)
 
 
@@ -210,7 +210,8 @@ def write_sweep_report(rows, param_columns, path, *, title: str, summary: dict, 
         controller = ((r.metadata or {}).get("controller") or {}).get("name") or "?"
         entries.append(_entry(i, f"member {m} ({controller})", r, (metrics or {}).get(m)))
     replay_runs = {m: i for i, m in enumerate(replays) if replays[m].t.size >= 1}
-    header = ["controller", "runs", "failed"] + [f"{w} {n} ({u})" for n, u in SUMMARY_METRICS for w in ("median", "worst")]
+    header = ["controller", "runs", "failed"] + [f"{w} {n} ({u})" for n, u in SUMMARY_METRICS
+                                                 for w in ("median", "worst")]
     table = []
     for c, s in summary.items():
         cells = [c, str(s["runs"]), f"{s['failed']} ({s['diverged']} diverged, {s['errors']} errors)"]
@@ -245,9 +246,9 @@ def rerun_command(sweep, member) -> str:
     """``afcontrol run <base scenario> --set key=value ...`` for one member (values as TOML)."""
     import shlex
 
-    from afcontrol.report.data import _toml_value
+    from afcontrol.report.data import toml_value
 
-    sets = " ".join(f"--set {shlex.quote(f'{k}={_toml_value(v)}')}" for k, v in member.overrides.items())
+    sets = " ".join(f"--set {shlex.quote(f'{k}={toml_value(v)}')}" for k, v in member.overrides.items())
     return f"afcontrol run {shlex.quote(str(sweep.scenario_path))} {sets}".strip()
 
 

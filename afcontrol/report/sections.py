@@ -43,7 +43,8 @@ def metrics_html(entries) -> str:
             cells = []
             for f in TABLE_FIELDS:
                 col = m.get(f)
-                cells.append(f"<td>{_cell(col[j] if isinstance(col, list) and j < len(col) else None, TABLE_COLUMNS[f][1])}</td>")
+                value = col[j] if isinstance(col, list) and j < len(col) else None
+                cells.append(f"<td>{_cell(value, TABLE_COLUMNS[f][1])}</td>")
             status = f'<td class="af-text">{escape(e["status"]["text"])}</td>' if j == 0 else '<td></td>'
             rows.append(f'<tr class="af-{escape(e["status"]["kind"])}" data-run="{e["index"]}-metrics">'
                         f'<td>{escape(e["label"])}</td><td class="af-text">{escape(str(joint))}</td>'
