@@ -199,14 +199,17 @@ def cmd_run(args) -> int:
         with OutputDir(out_dir) as out:
             md = write_run(result, out, plots=not args.no_plots and sc.outputs.plots, csv=args.csv or sc.outputs.csv,
                            window=sc.outputs.window)
+            page = None
             if not args.no_report and result.t.size:
                 from afcontrol.report import write_run_report
 
-                write_run_report(result, setup.robot, out.path("report.html"), md)
+                page = write_run_report(result, setup.robot, out.path("report.html"), md)
         _print_metrics(md, result)
         status = "completed" if result.success else f"FAILED: {result.message} (kept {result.t.size} rows)"
         print(f"{status}; wall time {result.metadata['wall_time']:.2f} s "
               f"(real-time factor {result.metadata['real_time_factor']:.1f}); wrote {out_dir}/")
+        if page is not None:
+            print(f"report: {out_dir / 'report.html'} ({page[1] / 1e6:.2f} MB), open it in a browser")
         if html is not None:
             from afcontrol.viz import export_html
 

@@ -169,7 +169,7 @@ def sweep_data(rows, param_columns, replay_runs: dict, commands: dict, metric: s
                 ms.append(int(r["member"]))
             if any(y is not None for y in ys):
                 label = g if g != "failed" else "failed runs (drawn at the top)"
-                series.append({"label": label, "style": "solid", "color": gi if g != "failed" else 1,
+                series.append({"label": label, "style": "solid", "color": gi if g != "failed" else -1,
                                "values": numbers(ys)})
                 members.append(ms)
         plots.append({"id": f"sweep-{col}", "title": f"{metric} against {col}", "unit": f"{metric} (rad)",

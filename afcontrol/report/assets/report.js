@@ -30,6 +30,7 @@
       off += 4;
       viewer.handle_command_bytearray(bytes.slice(off, off + n));  // a copy: typed arrays inside need alignment
       off += n;
+      if (n > 50000) await new Promise((resolve) => setTimeout(resolve, 0));  // a big mesh: let the page respond
     }
   }
 
@@ -92,7 +93,7 @@
     container.appendChild(box);
     const series = [{label: "t (s)", value: (u, v) => v == null ? "" : v.toFixed(4)}];
     for (const s of spec.series) {
-      series.push({label: s.label, stroke: COLORS[s.color % COLORS.length], width: s.style === "dash" ? 1.3 : 1.1,
+      series.push({label: s.label, stroke: s.color < 0 ? "#000000" : COLORS[s.color % COLORS.length], width: s.style === "dash" ? 1.3 : 1.1,
                    dash: s.style === "dash" ? [6, 4] : undefined, spanGaps: false,
                    points: opts && opts.points ? {show: true, size: 6} : {show: false},
                    paths: opts && opts.points ? () => null : undefined,
