@@ -127,6 +127,7 @@ def cmd_run(args) -> int:
                               f"{given[0].split('.', 2)[2]}=...")
     out_dir = default_out(sc.name, args.out)
     check_out_dir(out_dir)
+    _check_report(args)
     html = check_file_target(args.html, "--html") if args.html else None
     if args.export_plant:
         check_file_target(args.export_plant, "--export-plant")
@@ -150,12 +151,19 @@ def cmd_run(args) -> int:
                            window=sc.outputs.window)
             if text is not None:
                 out.path("scenario.toml").write_text(text, encoding="utf-8")
+            page = None
+            if not args.no_report and result.t.size:
+                from afcontrol.report import write_run_report
+
+                page = write_run_report(result, setup.robot, out.path("report.html"), md)
         _print_metrics(md, result)
         status = md.get("summary") or failure_line(result.message, 0)
         print(f"{status}; wall time {result.metadata['wall_time']:.2f} s "
               f"(real-time factor {result.metadata['real_time_factor']:.1f}); wrote {out_dir}/")
         if text is not None:
             _wrote_scenario(out_dir)
+        if page is not None:
+            print(f"report: {out_dir / 'report.html'} ({page[1] / 1e6:.2f} MB), open it in a browser")
         if html is not None:
             from afcontrol.viz import export_html
 
@@ -177,6 +185,21 @@ def cmd_run(args) -> int:
     return 0 if result.success else 1
 
 
+def _check_report(args) -> None:
+    """Unless --no-report: fail now, before any run, when report.html cannot be written."""
+    if not getattr(args, "no_report", True):
+        from afcontrol.report import check_report_available
+
+        check_report_available()
+
+
+def _is_tuned(sc, setup) -> bool:
+    from afcontrol.scenario.build import controller_params
+
+    return setup.controller.name == "adaptive_fuzzy" and \
+        controller_params(sc, setup.controller.name).get("preset") == "tuned"
+
+
 def _wait_for_ctrl_c(server) -> None:
     import time
 
@@ -196,6 +219,7 @@ def cmd_compare(args) -> int:
 
     sc, text = _scenario_of(args)
     check_out_dir(default_out(sc.name, args.out))
+    _check_report(args)
     args.controllers = args.controllers or list(COMPARE_CONTROLLERS)
     for name in args.controllers:
         if name not in REGISTRY:
@@ -229,6 +253,10 @@ def cmd_compare(args) -> int:
             plot_compare(plottable, out.path("compare_error.png"), quantity="error")
             plot_compare(plottable, out.path("compare_tracking.png"), quantity="tracking")
             plot_compare(plottable, out.path("compare_torque.png"), quantity="torque")
+        if not args.no_report and any(r.t.size for r in results.values()):
+            from afcontrol.report import write_compare_report
+
+            write_compare_report(results, next(iter(setups.values())).robot, out.path("report.html"), metrics)
     print(table)
     print(f"wrote {out_dir}/")
     if text is not None:
@@ -239,7 +267,9 @@ def cmd_compare(args) -> int:
 def cmd_paper(args) -> int:
     from afcontrol.reproduce.paper import reproduce
 
-    report = reproduce(Path(args.out), beyond=not args.no_beyond, arms=args.arms, html=args.html, echo=print)
+    _check_report(args)
+    report = reproduce(Path(args.out), beyond=not args.no_beyond, arms=args.arms, html=args.html, echo=print,
+                       page=not args.no_report)
     return 0 if report["all_ran"] else 1
 
 
