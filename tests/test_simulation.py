@@ -682,3 +682,23 @@ def test_a_result_whose_arrays_inflate_beyond_the_log_budget_is_refused(tmp_path
     with pytest.raises(ConfigError, match=r"^'.*run\.npz' is not an afcontrol result file: its arrays inflate to "
                                           r"[0-9.]+ KiB, more than the 1000 B a run may log$"):
         Result.load(path)
+
+
+def test_a_result_whose_array_header_declares_more_than_it_holds_is_refused(adaptive_result, tmp_path):
+    import io
+    import zipfile
+
+    good = adaptive_result.save(tmp_path / "good.npz")
+    bomb = tmp_path / "bomb.npz"
+    with zipfile.ZipFile(good) as src, zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as out:
+        for info in src.infolist():
+            data = src.read(info)
+            if info.filename == "q.npy":  # 14.6 TiB declared, np.load would allocate it before reading
+                buf = io.BytesIO()
+                np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False,
+                                                           "shape": (10**12, 2)})
+                data = buf.getvalue()
+            out.writestr(info.filename, data)
+    with raises_exactly(ConfigError, f"{str(bomb)!r} is not an afcontrol result file: 'q.npy' declares 14.6 TiB of "
+                                     f"data but holds 128 B"):
+        Result.load(bomb)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import zipfile
 from dataclasses import dataclass, field
@@ -156,10 +157,29 @@ def _check_sizes(archive: zipfile.ZipFile, bad: str) -> None:
     if header and header[0].file_size > HEADER_BUDGET:
         raise ConfigError(f"{bad}: its header inflates to {_bytes(header[0].file_size)}, more than the "
                           f"{_bytes(HEADER_BUDGET)} allowed")
+    for info in infos:  # np.load allocates the shape an array's .npy header declares before reading its data
+        declared = _declared_bytes(archive, info, bad)
+        if declared > info.file_size:
+            raise ConfigError(f"{bad}: {info.filename!r} declares {_bytes(declared)} of data but holds "
+                              f"{_bytes(info.file_size)}")
     total = sum(i.file_size for i in infos if i.filename != "header.npy")
     if total > LOG_BUDGET + 256 * len(infos):  # the log's numbers plus each array's .npy header
         raise ConfigError(f"{bad}: its arrays inflate to {_bytes(total)}, more than the {_bytes(LOG_BUDGET)} a "
                           f"run may log")
+
+
+def _declared_bytes(archive: zipfile.ZipFile, info: zipfile.ZipInfo, bad: str) -> int:
+    """Bytes of data the .npy member ``info`` declares (shape × item size), read from its header only."""
+    fmt = np.lib.format
+    with archive.open(info) as f:
+        version = fmt.read_magic(f)
+        if version == (1, 0):
+            shape, _, dtype = fmt.read_array_header_1_0(f)
+        elif version == (2, 0):
+            shape, _, dtype = fmt.read_array_header_2_0(f)
+        else:
+            raise ConfigError(f"{bad}: {info.filename!r} is a .npy format {version[0]}.{version[1]} array")
+    return math.prod(shape) * dtype.itemsize
 
 
 def _check_header(header, bad: str) -> tuple:
