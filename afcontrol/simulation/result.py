@@ -225,7 +225,8 @@ def _check_arrays(fields: dict, diags: dict, n: int, bad: str) -> None:
             raise ConfigError(f"{bad}: {name!r} is not finite in row {k}")
     if K > 1 and not np.all(np.diff(t) > 0):
         k = int(np.argmax(~(np.diff(t) > 0)))
-        raise ConfigError(f"{bad}: 't' must increase, but t[{k + 1}] = {float(t[k + 1])!r} follows t[{k}] = {float(t[k])!r}")
+        raise ConfigError(f"{bad}: 't' must increase, but t[{k + 1}] = {float(t[k + 1])!r} follows "
+                          f"t[{k}] = {float(t[k])!r}")
 
 
 def _bytes(b: float) -> str:
