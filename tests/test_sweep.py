@@ -299,3 +299,17 @@ def test_importing_the_sweep_package_stays_light():
             "print(sorted(m for m in ('matplotlib', 'distributed', 'dask', 'pandas', 'pyarrow') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+def test_sweep_robot_options_reach_every_member(tmp_path):
+    """``afcontrol sweep --package-dir D --missing-meshes skip``: the base scenario's [robot] gets them."""
+    from afcontrol.sweep.schema import load_sweep
+
+    path = _write(tmp_path, "grid", GRID)
+    plain = load_sweep(path)
+    sweep = load_sweep(path, robot_options={"package_dirs": [str(tmp_path / "meshes")], "missing_meshes": "skip"})
+    assert plain.base.robot.missing_meshes == "warn" and plain.base.robot.package_dirs == []
+    assert sweep.base.robot.package_dirs == [str((tmp_path / "meshes").resolve())]
+    for member in sweep.members:
+        assert member.scenario["robot"]["missing_meshes"] == "skip"
+        assert member.scenario["robot"]["package_dirs"] == [str((tmp_path / "meshes").resolve())]

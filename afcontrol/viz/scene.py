@@ -178,7 +178,7 @@ def mesh_parts(path: str, max_faces: int | None = None) -> tuple[tuple[MeshPart,
     """
     ext = os.path.splitext(path)[1].lower()
     if ext not in MESH_EXTENSIONS:
-        return None, f"extension {ext or '(none)'!r} is not one of {', '.join(MESH_EXTENSIONS)}"
+        return None, f"{f'extension {ext!r}' if ext else 'no extension'} is not one of {', '.join(MESH_EXTENSIONS)}"
     try:
         st = os.stat(path)
     except OSError as exc:
@@ -228,13 +228,13 @@ def _decimated(mesh, target: int):
 
 
 def _part_color(mesh) -> tuple | None:
-    """A part's RGBA in [0, 1] from its material or vertex colours, or ``None``."""
+    """A part's RGBA in [0, 1]: its material's main colour, else its face/vertex colours' (``None`` if it has none)."""
     visual = mesh.visual
     try:
-        if getattr(visual, "kind", None) == "texture" or hasattr(visual, "material"):
-            material = getattr(visual, "material", None)
-            rgba = getattr(material, "main_color", None) if material is not None else None
-        else:
+        material = getattr(visual, "material", None)
+        if material is not None:
+            rgba = getattr(material, "main_color", None)
+        else:  # ColorVisuals: kind is None when the file gave no colours (then the URDF's colour is used)
             rgba = visual.main_color if getattr(visual, "kind", None) is not None else None
     except Exception:  # noqa: BLE001 - a colour is optional
         rgba = None
@@ -325,8 +325,7 @@ class RobotScene:
             return mg.MeshPhongMaterial(color=_rgb_int(rgba), opacity=float(rgba[3]),
                                         transparent=bool(rgba[3] < 1.0), **opts)
 
-        own = tuple(float(c) for c in obj.meshColor)
-        color = self.ghost_color if ghost else own
+        color = self.ghost_color if ghost else tuple(float(c) for c in obj.meshColor)
         shape_path = f"{node}/shape"
         target = self.vis[shape_path]
         geom = obj.geometry
