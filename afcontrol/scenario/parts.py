@@ -21,26 +21,24 @@ def joint_vector(value, n: int, origin: str, key: str) -> np.ndarray:
     return a
 
 
-def _value(form: str, value, sc: Scenario, robot: RobotModel, key: str, seed: int | None):
-    """A key's scenario value in the plain form its kind receives (:data:`afcontrol.kinds.FORMS`)."""
-    n, o = robot.nv, sc.origin
-    if form == "per_joint_or_pose":
-        if isinstance(value, str):
-            if value != "pose":
-                raise ConfigError(f"{o}: {key} must be 'pose' or numbers, got {value!r}")
-            return robot.coordinates(robot.q_ref)
-        form = "per_joint"
-    if form == "per_joint":
-        return joint_vector(value, n, o, key)
-    if form == "number":
-        return float(value)
-    if form == "list":
-        return np.asarray(value, float)
-    if form == "path":
-        return sc.resolve(value)
-    if form == "seed":
-        return int(value) if value is not None else seed
-    return value
+def _pose_or_joints(value, sc: Scenario, robot: RobotModel, key: str, seed):
+    if not isinstance(value, str):
+        return joint_vector(value, robot.nv, sc.origin, key)
+    if value != "pose":
+        raise ConfigError(f"{sc.origin}: {key} must be 'pose' or numbers, got {value!r}")
+    return robot.coordinates(robot.q_ref)
+
+
+#: Key form -> (value, scenario, robot, dotted key, default seed) -> the plain value the kind receives.
+FORM_VALUES = {
+    "number": lambda v, sc, robot, key, seed: float(v),
+    "integer": lambda v, sc, robot, key, seed: int(v),
+    "per_joint": lambda v, sc, robot, key, seed: joint_vector(v, robot.nv, sc.origin, key),
+    "per_joint_or_pose": _pose_or_joints,
+    "list": lambda v, sc, robot, key, seed: np.asarray(v, float),
+    "path": lambda v, sc, robot, key, seed: sc.resolve(v),
+    "seed": lambda v, sc, robot, key, seed: int(v) if v is not None else seed,
+}
 
 
 def make_kind(registry, section, sc: Scenario, robot: RobotModel, key: str, tag: str = "kind", seed=None):
@@ -57,7 +55,7 @@ def make_kind(registry, section, sc: Scenario, robot: RobotModel, key: str, tag:
     if cls.joints is not None and robot.nv != cls.joints:
         raise ConfigError(f"{sc.origin}: {key}.{tag} = {kind!r} needs a {cls.joints}-joint robot, "
                           f"{robot.name} has {robot.nv}")
-    values = {name: _value(k.form, getattr(section, name), sc, robot, f"{key}.{name}", seed)
+    values = {name: FORM_VALUES[k.form](getattr(section, name), sc, robot, f"{key}.{name}", seed)
               for name, k in cls.keys.items()}
     try:
         return cls.from_keys(robot, **values)
