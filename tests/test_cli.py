@@ -240,7 +240,7 @@ def test_run_prints_the_tuned_settings_that_ran(tmp_path, capsys):
     assert "  max_abs_d_estimate = [2, 2]\n" in text
     from afcontrol.scenario import build, load_scenario
 
-    setup = build(load_scenario(scenario, overrides={"controller.params.error_bound": 0.3,
+    setup = build(load_scenario(scenario, overrides={"timing.duration": 0.05, "controller.params.error_bound": 0.3,
                                                      "controller.params.disturbance_bound": 2.0}))
     assert setup.tuning.explain() in text
     assert setup.controller.eta1 == setup.tuning.numbers["eta"]
