@@ -267,3 +267,20 @@ def test_tuned_preset_derives_its_settings_for_the_layout_that_runs():
     assert (per_joint.controller.layout, per_joint.tuning.numbers["layout"]) == ("per_joint", "per_joint")
     assert full.controller.eta1 == full.tuning.numbers["eta"] != per_joint.tuning.numbers["eta"]
     assert full.tuning.numbers["rules"] == [15625, 15625]
+
+
+def test_tuned_params_takes_plain_values_and_refuses_a_signal_and_its_bound(two_link):
+    from afcontrol.plant import Friction, PaperDisturbance
+    from afcontrol.simulation import Timing
+    from afcontrol.trajectories import PaperTrajectory
+
+    traj, timing = PaperTrajectory(), Timing(1.0, 1e-3)
+    with raises_exactly(ConfigError, "tuned_params: give disturbance or disturbance_bound, not both"):
+        tuned_params(two_link, traj, timing, disturbance=PaperDisturbance(), disturbance_bound=1.0)
+    with raises_exactly(ConfigError, "tuned_params: give friction or friction_bound, not both"):
+        tuned_params(two_link, traj, timing, friction=Friction.none(2), friction_bound=0.1)
+    a = tuned_params(two_link, traj, timing, error_bound=0.5, disturbance=PaperDisturbance(), samples=201)
+    sc = two_link_scenario(0.5, duration=1.0)
+    b = scenario_tuning(sc, two_link, traj, timing, samples=201)
+    assert a.numbers == b.numbers and a.numbers["error_bound_p"] == 0.5
+    assert b.reasons["error_bound_p"] == "plant.error: scale, p = 0.5"

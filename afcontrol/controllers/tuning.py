@@ -369,6 +369,9 @@ def tuned_params(robot, trajectory, timing, *, alpha=100.0, beta=100.0, error_bo
         ConfigError: Unknown option, or α, β that are not positive diagonal gains.
     """
     o, layout = _checked_options(options)
+    for what, signal, bound in (("disturbance", disturbance, disturbance_bound), ("friction", friction, friction_bound)):
+        if signal is not None and bound is not None:
+            raise ConfigError(f"tuned_params: give {what} or {what}_bound, not both")
     n = robot.nv
     dt = float(timing.dt_control)
     alpha = _per_joint(alpha, n, "alpha")
