@@ -30,7 +30,10 @@
       off += 4;
       viewer.handle_command_bytearray(bytes.slice(off, off + n));  // a copy: typed arrays inside need alignment
       off += n;
-      if (n > 50000) await new Promise((resolve) => setTimeout(resolve, 0));  // a big mesh: let the page respond
+      if (n > 50000) {  // a big mesh: let the page respond, without drawing a half-loaded scene (slow in software GL)
+        viewer.needs_render = false;
+        await new Promise((resolve) => setTimeout(resolve, 0));
+      }
     }
   }
 
