@@ -448,3 +448,19 @@ def test_cli_compare_writes_one_page_with_every_controller(tmp_path):
     data = page_data(tmp_path / "c" / "report.html")
     assert [r["label"] for r in data["runs"]] == ["computed_torque", "robust"]
     assert data["overview"]["id"] == "overview" and data["kind"] == "compare"
+
+
+def test_a_report_that_cannot_be_built_keeps_the_run(tmp_path, monkeypatch, capsys):
+    from afcontrol.cli.main import main
+    from afcontrol.report import page
+
+    def broken(result, robot):
+        raise VisualizationError("the Meshcat server at tcp://127.0.0.1:1 did not answer 'get_scene' within 5 s")
+
+    monkeypatch.setattr(page, "scene_page", broken)
+    monkeypatch.setattr("afcontrol.report.reports.scene_page", broken)
+    scenario = REPO / "scripts" / "scenarios" / "paper_ct_20.toml"
+    assert main(["run", str(scenario), "--set", "timing.duration=0.2", "--no-plots", "--out", str(tmp_path / "r")]) == 0
+    assert "afcontrol: warning: report.html not written: the Meshcat server at tcp://127.0.0.1:1 did not answer " \
+           "'get_scene' within 5 s\n" in capsys.readouterr().err
+    assert sorted(p.name for p in (tmp_path / "r").iterdir()) == ["metrics.json", "result.npz"]

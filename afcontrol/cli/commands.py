@@ -203,7 +203,7 @@ def cmd_run(args) -> int:
             if not args.no_report and result.t.size:
                 from afcontrol.report import write_run_report
 
-                page = write_run_report(result, setup.robot, out.path("report.html"), md)
+                page = _report(write_run_report, result, setup.robot, out.path("report.html"), md)
         _print_metrics(md, result)
         status = "completed" if result.success else f"FAILED: {result.message} (kept {result.t.size} rows)"
         print(f"{status}; wall time {result.metadata['wall_time']:.2f} s "
@@ -237,6 +237,19 @@ def _check_report(args) -> None:
         from afcontrol.report import check_report_available
 
         check_report_available()
+
+
+def _report(write, *args):
+    """Write report.html; when the page cannot be built, say why and keep the run's other outputs."""
+    import sys
+
+    from afcontrol.errors import VisualizationError
+
+    try:
+        return write(*args)
+    except VisualizationError as exc:
+        print(f"afcontrol: warning: report.html not written: {exc}", file=sys.stderr)
+        return None
 
 
 def _is_tuned(sc, setup) -> bool:
@@ -301,7 +314,7 @@ def cmd_compare(args) -> int:
         if not args.no_report and any(r.t.size for r in results.values()):
             from afcontrol.report import write_compare_report
 
-            write_compare_report(results, next(iter(setups.values())).robot, out.path("report.html"), metrics)
+            _report(write_compare_report, results, next(iter(setups.values())).robot, out.path("report.html"), metrics)
     print(table)
     print(f"wrote {out_dir}/")
     return 0 if all(r.success for r in results.values()) else 1
