@@ -50,7 +50,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--html", metavar="FILE", help="also export the 20 %% adaptive run as HTML")
     s.add_argument("--no-beyond", action="store_true", help="skip the 'beyond the paper' part")
     s.add_argument("--arms", action="store_true", help="beyond the paper: also the tuned preset on the larger arms")
-    s.add_argument("--no-report", action="store_true", help="skip report.html (claims, figures and replays in one page)")
+    s.add_argument("--no-report", action="store_true", help="skip report.html (claims, figures, replays)")
 
     s = sub.add_parser("view", help="replay a saved result in Meshcat (127.0.0.1) or export it as HTML")
     s.add_argument("result", help="a result.npz written by run")
