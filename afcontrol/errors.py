@@ -71,3 +71,7 @@ class SimulationError(AfcontrolError, RuntimeError):
 
 class VisualizationError(AfcontrolError, RuntimeError):
     """The viewer could not be started or fed."""
+
+
+class PluginError(ConfigError):
+    """A user's controller plugin could not be loaded or registered (names the plugin and what is wrong)."""

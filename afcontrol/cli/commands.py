@@ -194,6 +194,11 @@ def cmd_run(args) -> int:
             from afcontrol.controllers.tuning import tuned_params
 
             print(tuned_params(sc, setup.robot, setup.trajectory, setup.timing).explain())
+        elif _is_tuned(sc, setup, "slotine_li"):
+            from afcontrol.scenario.slotine_li import slotine_li_tuning
+
+            params = dict(controller_params_of(sc, setup.controller.name))
+            print(slotine_li_tuning(sc, setup.robot, setup.trajectory, setup.timing, params).explain())
         result = run_setup(setup, callback=callback, callback_every=every)
         with OutputDir(out_dir) as out:
             md = write_run(result, out, plots=not args.no_plots and sc.outputs.plots, csv=args.csv or sc.outputs.csv,
@@ -223,11 +228,15 @@ def cmd_run(args) -> int:
     return 0 if result.success else 1
 
 
-def _is_tuned(sc, setup) -> bool:
+def controller_params_of(sc, name: str) -> dict:
     from afcontrol.scenario.build import controller_params
 
-    return setup.controller.name == "adaptive_fuzzy" and \
-        controller_params(sc, setup.controller.name).get("preset") == "tuned"
+    return controller_params(sc, name)
+
+
+def _is_tuned(sc, setup, name: str = "adaptive_fuzzy") -> bool:
+    default = getattr(type(setup.controller), "default_preset", None)
+    return setup.controller.name == name and controller_params_of(sc, name).get("preset", default) == "tuned"
 
 
 def _wait_for_ctrl_c(server) -> None:

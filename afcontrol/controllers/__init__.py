@@ -1,6 +1,8 @@
 """Controllers behind one interface, and the registry that names them.
 
-``make_controller(name, robot, dt, **params)`` builds one by its registry name.
+``make_controller(name, robot, dt, **params)`` builds one by its registry name;
+``register(cls)``, ``load_plugin(spec)`` and the ``afcontrol.controllers``
+entry-point group add the user's own (:mod:`afcontrol.controllers.registry`).
 """
 
 from __future__ import annotations
@@ -9,19 +11,17 @@ from afcontrol.controllers.adaptive_fuzzy import AdaptiveFuzzyController
 from afcontrol.controllers.base import Controller
 from afcontrol.controllers.computed_torque import ComputedTorque
 from afcontrol.controllers.pd import PDGravity
+from afcontrol.controllers.registry import (REGISTRY, controller_class, load_entry_points, load_plugin, load_plugins,
+                                            register, register_builtin)
 from afcontrol.controllers.robust import RobustController
-from afcontrol.errors import ConfigError
+from afcontrol.controllers.slotine_li import SlotineLi
 
-#: Registry name -> controller class.
-REGISTRY: dict[str, type[Controller]] = {c.name: c for c in (
-    AdaptiveFuzzyController, RobustController, ComputedTorque, PDGravity)}
+register_builtin(AdaptiveFuzzyController, RobustController, ComputedTorque, PDGravity, SlotineLi)
 
 
 def make_controller(name: str, robot, dt: float, **params) -> Controller:
     """Build a registered controller; unknown names or parameters raise with the allowed ones."""
-    cls = REGISTRY.get(name)
-    if cls is None:
-        raise ConfigError(f"unknown controller {name!r}; choose from {', '.join(sorted(REGISTRY))}")
+    cls = controller_class(name)
     import inspect
 
     allowed = [p for p in inspect.signature(cls.__init__).parameters if p not in ("self", "robot", "dt")]
@@ -32,4 +32,5 @@ def make_controller(name: str, robot, dt: float, **params) -> Controller:
 
 
 __all__ = ["REGISTRY", "AdaptiveFuzzyController", "ComputedTorque", "Controller", "PDGravity", "RobustController",
-           "make_controller"]
+           "SlotineLi", "controller_class", "load_entry_points", "load_plugin", "load_plugins", "make_controller",
+           "register"]

@@ -30,7 +30,7 @@ def preset_params(preset: str, controller: str, scenario, robot, trajectory, tim
         return params
     if preset == "tuned":
         if controller != "adaptive_fuzzy":
-            raise ConfigError(f"preset 'tuned' exists for adaptive_fuzzy only, not {controller!r}")
+            raise ConfigError(f"preset 'tuned' exists for adaptive_fuzzy and slotine_li only, not {controller!r}")
         from afcontrol.controllers.tuning import tuned_params
 
         return tuned_params(scenario, robot, trajectory, timing, design=design).params

@@ -7,7 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from afcontrol.controllers import REGISTRY, Controller
+from afcontrol.controllers import Controller, controller_class
+from afcontrol.controllers.registry import names as controller_names
 from afcontrol.errors import AfcontrolError, ConfigError
 from afcontrol.fuzzy import GaussianSets
 from afcontrol.model import RobotModel, load_robot
@@ -168,21 +169,23 @@ def _sets_param(spec, key: str, rng_minmax, n: int, o: str):
 SHARED_GAINS = ("alpha", "beta")
 
 
-def controller_params(sc: Scenario, name: str) -> dict:
+def controller_params(sc: Scenario, name: str, own: str | None = None) -> dict:
     """Parameters of controller ``name`` in scenario ``sc``.
 
-    The scenario's own controller gets [controller.params]; another one gets
-    [controller.baselines.<name>] if present, else the paper preset (where one
-    exists) with the scenario's alpha and beta.
+    The scenario's own controller (``own``, default [controller].name) gets
+    [controller.params]; another one gets [controller.baselines.<name>] if
+    present, else the paper preset (where one exists) with the scenario's
+    alpha and beta, else its class's defaults (and its ``default_preset``).
     """
     c = sc.controller
+    own = c.name if own is None else own
     for key, value in c.baselines.items():
-        if key not in REGISTRY:
+        if key not in controller_names():
             raise ConfigError(f"{sc.origin}: controller.baselines.{key}: unknown controller; "
-                              f"choose from {', '.join(sorted(REGISTRY))}")
+                              f"choose from {', '.join(controller_names())}")
         if not isinstance(value, dict):
             raise ConfigError(f"{sc.origin}: controller.baselines.{key} must be a table of parameters")
-    if name == c.name:
+    if name == own:
         return dict(c.params)
     if name in c.baselines:
         return dict(c.baselines[name])
@@ -202,10 +205,11 @@ def build_controller(sc: Scenario, robot: RobotModel, trajectory: Trajectory, ti
     if params is None:
         params = controller_params(sc, name)
     params = dict(params)
-    cls = REGISTRY.get(name)
-    if cls is None:
-        raise ConfigError(f"{o}: unknown controller {name!r}; choose from {', '.join(sorted(REGISTRY))}")
-    preset = params.pop("preset", None)
+    try:
+        cls = controller_class(name)
+    except ConfigError as exc:
+        raise ConfigError(f"{o}: {exc}") from None
+    preset = params.pop("preset", getattr(cls, "default_preset", None))
     from afcontrol.controllers.tuning import DESIGN_KEYS
 
     design = {k: params.pop(k) for k in DESIGN_KEYS if k in params}
@@ -215,7 +219,12 @@ def build_controller(sc: Scenario, robot: RobotModel, trajectory: Trajectory, ti
         from afcontrol.controllers.presets import preset_params
 
         try:
-            derived = preset_params(preset, name, sc, robot, trajectory, timing, design=design)
+            if name == "slotine_li" and preset == "tuned":
+                from afcontrol.scenario.slotine_li import slotine_li_tuning
+
+                derived = slotine_li_tuning(sc, robot, trajectory, timing, params, design=design).params
+            else:
+                derived = preset_params(preset, name, sc, robot, trajectory, timing, design=design)
         except ConfigError as exc:
             raise ConfigError(f"{o}: controller.params: {exc}") from None
         params = {**derived, **params}
