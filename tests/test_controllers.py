@@ -437,9 +437,9 @@ def test_make_controller_rejects_unknown_names_and_parameters(two_link):
     with raises_exactly(TypeError, "robust: unknown parameter(s) eta1, sigma; allowed: alpha, beta, Q, rho, gamma"):
         make_controller("robust", two_link, DT, sigma=1.0, eta1=0.1)
     with raises_exactly(ConfigError, "unknown controller 'fuzzy'; choose from adaptive_fuzzy, computed_torque, "
-                                     "pd_gravity, robust"):
+                                     "pd_gravity, robust, slotine_li"):
         make_controller("fuzzy", two_link, DT)
-    assert sorted(REGISTRY) == ["adaptive_fuzzy", "computed_torque", "pd_gravity", "robust"]
+    assert sorted(REGISTRY) == ["adaptive_fuzzy", "computed_torque", "pd_gravity", "robust", "slotine_li"]
 
 
 def test_pd_gravity_law(robot):

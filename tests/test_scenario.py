@@ -68,7 +68,7 @@ BAD = [
     ("unknown_param", BASE + '[controller]\nname = "robust"\nparams = { alpah = 1.0 }\n',
      "{f}: controller.params: unknown parameter 'alpah' for robust; allowed: alpha, beta, Q, rho, gamma"),
     ("unknown_controller", BASE + '[controller]\nname = "lqr"\n',
-     "{f}: unknown controller 'lqr'; choose from adaptive_fuzzy, computed_torque, pd_gravity, robust"),
+     "{f}: unknown controller 'lqr'; choose from adaptive_fuzzy, computed_torque, pd_gravity, robust, slotine_li"),
     ("bad_toml", BASE + "[plant\n", None),
 ]
 

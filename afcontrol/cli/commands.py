@@ -250,15 +250,14 @@ def _wait_for_ctrl_c(server) -> None:
 
 
 def cmd_compare(args) -> int:
-    from afcontrol.controllers import REGISTRY
+    from afcontrol.controllers import controller_class
     from afcontrol.metrics import compute_metrics, metrics_table
     from afcontrol.scenario import build, load_scenario, run_setup
 
     sc = load_scenario(args.scenario, overrides=parse_sets(args.set))
     check_out_dir(_default_out(sc, args.out))
     for name in args.controllers:
-        if name not in REGISTRY:
-            raise ConfigError(f"unknown controller {name!r}; choose from {', '.join(sorted(REGISTRY))}")
+        controller_class(name)
     setups = {name: build(sc, controller=name) for name in args.controllers}
     results, metrics = {}, {}
     for name, setup in setups.items():

@@ -24,7 +24,12 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--locked", nargs="+", help="joints to lock")
     s.add_argument("--package-dir", action="append", default=[], help="extra folder for package:// meshes")
 
+    def plugin_flag(sp):
+        sp.add_argument("--plugin", action="append", default=[], metavar="PATH.py|MODULE",
+                        help="load your own controller classes from a .py file or an importable module (repeatable)")
+
     def run_like(sp):
+        plugin_flag(sp)
         sp.add_argument("scenario", help="scenario TOML file")
         sp.add_argument("--out", help="output folder (default: results/<scenario name>)")
         sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -58,6 +63,7 @@ def _parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("sweep", help="run a sweep file (grid / random draws) over a base scenario")
     s.add_argument("sweep", help="sweep TOML file")
+    plugin_flag(s)
     s.add_argument("--out", help="output folder (default: results/<sweep name>)")
     s.add_argument("--workers", type=int, default=None, help="local worker processes (default: all cores)")
     s.add_argument("--scheduler", help="Dask scheduler address (tcp://host:port) instead of local processes")
@@ -71,6 +77,10 @@ def main(argv=None) -> int:
     try:
         from afcontrol.cli import commands
 
+        if getattr(args, "plugin", None):
+            from afcontrol.controllers import load_plugins
+
+            load_plugins(args.plugin)
         return getattr(commands, "cmd_" + args.command)(args)
     except AfcontrolError as exc:
         print(f"afcontrol: error: {_one_line(exc)}", file=sys.stderr)

@@ -13,6 +13,7 @@ def run_sweep_command(args) -> int:
     from afcontrol.sweep.schema import load_sweep
 
     sweep = load_sweep(args.sweep)
-    report = run_sweep(sweep, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume)
+    report = run_sweep(sweep, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                       plugins=getattr(args, "plugin", ()))
     print(f"wrote {report.out}/ ({', '.join(p.name for p in report.files)})")
     return 0

@@ -86,7 +86,7 @@ class DaskEngine:
         timeout: Seconds to wait for the connection.
     """
 
-    def __init__(self, address: str, warm: dict | None = None, timeout: float = 20.0):
+    def __init__(self, address: str, warm: dict | None = None, timeout: float = 20.0, plugins=()):
         try:
             from distributed import Client
         except ImportError:
@@ -96,6 +96,8 @@ class DaskEngine:
         except (OSError, TimeoutError, ValueError) as exc:
             raise ConfigError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
         self.workers = len(self.client.scheduler_info().get("workers", {}))
+        if plugins:  # every worker, including those that join later, imports the same controller plugins
+            self.client.register_plugin(PluginLoader(list(plugins)), name="afcontrol-controller-plugins")
         if warm is not None:
             from afcontrol.sweep.worker import warm_up
 
@@ -118,3 +120,19 @@ class DaskEngine:
         if cancel and self._futures:
             self.client.cancel(self._futures)
         self.client.close()
+
+
+class PluginLoader:
+    """Dask worker plugin: loads controller plugin specs (.py paths or module names) when a worker starts.
+
+    A file path must be readable on the worker (a local cluster reads the same file); each task also
+    carries the specs and loads them if needed (:func:`afcontrol.sweep.worker.load_worker_plugins`).
+    """
+
+    def __init__(self, specs):
+        self.specs = list(specs)
+
+    def setup(self, worker=None):
+        from afcontrol.controllers import load_plugins
+
+        load_plugins(self.specs)

@@ -60,7 +60,7 @@ class SweepReport:
 
 
 def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | None = None, resume: bool = False,
-              progress: bool = True, echo=print) -> SweepReport:
+              progress: bool = True, echo=print, plugins=()) -> SweepReport:
     """Run (or resume) a loaded :class:`~afcontrol.sweep.schema.Sweep`.
 
     Args:
@@ -71,6 +71,8 @@ def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | N
         resume: Continue the table in ``out`` (skip the run_ids it holds).
         progress: Show a progress bar (done/total, rate) on stderr.
         echo: Where the one-line messages go (``print``, or a no-op).
+        plugins: Controller plugin specs (.py paths or module names, as ``--plugin``): loaded here and
+            in every worker (with each task; on Dask also by a worker plugin), never named by the sweep file.
 
     Raises:
         ConfigError: A table already exists without ``resume``, it belongs to
@@ -78,6 +80,11 @@ def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | N
             needs a missing package.
         SimulationError: The engine itself failed (a worker died); finished rows are kept.
     """
+    from afcontrol.controllers import load_plugins
+    from afcontrol.controllers.registry import canonical_spec
+
+    plugins = [canonical_spec(p) for p in plugins or ()]
+    load_plugins(plugins)
     out = Path(out) if out is not None else Path("results") / sweep.name
     columns = table_columns(sweep.param_columns, _max_joints(sweep))
     table = ResultsTable(out / "results.csv", columns)
@@ -96,11 +103,11 @@ def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | N
         if scheduler:
             from afcontrol.sweep.engines import DaskEngine
 
-            engine = DaskEngine(scheduler, warm=payload(sweep, pending[0]))
+            engine = DaskEngine(scheduler, warm=payload(sweep, pending[0], plugins), plugins=plugins)
         else:
             from afcontrol.sweep.engines import LocalEngine
 
-            engine = LocalEngine(workers, warm=payload(sweep, pending[0]))
+            engine = LocalEngine(workers, warm=payload(sweep, pending[0], plugins))
     try:
         out.mkdir(parents=True, exist_ok=True)
         _write_plan(sweep, out / "plan.json")
@@ -118,7 +125,7 @@ def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | N
     ran = failed = steps = 0
     start = time.perf_counter()
     if pending:
-        tasks, members_of = _tasks(sweep, pending)
+        tasks, members_of = _tasks(sweep, pending, plugins)
         bar = None
         if progress:
             from tqdm import tqdm
@@ -166,10 +173,10 @@ def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | N
     return report
 
 
-def _tasks(sweep, pending):
+def _tasks(sweep, pending, plugins=()):
     """Task argument tuples and their members: one member per task, or batches of compatible members."""
     if sweep.batch <= 1:
-        return [([payload(sweep, m)], False) for m in pending], [[m] for m in pending]
+        return [([payload(sweep, m, plugins)], False) for m in pending], [[m] for m in pending]
     groups: dict[str, list] = {}
     for m in pending:
         sc = m.scenario
@@ -180,7 +187,7 @@ def _tasks(sweep, pending):
     for ms in groups.values():
         for i in range(0, len(ms), sweep.batch):
             chunk = ms[i:i + sweep.batch]
-            tasks.append(([payload(sweep, m) for m in chunk], True))
+            tasks.append(([payload(sweep, m, plugins) for m in chunk], True))
             members_of.append(chunk)
     return tasks, members_of
 

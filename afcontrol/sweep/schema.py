@@ -281,7 +281,7 @@ def sweep_from_dict(data: dict, path: str) -> Sweep:
 
 
 def _expand(base, o, seed, overrides, grid, draws, rnd, scenario_seed, window) -> list[Member]:
-    from afcontrol.controllers import REGISTRY
+    from afcontrol.controllers import controller_class
 
     points = list(itertools.product(*grid.values())) if grid else [()]
     members: list[Member] = []
@@ -313,10 +313,12 @@ def _expand(base, o, seed, overrides, grid, draws, rnd, scenario_seed, window) -
             except ConfigError as exc:
                 raise ConfigError(f"{o}: member {index} ({_label(params)}): {exc}") from None
             name = sc.controller.name
-            if name not in REGISTRY:
-                raise ConfigError(f"{o}: member {index} ({_label(params)}): unknown controller {name!r}; choose "
-                                  f"from {', '.join(sorted(REGISTRY))}")
-            _check_controller_params(REGISTRY[name], sc.controller.params, o, index, params)
+            try:
+                cls = controller_class(name)
+                sc = own_controller_params(sc, base.controller.name, ov)
+            except ConfigError as exc:
+                raise ConfigError(f"{o}: member {index} ({_label(params)}): {exc}") from None
+            _check_controller_params(cls, sc.controller.params, o, index, params)
             run_id = _run_id(sc.raw, window)
             if run_id in seen:
                 raise ConfigError(f"{o}: members {seen[run_id]} and {index} are the same run ({_label(params)}); "
@@ -324,6 +326,25 @@ def _expand(base, o, seed, overrides, grid, draws, rnd, scenario_seed, window) -
             seen[run_id] = index
             members.append(Member(index=index, run_id=run_id, params=params, overrides=ov, scenario=sc.raw))
     return members
+
+
+def own_controller_params(sc, base_name: str, ov: dict):
+    """A member that runs another controller than the base scenario's gets that controller's parameters.
+
+    As ``afcontrol compare`` does (:func:`afcontrol.scenario.build.controller_params`): its
+    [controller.baselines.<name>] table, else its paper preset (where one exists) with the scenario's alpha and
+    beta, else its defaults; ``controller.params.*`` keys the sweep sets itself are applied on top.
+    """
+    from afcontrol.scenario.build import controller_params
+
+    name = sc.controller.name
+    if name == base_name:
+        return sc
+    explicit = {k: v for k, v in ov.items() if k == "controller.params" or k.startswith("controller.params.")}
+    if "controller.params" in explicit:
+        return sc
+    own = controller_params(sc, name, own=base_name)
+    return sc.with_overrides({"controller.params": own, **explicit})
 
 
 def _check_controller_params(cls, params: dict, o, index, mparams) -> None:

@@ -33,10 +33,19 @@ RUN_FIELDS = ("status", "error", "controller", "robot", "n_joints", "control_ste
               "worker")
 
 
-def payload(sweep, member) -> dict:
-    """The JSON-able task data of one member."""
+def payload(sweep, member, plugins=()) -> dict:
+    """The JSON-able task data of one member; ``plugins``: controller plugin specs the worker loads first."""
     return {"run_id": member.run_id, "index": member.index, "scenario": member.scenario,
-            "path": sweep.scenario_path, "window": list(sweep.window) if sweep.window else None}
+            "path": sweep.scenario_path, "window": list(sweep.window) if sweep.window else None,
+            "plugins": list(plugins)}
+
+
+def load_worker_plugins(p: dict) -> None:
+    """Load the plugin specs of a payload in this process (once per spec; a worker runs many members)."""
+    if p.get("plugins"):
+        from afcontrol.controllers import load_plugins
+
+        load_plugins(p["plugins"])
 
 
 def run_members(payloads, batch: bool = False) -> list[dict]:
@@ -55,6 +64,7 @@ def run_members(payloads, batch: bool = False) -> list[dict]:
     for i, p in enumerate(payloads):
         t0 = time.perf_counter()
         try:
+            load_worker_plugins(p)
             setups[i] = build(scenario_from_dict(p["scenario"], path=p["path"]))
         except Exception as exc:  # a bad member: a row, not a crash
             rows[i] = _error_row(p, exc, time.perf_counter() - t0)
@@ -167,6 +177,7 @@ def warm_up(p: dict | None = None, ready=None) -> None:
 
     if p is not None:
         try:
+            load_worker_plugins(p)
             from afcontrol.scenario import build, run_setup, scenario_from_dict
 
             data = copy.deepcopy(p["scenario"])
