@@ -307,8 +307,8 @@ def slotine_li_gains(robot, dt: float, qd=None, vd=None, ad=None, *, q0=None, v0
        the reference, divided by its largest speed for the viscous column), so every parameter adapts at the
        same relative rate; γ0 sets the integral action M0⁻¹ Y Γ Yᵀ of the adaptation, along the reference, to
        ω² on the most excited joint, ω = ``adapt_ratio`` · α (at most Λ), the tuned fuzzy preset's rate.
-       At the start the errors make q̈_r = q̈_d − Λ ė large (Λ times the initial velocity error), and with
-       it Y; γ0 is lowered so that the adaptation loop's rate there, √(γ0 λ_max(M0⁻¹ Y W Yᵀ)), stays below
+       At the start the errors make q̈_r = q̈_d − Λ ė large (Λ times the initial velocity error, or Λ² e(0)
+       once K_D has brought s to 0), and with it Y; γ0 is lowered so that the adaptation loop's rate there, √(γ0 λ_max(M0⁻¹ Y W Yᵀ)), stays below
        ``startup_rate``/dt (explicit Euler of θ̂ at the control period diverges within milliseconds beyond
        about 1/dt).
 
@@ -378,12 +378,17 @@ def slotine_li_gains(robot, dt: float, qd=None, vd=None, ad=None, *, q0=None, v0
     gamma_ref = float(np.min(omega**2 / np.maximum(phi, 1e-12)))
     q0 = qd[0] if q0 is None else np.asarray(q0, float)
     v0 = np.zeros(n) if v0 is None else np.asarray(v0, float)
-    vr0, ar0 = reference_terms(q0 - qd[0], v0 - vd[0], np.diag(lam), vd[0], ad[0])
     c0 = robot.configuration(q0)
-    Y0 = regressor(model, data, c0, v0, vr0, ar0)
-    if viscous or coulomb:
-        Y0 = np.hstack([Y0, friction_columns(v0, viscous, coulomb, coulomb_smoothing)])
-    g_start = float(np.linalg.eigvals(np.linalg.solve(robot.mass_matrix(c0), (Y0 * W) @ Y0.T)).real.max())
+    M0 = robot.mass_matrix(c0)
+    e0, L = q0 - qd[0], np.diag(lam)
+    g_start = 0.0
+    # the initial state, and the same position error once K_D has brought s to 0 (de = -Lambda e0)
+    for v_k in (v0, vd[0] - L @ e0):
+        vr0, ar0 = reference_terms(e0, v_k - vd[0], L, vd[0], ad[0])
+        Y0 = regressor(model, data, c0, v_k, vr0, ar0)
+        if viscous or coulomb:
+            Y0 = np.hstack([Y0, friction_columns(v_k, viscous, coulomb, coulomb_smoothing)])
+        g_start = max(g_start, float(np.linalg.eigvals(np.linalg.solve(M0, (Y0 * W) @ Y0.T)).real.max()))
     gamma_start = (o["startup_rate"] / dt) ** 2 / max(g_start, 1e-12)
     gamma0 = min(gamma_ref, gamma_start)
     gamma = gamma0 * W
@@ -405,7 +410,8 @@ def slotine_li_gains(robot, dt: float, qd=None, vd=None, ad=None, *, q0=None, v0
         "omega": f"{o['adapt_ratio']:g} alpha, at most Lambda: rate of the adaptation's integral action, 1/s",
         "phi": "mean along the reference of diag(M0^-1 Y W Y^T), W = diag(w^2) the parameter magnitudes squared",
         "gamma_reference": "min_i omega_i^2 / phi_i: the adaptation rate omega on the most excited joint",
-        "startup_excitation": "lambda_max(M0^-1 Y W Y^T) at the initial state (qdd_r = qdd_d - Lambda de(0)), 1/s^2",
+        "startup_excitation": "lambda_max(M0^-1 Y W Y^T) at the initial state (qdd_r = qdd_d - Lambda de(0)) and with "
+                              "its position error on s = 0 (qdd_r = qdd_d + Lambda^2 e(0)), the larger, 1/s^2",
         "gamma_startup": f"({o['startup_rate']:g}/dt)^2 / startup_excitation: explicit Euler of theta stays stable "
                          f"at the start",
         "gamma0": "Gamma = gamma0 W, gamma0 = min(gamma_reference, gamma_startup)",

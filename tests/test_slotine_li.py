@@ -1,0 +1,175 @@
+"""Slotine–Li adaptive control: the regressor, the closed loop on an exact model, parameter convergence, V."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import afcontrol
+from afcontrol.controllers import SlotineLi, make_controller
+from afcontrol.controllers.slotine_li import (from_pseudo_inertia, nominal_parameters, project_consistent,
+                                              pseudo_inertia, regressor, slotine_li_gains, slotine_li_law)
+from afcontrol.errors import GainError
+from afcontrol.plant import Plant, ScaleError
+from afcontrol.simulation import Timing, simulate
+from afcontrol.trajectories import Sinusoid
+from tests.conftest import raises_exactly
+
+DT = 1e-3
+
+
+@pytest.fixture(scope="module")
+def two_link():
+    return afcontrol.load_robot("urdf/two_link.urdf")
+
+
+@pytest.fixture(scope="module")
+def three_link():
+    return afcontrol.load_robot("urdf/three_link.urdf")
+
+
+def _mass(model, data, q):
+    M = pin.crba(model, data, q)
+    return np.triu(M) + np.triu(M, 1).T
+
+
+def test_regressor_is_m_qddr_plus_christoffel_c_qdr_plus_g(three_link):
+    """Y θ = M q̈_r + C q̇_r + g, and its C is the Christoffel one: Ṁ − 2C skew-symmetric."""
+    m, d = three_link.model, three_link.model.createData()
+    theta = nominal_parameters(m)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q, v, vr, ar = (rng.uniform(-2, 2, 3) for _ in range(4))
+        g = pin.computeGeneralizedGravity(m, d, q)
+        Cvr = regressor(m, d, q, v, vr, np.zeros(3)) @ theta - g
+        # C(q, v) column by column from the polarized form
+        C = np.column_stack([regressor(m, d, q, v, np.eye(3)[j], np.zeros(3)) @ theta - g for j in range(3)])
+        np.testing.assert_allclose(C @ vr, Cvr, atol=1e-10)
+        np.testing.assert_allclose(regressor(m, d, q, v, vr, ar) @ theta, _mass(m, d, q) @ ar + Cvr + g,
+                                   atol=1e-10)
+        np.testing.assert_allclose(C @ v, pin.rnea(m, d, q, v, np.zeros(3)) - g, atol=1e-10)
+        h = 1e-6
+        Mdot = (_mass(m, d, q + h * v) - _mass(m, d, q - h * v)) / (2 * h)
+        N = Mdot - 2 * C
+        np.testing.assert_allclose(N, -N.T, atol=1e-6)
+
+
+def test_law_is_y_theta_minus_kd_s_and_euler_adaptation():
+    rng = np.random.default_rng(0)
+    Y, theta = rng.normal(size=(2, 5)), rng.normal(size=5)
+    e, de = rng.normal(size=2), rng.normal(size=2)
+    lam, kd, gamma = np.diag([3.0, 4.0]), np.array([[5.0, 1.0], [1.0, 6.0]]), rng.uniform(0.5, 2, 5)
+    tau, s, theta1 = slotine_li_law(Y, e, de, lam, kd, gamma, theta, 0.01)
+    np.testing.assert_allclose(s, de + lam @ e, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(tau, Y @ theta - kd @ s, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(theta1, theta - 0.01 * gamma * (Y.T @ s), rtol=0, atol=1e-15)
+
+
+def test_exact_model_error_follows_de_plus_lambda_e_zero(two_link):
+    """θ̂ = θ on the exact plant and s(0) = 0: e(t) = e(0) exp(−λ t) (up to the zero-order hold)."""
+    lam = np.array([4.0, 6.0])
+    traj = Sinusoid([0.5, 0.4], [0.3, 0.2], [0.0, 1.0], [0.1, -0.2])
+    ref = traj.evaluate(0.0)
+    e0 = np.array([0.05, -0.03])
+    ctrl = make_controller("slotine_li", two_link, DT, lam=lam, kd=50.0, gamma=0.0)
+    res = simulate(two_link, Plant(two_link), ctrl, traj, Timing(duration=1.0, dt_sim=DT / 4, dt_control=DT),
+                   q0=ref.qd + e0, v0=ref.vd - lam * e0, progress=False)
+    assert res.success
+    e = res.q - res.q_d
+    expected = e0 * np.exp(-np.outer(res.t, lam))
+    assert np.abs(e - expected).max() < 2e-3 * np.abs(e0).max()
+    assert np.all(np.abs(e[-1]) < 0.02 * np.abs(e0))  # it did decay: exp(-4) = 0.018, exp(-6) = 0.0025
+
+
+def _pe_trajectory():
+    return Sinusoid([0.8, 0.9], [0.17, 0.29], [0.0, 0.0], [0.2, -0.3])
+
+
+def test_parameters_converge_to_one_plus_p_theta_on_identifiable_combinations(two_link):
+    """(1 + p) plant, persistently exciting reference: Y θ̂ → (1 + p) Y θ along the reference."""
+    p = 0.4
+    traj = _pe_trajectory()
+    ref = traj.sample(np.linspace(0.0, 30.0, 601))
+    v0 = traj.evaluate(0.0).vd  # start on the reference: no start-up transient
+    g = slotine_li_gains(two_link, DT, ref.qd, ref.vd, ref.ad, error_bound=p, v0=v0)
+    ctrl = SlotineLi(two_link, DT, **g.params)
+    res = simulate(two_link, Plant(two_link, error=ScaleError(p)), ctrl, traj, Timing(duration=30.0, dt_sim=DT),
+                   v0=v0, progress=False)
+    assert res.success
+    m, d = two_link.model, two_link.model.createData()
+    theta = nominal_parameters(m)
+    Ys = np.vstack([regressor(m, d, q, v, v, a) for q, v, a in zip(ref.qd, ref.vd, ref.ad)])
+    rel = lambda th: np.linalg.norm(Ys @ (th - (1 + p) * theta)) / np.linalg.norm(Ys @ ((1 + p) * theta))
+    assert rel(ctrl.theta0) == pytest.approx(p / (1 + p), rel=1e-9)  # start: the nominal model, 29 % off
+    assert rel(ctrl.theta) < 0.02
+
+
+def test_lyapunov_function_does_not_increase(two_link):
+    """V = ½ sᵀ M s + ½ θ̃ᵀ Γ⁻¹ θ̃ with the plant's M and θ = (1 + p) θ0, no disturbance."""
+    p = 0.3
+    traj = _pe_trajectory()
+    ref = traj.sample(np.linspace(0, 5, 201))
+    q0, v0 = ref.qd[0] + 0.02, ref.vd[0]
+    g = slotine_li_gains(two_link, DT, ref.qd, ref.vd, ref.ad, error_bound=p, q0=q0, v0=v0)
+    ctrl = SlotineLi(two_link, DT, **g.params)
+    plant = Plant(two_link, error=ScaleError(p))
+    thetas = []
+    res = simulate(two_link, plant, ctrl, traj, Timing(duration=5.0, dt_sim=DT), q0=q0, v0=v0,
+                   progress=False, callback=lambda t, q, qd: thetas.append(ctrl.theta.copy()), callback_every=1)
+    assert res.success
+    s = res.diagnostics["s"]
+    true = (1 + p) * ctrl.theta0
+    # row k logs s(t_k); thetas[k] is θ̂(t_{k+1}), so θ̂(t_k) is thetas[k-1] (θ̂(t_0) = θ0)
+    th = np.vstack([ctrl.theta0] + thetas[:-1])
+    V = np.array([0.5 * s[k] @ plant.mass_matrix(res.q[k]) @ s[k] + 0.5 * np.sum((th[k] - true) ** 2 / ctrl.gamma)
+                  for k in range(len(res.t))])
+    inc = np.diff(V) / V[:-1]
+    # the start-up transient (V halves per step there) has a few up-steps of the sampled loop; none afterwards
+    assert inc[:10].max() < 0.05
+    assert inc[10:].max() < 1e-9
+    assert V[-1] < 0.05 * V[0]
+
+
+def test_projection_keeps_parameters_physically_consistent():
+    rng = np.random.default_rng(1)
+    pi = np.array([[2.0, 0.1, 0.0, 0.2, 0.3, 0.0, 0.3, 0.0, 0.0, 0.1]])
+    J = pseudo_inertia(pi)
+    np.testing.assert_allclose(from_pseudo_inertia(J), pi, atol=1e-15)
+    theta = np.concatenate([[-1.0, 0.5, 0.2, 0.0, 0.01, 0.0, 5.0, 0.0, 0.0, 0.01], [-0.3, 0.2]])
+    assert project_consistent(theta, 1, np.array([1e-6]))
+    assert theta[0] > 0 and theta[10] == 0.0 and theta[11] == 0.2
+    w = np.linalg.eigvalsh(pseudo_inertia(theta[None, :10]))
+    assert w.min() >= 1e-6 * (1 - 1e-9)
+    inertia = from_pseudo_inertia(pseudo_inertia(theta[None, :10]))[0]
+    ev = np.linalg.eigvalsh(pin.Inertia.FromDynamicParameters(inertia).inertia)  # inertia about the COM
+    assert ev.min() > 0 and ev[0] + ev[1] >= ev[2] - 1e-12
+    good = rng.normal(size=10)
+    good = from_pseudo_inertia(np.eye(4)[None] * 2.0)[0]
+    before = good.copy()
+    assert not project_consistent(good, 1, np.array([1e-6]))
+    np.testing.assert_array_equal(good, before)
+
+
+def test_gains_are_derived_and_explained(two_link):
+    traj = _pe_trajectory()
+    ref = traj.sample(np.linspace(0, 10, 101))
+    g = slotine_li_gains(two_link, DT, ref.qd, ref.vd, ref.ad, error_bound=0.2, viscous=True, coulomb=True)
+    n = g.numbers
+    assert n["lambda"] == pytest.approx([98.98979485566356] * 2)
+    assert n["loop_rate_K"] <= 0.4 / DT and n["parameters"] == 24
+    assert n["gamma0"] == pytest.approx(min(n["gamma_reference"], n["gamma_startup"]))
+    assert np.all(g.params["gamma"] > 0) and g.params["gamma"].shape == (24,)
+    assert "gamma0 = " in g.explain() and "Lambda: fast root" in g.explain()
+    c = SlotineLi(two_link, DT, **g.params)
+    assert c.theta.shape == (24,) and c.regressor(ref.qd[3], ref.vd[3], ref.vd[3], ref.ad[3]).shape == (2, 24)
+
+
+def test_bad_gains_are_refused_with_one_line(two_link):
+    with raises_exactly(GainError, "SlotineLi: gamma must be a number or a list of 20 numbers >= 0 (one per "
+                                   "parameter: 10 per link x 2 links + friction), got shape (3,)"):
+        SlotineLi(two_link, DT, gamma=[1.0, 2.0, 3.0])
+    with raises_exactly(GainError, "SlotineLi: lam must be positive definite, its smallest eigenvalue is -1"):
+        SlotineLi(two_link, DT, lam=-1.0)
+    with raises_exactly(GainError, "SlotineLi: viscous must be true or false, got 1"):
+        SlotineLi(two_link, DT, viscous=1)
