@@ -14,19 +14,14 @@ from afcontrol.errors import GainError
 from afcontrol.plant import Plant, ScaleError
 from afcontrol.simulation import Timing, simulate
 from afcontrol.trajectories import Sinusoid
-from tests.conftest import raises_exactly
+from conftest import REPO, raises_exactly
 
 DT = 1e-3
 
 
 @pytest.fixture(scope="module")
-def two_link():
-    return afcontrol.load_robot("urdf/two_link.urdf")
-
-
-@pytest.fixture(scope="module")
 def three_link():
-    return afcontrol.load_robot("urdf/three_link.urdf")
+    return afcontrol.load_robot(str(REPO / "urdf" / "three_link.urdf"))
 
 
 def _mass(model, data, q):

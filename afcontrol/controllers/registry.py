@@ -159,7 +159,7 @@ def load_plugin(spec: str) -> tuple:
         return _LOADED[key]
     if is_file_spec(spec):
         path = Path(key)
-        where = f"plugin {spec!r}"
+        where = f"plugin file {spec!r}"
         if path.suffix != ".py":
             raise PluginError(f"{where}: expected a .py file")
         if not path.is_file():
