@@ -271,3 +271,31 @@ def test_batch_refuses_slotine_li_and_plugin_controllers(two_link):
                                              f"AdaptiveFuzzyController, ComputedTorque, RobustController"):
             simulate_batch(two_link, [Plant(two_link), Plant(two_link)], ctrls, traj, timing, progress=False)
 
+
+
+def _registered(name: str) -> bool:
+    from afcontrol.controllers.registry import REGISTRY
+
+    return name in REGISTRY
+
+
+def test_dask_workers_load_the_plugins(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    from afcontrol.sweep.engines import DaskEngine
+
+    load_plugin(str(EXAMPLE))
+    path = tmp_path / "byo.toml"
+    path.write_text(f'scenario = "{PAPER_20.as_posix()}"\n' + SWEEP.format(batch=1).replace(
+        '"robust", "computed_torque", "slotine_li", "adaptive_fuzzy"', '"robust"'))
+    sweep = load_sweep(path)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  host="127.0.0.1") as cluster:
+        engine = DaskEngine(cluster.scheduler_address, plugins=[str(EXAMPLE)])
+        try:  # the worker plugin has imported the file on every worker before any task
+            assert list(engine.client.run(_registered, "pid_gravity").values()) == [True, True]
+        finally:
+            engine.close()
+        report = run_sweep(sweep, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False,
+                           echo=lambda *a: None, plugins=[str(EXAMPLE)])
+    rows = {r["controller"]: r["status"] for r in read_rows(report.table)}
+    assert rows == {"pid_gravity": "ok", "robust": "ok"}

@@ -97,6 +97,8 @@ class DaskEngine:
             raise ConfigError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
         self.workers = len(self.client.scheduler_info().get("workers", {}))
         if plugins:  # every worker, including those that join later, imports the same controller plugins
+            from afcontrol.sweep.dask_plugin import PluginLoader
+
             self.client.register_plugin(PluginLoader(list(plugins)), name="afcontrol-controller-plugins")
         if warm is not None:
             from afcontrol.sweep.worker import warm_up
@@ -121,18 +123,3 @@ class DaskEngine:
             self.client.cancel(self._futures)
         self.client.close()
 
-
-class PluginLoader:
-    """Dask worker plugin: loads controller plugin specs (.py paths or module names) when a worker starts.
-
-    A file path must be readable on the worker (a local cluster reads the same file); each task also
-    carries the specs and loads them if needed (:func:`afcontrol.sweep.worker.load_worker_plugins`).
-    """
-
-    def __init__(self, specs):
-        self.specs = list(specs)
-
-    def setup(self, worker=None):
-        from afcontrol.controllers import load_plugins
-
-        load_plugins(self.specs)
