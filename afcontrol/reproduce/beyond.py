@@ -44,9 +44,9 @@ ERRORS = (0.2, 0.5)
 #: Where the shipped scenario files are.
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "scripts" / "scenarios"
 #: Labels of the 2-link runs, in table order.
-TWO_LINK_RUNS = ("paper AFC", "tuned AFC", "tuned AFC, no adaptation", "robust", "computed torque")
+TWO_LINK_RUNS = ("paper AFC", "tuned AFC", "tuned AFC, no adaptation", "Slotine-Li", "robust", "computed torque")
 #: Labels of the larger-arm runs.
-ARM_RUNS = ("tuned AFC", "computed torque", "robust")
+ARM_RUNS = ("tuned AFC", "computed torque", "robust", "Slotine-Li")
 #: Targets of the issue.
 RMS_TARGET = {0.5: 3e-5, 0.2: 2e-5}
 CHATTER_FACTOR = 1.5
@@ -128,6 +128,15 @@ def preset_setup(scenario, controller: str, base=None):
     return _with_controller(scenario, base, ctrl)
 
 
+def slotine_li_setup(scenario, base=None):
+    """The scenario under ``slotine_li`` with its gains derived from the scenario (its default preset)."""
+    from afcontrol.scenario.build import build_controller
+
+    base = _base_setup(scenario) if base is None else base
+    ctrl = build_controller(scenario, base.robot, base.trajectory, base.timing, "slotine_li", {})
+    return _with_controller(scenario, base, ctrl)
+
+
 def _base_setup(scenario):
     """The scenario built once (robot loaded once) under computed torque."""
     from afcontrol.scenario.build import build
@@ -173,7 +182,7 @@ def _lst(a) -> list:
 
 
 def run_two_link(p: float, echo=print, duration: float = TWO_LINK_DURATION) -> dict:
-    """The five 2-link runs at error p; ``{label: Run}`` in :data:`TWO_LINK_RUNS` order.
+    """The six 2-link runs at error p; ``{label: Run}`` in :data:`TWO_LINK_RUNS` order.
 
     Windows: :data:`LATE` = [T − 5, T] and :data:`EARLY`.
     """
@@ -187,6 +196,7 @@ def run_two_link(p: float, echo=print, duration: float = TWO_LINK_DURATION) -> d
         "paper AFC": lambda: (preset_setup(sc, "adaptive_fuzzy", base), None),
         "tuned AFC": lambda: tuned_setup(sc, base),
         "tuned AFC, no adaptation": lambda: tuned_setup(sc, base, adapt=False),
+        "Slotine-Li": lambda: (slotine_li_setup(sc, base), None),
         "robust": lambda: (preset_setup(sc, "robust", base), None),
         "computed torque": lambda: (preset_setup(sc, "computed_torque", base), None),
     }
@@ -228,7 +238,7 @@ def arm_scenarios(folder: Path = SCENARIO_DIR) -> list[Path]:
 
 
 def run_arm(path, echo=print) -> dict | None:
-    """Tuned AFC, computed torque and robust on one scenario file; ``{label: Run}``, None if n <= 2.
+    """Tuned AFC, computed torque, robust and Slotine-Li on one scenario file; ``{label: Run}``, None if n <= 2.
 
     Numbers: RMS error over the second half [T/2, T], chattering (whole
     run), mean |Δτ| per step over the second half, success.
@@ -245,6 +255,8 @@ def run_arm(path, echo=print) -> dict | None:
     for label in ARM_RUNS:
         if label == "tuned AFC":
             setup, tuning = tuned_setup(sc, base)
+        elif label == "Slotine-Li":
+            setup, tuning = slotine_li_setup(sc, base), None
         else:
             setup, tuning = preset_setup(sc, "computed_torque" if label == "computed torque" else "robust", base), None
         result, _ = _simulate(setup, None)
@@ -419,16 +431,18 @@ def markdown(m: dict, explain: str, wall: float) -> str:
                       f"(max |f| {f(tu['max_abs_f_late'], '.3g')}).", ""]
     if m["arms"]:
         lines += ["#### Larger arms (shipped scenarios, 10 s; RMS e over the second half)", "",
-                  "| scenario | joint | tuned AFC (rad) | computed torque (rad) | robust (rad) | tuned chattering "
-                  "× CT (whole run) | tuned mean abs Δτ × CT (second half) |",
-                  "|:---|:---|---:|---:|---:|---:|---:|"]
+                  "| scenario | joint | tuned AFC (rad) | computed torque (rad) | robust (rad) | Slotine-Li (rad) | "
+                  "tuned chattering × CT (whole run) | tuned mean abs Δτ × CT (second half) | Slotine-Li chattering "
+                  "× CT |",
+                  "|:---|:---|---:|---:|---:|---:|---:|---:|---:|"]
         for name, runs in m["arms"].items():
-            tu, ct, rb = (runs[k].numbers for k in ARM_RUNS)
+            tu, ct, rb, sl = (runs[k].numbers for k in ARM_RUNS)
             joints = runs["tuned AFC"].result.joint_names
             for j, jn in enumerate(joints):
                 lines.append(f"| {name} | {jn} | {tu['rms_second_half'][j]:.2e} | {ct['rms_second_half'][j]:.2e} | "
-                             f"{rb['rms_second_half'][j]:.2e} | {tu['chattering_vs_ct'][j]:.2f} | "
-                             f"{tu['steady_tv_vs_ct'][j]:.2f} |")
+                             f"{rb['rms_second_half'][j]:.2e} | {sl['rms_second_half'][j]:.2e} | "
+                             f"{tu['chattering_vs_ct'][j]:.2f} | {tu['steady_tv_vs_ct'][j]:.2f} | "
+                             f"{sl['chattering_vs_ct'][j]:.2f} |")
         lines.append("")
     lines += ["#### Targets", "", "| target | measured | verdict |", "|:---|:---|:---|"]
     for tg in m["targets"]:
