@@ -34,7 +34,8 @@ def two_link_cases() -> dict:
 
 
 def row(case: str, label: str, sc, name: str, params: dict, window) -> str:
-    p = {**{k: sc.controller.params[k] for k in ("alpha", "beta") if k in sc.controller.params}, **params}
+    shared = {} if name == "slotine_li" else {k: sc.controller.params[k] for k in ("alpha", "beta") if k in sc.controller.params}
+    p = {**shared, **params}  # slotine_li reads alpha, beta from the scenario itself
     setup = build(sc, controller=name, params=p)
     t0 = time.perf_counter()
     res = run_setup(setup, progress=False)
