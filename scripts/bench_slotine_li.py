@@ -34,8 +34,9 @@ def two_link_cases() -> dict:
 
 
 def row(case: str, label: str, sc, name: str, params: dict, window) -> str:
-    shared = {} if name == "slotine_li" else {k: sc.controller.params[k] for k in ("alpha", "beta") if k in sc.controller.params}
-    p = {**shared, **params}  # slotine_li reads alpha, beta from the scenario itself
+    cp = sc.controller.params  # slotine_li reads alpha, beta from the scenario itself
+    shared = {} if name == "slotine_li" else {k: cp[k] for k in ("alpha", "beta") if k in cp}
+    p = {**shared, **params}
     setup = build(sc, controller=name, params=p)
     t0 = time.perf_counter()
     res = run_setup(setup, progress=False)

@@ -121,13 +121,14 @@ def test_bad_plugins_get_one_line_naming_the_file_and_the_fault(tmp_path):
                                      f"(self, robot, dt, gain)"):
         load_plugin(str(f))
     f = _bad(tmp_path, BODY.format(name="mine", extra=", **kw"))
-    with pytest.raises(PluginError, match=r"__init__ must be \(self, robot, dt, \.\.\.\).*got \(self, robot, dt, \*\*kw\)$"):
+    with pytest.raises(PluginError, match=r"__init__ must be \(self, robot, dt, .*got \(self, robot, dt, \*\*kw\)$"):
         load_plugin(str(f))
     f = _bad(tmp_path, "\n\nx = 1\nraise RuntimeError('no robot here')\n")
     with raises_exactly(PluginError, f"plugin file {str(f)!r}: import failed: RuntimeError: no robot here (line 5)"):
         load_plugin(str(f))
     f = _bad(tmp_path, "def broken(:\n")
-    with pytest.raises(PluginError, match=rf"^plugin file {re.escape(repr(str(f)))}: import failed: SyntaxError: .* \(line 2\)$"):
+    with pytest.raises(PluginError, match=rf"^plugin file {re.escape(repr(str(f)))}: import failed: SyntaxError: "
+                                          r".* \(line 2\)$"):
         load_plugin(str(f))
     f = _bad(tmp_path, "x = 1\n")
     with raises_exactly(PluginError, f"plugin file {str(f)!r}: defines no subclass of "
@@ -299,3 +300,14 @@ def test_dask_workers_load_the_plugins(tmp_path):
                            echo=lambda *a: None, plugins=[str(EXAMPLE)])
     rows = {r["controller"]: r["status"] for r in read_rows(report.table)}
     assert rows == {"pid_gravity": "ok", "robust": "ok"}
+
+
+def test_sweep_member_uses_the_controllers_baseline_table_and_sweep_params_on_top(tmp_path):
+    text = PAPER_20.read_text().replace('preset = "paper"', 'preset = "tuned"\nq_sets = "auto"')
+    base = _scenario(tmp_path, text + '\n[controller.baselines.robust]\nrho = 20.0\n', "base.toml")
+    path = tmp_path / "sw.toml"
+    path.write_text(f'scenario = "{base.as_posix()}"\n[grid]\n"controller.name" = ["robust", "adaptive_fuzzy"]\n'
+                    f'"controller.params.alpha" = [50.0]\n')
+    members = {m.scenario["controller"]["name"]: m.scenario["controller"]["params"] for m in load_sweep(path).members}
+    assert members["robust"] == {"rho": 20.0, "alpha": 50.0}
+    assert members["adaptive_fuzzy"] == {"preset": "tuned", "q_sets": "auto", "alpha": 50.0, "beta": 100.0}

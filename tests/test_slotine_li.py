@@ -168,3 +168,37 @@ def test_bad_gains_are_refused_with_one_line(two_link):
         SlotineLi(two_link, DT, lam=-1.0)
     with raises_exactly(GainError, "SlotineLi: viscous must be true or false, got 1"):
         SlotineLi(two_link, DT, viscous=1)
+
+
+PAPER_20 = REPO / "scripts" / "scenarios" / "paper_afc_20.toml"
+
+
+def test_scenario_derives_the_gains_and_the_cli_prints_them(tmp_path, capsys):
+    from afcontrol.cli.main import main
+    from afcontrol.scenario import build, load_scenario
+    from afcontrol.scenario.slotine_li import slotine_li_tuning
+
+    sc = load_scenario(PAPER_20)
+    setup = build(sc, controller="slotine_li")  # a baseline without parameters: the derived gains
+    g = slotine_li_tuning(sc, setup.robot, setup.trajectory, setup.timing)
+    np.testing.assert_array_equal(setup.controller.gamma, g.params["gamma"])
+    np.testing.assert_array_equal(setup.controller.kd, g.params["kd"])
+    assert g.numbers["error_bound_p"] == 0.2 and g.numbers["gamma0"] == g.numbers["gamma_startup"]
+    own = build(sc, controller="slotine_li", params={"gamma": 0.5, "viscous": True})  # explicit values win
+    assert np.all(own.controller.gamma == 0.5) and own.controller.theta.size == 22
+    tight = build(sc, controller="slotine_li", params={"preset": "tuned", "error_bound": 0.6})
+    assert not np.array_equal(tight.controller.kd, setup.controller.kd)  # K_D is bounded by the lightest plant
+    from afcontrol.errors import ConfigError
+
+    with raises_exactly(ConfigError, f"{PAPER_20}: controller.params: design bound 'friction_bound' is not used by "
+                                     f"slotine_li's tuned preset; allowed: error_bound"):
+        build(sc, controller="slotine_li", params={"preset": "tuned", "friction_bound": 1.0})
+    with raises_exactly(ConfigError, f"{PAPER_20}: controller.params: preset 'tuned' exists for adaptive_fuzzy and "
+                                     f"slotine_li only, not 'pd_gravity'"):
+        build(sc, controller="pd_gravity", params={"preset": "tuned"})
+    out = tmp_path / "run"
+    assert main(["run", str(PAPER_20), "--controller", "slotine_li", "--out", str(out), "--no-plots",
+                 "--set", "timing.duration=0.5"]) == 0
+    text = capsys.readouterr().out
+    assert "slotine_li gains (afcontrol.controllers.slotine_li.slotine_li_gains)" in text
+    assert f"  gamma0 = {g.numbers['gamma0']:.4g}" in text and (out / "result.npz").is_file()

@@ -308,7 +308,8 @@ def slotine_li_gains(robot, dt: float, qd=None, vd=None, ad=None, *, q0=None, v0
        same relative rate; γ0 sets the integral action M0⁻¹ Y Γ Yᵀ of the adaptation, along the reference, to
        ω² on the most excited joint, ω = ``adapt_ratio`` · α (at most Λ), the tuned fuzzy preset's rate.
        At the start the errors make q̈_r = q̈_d − Λ ė large (Λ times the initial velocity error, or Λ² e(0)
-       once K_D has brought s to 0), and with it Y; γ0 is lowered so that the adaptation loop's rate there, √(γ0 λ_max(M0⁻¹ Y W Yᵀ)), stays below
+       once K_D has brought s to 0), and with it Y; γ0 is lowered so that the adaptation loop's rate there,
+       √(γ0 λ_max(M0⁻¹ Y W Yᵀ)), stays below
        ``startup_rate``/dt (explicit Euler of θ̂ at the control period diverges within milliseconds beyond
        about 1/dt).
 
@@ -398,12 +399,14 @@ def slotine_li_gains(robot, dt: float, qd=None, vd=None, ad=None, *, q0=None, v0
     numbers = {"alpha": a.tolist(), "beta": b.tolist(), "dt": dt, "error_bound_p": p, "lambda": lam.tolist(),
                "loop_rate_K": K, "kd_diag": np.diag(kd).tolist(), "omega": omega.tolist(),
                "phi": phi.tolist(), "gamma_reference": gamma_ref,
-               "startup_excitation": g_start, "gamma_startup": gamma_start, "gamma0": gamma0, "parameters": int(gamma.size),
+               "startup_excitation": g_start, "gamma_startup": gamma_start, "gamma0": gamma0,
+               "parameters": int(gamma.size),
                "reference_samples": int(qd.shape[0])}
     reasons = {
         "alpha": "the scenario's alpha (default 100), per joint", "beta": "the scenario's beta (default 100)",
         "dt": "control period, s", "error_bound_p": "bound of the relative parameter error",
-        "lambda": f"Lambda: fast root of s^2 + alpha s + beta, at most {o['surface_rate']:g}/dt; s = de + Lambda e, 1/s",
+        "lambda": f"Lambda: fast root of s^2 + alpha s + beta, at most {o['surface_rate']:g}/dt; "
+                  f"s = de + Lambda e, 1/s",
         "loop_rate_K": f"K_D = K Mbar0: {o['loop_rate']:g}/dt, lowered so that dt K_D/((1 - p) M0) <= "
                        f"{o['step_bound']:g} along the reference, 1/s",
         "kd_diag": "diagonal of K_D = K Mbar0 (Mbar0: mean nominal mass matrix along the reference), N m s/rad",

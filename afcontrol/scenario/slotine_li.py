@@ -1,6 +1,7 @@
-"""The scenario's values the Slotine–Li gain derivation needs (:func:`~afcontrol.controllers.slotine_li.slotine_li_gains`).
+"""The scenario's values the Slotine–Li gain derivation needs.
 
-Read here, passed on as plain values: the reference sampled over the run, the
+:func:`~afcontrol.controllers.slotine_li.slotine_li_gains` takes plain values.
+Read here and passed on: the reference sampled over the run, the
 initial state, the error bound p of [plant.error] (or the design bound
 ``error_bound``), the scenario's alpha and beta, and the friction columns the
 user asked for.
