@@ -40,6 +40,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 import pinocchio as pin
 
@@ -51,47 +52,115 @@ from afcontrol.errors import GainError
 LINK_PARAMS = 10
 
 
-def regressor(model, data, q, v, vr, ar) -> np.ndarray:
-    """Y (n, 10·n_links) with Y θ = M(q) q̈_r + C(q, v) v_r + g(q) (Christoffel C).
+@numba.njit(cache=True)
+def reference_into(qc, qdc, v, vd, ad, lam, out):
+    """Rows of out (6, n): e = q − q_d, ė, q̇_r = q̇_d − Λe, q̈_r = q̈_d − Λė, q̇ + q̇_r, q̇ − q̇_r."""
+    n = qc.shape[0]
+    for i in range(n):
+        out[0, i] = qc[i] - qdc[i]
+        out[1, i] = v[i] - vd[i]
+    for i in range(n):
+        le = 0.0
+        lde = 0.0
+        for j in range(n):
+            le += lam[i, j] * out[0, j]
+            lde += lam[i, j] * out[1, j]
+        out[2, i] = vd[i] - le
+        out[3, i] = ad[i] - lde
+        out[4, i] = v[i] + out[2, i]
+        out[5, i] = v[i] - out[2, i]
 
-    Args:
-        model, data: Pinocchio model and its own data.
-        q: Configuration (nq,); v, vr, ar: velocity, reference velocity (rad/s) and
-            reference acceleration (rad/s²), (nv,).
-    """
-    y = pin.computeJointTorqueRegressor(model, data, q, np.zeros_like(v), ar).copy()
-    y += 0.25 * pin.computeJointTorqueRegressor(model, data, q, v + vr, np.zeros_like(v))
-    y -= 0.25 * pin.computeJointTorqueRegressor(model, data, q, v - vr, np.zeros_like(v))
-    return y
 
-
-def friction_columns(v, viscous: bool, coulomb: bool, smoothing: float) -> np.ndarray:
-    """The friction block of Y, (n, n·(viscous + coulomb)): [diag(q̇), diag(tanh(q̇/ε))]."""
-    cols = []
+@numba.njit(cache=True)
+def assemble_into(r0, rp, rm, v, viscous, coulomb, eps, Y):
+    """Y = R(q, 0, q̈_r) + ¼[R(q, q̇ + q̇_r, 0) − R(q, q̇ − q̇_r, 0)], then the friction columns
+    [diag(q̇) if viscous, diag(tanh(q̇/ε)) if coulomb]; Y (n, P) is overwritten."""
+    n, m = r0.shape
+    Y[:, :] = 0.0
+    for i in range(n):
+        for j in range(m):
+            Y[i, j] = r0[i, j] + 0.25 * (rp[i, j] - rm[i, j])
+    col = m
     if viscous:
-        cols.append(np.diag(v))
+        for i in range(n):
+            Y[i, col + i] = v[i]
+        col += n
     if coulomb:
-        cols.append(np.diag(np.tanh(v / smoothing)))
-    return np.hstack(cols) if cols else np.zeros((v.shape[0], 0))
+        for i in range(n):
+            Y[i, col + i] = math.tanh(v[i] / eps)
+
+
+@numba.njit(cache=True)
+def law_into(Y, e, de, lam, kd, gamma, theta, dt, adapt, tau, s):
+    """The law, in place: s = ė + Λe, τ = Y θ̂ − K_D s, then (adapt) θ̂ ← θ̂ − Δt Γ Yᵀ s (explicit Euler)."""
+    n, P = Y.shape
+    for i in range(n):
+        acc = de[i]
+        for j in range(n):
+            acc += lam[i, j] * e[j]
+        s[i] = acc
+    for i in range(n):
+        acc = 0.0
+        for j in range(P):
+            acc += Y[i, j] * theta[j]
+        for j in range(n):
+            acc -= kd[i, j] * s[j]
+        tau[i] = acc
+    if adapt:
+        for j in range(P):
+            acc = 0.0
+            for i in range(n):
+                acc += Y[i, j] * s[i]
+            theta[j] -= dt * gamma[j] * acc
 
 
 def slotine_li_law(Y, e, de, lam, kd, gamma, theta, dt):
-    """One step of the law: plain arrays in, arrays out.
+    """One step of the law (:func:`law_into`): plain arrays in, arrays out.
 
     Args:
         Y: Regressor at (q, q̇, q̇_r, q̈_r), (n, P).
         e, de: Position and velocity errors q − q_d, q̇ − q̇_d, (n,).
         lam, kd: Λ (1/s) and K_D (N·m·s/rad), (n, n).
         gamma: Diagonal of Γ, (P,).
-        theta: θ̂(t_k), (P,).
+        theta: θ̂(t_k), (P,) (not changed).
         dt: Control period (s).
 
     Returns:
         (τ (n,) N·m, s (n,) rad/s, θ̂(t_{k+1}) (P,)) with τ = Y θ̂ − K_D s, θ̂⁺ = θ̂ − Δt Γ Yᵀ s.
     """
-    s = de + lam @ e
-    tau = Y @ theta - kd @ s
-    return tau, s, theta - dt * gamma * (Y.T @ s)
+    n = e.shape[0]
+    tau, s, nxt = np.zeros(n), np.zeros(n), np.array(theta, dtype=float)
+    law_into(np.ascontiguousarray(Y, dtype=float), np.asarray(e, float), np.asarray(de, float),
+             np.ascontiguousarray(lam, dtype=float), np.ascontiguousarray(kd, dtype=float),
+             np.asarray(gamma, float), nxt, float(dt), True, tau, s)
+    return tau, s, nxt
+
+
+def _regressor_parts(model, data, q, v, vr, ar, zero):
+    r0 = pin.computeJointTorqueRegressor(model, data, q, zero, ar).copy()
+    rp = pin.computeJointTorqueRegressor(model, data, q, v + vr, zero).copy()
+    rm = pin.computeJointTorqueRegressor(model, data, q, v - vr, zero)
+    return r0, rp, rm
+
+
+def regressor(model, data, q, v, vr, ar, viscous: bool = False, coulomb: bool = False,
+              smoothing: float = 0.01) -> np.ndarray:
+    """Y (n, 10·n_links [+ friction]): Y θ = M(q) q̈_r + C(q, v) v_r + g(q) [+ B q̇ + F_c tanh(q̇/ε)].
+
+    C is the Christoffel matrix (Ṁ − 2C skew-symmetric).
+
+    Args:
+        model, data: Pinocchio model and its own data.
+        q: Configuration (nq,); v, vr, ar: velocity, reference velocity (rad/s) and
+            reference acceleration (rad/s²), (nv,).
+        viscous, coulomb, smoothing: The optional friction columns (ε = smoothing, rad/s).
+    """
+    v, vr, ar = (np.asarray(x, dtype=float) for x in (v, vr, ar))
+    n = v.shape[0]
+    r0, rp, rm = _regressor_parts(model, data, q, v, vr, ar, np.zeros(n))
+    Y = np.zeros((n, r0.shape[1] + n * (int(viscous) + int(coulomb))))
+    assemble_into(r0, rp, rm, v, viscous, coulomb, float(smoothing), Y)
+    return Y
 
 
 def reference_terms(e, de, lam, v_d, a_d):
@@ -204,6 +273,10 @@ class SlotineLi(Controller):
         self._floor = 1e-6 * np.maximum(traces, 1e-6)
         self.theta = self.theta0.copy()
         self._set_layout({"e": (n,), "de": (n,), "s": (n,), "theta_change": ()})
+        self._ref = np.zeros((6, n))
+        self._zero = np.zeros(n)
+        self._Y = np.zeros((n, P))
+        self._s = self.diag[2 * n:3 * n]
 
     def reset(self) -> None:
         self.theta[:] = self.theta0
@@ -211,28 +284,26 @@ class SlotineLi(Controller):
 
     def regressor(self, q, v, vr, ar) -> np.ndarray:
         """Y (n, P) at (q, q̇, q̇_r, q̈_r), friction columns included."""
-        y = regressor(self.robot.model, self._data, q, v, vr, ar)
-        if self.viscous or self.coulomb:
-            y = np.hstack([y, friction_columns(v, self.viscous, self.coulomb, self.coulomb_smoothing)])
-        return y
+        return regressor(self.robot.model, self._data, q, v, vr, ar, self.viscous, self.coulomb,
+                         self.coulomb_smoothing)
 
     def compute(self, t, q, v, q_d, v_d, a_d):
         qc, qdc = self._coords(q, q_d)
-        n = self.n
-        e = qc - qdc
-        de = v - v_d
-        vr, ar = reference_terms(e, de, self.lam, v_d, a_d)
-        Y = self.regressor(q, v, vr, ar)
-        tau, s, theta_next = slotine_li_law(Y, e, de, self.lam, self.kd, self.gamma, self.theta, self.dt)
-        if self.adapt:
-            self.theta[:] = theta_next
-            if self.projection:
-                project_consistent(self.theta, self.n_links, self._floor)
-        self.tau = tau
+        n, ref, z = self.n, self._ref, self._zero
+        reference_into(qc, qdc, v, v_d, a_d, self.lam, ref)  # e, ė, q̇_r, q̈_r, q̇ ± q̇_r
+        model, data = self.robot.model, self._data
+        r0 = pin.computeJointTorqueRegressor(model, data, q, z, ref[3]).copy()
+        rp = pin.computeJointTorqueRegressor(model, data, q, ref[4], z).copy()
+        rm = pin.computeJointTorqueRegressor(model, data, q, ref[5], z)
+        assemble_into(r0, rp, rm, v, self.viscous, self.coulomb, self.coulomb_smoothing, self._Y)
+        law_into(self._Y, ref[0], ref[1], self.lam, self.kd, self.gamma, self.theta, self.dt, self.adapt,
+                 self.tau, self._s)
+        if self.adapt and self.projection:
+            project_consistent(self.theta, self.n_links, self._floor)
         d = self.diag
-        d[:n], d[n:2 * n], d[2 * n:3 * n] = e, de, s
-        d[3 * n] = float(np.linalg.norm(self.theta - self.theta0))
-        return tau
+        d[:2 * n] = ref[:2].ravel()
+        d[3 * n] = float(np.sqrt(np.sum((self.theta - self.theta0) ** 2)))
+        return self.tau
 
     def params(self) -> dict:
         return {"lam": self.lam.tolist(), "kd": self.kd.tolist(), "gamma": self.gamma.tolist(),
@@ -371,9 +442,7 @@ def slotine_li_gains(robot, dt: float, qd=None, vd=None, ad=None, *, q0=None, v0
     phi = np.zeros(n)
     for x, v, acc, M in zip(qd, vd, ad, Ms):
         qk = robot.configuration(x)
-        Y = regressor(model, data, qk, v, v, acc)
-        if viscous or coulomb:
-            Y = np.hstack([Y, friction_columns(v, viscous, coulomb, coulomb_smoothing)])
+        Y = regressor(model, data, qk, v, v, acc, viscous, coulomb, coulomb_smoothing)
         phi += np.diag(np.linalg.solve(M, (Y * W) @ Y.T))
     phi /= qd.shape[0]
     gamma_ref = float(np.min(omega**2 / np.maximum(phi, 1e-12)))
@@ -386,9 +455,7 @@ def slotine_li_gains(robot, dt: float, qd=None, vd=None, ad=None, *, q0=None, v0
     # the initial state, and the same position error once K_D has brought s to 0 (de = -Lambda e0)
     for v_k in (v0, vd[0] - L @ e0):
         vr0, ar0 = reference_terms(e0, v_k - vd[0], L, vd[0], ad[0])
-        Y0 = regressor(model, data, c0, v_k, vr0, ar0)
-        if viscous or coulomb:
-            Y0 = np.hstack([Y0, friction_columns(v_k, viscous, coulomb, coulomb_smoothing)])
+        Y0 = regressor(model, data, c0, v_k, vr0, ar0, viscous, coulomb, coulomb_smoothing)
         g_start = max(g_start, float(np.linalg.eigvals(np.linalg.solve(M0, (Y0 * W) @ Y0.T)).real.max()))
     gamma_start = (o["startup_rate"] / dt) ** 2 / max(g_start, 1e-12)
     gamma0 = min(gamma_ref, gamma_start)
