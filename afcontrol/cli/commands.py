@@ -197,7 +197,7 @@ def cmd_run(args) -> int:
         elif _is_tuned(sc, setup, "slotine_li"):
             from afcontrol.scenario.slotine_li import slotine_li_tuning
 
-            params = dict(controller_params_of(sc, setup.controller.name))
+            params = dict(_params_of(sc, setup.controller.name))
             print(slotine_li_tuning(sc, setup.robot, setup.trajectory, setup.timing, params).explain())
         result = run_setup(setup, callback=callback, callback_every=every)
         with OutputDir(out_dir) as out:
@@ -228,7 +228,7 @@ def cmd_run(args) -> int:
     return 0 if result.success else 1
 
 
-def controller_params_of(sc, name: str) -> dict:
+def _params_of(sc, name: str) -> dict:
     from afcontrol.scenario.build import controller_params
 
     return controller_params(sc, name)
@@ -236,7 +236,7 @@ def controller_params_of(sc, name: str) -> dict:
 
 def _is_tuned(sc, setup, name: str = "adaptive_fuzzy") -> bool:
     default = getattr(type(setup.controller), "default_preset", None)
-    return setup.controller.name == name and controller_params_of(sc, name).get("preset", default) == "tuned"
+    return setup.controller.name == name and _params_of(sc, name).get("preset", default) == "tuned"
 
 
 def _wait_for_ctrl_c(server) -> None:
