@@ -136,10 +136,11 @@ def slotine_li_law(Y, e, de, lam, kd, gamma, theta, dt):
     return tau, s, nxt
 
 
-def _regressor_parts(model, data, q, v, vr, ar, zero):
+def regressor_parts(model, data, q, vp, vm, ar, zero):
+    """R(q, 0, q̈_r), R(q, q̇ + q̇_r, 0), R(q, q̇ − q̇_r, 0) for :func:`assemble_into` (vp = q̇ + q̇_r, vm = q̇ − q̇_r)."""
     r0 = pin.computeJointTorqueRegressor(model, data, q, zero, ar).copy()
-    rp = pin.computeJointTorqueRegressor(model, data, q, v + vr, zero).copy()
-    rm = pin.computeJointTorqueRegressor(model, data, q, v - vr, zero)
+    rp = pin.computeJointTorqueRegressor(model, data, q, vp, zero).copy()
+    rm = pin.computeJointTorqueRegressor(model, data, q, vm, zero)
     return r0, rp, rm
 
 
@@ -157,7 +158,7 @@ def regressor(model, data, q, v, vr, ar, viscous: bool = False, coulomb: bool = 
     """
     v, vr, ar = (np.asarray(x, dtype=float) for x in (v, vr, ar))
     n = v.shape[0]
-    r0, rp, rm = _regressor_parts(model, data, q, v, vr, ar, np.zeros(n))
+    r0, rp, rm = regressor_parts(model, data, q, v + vr, v - vr, ar, np.zeros(n))
     Y = np.zeros((n, r0.shape[1] + n * (int(viscous) + int(coulomb))))
     assemble_into(r0, rp, rm, v, viscous, coulomb, float(smoothing), Y)
     return Y
@@ -291,10 +292,7 @@ class SlotineLi(Controller):
         qc, qdc = self._coords(q, q_d)
         n, ref, z = self.n, self._ref, self._zero
         reference_into(qc, qdc, v, v_d, a_d, self.lam, ref)  # e, ė, q̇_r, q̈_r, q̇ ± q̇_r
-        model, data = self.robot.model, self._data
-        r0 = pin.computeJointTorqueRegressor(model, data, q, z, ref[3]).copy()
-        rp = pin.computeJointTorqueRegressor(model, data, q, ref[4], z).copy()
-        rm = pin.computeJointTorqueRegressor(model, data, q, ref[5], z)
+        r0, rp, rm = regressor_parts(self.robot.model, self._data, q, ref[4], ref[5], ref[3], z)
         assemble_into(r0, rp, rm, v, self.viscous, self.coulomb, self.coulomb_smoothing, self._Y)
         law_into(self._Y, ref[0], ref[1], self.lam, self.kd, self.gamma, self.theta, self.dt, self.adapt,
                  self.tau, self._s)
