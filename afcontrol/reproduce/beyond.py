@@ -325,7 +325,7 @@ def targets(two_link: dict, arms: dict) -> list[dict]:
             all(a < b for a, b in zip(tu["rms_late"], off["rms_late"])),
             f"{fmt(tu['rms_late'])} with vs {fmt(off['rms_late'])} rad without")
     for name, runs in arms.items():
-        tu, ct, rb = (runs[k].numbers for k in ARM_RUNS)
+        tu, ct, rb = (runs[k].numbers for k in ("tuned AFC", "computed torque", "robust"))
         better = all(a < min(b, c) for a, b, c in zip(tu["rms_second_half"], ct["rms_second_half"],
                                                        rb["rms_second_half"]))
         ratio = max(a / min(b, c) for a, b, c in zip(tu["rms_second_half"], ct["rms_second_half"],
