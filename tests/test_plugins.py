@@ -311,3 +311,15 @@ def test_sweep_member_uses_the_controllers_baseline_table_and_sweep_params_on_to
     members = {m.scenario["controller"]["name"]: m.scenario["controller"]["params"] for m in load_sweep(path).members}
     assert members["robust"] == {"rho": 20.0, "alpha": 50.0}
     assert members["adaptive_fuzzy"] == {"preset": "tuned", "q_sets": "auto", "alpha": 50.0, "beta": 100.0}
+
+
+def test_cli_sweep_loads_the_plugin_in_its_workers(tmp_path, capsys):
+    path = tmp_path / "one.toml"
+    path.write_text(f'scenario = "{PAPER_20.as_posix()}"\n' + SWEEP.format(batch=1).replace(
+        '"pid_gravity", "robust", "computed_torque", "slotine_li", "adaptive_fuzzy"', '"pid_gravity"'))
+    assert main(["sweep", str(path), "--workers", "1", "--out", str(tmp_path / "no")]) == 2  # no --plugin: refused
+    assert "unknown controller 'pid_gravity'" in capsys.readouterr().err and not (tmp_path / "no").exists()
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--plugin", str(EXAMPLE), "--workers", "1", "--out", str(out)]) == 0
+    (row,) = read_rows(out / "results.csv")
+    assert row["controller"] == "pid_gravity" and row["status"] == "ok"
