@@ -206,11 +206,15 @@ def _report(write, *args):
         return None
 
 
-def _is_tuned(sc, setup) -> bool:
+def _params_of(sc, name: str) -> dict:
     from afcontrol.scenario.build import controller_params
 
-    return setup.controller.name == "adaptive_fuzzy" and \
-        controller_params(sc, setup.controller.name).get("preset") == "tuned"
+    return controller_params(sc, name)
+
+
+def _is_tuned(sc, setup, name: str = "adaptive_fuzzy") -> bool:
+    default = getattr(type(setup.controller), "default_preset", None)
+    return setup.controller.name == name and _params_of(sc, name).get("preset", default) == "tuned"
 
 
 def _wait_for_ctrl_c(server) -> None:
@@ -224,7 +228,7 @@ def _wait_for_ctrl_c(server) -> None:
 
 
 def cmd_compare(args) -> int:
-    from afcontrol.controllers import REGISTRY
+    from afcontrol.controllers import controller_class
     from afcontrol.metrics import compute_metrics, failure_line, metrics_table
     from afcontrol.scenario import build, run_setup
 
@@ -235,8 +239,7 @@ def cmd_compare(args) -> int:
     _check_report(args)
     args.controllers = args.controllers or list(COMPARE_CONTROLLERS)
     for name in args.controllers:
-        if name not in REGISTRY:
-            raise ConfigError(f"unknown controller {name!r}; choose from {', '.join(sorted(REGISTRY))}")
+        controller_class(name)
     setups = {name: build(sc, controller=name) for name in args.controllers}
     results, metrics = {}, {}
     for name, setup in setups.items():

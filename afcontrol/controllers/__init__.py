@@ -1,6 +1,8 @@
 """Controllers behind one interface, and the registry that names them.
 
-``make_controller(name, robot, dt, **params)`` builds one by its registry name.
+``make_controller(name, robot, dt, **params)`` builds one by its registry name;
+``register(cls)``, ``load_plugin(spec)`` and the ``afcontrol.controllers``
+entry-point group add the user's own (:mod:`afcontrol.controllers.registry`).
 """
 
 from __future__ import annotations
@@ -11,29 +13,21 @@ from afcontrol.controllers.adaptive_fuzzy import AdaptiveFuzzyController
 from afcontrol.controllers.base import Controller
 from afcontrol.controllers.computed_torque import ComputedTorque
 from afcontrol.controllers.pd import PDGravity
+from afcontrol.controllers.registry import (REGISTRY, controller_class, load_entry_points, load_plugin, load_plugins,
+                                            register, register_builtin)
 from afcontrol.controllers.robust import RobustController
+from afcontrol.controllers.slotine_li import SlotineLi
 from afcontrol.controllers.tuning import DESIGN_KEYS
-from afcontrol.errors import ConfigError
+
+register_builtin(AdaptiveFuzzyController, RobustController, ComputedTorque, PDGravity, SlotineLi)
 
 #: Keys of a scenario's [controller.params] that are not constructor keywords: the preset and its design bounds.
 SCENARIO_KEYS = ("preset",) + DESIGN_KEYS
-
-#: Registry name -> controller class.
-REGISTRY: dict[str, type[Controller]] = {c.name: c for c in (
-    AdaptiveFuzzyController, RobustController, ComputedTorque, PDGravity)}
 
 
 def parameter_names(cls: type[Controller]) -> list[str]:
     """The constructor keywords of a controller class (robot and dt excepted), in order."""
     return [p for p in inspect.signature(cls.__init__).parameters if p not in ("self", "robot", "dt")]
-
-
-def controller_class(name: str) -> type[Controller]:
-    """The registered class of ``name``; an unknown name raises with the registered ones."""
-    cls = REGISTRY.get(name)
-    if cls is None:
-        raise ConfigError(f"unknown controller {name!r}; choose from {', '.join(sorted(REGISTRY))}")
-    return cls
 
 
 def unknown_parameters(name: str, params, scenario: bool = False) -> tuple[list[str], list[str]]:
@@ -54,8 +48,9 @@ def make_controller(name: str, robot, dt: float, **params) -> Controller:
     unknown, allowed = unknown_parameters(name, params)
     if unknown:
         raise TypeError(f"{name}: unknown parameter(s) {', '.join(unknown)}; allowed: {', '.join(allowed)}")
-    return REGISTRY[name](robot, dt, **params)
+    return controller_class(name)(robot, dt, **params)
 
 
-__all__ = ["REGISTRY", "SCENARIO_KEYS", "controller_class", "parameter_names", "unknown_parameters", "AdaptiveFuzzyController", "ComputedTorque", "Controller", "PDGravity", "RobustController",
-           "make_controller"]
+__all__ = ["REGISTRY", "SCENARIO_KEYS", "AdaptiveFuzzyController", "ComputedTorque", "Controller", "PDGravity",
+           "RobustController", "SlotineLi", "controller_class", "load_entry_points", "load_plugin", "load_plugins",
+           "make_controller", "parameter_names", "register", "unknown_parameters"]

@@ -36,7 +36,7 @@ def preset_settings(preset: str, controller: str, robot, trajectory, timing, **t
         return params, None
     if preset == "tuned":
         if controller != "adaptive_fuzzy":
-            raise ConfigError(f"preset 'tuned' exists for adaptive_fuzzy only, not {controller!r}")
+            raise ConfigError(f"preset 'tuned' exists for adaptive_fuzzy and slotine_li only, not {controller!r}")
         from afcontrol.controllers.tuning import tuned_params
 
         tuned = tuned_params(robot, trajectory, timing, **tuning)

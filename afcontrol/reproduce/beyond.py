@@ -44,9 +44,9 @@ ERRORS = (0.2, 0.5)
 #: Where the shipped scenario files are.
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "scripts" / "scenarios"
 #: Labels of the 2-link runs, in table order.
-TWO_LINK_RUNS = ("paper AFC", "tuned AFC", "tuned AFC, no adaptation", "robust", "computed torque")
+TWO_LINK_RUNS = ("paper AFC", "tuned AFC", "tuned AFC, no adaptation", "Slotine-Li", "robust", "computed torque")
 #: Labels of the larger-arm runs.
-ARM_RUNS = ("tuned AFC", "computed torque", "robust")
+ARM_RUNS = ("tuned AFC", "computed torque", "robust", "Slotine-Li")
 #: Targets of the issue.
 RMS_TARGET = {0.5: 3e-5, 0.2: 2e-5}
 CHATTER_FACTOR = 1.5
@@ -128,6 +128,15 @@ def preset_setup(scenario, controller: str, base=None):
     return _with_controller(scenario, base, ctrl)
 
 
+def slotine_li_setup(scenario, base=None):
+    """The scenario under ``slotine_li`` with its gains derived from the scenario (its default preset)."""
+    from afcontrol.scenario.build import build_controller
+
+    base = _base_setup(scenario) if base is None else base
+    ctrl = build_controller(scenario, base.robot, base.trajectory, base.timing, "slotine_li", {})
+    return _with_controller(scenario, base, ctrl)
+
+
 def _base_setup(scenario):
     """The scenario built once (robot loaded once) under computed torque."""
     from afcontrol.scenario.build import build
@@ -173,7 +182,7 @@ def _lst(a) -> list:
 
 
 def run_two_link(p: float, echo=print, duration: float = TWO_LINK_DURATION) -> dict:
-    """The five 2-link runs at error p; ``{label: Run}`` in :data:`TWO_LINK_RUNS` order.
+    """The six 2-link runs at error p; ``{label: Run}`` in :data:`TWO_LINK_RUNS` order.
 
     Windows: :data:`LATE` = [T − 5, T] and :data:`EARLY`.
     """
@@ -187,6 +196,7 @@ def run_two_link(p: float, echo=print, duration: float = TWO_LINK_DURATION) -> d
         "paper AFC": lambda: (preset_setup(sc, "adaptive_fuzzy", base), None),
         "tuned AFC": lambda: tuned_setup(sc, base),
         "tuned AFC, no adaptation": lambda: tuned_setup(sc, base, adapt=False),
+        "Slotine-Li": lambda: (slotine_li_setup(sc, base), None),
         "robust": lambda: (preset_setup(sc, "robust", base), None),
         "computed torque": lambda: (preset_setup(sc, "computed_torque", base), None),
     }
@@ -244,7 +254,7 @@ def arm_scenarios(folder: Path = SCENARIO_DIR) -> list[Path]:
 
 
 def run_arm(path, echo=print) -> dict | None:
-    """Tuned AFC, computed torque and robust on one scenario file; ``{label: Run}``, None if n <= 2.
+    """Tuned AFC, computed torque, robust and Slotine-Li on one scenario file; ``{label: Run}``, None if n <= 2.
 
     Numbers: RMS error over the second half [T/2, T], chattering (whole
     run), mean |Δτ| per step over the second half, success.
@@ -261,6 +271,8 @@ def run_arm(path, echo=print) -> dict | None:
     for label in ARM_RUNS:
         if label == "tuned AFC":
             setup, tuning = tuned_setup(sc, base)
+        elif label == "Slotine-Li":
+            setup, tuning = slotine_li_setup(sc, base), None
         else:
             setup, tuning = preset_setup(sc, "computed_torque" if label == "computed torque" else "robust", base), None
         result, _ = _simulate(setup, None)
@@ -335,7 +347,7 @@ def targets(two_link: dict, arms: dict) -> list[dict]:
             all(a < b for a, b in zip(tu["rms_late"], off["rms_late"])),
             f"{fmt(tu['rms_late'])} with vs {fmt(off['rms_late'])} rad without")
     for name, runs in arms.items():
-        tu, ct, rb = (runs[k].numbers for k in ARM_RUNS)
+        tu, ct, rb = (runs[k].numbers for k in ("tuned AFC", "computed torque", "robust"))
         better = all(a < min(b, c) for a, b, c in zip(tu["rms_second_half"], ct["rms_second_half"],
                                                        rb["rms_second_half"]))
         ratio = _max(a / min(b, c) for a, b, c in zip(tu["rms_second_half"], ct["rms_second_half"],
@@ -460,20 +472,22 @@ def markdown(m: dict, explain: str, wall: float) -> str:
                       f"(max |f| {f(tu['max_abs_f_late'], '.3g')}).", ""]
     if m["arms"]:
         lines += ["#### Larger arms (shipped scenarios, 10 s; RMS e over the second half)", "",
-                  "| scenario | joint | tuned AFC (rad) | computed torque (rad) | robust (rad) | tuned chattering "
-                  "× CT (whole run) | tuned mean abs Δτ × CT (second half) | status (tuned, CT, robust) |",
-                  "|:---|:---|---:|---:|---:|---:|---:|:---|"]
+                  "| scenario | joint | tuned AFC (rad) | computed torque (rad) | robust (rad) | Slotine-Li (rad) | "
+                  "tuned chattering × CT (whole run) | tuned mean abs Δτ × CT (second half) | Slotine-Li chattering "
+                  "× CT | status (tuned, CT, robust, Slotine-Li) |",
+                  "|:---|:---|---:|---:|---:|---:|---:|---:|---:|:---|"]
         for name, runs in m["arms"].items():
-            tu, ct, rb = (runs[k].numbers for k in ARM_RUNS)
+            tu, ct, rb, sl = (runs[k].numbers for k in ARM_RUNS)
             joints = runs["tuned AFC"].result.joint_names
             for j, jn in enumerate(joints):
-                labels = [x["status"] for x in (tu, ct, rb)]
+                labels = [x["status"] for x in (tu, ct, rb, sl)]
                 status = "completed" if set(labels) == {"completed"} else \
-                    "; ".join(f"{k}: {v}" for k, v in zip(("tuned", "CT", "robust"), labels))
+                    "; ".join(f"{k}: {v}" for k, v in zip(("tuned", "CT", "robust", "Slotine-Li"), labels))
                 lines.append(f"| {name} | {jn} | {g(tu['rms_second_half'][j], '.2e')} | "
                              f"{g(ct['rms_second_half'][j], '.2e')} | {g(rb['rms_second_half'][j], '.2e')} | "
+                             f"{g(sl['rms_second_half'][j], '.2e')} | "
                              f"{g(tu['chattering_vs_ct'][j], '.2f')} | {g(tu['steady_tv_vs_ct'][j], '.2f')} | "
-                             f"{status} |")
+                             f"{g(sl['chattering_vs_ct'][j], '.2f')} | {status} |")
         lines.append("")
     lines += ["#### Targets", "", "| target | measured | verdict |", "|:---|:---|:---|"]
     for tg in m["targets"]:

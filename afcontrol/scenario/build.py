@@ -7,8 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from afcontrol.controllers import REGISTRY, Controller, unknown_parameters
+from afcontrol.controllers import Controller, controller_class, unknown_parameters
 from afcontrol.controllers.presets import PAPER, preset_settings
+from afcontrol.controllers.registry import names as controller_names
 from afcontrol.controllers.tuning import DESIGN_KEYS, Tuning
 from afcontrol.errors import AfcontrolError, ConfigError
 from afcontrol.fuzzy import GaussianSets
@@ -102,21 +103,23 @@ def _sets_param(spec, key: str, rng_minmax, n: int, o: str):
 SHARED_GAINS = ("alpha", "beta")
 
 
-def controller_params(sc: Scenario, name: str) -> dict:
+def controller_params(sc: Scenario, name: str, own: str | None = None) -> dict:
     """Parameters of controller ``name`` in scenario ``sc``.
 
-    The scenario's own controller gets [controller.params]; another one gets
-    [controller.baselines.<name>] if present, else the paper preset (where one
-    exists) with the scenario's alpha and beta.
+    The scenario's own controller (``own``, default [controller].name) gets
+    [controller.params]; another one gets [controller.baselines.<name>] if
+    present, else the paper preset (where one exists) with the scenario's
+    alpha and beta, else its class's defaults (and its ``default_preset``).
     """
     c = sc.controller
+    own = c.name if own is None else own
     for key, value in c.baselines.items():
-        if key not in REGISTRY:
+        if key not in controller_names():
             raise ConfigError(f"{sc.origin}: controller.baselines.{key}: unknown controller; "
-                              f"choose from {', '.join(sorted(REGISTRY))}")
+                              f"choose from {', '.join(controller_names())}")
         if not isinstance(value, dict):
             raise ConfigError(f"{sc.origin}: controller.baselines.{key} must be a table of parameters")
-    if name == c.name:
+    if name == own:
         return dict(c.params)
     if name in c.baselines:
         return dict(c.baselines[name])
@@ -141,13 +144,15 @@ def controller_and_tuning(sc: Scenario, robot: RobotModel, trajectory: Trajector
     if params is None:
         params = controller_params(sc, name)
     params = dict(params)
-    if name not in REGISTRY:
-        raise ConfigError(f"{o}: unknown controller {name!r}; choose from {', '.join(sorted(REGISTRY))}")
+    try:
+        cls = controller_class(name)
+    except ConfigError as exc:
+        raise ConfigError(f"{o}: {exc}") from None
     unknown, allowed = unknown_parameters(name, params, scenario=True)
     if unknown:
         raise ConfigError(f"{o}: controller.params: unknown parameter {unknown[0]!r} for {name}; "
                           f"allowed: {', '.join(allowed)}")
-    preset = params.pop("preset", None)
+    preset = params.pop("preset", getattr(cls, "default_preset", None))
     design = {k: params.pop(k) for k in DESIGN_KEYS if k in params}
     if design and preset is None:
         raise ConfigError(f"{o}: controller.params.{sorted(design)[0]} is a design bound of preset = 'tuned'")
@@ -157,8 +162,14 @@ def controller_and_tuning(sc: Scenario, robot: RobotModel, trajectory: Trajector
             if design and preset != "tuned":
                 raise ConfigError(f"{', '.join(sorted(design))}: design bounds belong to preset 'tuned', "
                                   f"not {preset!r}")
-            inputs = tuning_inputs(sc, robot, design, params) if preset == "tuned" else {}
-            derived, tuning = preset_settings(preset, name, robot, trajectory, timing, **inputs)
+            if name == "slotine_li" and preset == "tuned":
+                from afcontrol.scenario.slotine_li import slotine_li_tuning
+
+                tuning = slotine_li_tuning(sc, robot, trajectory, timing, params, design=design)
+                derived = tuning.params
+            else:
+                inputs = tuning_inputs(sc, robot, design, params) if preset == "tuned" else {}
+                derived, tuning = preset_settings(preset, name, robot, trajectory, timing, **inputs)
         except ConfigError as exc:
             raise ConfigError(f"{o}: controller.params: {exc}") from None
         params = {**derived, **params}

@@ -19,6 +19,6 @@ def run_sweep_command(args) -> int:
 
         check_report_available()
     report = run_sweep(sweep, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                       page=not getattr(args, "no_report", True))
+                       page=not getattr(args, "no_report", True), plugins=getattr(args, "plugin", ()))
     print(f"wrote {report.out}/ ({', '.join(p.name for p in report.files)})")
     return 0

@@ -119,7 +119,7 @@ class DaskEngine:
         timeout: Seconds to wait for the connection.
     """
 
-    def __init__(self, address: str, warm: dict | None = None, timeout: float = 20.0):
+    def __init__(self, address: str, warm: dict | None = None, timeout: float = 20.0, plugins=()):
         try:
             from distributed import Client
         except ImportError:
@@ -130,6 +130,10 @@ class DaskEngine:
         except (OSError, TimeoutError, ValueError) as exc:
             raise ConfigError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
         self.workers = len(self.client.scheduler_info().get("workers", {}))
+        if plugins:  # every worker, including those that join later, imports the same controller plugins
+            from afcontrol.sweep.dask_plugin import PluginLoader
+
+            self.client.register_plugin(PluginLoader(list(plugins)), name="afcontrol-controller-plugins")
         if warm is not None:
             from afcontrol.sweep.worker import warm_up
 
@@ -152,3 +156,4 @@ class DaskEngine:
         if cancel and self._futures:
             self.client.cancel(self._futures)
         self.client.close()
+

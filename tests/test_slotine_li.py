@@ -1,0 +1,230 @@
+"""Slotine–Li adaptive control: the regressor, the closed loop on an exact model, parameter convergence, V."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import afcontrol
+from afcontrol.controllers import SlotineLi, make_controller
+from afcontrol.controllers.slotine_li import (from_pseudo_inertia, nominal_parameters, project_consistent,
+                                              pseudo_inertia, regressor, slotine_li_gains, slotine_li_law)
+from afcontrol.errors import GainError
+from afcontrol.plant import Plant, ScaleError
+from afcontrol.simulation import Timing, simulate
+from afcontrol.trajectories import Sinusoid
+from conftest import REPO, raises_exactly
+
+DT = 1e-3
+
+
+@pytest.fixture(scope="module")
+def three_link():
+    return afcontrol.load_robot(str(REPO / "urdf" / "three_link.urdf"))
+
+
+def _mass(model, data, q):
+    M = pin.crba(model, data, q)
+    return np.triu(M) + np.triu(M, 1).T
+
+
+def test_regressor_is_m_qddr_plus_christoffel_c_qdr_plus_g(three_link):
+    """Y θ = M q̈_r + C q̇_r + g, and its C is the Christoffel one: Ṁ − 2C skew-symmetric."""
+    m, d = three_link.model, three_link.model.createData()
+    theta = nominal_parameters(m)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q, v, vr, ar = (rng.uniform(-2, 2, 3) for _ in range(4))
+        g = pin.computeGeneralizedGravity(m, d, q)
+        Cvr = regressor(m, d, q, v, vr, np.zeros(3)) @ theta - g
+        # C(q, v) column by column from the polarized form
+        C = np.column_stack([regressor(m, d, q, v, np.eye(3)[j], np.zeros(3)) @ theta - g for j in range(3)])
+        np.testing.assert_allclose(C @ vr, Cvr, atol=1e-10)
+        np.testing.assert_allclose(regressor(m, d, q, v, vr, ar) @ theta, _mass(m, d, q) @ ar + Cvr + g,
+                                   atol=1e-10)
+        np.testing.assert_allclose(C @ v, pin.rnea(m, d, q, v, np.zeros(3)) - g, atol=1e-10)
+        h = 1e-6
+        Mdot = (_mass(m, d, q + h * v) - _mass(m, d, q - h * v)) / (2 * h)
+        N = Mdot - 2 * C
+        np.testing.assert_allclose(N, -N.T, atol=1e-6)
+
+
+def test_law_is_y_theta_minus_kd_s_and_euler_adaptation():
+    rng = np.random.default_rng(0)
+    Y, theta = rng.normal(size=(2, 5)), rng.normal(size=5)
+    e, de = rng.normal(size=2), rng.normal(size=2)
+    lam, kd, gamma = np.diag([3.0, 4.0]), np.array([[5.0, 1.0], [1.0, 6.0]]), rng.uniform(0.5, 2, 5)
+    tau, s, theta1 = slotine_li_law(Y, e, de, lam, kd, gamma, theta, 0.01)
+    np.testing.assert_allclose(s, de + lam @ e, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(tau, Y @ theta - kd @ s, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(theta1, theta - 0.01 * gamma * (Y.T @ s), rtol=0, atol=1e-15)
+
+
+def test_exact_model_error_follows_de_plus_lambda_e_zero(two_link):
+    """θ̂ = θ on the exact plant and s(0) = 0: e(t) = e(0) exp(−λ t) (up to the zero-order hold)."""
+    lam = np.array([4.0, 6.0])
+    traj = Sinusoid([0.5, 0.4], [0.3, 0.2], [0.0, 1.0], [0.1, -0.2])
+    ref = traj.evaluate(0.0)
+    e0 = np.array([0.05, -0.03])
+    ctrl = make_controller("slotine_li", two_link, DT, lam=lam, kd=50.0, gamma=0.0)
+    res = simulate(two_link, Plant(two_link), ctrl, traj, Timing(duration=1.0, dt_sim=DT / 4, dt_control=DT),
+                   q0=ref.qd + e0, v0=ref.vd - lam * e0, progress=False)
+    assert res.success
+    e = res.q - res.q_d
+    expected = e0 * np.exp(-np.outer(res.t, lam))
+    assert np.abs(e - expected).max() < 2e-3 * np.abs(e0).max()
+    assert np.all(np.abs(e[-1]) < 0.02 * np.abs(e0))  # it did decay: exp(-4) = 0.018, exp(-6) = 0.0025
+
+
+def _pe_trajectory():
+    return Sinusoid([0.8, 0.9], [0.17, 0.29], [0.0, 0.0], [0.2, -0.3])
+
+
+def test_parameters_converge_to_one_plus_p_theta_on_identifiable_combinations(two_link):
+    """(1 + p) plant, persistently exciting reference: Y θ̂ → (1 + p) Y θ along the reference."""
+    p = 0.4
+    traj = _pe_trajectory()
+    ref = traj.sample(np.linspace(0.0, 30.0, 601))
+    v0 = traj.evaluate(0.0).vd  # start on the reference: no start-up transient
+    g = slotine_li_gains(two_link, DT, ref.qd, ref.vd, ref.ad, error_bound=p, v0=v0)
+    ctrl = SlotineLi(two_link, DT, **g.params)
+    res = simulate(two_link, Plant(two_link, error=ScaleError(p)), ctrl, traj, Timing(duration=30.0, dt_sim=DT),
+                   v0=v0, progress=False)
+    assert res.success
+    m, d = two_link.model, two_link.model.createData()
+    theta = nominal_parameters(m)
+    Ys = np.vstack([regressor(m, d, q, v, v, a) for q, v, a in zip(ref.qd, ref.vd, ref.ad)])
+    rel = lambda th: np.linalg.norm(Ys @ (th - (1 + p) * theta)) / np.linalg.norm(Ys @ ((1 + p) * theta))
+    assert rel(ctrl.theta0) == pytest.approx(p / (1 + p), rel=1e-9)  # start: the nominal model, 29 % off
+    assert rel(ctrl.theta) < 0.02
+
+
+def test_lyapunov_function_does_not_increase(two_link):
+    """V = ½ sᵀ M s + ½ θ̃ᵀ Γ⁻¹ θ̃ with the plant's M and θ = (1 + p) θ0, no disturbance."""
+    p = 0.3
+    traj = _pe_trajectory()
+    ref = traj.sample(np.linspace(0, 5, 201))
+    q0, v0 = ref.qd[0] + 0.02, ref.vd[0]
+    g = slotine_li_gains(two_link, DT, ref.qd, ref.vd, ref.ad, error_bound=p, q0=q0, v0=v0)
+    ctrl = SlotineLi(two_link, DT, **g.params)
+    plant = Plant(two_link, error=ScaleError(p))
+    thetas = []
+    res = simulate(two_link, plant, ctrl, traj, Timing(duration=5.0, dt_sim=DT), q0=q0, v0=v0,
+                   progress=False, callback=lambda t, q, qd: thetas.append(ctrl.theta.copy()), callback_every=1)
+    assert res.success
+    s = res.diagnostics["s"]
+    true = (1 + p) * ctrl.theta0
+    # row k logs s(t_k); thetas[k] is θ̂(t_{k+1}), so θ̂(t_k) is thetas[k-1] (θ̂(t_0) = θ0)
+    th = np.vstack([ctrl.theta0] + thetas[:-1])
+    V = np.array([0.5 * s[k] @ plant.mass_matrix(res.q[k]) @ s[k] + 0.5 * np.sum((th[k] - true) ** 2 / ctrl.gamma)
+                  for k in range(len(res.t))])
+    inc = np.diff(V) / V[:-1]
+    # the start-up transient (V halves per step there) has a few up-steps of the sampled loop; none afterwards
+    assert inc[:10].max() < 0.05
+    assert inc[10:].max() < 1e-9
+    assert V[-1] < 0.05 * V[0]
+
+
+def test_projection_keeps_parameters_physically_consistent():
+    rng = np.random.default_rng(1)
+    pi = np.array([[2.0, 0.1, 0.0, 0.2, 0.3, 0.0, 0.3, 0.0, 0.0, 0.1]])
+    J = pseudo_inertia(pi)
+    np.testing.assert_allclose(from_pseudo_inertia(J), pi, atol=1e-15)
+    theta = np.concatenate([[-1.0, 0.5, 0.2, 0.0, 0.01, 0.0, 5.0, 0.0, 0.0, 0.01], [-0.3, 0.2]])
+    assert project_consistent(theta, 1, np.array([1e-6]))
+    assert theta[0] > 0 and theta[10] == 0.0 and theta[11] == 0.2
+    w = np.linalg.eigvalsh(pseudo_inertia(theta[None, :10]))
+    assert w.min() >= 1e-6 * (1 - 1e-9)
+    inertia = from_pseudo_inertia(pseudo_inertia(theta[None, :10]))[0]
+    ev = np.linalg.eigvalsh(pin.Inertia.FromDynamicParameters(inertia).inertia)  # inertia about the COM
+    assert ev.min() > 0 and ev[0] + ev[1] >= ev[2] - 1e-12
+    good = rng.normal(size=10)
+    good = from_pseudo_inertia(np.eye(4)[None] * 2.0)[0]
+    before = good.copy()
+    assert not project_consistent(good, 1, np.array([1e-6]))
+    np.testing.assert_array_equal(good, before)
+
+
+def test_gains_are_derived_and_explained(two_link):
+    traj = _pe_trajectory()
+    ref = traj.sample(np.linspace(0, 10, 101))
+    g = slotine_li_gains(two_link, DT, ref.qd, ref.vd, ref.ad, error_bound=0.2, viscous=True, coulomb=True)
+    n = g.numbers
+    assert n["lambda"] == pytest.approx([98.98979485566356] * 2)
+    assert n["loop_rate_K"] <= 0.4 / DT and n["parameters"] == 24
+    assert n["gamma0"] == pytest.approx(min(n["gamma_reference"], n["gamma_startup"]))
+    assert np.all(g.params["gamma"] > 0) and g.params["gamma"].shape == (24,)
+    assert "gamma0 = " in g.explain() and "Lambda: fast root" in g.explain()
+    c = SlotineLi(two_link, DT, **g.params)
+    assert c.theta.shape == (24,) and c.regressor(ref.qd[3], ref.vd[3], ref.vd[3], ref.ad[3]).shape == (2, 24)
+
+
+def test_bad_gains_are_refused_with_one_line(two_link):
+    with raises_exactly(GainError, "SlotineLi: gamma must be a number or a list of 20 numbers >= 0 (one per "
+                                   "parameter: 10 per link x 2 links + friction), got shape (3,)"):
+        SlotineLi(two_link, DT, gamma=[1.0, 2.0, 3.0])
+    with raises_exactly(GainError, "SlotineLi: lam must be positive definite, its smallest eigenvalue is -1"):
+        SlotineLi(two_link, DT, lam=-1.0)
+    with raises_exactly(GainError, "SlotineLi: viscous must be true or false, got 1"):
+        SlotineLi(two_link, DT, viscous=1)
+
+
+PAPER_20 = REPO / "scripts" / "scenarios" / "paper_afc_20.toml"
+
+
+def test_scenario_derives_the_gains_and_the_cli_prints_them(tmp_path, capsys):
+    from afcontrol.cli.main import main
+    from afcontrol.scenario import build, load_scenario
+    from afcontrol.scenario.slotine_li import slotine_li_tuning
+
+    sc = load_scenario(PAPER_20)
+    setup = build(sc, controller="slotine_li")  # a baseline without parameters: the derived gains
+    g = slotine_li_tuning(sc, setup.robot, setup.trajectory, setup.timing)
+    np.testing.assert_array_equal(setup.controller.gamma, g.params["gamma"])
+    np.testing.assert_array_equal(setup.controller.kd, g.params["kd"])
+    assert g.numbers["error_bound_p"] == 0.2 and g.numbers["gamma0"] == g.numbers["gamma_startup"]
+    own = build(sc, controller="slotine_li", params={"gamma": 0.5, "viscous": True})  # explicit values win
+    assert np.all(own.controller.gamma == 0.5) and own.controller.theta.size == 22
+    tight = build(sc, controller="slotine_li", params={"preset": "tuned", "error_bound": 0.6})
+    assert not np.array_equal(tight.controller.kd, setup.controller.kd)  # K_D is bounded by the lightest plant
+    from afcontrol.errors import ConfigError
+
+    with raises_exactly(ConfigError, f"{PAPER_20}: controller.params: design bound 'friction_bound' is not used by "
+                                     f"slotine_li's tuned preset; allowed: error_bound"):
+        build(sc, controller="slotine_li", params={"preset": "tuned", "friction_bound": 1.0})
+    with raises_exactly(ConfigError, f"{PAPER_20}: controller.params: preset 'tuned' exists for adaptive_fuzzy and "
+                                     f"slotine_li only, not 'pd_gravity'"):
+        build(sc, controller="pd_gravity", params={"preset": "tuned"})
+    out = tmp_path / "run"
+    assert main(["run", str(PAPER_20), "--controller", "slotine_li", "--out", str(out), "--no-plots",
+                 "--set", "timing.duration=0.5"]) == 0
+    text = capsys.readouterr().out
+    assert "slotine_li gains (afcontrol.controllers.slotine_li.slotine_li_gains)" in text
+    assert f"  gamma0 = {g.numbers['gamma0']:.4g}" in text and (out / "result.npz").is_file()
+
+
+def test_beyond_tables_carry_slotine_li_beside_the_others():
+    """The 'beyond the paper' targets and Markdown accept the Slotine-Li rows (synthetic numbers, no simulation)."""
+    from types import SimpleNamespace
+
+    from afcontrol.reproduce.beyond import ARM_RUNS, TWO_LINK_RUNS, Run, markdown, targets
+
+    assert "Slotine-Li" in TWO_LINK_RUNS and "Slotine-Li" in ARM_RUNS
+    two = {p: {k: Run(k, None, None, {"rms_late": [1e-5, 2e-5], "rms_early": [2e-5, 3e-5], "chattering": [0.1, 0.1],
+                                      "chattering_vs_ct": [1.0, 1.0], "frozen_r2": [0.9, 0.9], "r2": [0.9, 0.9],
+                                      "frozen_r2_f_plus_d": [0.9, 0.9]})
+               for k in TWO_LINK_RUNS} for p in (0.2, 0.5)}
+    for runs in two.values():
+        runs["paper AFC"].numbers.update(theta_norm_end=[1.0, 1.0], max_abs_fhat_late=[1.0, 1.0])
+        runs["tuned AFC"].numbers.update(theta_norm_end=[1.0, 1.0], max_abs_fhat_late=[1.0, 1.0],
+                                         max_abs_f_late=[1.0, 1.0])
+    res = SimpleNamespace(joint_names=("j1", "j2"))
+    arm = {k: Run(k, res, None, {"rms_second_half": [1e-4, 2e-4 if k == "Slotine-Li" else 3e-4],
+                                 "chattering_vs_ct": [1.0, 1.5], "steady_tv_vs_ct": [1.0, 1.0], "success": True,
+                                 "message": "completed"}) for k in ARM_RUNS}
+    tg = targets(two, {"arm": arm})
+    assert {t["id"] for t in tg} >= {"arm_arm_better", "arm_arm_calm"}
+    md = markdown({"two_link": two, "arms": {"arm": arm}, "targets": tg}, "explained", 1.0)
+    assert "| Slotine-Li | 1.00e-05, 2.00e-05 |" in md
+    assert "| arm | j2 | 3.00e-04 | 3.00e-04 | 3.00e-04 | 2.00e-04 | 1.50 | 1.00 | 1.50 |" in md
