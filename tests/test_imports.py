@@ -17,7 +17,7 @@ LOWER = ("errors", "kinds", "model", "fuzzy", "trajectories", "plant", "controll
 HIGHER = ("scenario", "cli", "sweep", "reproduce", "batch", "viz", "plots")
 
 #: Known cycle being removed on another branch (OutputDir moves out of cli); tolerated until it merges.
-TOLERATED = [{"afcontrol.cli.commands", "afcontrol.reproduce.paper"}]
+TOLERATED: list = []  # the cli <-> reproduce (OutputDir) cycle is gone: afcontrol/output.py
 
 
 def _modules() -> dict:

@@ -119,7 +119,7 @@ def test_nothing_outside_cli_imports_cli():
     offenders = []
     for path in sorted((REPO / "afcontrol").rglob("*.py")):
         rel = path.relative_to(REPO / "afcontrol").as_posix()
-        if rel.startswith("cli/"):
+        if rel.startswith("cli/") or rel == "__main__.py":  # python -m afcontrol: the command itself
             continue
         offenders += [f"{rel}: {m}" for m in _imports(path) if m == "afcontrol.cli" or m.startswith("afcontrol.cli.")]
     assert offenders == []

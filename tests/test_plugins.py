@@ -256,7 +256,7 @@ def test_sweep_over_controllers_gives_each_its_parameters_and_loads_plugins_in_w
                        plugins=[str(EXAMPLE)])
     rows = {r["controller"]: r for r in read_rows(report.table)}
     assert sorted(rows) == ["adaptive_fuzzy", "computed_torque", "pid_gravity", "robust", "slotine_li"]
-    assert {c: r["status"] for c, r in rows.items()} == dict.fromkeys(rows, "ok"), \
+    assert {c: r["status"] for c, r in rows.items()} == dict.fromkeys(rows, "completed"), \
         {c: r["error"] for c, r in rows.items()}
     assert len({r["worker"] for r in rows.values()}) >= 1 and report.failed == 0
 
@@ -299,7 +299,7 @@ def test_dask_workers_load_the_plugins(tmp_path):
         report = run_sweep(sweep, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False,
                            echo=lambda *a: None, plugins=[str(EXAMPLE)])
     rows = {r["controller"]: r["status"] for r in read_rows(report.table)}
-    assert rows == {"pid_gravity": "ok", "robust": "ok"}
+    assert rows == {"pid_gravity": "completed", "robust": "completed"}
 
 
 def test_sweep_member_uses_the_controllers_baseline_table_and_sweep_params_on_top(tmp_path):
@@ -322,4 +322,4 @@ def test_cli_sweep_loads_the_plugin_in_its_workers(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["sweep", str(path), "--plugin", str(EXAMPLE), "--workers", "1", "--out", str(out)]) == 0
     (row,) = read_rows(out / "results.csv")
-    assert row["controller"] == "pid_gravity" and row["status"] == "ok"
+    assert row["controller"] == "pid_gravity" and row["status"] == "completed"

@@ -354,7 +354,7 @@ def test_paper_page_links_each_case_to_its_replay(browser, tmp_path, two_link, a
 
 
 def test_sweep_page_points_open_their_member(browser, tmp_path, two_link, afc_run):
-    rows = [{"member": i, "run_id": f"r{i}", "plant.error.p": p, "controller": "adaptive_fuzzy", "status": "ok",
+    rows = [{"member": i, "run_id": f"r{i}", "plant.error.p": p, "controller": "adaptive_fuzzy", "status": "completed",
              "error": "", "rms_error_window": 1e-3 * (1 + 10 * p)} for i, p in enumerate((0.0, 0.25, 0.5))]
     rows.append({"member": 3, "run_id": "r3", "plant.error.p": 0.75, "controller": "adaptive_fuzzy",
                  "status": "diverged", "error": "the state is not finite", "rms_error_window": None})
@@ -375,7 +375,7 @@ def test_sweep_page_points_open_their_member(browser, tmp_path, two_link, afc_ru
             return page.evaluate("() => document.getElementById('af-member').textContent")
 
         text = click_point(2, 1)
-        assert text.startswith("member 2: adaptive_fuzzy; plant.error.p = 0.5; status ok") and "show its replay" in text
+        assert text.startswith("member 2: adaptive_fuzzy; plant.error.p = 0.5; status completed") and "show its replay" in text
         page.click("#af-member a")
         assert page.evaluate("() => afReport.run") == 0
         text = click_point(3, 2)  # the failed member, drawn at the top

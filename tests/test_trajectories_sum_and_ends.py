@@ -37,7 +37,7 @@ def test_sum_of_sines_equals_its_closed_form_and_derivatives():
     np.testing.assert_allclose((tr.sample(ts[1:-1] + h).qd - tr.sample(ts[1:-1] - h).qd) / (2 * h), mid.vd, atol=1e-8)
     assert tr.terms == (3, 1)
     assert tr.to_dict()["amplitude"] == [[0.5, 0.2, 0.05], [0.3]]
-    assert SumOfSines.keys == ("amplitude", "frequency", "phase", "offset") and SumOfSines.kind == "sum_of_sines"
+    assert list(SumOfSines.keys) == ["amplitude", "frequency", "phase", "offset"] and SumOfSines.kind == "sum_of_sines"
 
 
 @pytest.mark.parametrize("args, message", [

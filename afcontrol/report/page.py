@@ -19,6 +19,7 @@ import base64
 import gzip
 import html
 import json
+import logging
 import os
 import re
 import struct
@@ -43,12 +44,25 @@ def asset(name: str) -> str:
 
 
 def scene_page(result, robot) -> str:
-    """The Meshcat standalone page of ``result`` on ``robot`` (robot + ghost), as text."""
+    """The Meshcat standalone page of ``result`` on ``robot`` (robot + ghost), as text.
+
+    When the robot's loader has already named its missing or refused meshes
+    (``robot.mesh_report``), the scene's own warning about them is not repeated:
+    a run says once which meshes are missing.
+    """
     from afcontrol.viz import export_html
 
-    with tempfile.TemporaryDirectory(prefix="afcontrol-report-") as tmp:
-        path, _ = export_html(result, robot, Path(tmp) / "scene.html", fps=1.0, play=False)
-        return path.read_text(encoding="utf-8")
+    told = logging.getLogger("afcontrol.viz")
+    quiet = (lambda record: "mesh" not in record.getMessage()) if robot.mesh_report else None
+    if quiet is not None:
+        told.addFilter(quiet)
+    try:
+        with tempfile.TemporaryDirectory(prefix="afcontrol-report-") as tmp:
+            path, _ = export_html(result, robot, Path(tmp) / "scene.html", fps=1.0, play=False)
+            return path.read_text(encoding="utf-8")
+    finally:
+        if quiet is not None:
+            told.removeFilter(quiet)
 
 
 def split_commands(page: str) -> tuple[str, list[bytes]]:

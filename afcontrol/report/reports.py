@@ -8,6 +8,7 @@ import numpy as np
 
 from afcontrol.errors import VisualizationError
 from afcontrol.report import sections
+from afcontrol.metrics import COMPLETED, DIVERGED
 from afcontrol.report.data import frame_poses, numbers, run_plots, run_status, toml_text
 from afcontrol.report.page import assemble, scene_page, split_commands, write_atomic
 
@@ -152,7 +153,7 @@ def sweep_data(rows, param_columns, replay_runs: dict, commands: dict, metric: s
 
     controllers = list(dict.fromkeys(str(r.get("controller")) for r in rows))
     plots = []
-    finite = [float(r[metric]) for r in rows if r.get("status") == "ok" and isinstance(r.get(metric), (int, float))
+    finite = [float(r[metric]) for r in rows if r.get("status") == COMPLETED and isinstance(r.get(metric), (int, float))
               and math.isfinite(r[metric]) and r[metric] > 0]
     top = max(finite) * 3 if finite else 1.0
     for col in plot_axes(rows, param_columns):
@@ -162,7 +163,7 @@ def sweep_data(rows, param_columns, replay_runs: dict, commands: dict, metric: s
         for gi, g in enumerate(groups):
             ys, ms = [], []
             for r in pts:
-                ok = r.get("status") == "ok" and isinstance(r.get(metric), (int, float)) and math.isfinite(r[metric]) \
+                ok = r.get("status") == COMPLETED and isinstance(r.get(metric), (int, float)) and math.isfinite(r[metric]) \
                     and r[metric] > 0
                 mine = (g == "failed" and not ok) or (g != "failed" and ok and str(r.get("controller")) == g)
                 ys.append((float(r[metric]) if ok else top) if mine else None)
@@ -229,14 +230,14 @@ def replay_members(rows, budget: int = SWEEP_REPLAYS) -> list[int]:
     chosen: list[int] = []
     controllers = list(dict.fromkeys(str(r.get("controller")) for r in rows))
     for c in controllers:
-        ok = [r for r in rows if str(r.get("controller")) == c and r.get("status") == "ok"
+        ok = [r for r in rows if str(r.get("controller")) == c and r.get("status") == COMPLETED
               and isinstance(r.get("rms_error_window"), (int, float)) and math.isfinite(r["rms_error_window"])]
         ok.sort(key=lambda r: r["rms_error_window"])
         for r in ok[:1] + ok[-1:]:
             if int(r["member"]) not in chosen:
                 chosen.append(int(r["member"]))
     for c in controllers:
-        bad = [r for r in rows if str(r.get("controller")) == c and r.get("status") == "diverged"]
+        bad = [r for r in rows if str(r.get("controller")) == c and r.get("status") == DIVERGED]
         if bad and int(bad[0]["member"]) not in chosen:
             chosen.append(int(bad[0]["member"]))
     return chosen[:budget]

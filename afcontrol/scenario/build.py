@@ -179,7 +179,7 @@ def controller_and_tuning(sc: Scenario, robot: RobotModel, trajectory: Trajector
             if key in params:
                 params[key] = _sets_param(params[key], key, rng, robot.nv, o)
     try:
-        return REGISTRY[name](robot, timing.dt_control, **params), tuning
+        return cls(robot, timing.dt_control, **params), tuning
     except AfcontrolError as exc:
         raise ConfigError(f"{o}: controller.params: {exc}") from None
     except (TypeError, ValueError) as exc:

@@ -43,6 +43,8 @@ FORM_VALUES = {
     "list": lambda v, sc, robot, key, seed: np.asarray(v, float),
     "path": lambda v, sc, robot, key, seed: sc.resolve(v),
     "seed": lambda v, sc, robot, key, seed: int(v) if v is not None else seed,
+    "choice": lambda v, sc, robot, key, seed: v,  # the schema checked it against the key's choices
+    "terms": lambda v, sc, robot, key, seed: v,  # the class checks the per-joint layout
 }
 
 

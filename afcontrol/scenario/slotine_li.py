@@ -27,14 +27,14 @@ def slotine_li_tuning(sc, robot, trajectory, timing, params: dict | None = None,
         design: Design bounds; only ``error_bound`` applies.
         samples: Reference samples over [0, duration].
     """
-    from afcontrol.controllers.tuning import error_bound
+    from afcontrol.scenario.design import error_bound
 
     params = params or {}
     design = dict(design or {})
     bad = sorted(set(design) - {"error_bound"})
     if bad:
         raise ConfigError(f"design bound {bad[0]!r} is not used by slotine_li's tuned preset; allowed: error_bound")
-    p = float(design["error_bound"]) if "error_bound" in design else error_bound(sc)[0]
+    p = float(design["error_bound"]) if "error_bound" in design else error_bound(sc, robot)[0]
     ref = trajectory.sample(np.linspace(0.0, float(timing.duration), samples))
     q0, v0 = _initial_state(sc, robot, ref)
     cp = sc.controller.params

@@ -136,7 +136,10 @@ class Spline(Trajectory):
 
     @classmethod
     def from_keys(cls, robot, times, waypoints, degree, end_condition) -> "Spline":
-        return cls(times, waypoints, degree=degree, end=end_condition)
+        try:
+            return cls(times, waypoints, degree=degree, end=end_condition)
+        except ConfigError as exc:
+            raise ConfigError(f"trajectory: {exc}") from None
 
     def __init__(self, times: ArrayLike, waypoints: ArrayLike, *, degree: int = 3, end: str = "clamped",
                  velocities: ArrayLike | None = None) -> None:

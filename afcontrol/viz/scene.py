@@ -297,8 +297,8 @@ class RobotScene:
         self.ghost_nodes = tuple(f"{self.root}/ghost/{n}" for n in self.geometry.names) if self.ghost else ()
         self.fallback_nodes = tuple(nodes[i] for nodes in (self.robot_nodes, self.ghost_nodes) if nodes
                                     for i in self.geometry.fallback)
-        if self.message:  # the loader has said it already (or was told to stay silent) when the model reports it
-            log.log(logging.INFO if robot.mesh_report else logging.WARNING, self.message)
+        if self.message:
+            log.warning(self.message)
         self.load()
 
     # -- loading ----------------------------------------------------------------------------
