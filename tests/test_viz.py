@@ -241,6 +241,17 @@ def test_result_of_another_robot_is_refused(two_link_run, panda):
         animation_for(two_link_run, panda)
 
 
+
+def test_a_result_whose_arrays_disagree_is_named_not_miscounted(two_link_run, two_link):
+    import dataclasses
+
+    short = dataclasses.replace(two_link_run, q_d=two_link_run.q_d[:-3])
+    n = two_link_run.t.size
+    with raises_exactly(VisualizationError, f"the result's arrays do not agree: t has {n} rows, q has shape ({n}, 2), "
+                                            f"q_d has shape ({n - 3}, 2)"):
+        animation_for(short, two_link)
+
+
 # -- missing meshes ---------------------------------------------------------------------------
 class RecordingVisualizer:
     """Stands in for ``meshcat.Visualizer``: records (command, path) pairs."""

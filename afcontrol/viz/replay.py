@@ -66,9 +66,12 @@ def result_configurations(result, robot, fps: float):
         VisualizationError: the result and the robot have different joint counts, or the result is empty.
     """
     q_all, qd_all = np.asarray(result.q, dtype=float), np.asarray(result.q_d, dtype=float)
-    if q_all.ndim != 2 or q_all.shape[1] != robot.nv or qd_all.shape != q_all.shape:
+    if q_all.ndim != 2 or q_all.shape[1] != robot.nv:
         raise VisualizationError(f"the result has {q_all.shape[-1] if q_all.ndim == 2 else '?'} joints, "
                                  f"robot {robot.name!r} has {robot.nv}: load the robot the run was made with")
+    if qd_all.shape != q_all.shape or q_all.shape[0] != np.shape(result.t)[0]:
+        raise VisualizationError(f"the result's arrays do not agree: t has {np.shape(result.t)[0]} rows, q has shape "
+                                 f"{q_all.shape}, q_d has shape {qd_all.shape}")
     meta = (result.metadata or {}).get("robot", {})
     if meta.get("name") not in (None, robot.name):
         log.warning("the result was computed on robot %r, showing it on %r", meta.get("name"), robot.name)
