@@ -41,8 +41,8 @@ def test_a_diverged_run_is_marked_and_fails_its_targets():
     text = markdown({**m, "targets": tg}, "explain", 1.0)
     assert "| tuned AFC | " + " | ".join(["–, –"] * 8) + " | FAILED (diverged) |" in text
     assert "| paper AFC | 1.00e-03, 2.00e-03 |" in text and text.count("| completed |") >= 3
-    assert ("| arm | j1 | – | 1.00e-03 | 1.00e-03 | – | – | tuned: FAILED (diverged); CT: completed; "
-            "robust: completed, NOT TRACKING |") in text
+    assert ("| arm | j1 | – | 1.00e-03 | 1.00e-03 | 1.00e-03 | – | – | 1.00 | tuned: FAILED (diverged); CT: completed; "
+            "robust: completed, NOT TRACKING; Slotine-Li: completed |") in text
 
 
 def test_a_diverged_paper_case_makes_its_claims_fail_not_crash():

@@ -213,7 +213,7 @@ def test_beyond_tables_carry_slotine_li_beside_the_others():
     assert "Slotine-Li" in TWO_LINK_RUNS and "Slotine-Li" in ARM_RUNS
     two = {p: {k: Run(k, None, None, {"rms_late": [1e-5, 2e-5], "rms_early": [2e-5, 3e-5], "chattering": [0.1, 0.1],
                                       "chattering_vs_ct": [1.0, 1.0], "frozen_r2": [0.9, 0.9], "r2": [0.9, 0.9],
-                                      "frozen_r2_f_plus_d": [0.9, 0.9]})
+                                      "frozen_r2_f_plus_d": [0.9, 0.9], "status": "completed"})
                for k in TWO_LINK_RUNS} for p in (0.2, 0.5)}
     for runs in two.values():
         runs["paper AFC"].numbers.update(theta_norm_end=[1.0, 1.0], max_abs_fhat_late=[1.0, 1.0])
@@ -222,9 +222,9 @@ def test_beyond_tables_carry_slotine_li_beside_the_others():
     res = SimpleNamespace(joint_names=("j1", "j2"))
     arm = {k: Run(k, res, None, {"rms_second_half": [1e-4, 2e-4 if k == "Slotine-Li" else 3e-4],
                                  "chattering_vs_ct": [1.0, 1.5], "steady_tv_vs_ct": [1.0, 1.0], "success": True,
-                                 "message": "completed"}) for k in ARM_RUNS}
+                                 "message": "completed", "status": "completed"}) for k in ARM_RUNS}
     tg = targets(two, {"arm": arm})
     assert {t["id"] for t in tg} >= {"arm_arm_better", "arm_arm_calm"}
     md = markdown({"two_link": two, "arms": {"arm": arm}, "targets": tg}, "explained", 1.0)
     assert "| Slotine-Li | 1.00e-05, 2.00e-05 |" in md
-    assert "| arm | j2 | 3.00e-04 | 3.00e-04 | 3.00e-04 | 2.00e-04 | 1.50 | 1.00 | 1.50 |" in md
+    assert "| arm | j2 | 3.00e-04 | 3.00e-04 | 3.00e-04 | 2.00e-04 | 1.50 | 1.00 | 1.50 | completed |" in md

@@ -123,8 +123,8 @@ def controller_class(name: str) -> type[Controller]:
         ConfigError: Unknown name, with the allowed ones.
     """
     cls = REGISTRY.get(name)
-    if cls is None:
-        load_entry_points()
+    if cls is None:  # look again: a package may have been installed since the last look
+        load_entry_points(force=True)
         cls = REGISTRY.get(name)
     if cls is None:
         raise ConfigError(f"unknown controller {name!r}; choose from {', '.join(sorted(REGISTRY))}")
@@ -252,6 +252,8 @@ def load_entry_points(force: bool = False) -> list:
     for ep in entry_points(group=ENTRY_POINT_GROUP):
         dist = getattr(getattr(ep, "dist", None), "name", None)
         where = f"entry point {ep.name!r} ({ep.value}{', package ' + dist if dist else ''})"
+        if where in ORIGINS.values():  # registered by an earlier look
+            continue
         try:
             cls = ep.load()
         except Exception as exc:
