@@ -65,3 +65,23 @@ def test_rerunning_the_written_scenario_into_its_own_folder_keeps_it(tmp_path, m
     text = written.read_text()
     assert main(["run", str(written), *SHORT[2:]]) == 0  # same name, same folder
     assert written.read_text() == text
+
+
+def test_run_a_urdf_whose_package_is_found_only_through_package_dir(tmp_path, capsys):
+    mesh = tmp_path / "pkgs" / "arm_meshes" / "meshes" / "tip.stl"
+    mesh.parent.mkdir(parents=True)
+    import trimesh
+
+    trimesh.creation.box(extents=(0.1, 0.1, 0.1)).export(mesh)
+    urdf = tmp_path / "desc" / "arm.urdf"
+    urdf.parent.mkdir()
+    urdf.write_text(TWO_LINK_URDF.read_text().replace(
+        '<sphere radius="0.075"/>', '<mesh filename="package://arm_meshes/meshes/tip.stl"/>', 1))
+    strict = ["--missing-meshes", "error", "--no-report"]
+    assert main(["run", str(urdf), "--out", str(tmp_path / "no"), *SHORT, *strict]) == 2
+    assert "mesh 'package://arm_meshes/meshes/tip.stl' of link" in capsys.readouterr().err
+    out = tmp_path / "yes"
+    assert main(["run", str(urdf), "--out", str(out), *SHORT, *strict, "--package-dir", str(tmp_path / "pkgs")]) == 0
+    data = tomllib.loads((out / "scenario.toml").read_text())
+    assert data["robot"]["package_dirs"] == [str(tmp_path / "pkgs")] and data["robot"]["missing_meshes"] == "error"
+    assert main(["run", str(out / "scenario.toml"), "--out", str(tmp_path / "again"), "--no-plots", "--no-report"]) == 0

@@ -101,8 +101,9 @@ def _scenario_of(args):
     if not names_a_robot(args.scenario):
         sc, text = load_scenario(args.scenario, overrides=parse_sets(args.set)), None
     else:
-        generated = default_scenario(args.scenario, overrides=parse_sets(args.set))
-        sc, text = generated.scenario(default_out(generated.name, args.out) / "scenario.toml"), generated.text
+        generated = default_scenario(args.scenario, overrides=parse_sets(args.set), package_dirs=args.package_dir,
+                                     missing_meshes=args.missing_meshes)
+        return generated.scenario(default_out(generated.name, args.out) / "scenario.toml"), generated.text
     return with_robot_options(sc, args.package_dir, args.missing_meshes), text
 
 
@@ -204,17 +205,6 @@ def _report(write, *args):
     except VisualizationError as exc:
         print(f"afcontrol: warning: report.html not written: {exc}", file=sys.stderr)
         return None
-
-
-def _params_of(sc, name: str) -> dict:
-    from afcontrol.scenario.build import controller_params
-
-    return controller_params(sc, name)
-
-
-def _is_tuned(sc, setup, name: str = "adaptive_fuzzy") -> bool:
-    default = getattr(type(setup.controller), "default_preset", None)
-    return setup.controller.name == name and _params_of(sc, name).get("preset", default) == "tuned"
 
 
 def _wait_for_ctrl_c(server) -> None:

@@ -152,7 +152,8 @@ _COMMENTS = {
 }
 
 
-def default_scenario(source: str, *, overrides: dict | None = None, robot=None) -> DefaultScenario:
+def default_scenario(source: str, *, overrides: dict | None = None, robot=None, package_dirs=(),
+                     missing_meshes: str | None = None) -> DefaultScenario:
     """The default scenario of a robot (see the module docstring).
 
     Args:
@@ -161,13 +162,18 @@ def default_scenario(source: str, *, overrides: dict | None = None, robot=None) 
             (``--set``), so the text holds them too.
         robot: The loaded :class:`~afcontrol.model.RobotModel` of ``source``
             (loaded here when not given).
+        package_dirs: Extra ``package://`` folders (``--package-dir``), written
+            absolute as ``robot.package_dirs``.
+        missing_meshes: ``robot.missing_meshes`` to write (``--missing-meshes``);
+            default the scenario key's default, ``"warn"``.
     """
     from afcontrol.model import load_robot
 
     is_path = Path(source).suffix.lower() in (".urdf", ".xml") or os.sep in source or "/" in source
     src = str(Path(source).resolve()) if is_path else source
+    dirs = [str(Path(d).resolve()) for d in package_dirs]
     if robot is None:
-        robot = load_robot(src)
+        robot = load_robot(src, package_dirs=dirs, missing_meshes=missing_meshes or "warn")
     pose = start_pose(robot, has_reference=not is_path and bool(_files(src).posture))
     amps, freqs, phases = sine_parameters(robot, pose)
     stem = Path(source).stem if is_path else source
@@ -189,6 +195,10 @@ def default_scenario(source: str, *, overrides: dict | None = None, robot=None) 
         "initial": {"q": "reference"},
         "timing": {"duration": 10.0, "dt_sim": 0.001, "dt_control": 0.001},
     }
+    if dirs:
+        data["robot"]["package_dirs"] = dirs
+    if missing_meshes is not None:
+        data["robot"]["missing_meshes"] = missing_meshes
     if not is_path and _srdf_has_rotors(src):
         data["robot"]["armature"] = "srdf"
     if overrides:
