@@ -228,3 +228,19 @@ def test_beyond_tables_carry_slotine_li_beside_the_others():
     md = markdown({"two_link": two, "arms": {"arm": arm}, "targets": tg}, "explained", 1.0)
     assert "| Slotine-Li | 1.00e-05, 2.00e-05 |" in md
     assert "| arm | j2 | 3.00e-04 | 3.00e-04 | 3.00e-04 | 2.00e-04 | 1.50 | 1.00 | 1.50 | completed |" in md
+
+
+@pytest.mark.parametrize("override, message", [
+    ("initial.q=[0.1, 0.2, 0.3]", "initial.q must be a number or a list of 2 numbers (one per joint), got 3 values"),
+    ('initial.q=["a", "b"]', "initial.q must be a number or a list of 2 numbers (one per joint), got ['a', 'b'] "
+                             "(a list)"),
+    ('controller.baselines.slotine_li.error_bound="abc"',
+     "controller.params: tuned preset: error_bound must be in [0, 1), got 'abc'"),
+])
+def test_a_bad_value_for_the_slotine_li_tuning_is_one_line(tmp_path, capsys, override, message):
+    from afcontrol.cli.main import main
+
+    args = ["run", str(PAPER_20), "--controller", "slotine_li", "--set", override, "--out", str(tmp_path / "o")]
+    assert main(args) == 2
+    assert capsys.readouterr().err == f"afcontrol: error: {PAPER_20}: {message}\n"
+    assert not (tmp_path / "o").exists()

@@ -16,7 +16,7 @@ from afcontrol.fuzzy import GaussianSets
 from afcontrol.model import RobotModel, load_robot
 from afcontrol.plant import Plant
 from afcontrol.scenario.design import tuning_inputs
-from afcontrol.scenario.parts import build_plant, build_trajectory, joint_vector, load_robot_of
+from afcontrol.scenario.parts import build_plant, build_trajectory, initial_state, load_robot_of
 from afcontrol.scenario.schema import Scenario
 from afcontrol.simulation import Result, Timing, simulate
 from afcontrol.simulation.simulator import log_row_size
@@ -203,27 +203,12 @@ def build(sc: Scenario, controller: str | None = None, params: dict | None = Non
     if sc.trajectory.check_limits:
         check_limits(trajectory, timing.duration, robot.lower, robot.upper, robot.velocity_limit, robot.joint_names)
     plant = build_plant(sc, robot)
+    q0, v0 = initial_state(sc, robot, trajectory.evaluate(0.0).qd.copy())
     ctrl, tuning = controller_and_tuning(sc, robot, trajectory, timing, controller, params)
     try:
         timing.check_log(log_row_size(robot.nv, robot.nq, ctrl.diag.size))
     except AfcontrolError as exc:
         raise ConfigError(f"{o}: timing: {exc}") from None
-    n = robot.nv
-    init = sc.initial
-    if init.q == "reference":
-        q0 = trajectory.evaluate(0.0).qd.copy()
-    elif init.q == "pose":
-        q0 = robot.coordinates(robot.q_ref)
-    elif isinstance(init.q, str):
-        raise ConfigError(f"{o}: initial.q must be 'reference', 'pose' or a list of {n} numbers, got {init.q!r}")
-    else:
-        q0 = joint_vector(init.q, n, o, "initial.q")
-    if isinstance(init.v, str):
-        if init.v != "zero":
-            raise ConfigError(f"{o}: initial.v must be 'zero' or a list of {n} numbers, got {init.v!r}")
-        v0 = np.zeros(n)
-    else:
-        v0 = joint_vector(init.v, n, o, "initial.v")
     return Setup(sc, robot, plant, ctrl, trajectory, timing, q0, v0, tm.integrator, tuning)
 
 

@@ -39,6 +39,17 @@ def error_bound(sc: Scenario, robot: RobotModel) -> tuple[float, str]:
     return p, f"plant.error: {kind}, {reason}"
 
 
+def design_error_bound(value) -> float:
+    """The designer's ``error_bound`` as a float in [0, 1); anything else is a one-line :class:`ConfigError`."""
+    try:
+        p = float(value)
+    except (TypeError, ValueError):
+        p = math.nan
+    if not (math.isfinite(p) and 0.0 <= p < 1.0):
+        raise ConfigError(f"tuned preset: error_bound must be in [0, 1), got {value!r}")
+    return p
+
+
 def tuning_inputs(sc: Scenario, robot: RobotModel, design: dict | None = None, params: dict | None = None) -> dict:
     """Keyword arguments of :func:`tuned_params` for a scenario.
 
@@ -57,12 +68,7 @@ def tuning_inputs(sc: Scenario, robot: RobotModel, design: dict | None = None, p
     out = {"alpha": params.get("alpha", 100.0), "beta": params.get("beta", 100.0)}
     out.update({k: params[k] for k in TUNING_PARAMS if k in params and params[k] != "auto"})
     if "error_bound" in design:
-        try:
-            p = float(design["error_bound"])
-        except (TypeError, ValueError):
-            p = math.nan
-        if not (math.isfinite(p) and 0.0 <= p < 1.0):
-            raise ConfigError(f"tuned preset: error_bound must be in [0, 1), got {design['error_bound']!r}")
+        p = design_error_bound(design["error_bound"])
         out["error_bound"], out["error_source"] = p, f"design bound error_bound = {p:g}"
     else:
         out["error_bound"], out["error_source"] = error_bound(sc, robot)

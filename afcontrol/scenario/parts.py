@@ -166,3 +166,26 @@ def build_plant(sc: Scenario, robot: RobotModel) -> Plant:
                 for pl in p.payload]
     return Plant(robot, base=None if truth is None else truth.model, error=err, friction=friction, disturbance=dist,
                  torque_limit=p.torque_limit, payloads=payloads, rng=np.random.default_rng(seeds[0]))
+
+
+def initial_state(sc: Scenario, robot: RobotModel, qd0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(q0, v0), (n,) each in joint coordinates (rad or m, rad/s or m/s), as [initial] states them.
+
+    ``qd0`` is the reference's q_d(0) (for ``q = "reference"``).
+    """
+    n, o, init = robot.nv, sc.origin, sc.initial
+    if init.q == "reference":
+        q0 = np.array(qd0, dtype=float)
+    elif init.q == "pose":
+        q0 = robot.coordinates(robot.q_ref)
+    elif isinstance(init.q, str):
+        raise ConfigError(f"{o}: initial.q must be 'reference', 'pose' or a list of {n} numbers, got {init.q!r}")
+    else:
+        q0 = joint_vector(init.q, n, o, "initial.q")
+    if isinstance(init.v, str):
+        if init.v != "zero":
+            raise ConfigError(f"{o}: initial.v must be 'zero' or a list of {n} numbers, got {init.v!r}")
+        v0 = np.zeros(n)
+    else:
+        v0 = joint_vector(init.v, n, o, "initial.v")
+    return q0, v0

@@ -27,32 +27,20 @@ def slotine_li_tuning(sc, robot, trajectory, timing, params: dict | None = None,
         design: Design bounds; only ``error_bound`` applies.
         samples: Reference samples over [0, duration].
     """
-    from afcontrol.scenario.design import error_bound
+    from afcontrol.scenario.design import design_error_bound, error_bound
 
     params = params or {}
     design = dict(design or {})
     bad = sorted(set(design) - {"error_bound"})
     if bad:
         raise ConfigError(f"design bound {bad[0]!r} is not used by slotine_li's tuned preset; allowed: error_bound")
-    p = float(design["error_bound"]) if "error_bound" in design else error_bound(sc, robot)[0]
+    p = design_error_bound(design["error_bound"]) if "error_bound" in design else error_bound(sc, robot)[0]
     ref = trajectory.sample(np.linspace(0.0, float(timing.duration), samples))
-    q0, v0 = _initial_state(sc, robot, ref)
+    from afcontrol.scenario.parts import initial_state
+
+    q0, v0 = initial_state(sc, robot, ref.qd[0])
     cp = sc.controller.params
     return slotine_li_gains(robot, timing.dt_control, ref.qd, ref.vd, ref.ad, q0=q0, v0=v0,
                             alpha=cp.get("alpha", 100.0), beta=cp.get("beta", 100.0), error_bound=min(p, 0.95),
                             viscous=bool(params.get("viscous", False)), coulomb=bool(params.get("coulomb", False)),
                             coulomb_smoothing=float(params.get("coulomb_smoothing", 0.01)))
-
-
-def _initial_state(sc, robot, ref):
-    """(q0, v0) in joint coordinates as [initial] states them; None where build() will report a bad value."""
-    n = robot.nv
-    init = sc.initial
-    if init.q == "reference":
-        q0 = ref.qd[0]
-    elif init.q == "pose":
-        q0 = robot.coordinates(robot.q_ref)
-    else:
-        q0 = np.broadcast_to(np.asarray(init.q, float), (n,)) if not isinstance(init.q, str) else None
-    v0 = np.zeros(n) if isinstance(init.v, str) else np.broadcast_to(np.asarray(init.v, float), (n,))
-    return q0, v0
