@@ -32,10 +32,11 @@ import numba
 import numpy as np
 import pinocchio as pin
 
-from afcontrol.controllers.base import Controller
+from afcontrol.controllers.base import Controller, DiagLayout
 from afcontrol.controllers.gains import error_gains, positive_scalar
-from afcontrol.controllers.kernels import filtered_error, pd_acceleration
-from afcontrol.controllers.workspace import Workspace, f1, f2, f3, header, i1, i2
+from afcontrol.controllers.kernels import (_DIAG, _DRIVE, COMMON, drive_rows, filtered_error, pack,
+                                           pd_acceleration, slots)
+from afcontrol.controllers.workspace import f1, f2, f3, header, i1, i2
 from afcontrol.errors import GainError
 from afcontrol.fuzzy import GaussianSets, RuleBase
 from afcontrol.fuzzy.kernels import estimate_adapt_t_into, normalized_into, outer_basis_into, outer_work_size
@@ -44,32 +45,41 @@ SWITCHING = {"sign": 0, "sat": 1, "tanh": 2}
 QDD_SOURCES = {"reference": 0, "backward_difference": 1}
 QD_SOURCES = {"measured": 0, "reference": 1}
 
-# float slots
-_ALPHA, _BETA, _P21, _P22, _KSL, _MU, _VPREV, _SCAL = range(8)
-_C1, _IW1, _C2, _IW2, _X1, _X2, _MU1, _MU2, _F1, _F2, _TH1, _TH2, _WORK, _DIAG = range(8, 22)
-_NF = 22
-# int slots (after the float slots)
-_NL1, _GI1, _GO1, _NL2, _GI2, _GO2, _FLAGS, _SHARE_Q = range(_NF, _NF + 8)
+#: The diagnostics, declared once: their offsets in diag (and in the kernel) derive from this.
+AFC_DIAG = DiagLayout(("e", "de", "delta", "fhat1", "fhat2", "fhat", "u_al", "u_sl", "u"),
+                      ("theta1_norm", "theta2_norm"))
+#: The workspace's pieces, in order (float, then int); the kernel's slots derive from them.
+AFC_FLOATS = COMMON + ("alpha", "beta", "P21", "P22", "k_sl", "mu", "v_prev", "scal", "c1", "iw1", "c2", "iw2",
+                       "x1", "x2", "mu1", "mu2", "F1", "F2", "theta1", "theta2", "work")
+AFC_INTS = ("nl1", "gi1", "go1", "nl2", "gi2", "go2", "flags", "share_q")
+_S = slots(AFC_FLOATS + AFC_INTS)
+(_ALPHA, _BETA, _P21, _P22, _KSL, _MU, _VPREV, _SCAL, _C1, _IW1, _C2, _IW2, _X1, _X2, _MU1, _MU2, _F1, _F2, _TH1,
+ _TH2, _WORK) = (_S[k] for k in AFC_FLOATS[len(COMMON):])
+_NL1, _GI1, _GO1, _NL2, _GI2, _GO2, _FLAGS, _SHARE_Q = (_S[k] for k in AFC_INTS)
+_E, _DE, _DELTA, _FH1, _FH2, _FH, _UAL, _USL, _U = (AFC_DIAG.offset(k)[0] for k in AFC_DIAG.vectors)
+_TH1N, _TH2N = (AFC_DIAG.offset(k) for k in AFC_DIAG.scalars)
 
 
 @numba.njit(cache=True)
 def afc_step(qc, qdc, v, vd, ad, ws):
     """One control step on the packed workspace ws.
 
-    Writes diag = [e, ė, δ, f̂1, f̂2, f̂, u_al, u_sl, u, ‖θ1‖, ‖θ2‖] (a piece of ws) and updates θ1, θ2.
+    Writes diag = [e, ė, δ, f̂1, f̂2, f̂, u_al, u_sl, u, ‖θ1‖, ‖θ2‖] (:data:`AFC_DIAG`, a piece of ws) and
+    the drive u, and updates θ1, θ2. The single run and the batch's compiled step both call it.
     """
     n = qc.shape[0]
     iws = header(ws)
     diag = f1(ws, iws, _DIAG)
-    e = diag[0:n]
-    de = diag[n:2 * n]
-    delta = diag[2 * n:3 * n]
-    fh1 = diag[3 * n:4 * n]
-    fh2 = diag[4 * n:5 * n]
-    fh = diag[5 * n:6 * n]
-    ual = diag[6 * n:7 * n]
-    usl = diag[7 * n:8 * n]
-    u = diag[8 * n:9 * n]
+    e = diag[_E * n:_E * n + n]
+    de = diag[_DE * n:_DE * n + n]
+    delta = diag[_DELTA * n:_DELTA * n + n]
+    fh1 = diag[_FH1 * n:_FH1 * n + n]
+    fh2 = diag[_FH2 * n:_FH2 * n + n]
+    fh = diag[_FH * n:_FH * n + n]
+    ual = diag[_UAL * n:_UAL * n + n]
+    usl = diag[_USL * n:_USL * n + n]
+    u = diag[_U * n:_U * n + n]
+    drive = f2(ws, iws, _DRIVE)
     alpha = f2(ws, iws, _ALPHA)
     beta = f2(ws, iws, _BETA)
     ksl = f1(ws, iws, _KSL)
@@ -118,8 +128,8 @@ def afc_step(qc, qdc, v, vd, ad, ws):
     g1 = scal[0] if flags[2] == 1 else 0.0
     g2 = scal[1] if flags[2] == 1 else 0.0
     # f̂ with θ(t_k), then θ(t_{k+1}) = θ(t_k) + η Δt F δᵀ (eq. 37, explicit Euler), in one pass
-    diag[9 * n] = estimate_adapt_t_into(th1, F1, go1, delta, g1, fh1)
-    diag[9 * n + 1] = estimate_adapt_t_into(th2, F2, go2, delta, g2, fh2)
+    diag[_TH1N[0] * n + _TH1N[1]] = estimate_adapt_t_into(th1, F1, go1, delta, g1, fh1)
+    diag[_TH2N[0] * n + _TH2N[1]] = estimate_adapt_t_into(th2, F2, go2, delta, g2, fh2)
     sw = flags[0]
     for i in range(n):
         fh[i] = fh1[i] + fh2[i]
@@ -137,6 +147,7 @@ def afc_step(qc, qdc, v, vd, ad, ws):
             s = np.tanh(d / mu[i])
         usl[i] = -ksl[i] * s
         u[i] = ual[i] + usl[i]
+        drive[0, i] = u[i]
 
 
 def _sets(value, n: int, role: str, who: str) -> list[GaussianSets]:
@@ -185,6 +196,8 @@ class AdaptiveFuzzyController(Controller):
     """
 
     name = "adaptive_fuzzy"
+    DIAG = AFC_DIAG
+    law = staticmethod(afc_step)
 
     def __init__(self, robot, dt: float, alpha=100.0, beta=100.0, Q=1.0, sigma1=1.0, sigma2=1.0, d0=0.5,
                  k_sl=None, eta1=0.1, eta2=0.1, layout="auto", q_sets=None, qd_sets=None, qdd_sets=None,
@@ -240,32 +253,26 @@ class AdaptiveFuzzyController(Controller):
         self.P21 = self.P[n:, :n].copy()
         self.P22 = self.P[n:, n:].copy()
 
-        self._set_layout({"e": (n,), "de": (n,), "delta": (n,), "fhat1": (n,), "fhat2": (n,), "fhat": (n,),
-                          "u_al": (n,), "u_sl": (n,), "u": (n,), "theta1_norm": (), "theta2_norm": ()})
-        w = Workspace()
-        for name, val in (("alpha", self.alpha), ("beta", self.beta), ("P21", self.P21), ("P22", self.P22),
-                          ("k_sl", self.k_sl), ("mu", mu_v), ("v_prev", np.zeros(n)),
-                          ("scal", [self.eta1 * self.dt, self.eta2 * self.dt, self.dt]),
-                          ("c1", self.rules1.centres), ("iw1", self.rules1.inv_widths),
-                          ("c2", self.rules2.centres), ("iw2", self.rules2.inv_widths),
-                          ("x1", np.zeros(2 * n)), ("x2", np.zeros(2 * n)),
-                          ("mu1", self.rules1.make_scratch()), ("mu2", self.rules2.make_scratch()),
-                          ("F1", self.rules1.zeros_basis()), ("F2", self.rules2.zeros_basis()),
-                          # stored transposed, (G, m, R): each output's weights contiguous (estimate_adapt_t_into)
-                          ("theta1", self.rules1.zeros_theta().transpose(0, 2, 1)),
-                          ("theta2", self.rules2.zeros_theta().transpose(0, 2, 1)),
-                          ("work", np.zeros(max(outer_work_size(r.max_levels, r.inputs_per_group)
-                                                for r in (self.rules1, self.rules2)))),
-                          ("diag", self.diag)):
-            w.add_float(name, val)
-        for name, val in (("nl1", self.rules1.nlev), ("gi1", self.rules1.group_inputs),
-                          ("go1", self.rules1.group_outputs), ("nl2", self.rules2.nlev),
-                          ("gi2", self.rules2.group_inputs), ("go2", self.rules2.group_outputs),
-                          ("flags", [SWITCHING[switching], QDD_SOURCES[qdd_source], int(self.adapt), 1,
-                                     QD_SOURCES[qd_source]]),
-                          ("share_q", [int(self._same_q_sets())])):
-            w.add_int(name, val)
-        self._w = w.build()
+        self._set_layout()
+        floats = {"diag": self.diag, "drive": drive_rows(n), "alpha": self.alpha, "beta": self.beta,
+                  "P21": self.P21, "P22": self.P22, "k_sl": self.k_sl, "mu": mu_v, "v_prev": np.zeros(n),
+                  "scal": [self.eta1 * self.dt, self.eta2 * self.dt, self.dt],
+                  "c1": self.rules1.centres, "iw1": self.rules1.inv_widths,
+                  "c2": self.rules2.centres, "iw2": self.rules2.inv_widths,
+                  "x1": np.zeros(2 * n), "x2": np.zeros(2 * n),
+                  "mu1": self.rules1.make_scratch(), "mu2": self.rules2.make_scratch(),
+                  "F1": self.rules1.zeros_basis(), "F2": self.rules2.zeros_basis(),
+                  # stored transposed, (G, m, R): each output's weights contiguous (estimate_adapt_t_into)
+                  "theta1": self.rules1.zeros_theta().transpose(0, 2, 1),
+                  "theta2": self.rules2.zeros_theta().transpose(0, 2, 1),
+                  "work": np.zeros(max(outer_work_size(r.max_levels, r.inputs_per_group)
+                                       for r in (self.rules1, self.rules2)))}
+        ints = {"nl1": self.rules1.nlev, "gi1": self.rules1.group_inputs, "go1": self.rules1.group_outputs,
+                "nl2": self.rules2.nlev, "gi2": self.rules2.group_inputs, "go2": self.rules2.group_outputs,
+                "flags": [SWITCHING[switching], QDD_SOURCES[qdd_source], int(self.adapt), 1,
+                          QD_SOURCES[qd_source]],
+                "share_q": [int(self._same_q_sets())]}
+        self._w = w = pack(AFC_FLOATS, floats, AFC_INTS, ints)
         self._ws = w.ws  # the kernel's only buffer argument
         self.theta1 = w.view("theta1").transpose(0, 2, 1)  # (G, R, m) views of the (G, m, R) storage
         self.theta2 = w.view("theta2").transpose(0, 2, 1)
@@ -273,7 +280,7 @@ class AdaptiveFuzzyController(Controller):
         self.F2 = w.view("F2")
         self._flags = w.view("flags")
         self.diag = w.view("diag")  # written by the kernel in place
-        self._u = self.diag[8 * n:9 * n]
+        self._u = w.view("drive")[0]
         self._model = robot.model
         self._vs = robot.is_vector_space
 

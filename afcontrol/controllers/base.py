@@ -5,6 +5,13 @@ plant) and the control period dt. Each call ``compute(t, q, v, q_d, v_d, a_d)``
 returns the joint torque τ (nv,) in N·m. Its diagnostics are a flat float
 buffer ``diag`` refreshed by every call, with a layout ``diag_layout`` mapping
 names to (offset, shape), so a simulator can log all of them with one copy.
+That layout is declared once per class (:class:`DiagLayout`, the class
+attribute ``DIAG``); the controller's kernel takes its offsets from the same
+declaration.
+
+A registered controller's law is one numba function over its packed workspace
+(:mod:`afcontrol.controllers.laws`), called by the controller's ``compute`` for a
+single run and by the compiled step of :mod:`afcontrol.batch.fused` for batches.
 """
 
 from __future__ import annotations
@@ -18,6 +25,36 @@ import numpy as np
 from afcontrol.errors import GainError
 
 
+class DiagLayout:
+    """The names and shapes of a controller's diagnostics, in order: n-vectors first, then scalars.
+
+    Vector k (0-based) occupies ``diag[k n : (k + 1) n]``, scalar j ``diag[V n + j]`` (V vectors);
+    :meth:`offset` gives (a, b) with offset = a·n + b, which numba kernels take as constants.
+    """
+
+    def __init__(self, vectors: tuple[str, ...], scalars: tuple[str, ...] = ()):
+        self.vectors, self.scalars = tuple(vectors), tuple(scalars)
+        if len(set(self.vectors + self.scalars)) != len(self.vectors) + len(self.scalars):
+            raise ValueError(f"diagnostic names must be unique, got {self.vectors + self.scalars}")
+
+    def offset(self, name: str) -> tuple[int, int]:
+        """(a, b): the entry ``name`` starts at a·n + b in ``diag``."""
+        if name in self.vectors:
+            return self.vectors.index(name), 0
+        return len(self.vectors), self.scalars.index(name)
+
+    def size(self, n: int) -> int:
+        """Length of ``diag`` for n joints."""
+        return len(self.vectors) * n + len(self.scalars)
+
+    def entries(self, n: int) -> dict[str, tuple[int, ...]]:
+        """{name: shape} in order, for n joints."""
+        return {**{k: (n,) for k in self.vectors}, **{k: () for k in self.scalars}}
+
+    def __repr__(self) -> str:
+        return f"DiagLayout({self.vectors}, {self.scalars})"
+
+
 class Controller(ABC):
     """Base class of all controllers.
 
@@ -26,10 +63,12 @@ class Controller(ABC):
         robot: The nominal :class:`~afcontrol.model.RobotModel`.
         dt: Control period (s).
         diag: Latest diagnostics, flat (D,) float array.
-        diag_layout: ``{name: (offset, shape)}`` into ``diag``.
+        diag_layout: ``{name: (offset, shape)}`` into ``diag``, from the class's ``DIAG``.
     """
 
     name: ClassVar[str] = ""
+    #: The diagnostics' layout, declared once (a plugin may instead call ``_set_layout`` with its own entries).
+    DIAG: ClassVar[DiagLayout] = DiagLayout(())
 
     def __init__(self, robot, dt: float):
         if not (isinstance(dt, numbers.Real) and not isinstance(dt, bool) and np.isfinite(dt) and dt > 0):
@@ -45,7 +84,10 @@ class Controller(ABC):
         self._qc = np.zeros(self.n)
         self._qdc = np.zeros(self.n)
 
-    def _set_layout(self, entries: dict[str, tuple[int, ...]]) -> None:
+    def _set_layout(self, entries: dict[str, tuple[int, ...]] | None = None) -> None:
+        """Lay out ``diag`` from ``entries`` ({name: shape}), by default the class's ``DIAG`` for n joints."""
+        if entries is None:
+            entries = self.DIAG.entries(self.n)
         off, layout = 0, {}
         for key, shape in entries.items():
             layout[key] = (off, shape)

@@ -6,7 +6,7 @@ import pinocchio as pin
 
 from afcontrol.controllers.base import Controller
 from afcontrol.controllers.gains import as_matrix, check_hurwitz, check_positive_definite, error_matrix
-from afcontrol.controllers.kernels import computed_torque_step
+from afcontrol.controllers.kernels import CT_DIAG, CT_FLOATS, computed_torque_law, drive_rows, pack
 
 
 class ComputedTorque(Controller):
@@ -19,6 +19,8 @@ class ComputedTorque(Controller):
     """
 
     name = "computed_torque"
+    DIAG = CT_DIAG
+    law = staticmethod(computed_torque_law)
 
     def __init__(self, robot, dt: float, alpha=100.0, beta=100.0):
         super().__init__(robot, dt)
@@ -29,15 +31,18 @@ class ComputedTorque(Controller):
         check_positive_definite(self.beta, "beta", who=who)
         check_hurwitz(error_matrix(self.alpha, self.beta), who=who)
         n = self.n
-        self._set_layout({"e": (n,), "de": (n,), "u": (n,)})
-        self._u = self.diag[2 * n:3 * n]
+        self._set_layout()
+        self._w = pack(CT_FLOATS, {"diag": self.diag, "drive": drive_rows(n), "alpha": self.alpha, "beta": self.beta})
+        self._ws = self._w.ws  # the law's only buffer
+        self.diag = self._w.view("diag")
+        self._u = self._w.view("drive")[0]
 
     def reset(self) -> None:
         self.diag[:] = 0.0
 
     def compute(self, t, q, v, q_d, v_d, a_d):
         qc, qdc = self._coords(q, q_d)
-        computed_torque_step(qc, qdc, v, v_d, a_d, self.alpha, self.beta, self.diag)
+        computed_torque_law(qc, qdc, v, v_d, a_d, self._ws)
         self.tau = pin.rnea(self.robot.model, self._data, q, v, self._u)
         return self.tau
 

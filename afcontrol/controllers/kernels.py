@@ -1,9 +1,60 @@
-"""Fused per-step arithmetic of the controllers (numba), no allocation."""
+"""The control laws of the model-based controllers (numba), each written once, and their shared pieces.
+
+Every registered controller keeps its parameters, state, scratch and
+diagnostics in ONE packed workspace ``ws`` (:mod:`afcontrol.controllers.workspace`)
+and has one law ``law(qc, qdc, v, vd, ad, ws)``: joint coordinates q, q_d,
+velocities q̇, q̇_d and q̈_d in, diagnostics and *drive* out. Every workspace
+starts with the same two float pieces (:data:`COMMON`):
+
+* ``diag`` (D,): the diagnostics, laid out by the controller's
+  :class:`~afcontrol.controllers.base.DiagLayout` (the kernels take their
+  offsets from it);
+* ``drive`` (3, n) = [u, w, c]: the torque is τ = RNEA0(q, c ⊙ q̇, u) + w =
+  h0 + M0 u (eq. 4) for c = 1, w = 0, or g0(q) + w for c = 0, u = 0 (PD + gravity).
+
+The single run calls the law and then Pinocchio's RNEA; the batch's compiled
+step (:mod:`afcontrol.batch.fused`) calls the same law on each member's
+workspace (one row of the stacked workspaces) and its own RNEA in lanes. No
+allocation.
+"""
 
 from __future__ import annotations
 
 import numba
 import numpy as np
+
+from afcontrol.controllers.base import DiagLayout
+from afcontrol.controllers.workspace import Workspace, f1, f2, header
+
+#: The float pieces every law's workspace starts with, in this order.
+COMMON = ("diag", "drive")
+_DIAG, _DRIVE = 0, 1
+
+
+def slots(names: tuple[str, ...]) -> dict[str, int]:
+    """{piece name: slot} of a workspace whose float pieces are ``names`` (starting with :data:`COMMON`)."""
+    if names[:len(COMMON)] != COMMON:
+        raise ValueError(f"a law's workspace starts with {COMMON}, got {names[:len(COMMON)]}")
+    return {k: i for i, k in enumerate(names)}
+
+
+def pack(floats: tuple[str, ...], values: dict, ints: tuple[str, ...] = (), int_values: dict | None = None):
+    """Build a law's :class:`Workspace` with the float pieces ``floats`` (then ``ints``) in their declared order."""
+    if set(values) != set(floats):
+        raise ValueError(f"workspace pieces {sorted(values)} do not match the declared {sorted(floats)}")
+    w = Workspace()
+    for name in floats:
+        w.add_float(name, values[name])
+    for name in ints:
+        w.add_int(name, int_values[name])
+    return w.build()
+
+
+def drive_rows(n: int, velocity: float = 1.0) -> np.ndarray:
+    """The initial drive (3, n): u = 0, w = 0, c = ``velocity``."""
+    d = np.zeros((3, n))
+    d[2] = velocity
+    return d
 
 
 @numba.njit(cache=True, inline="always")
@@ -31,43 +82,88 @@ def filtered_error(P21, P22, e, de, delta):
         delta[i] = acc
 
 
-@numba.njit(cache=True)
-def computed_torque_step(qc, qdc, v, vd, ad, alpha, beta, diag):
-    """diag = [e, ė, u] for computed torque; returns nothing (u is diag[2n:3n])."""
-    n = qc.shape[0]
-    pd_acceleration(qc, qdc, v, vd, ad, alpha, beta, diag[0:n], diag[n:2 * n], diag[2 * n:3 * n])
+# ---------------------------------------------------------------------------------- computed torque
+
+CT_DIAG = DiagLayout(("e", "de", "u"))
+CT_FLOATS = COMMON + ("alpha", "beta")
+_CT = slots(CT_FLOATS)
+_CT_ALPHA, _CT_BETA = _CT["alpha"], _CT["beta"]
+_CT_E, _CT_DE, _CT_U = (CT_DIAG.offset(k)[0] for k in ("e", "de", "u"))
 
 
 @numba.njit(cache=True)
-def robust_step(qc, qdc, v, vd, ad, alpha, beta, P21, P22, rho, gamma, diag):
-    """diag = [e, ė, δ, u_r, u]: u_r = −δ ρ² / (‖δ‖ ρ + γ), u = q̈_d − αė − βe + u_r."""
+def computed_torque_law(qc, qdc, v, vd, ad, ws):  # pragma: no cover - compiled
+    """Computed torque (eq. 8): diag = [e, ė, u], drive u = q̈_d − α ė − β e."""
     n = qc.shape[0]
-    e = diag[0:n]
-    de = diag[n:2 * n]
-    delta = diag[2 * n:3 * n]
-    ur = diag[3 * n:4 * n]
-    u = diag[4 * n:5 * n]
-    pd_acceleration(qc, qdc, v, vd, ad, alpha, beta, e, de, u)
-    filtered_error(P21, P22, e, de, delta)
+    iws = header(ws)
+    diag = f1(ws, iws, _DIAG)
+    u = diag[_CT_U * n:_CT_U * n + n]
+    pd_acceleration(qc, qdc, v, vd, ad, f2(ws, iws, _CT_ALPHA), f2(ws, iws, _CT_BETA),
+                    diag[_CT_E * n:_CT_E * n + n], diag[_CT_DE * n:_CT_DE * n + n], u)
+    drive = f2(ws, iws, _DRIVE)
+    for i in range(n):
+        drive[0, i] = u[i]
+
+
+# ---------------------------------------------------------------------------------- robust
+
+ROBUST_DIAG = DiagLayout(("e", "de", "delta", "u_r", "u"))
+ROBUST_FLOATS = COMMON + ("alpha", "beta", "P21", "P22", "scal")  # scal = [ρ, γ]
+_RB = slots(ROBUST_FLOATS)
+_RB_ALPHA, _RB_BETA, _RB_P21, _RB_P22, _RB_SCAL = (_RB[k] for k in ("alpha", "beta", "P21", "P22", "scal"))
+_RB_E, _RB_DE, _RB_DELTA, _RB_UR, _RB_U = (ROBUST_DIAG.offset(k)[0] for k in ("e", "de", "delta", "u_r", "u"))
+
+
+@numba.njit(cache=True)
+def robust_law(qc, qdc, v, vd, ad, ws):  # pragma: no cover - compiled
+    """diag = [e, ė, δ, u_r, u]: u_r = −δ ρ² / (‖δ‖ ρ + γ), drive u = q̈_d − αė − βe + u_r."""
+    n = qc.shape[0]
+    iws = header(ws)
+    diag = f1(ws, iws, _DIAG)
+    e = diag[_RB_E * n:_RB_E * n + n]
+    de = diag[_RB_DE * n:_RB_DE * n + n]
+    delta = diag[_RB_DELTA * n:_RB_DELTA * n + n]
+    ur = diag[_RB_UR * n:_RB_UR * n + n]
+    u = diag[_RB_U * n:_RB_U * n + n]
+    scal = f1(ws, iws, _RB_SCAL)
+    rho, gamma = scal[0], scal[1]
+    pd_acceleration(qc, qdc, v, vd, ad, f2(ws, iws, _RB_ALPHA), f2(ws, iws, _RB_BETA), e, de, u)
+    filtered_error(f2(ws, iws, _RB_P21), f2(ws, iws, _RB_P22), e, de, delta)
     norm = 0.0
     for i in range(n):
         norm += delta[i] * delta[i]
     norm = np.sqrt(norm)
     scale = rho * rho / (norm * rho + gamma)
+    drive = f2(ws, iws, _DRIVE)
     for i in range(n):
         ur[i] = -delta[i] * scale
         u[i] += ur[i]
+        drive[0, i] = u[i]
+
+
+# ---------------------------------------------------------------------------------- PD + gravity
+
+PD_DIAG = DiagLayout(("e", "de"))
+PD_FLOATS = COMMON + ("kp", "kd")
+_PD = slots(PD_FLOATS)
+_PD_KP, _PD_KD = _PD["kp"], _PD["kd"]
+_PD_E, _PD_DE = (PD_DIAG.offset(k)[0] for k in ("e", "de"))
 
 
 @numba.njit(cache=True)
-def pd_gravity_torque(qc, qdc, v, vd, g, kp, kd, diag, tau):
-    """diag = [e, ė]; τ = g − Kp e − Kd ė (all (n,), Kp, Kd (n, n))."""
+def pd_gravity_law(qc, qdc, v, vd, ad, ws):  # pragma: no cover - compiled
+    """diag = [e, ė]; drive w = −Kp e − Kd ė (u = 0, c = 0: τ = g0(q) + w)."""
     n = qc.shape[0]
+    iws = header(ws)
+    diag = f1(ws, iws, _DIAG)
+    kp = f2(ws, iws, _PD_KP)
+    kd = f2(ws, iws, _PD_KD)
+    drive = f2(ws, iws, _DRIVE)
     for i in range(n):
-        diag[i] = qc[i] - qdc[i]
-        diag[n + i] = v[i] - vd[i]
+        diag[_PD_E * n + i] = qc[i] - qdc[i]
+        diag[_PD_DE * n + i] = v[i] - vd[i]
     for i in range(n):
-        acc = g[i]
+        acc = 0.0
         for j in range(n):
-            acc -= kp[i, j] * diag[j] + kd[i, j] * diag[n + j]
-        tau[i] = acc
+            acc -= kp[i, j] * diag[_PD_E * n + j] + kd[i, j] * diag[_PD_DE * n + j]
+        drive[1, i] = acc

@@ -7,7 +7,7 @@ import pinocchio as pin
 
 from afcontrol.controllers.base import Controller
 from afcontrol.controllers.gains import as_matrix, check_positive_definite
-from afcontrol.controllers.kernels import pd_gravity_torque
+from afcontrol.controllers.kernels import PD_DIAG, PD_FLOATS, drive_rows, pack, pd_gravity_law
 
 
 class PDGravity(Controller):
@@ -20,6 +20,8 @@ class PDGravity(Controller):
     """
 
     name = "pd_gravity"
+    DIAG = PD_DIAG
+    law = staticmethod(pd_gravity_law)
 
     def __init__(self, robot, dt: float, kp=None, kd=None):
         super().__init__(robot, dt)
@@ -30,17 +32,21 @@ class PDGravity(Controller):
         check_positive_definite(self.kp, "kp", who=who)
         check_positive_definite(self.kd, "kd", who=who)
         n = self.n
-        self._set_layout({"e": (n,), "de": (n,)})
-        self._ev = self.diag[:n]
-        self._dev = self.diag[n:2 * n]
+        self._set_layout()
+        self._w = pack(PD_FLOATS, {"diag": self.diag, "drive": drive_rows(n, velocity=0.0), "kp": self.kp,
+                                   "kd": self.kd})
+        self._ws = self._w.ws  # the law's only buffer
+        self.diag = self._w.view("diag")
+        self._torque = self._w.view("drive")[1]
 
     def reset(self) -> None:
         self.diag[:] = 0.0
 
     def compute(self, t, q, v, q_d, v_d, a_d):
         qc, qdc = (q, q_d) if self.robot.is_vector_space else self._coords(q, q_d)
+        pd_gravity_law(qc, qdc, v, v_d, a_d, self._ws)
         g = pin.computeGeneralizedGravity(self.robot.model, self._data, q)
-        pd_gravity_torque(qc, qdc, v, v_d, g, self.kp, self.kd, self.diag, self.tau)
+        np.add(g, self._torque, out=self.tau)  # τ = g0(q) + w, w = −Kp e − Kd ė
         return self.tau
 
     def params(self) -> dict:

@@ -11,7 +11,7 @@ import pinocchio as pin
 
 from afcontrol.controllers.base import Controller
 from afcontrol.controllers.gains import error_gains, positive_scalar
-from afcontrol.controllers.kernels import robust_step
+from afcontrol.controllers.kernels import ROBUST_DIAG, ROBUST_FLOATS, drive_rows, pack, robust_law
 
 
 class RobustController(Controller):
@@ -30,6 +30,8 @@ class RobustController(Controller):
     """
 
     name = "robust"
+    DIAG = ROBUST_DIAG
+    law = staticmethod(robust_law)
 
     def __init__(self, robot, dt: float, alpha=100.0, beta=100.0, Q=1.0, rho=10.0, gamma=0.001):
         super().__init__(robot, dt)
@@ -40,15 +42,20 @@ class RobustController(Controller):
         n = self.n
         self.P21 = self.P[n:, :n].copy()
         self.P22 = self.P[n:, n:].copy()
-        self._set_layout({"e": (n,), "de": (n,), "delta": (n,), "u_r": (n,), "u": (n,)})
-        self._u = self.diag[4 * n:5 * n]
+        self._set_layout()
+        self._w = pack(ROBUST_FLOATS, {"diag": self.diag, "drive": drive_rows(n), "alpha": self.alpha,
+                                       "beta": self.beta, "P21": self.P21, "P22": self.P22,
+                                       "scal": [self.rho, self.gamma]})
+        self._ws = self._w.ws  # the law's only buffer
+        self.diag = self._w.view("diag")
+        self._u = self._w.view("drive")[0]
 
     def reset(self) -> None:
         self.diag[:] = 0.0
 
     def compute(self, t, q, v, q_d, v_d, a_d):
         qc, qdc = self._coords(q, q_d)
-        robust_step(qc, qdc, v, v_d, a_d, self.alpha, self.beta, self.P21, self.P22, self.rho, self.gamma, self.diag)
+        robust_law(qc, qdc, v, v_d, a_d, self._ws)
         self.tau = pin.rnea(self.robot.model, self._data, q, v, self._u)
         return self.tau
 
