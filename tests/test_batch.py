@@ -69,7 +69,7 @@ def _members(name: str, B: int, extra=lambda i: {}):
     ("paper_robust_20", lambda i: {"controller.params.rho": 5.0 + i}),
     ("paper_ct_20", lambda i: {"controller.params.beta": 50.0 + 10 * i}),
 ], ids=["adaptive_fuzzy-gains", "adaptive_fuzzy-switching", "adaptive_fuzzy-sources", "robust", "computed_torque"])
-@pytest.mark.parametrize("dynamics", ["lanes", "grouped", "scaled"])
+@pytest.mark.parametrize("dynamics", ["lanes"])
 def test_batched_runs_equal_single_runs(name, extra, dynamics):
     scenarios = _members(name, 11, extra)
     batched = run_batch(scenarios, dynamics=dynamics, progress=False)
@@ -98,10 +98,6 @@ def test_mixed_plants_disturbances_friction_and_limits():
     setups = [build(sc) for sc in scenarios]
     batched = run_setups_batched(setups, progress=False)
     assert batched[0].metadata["batch"]["dynamics"] == "lanes"
-    grouped = run_setups_batched([build(sc) for sc in scenarios], dynamics="grouped", progress=False)
-    assert grouped[0].metadata["batch"]["dynamics"] == "grouped"  # one pin.aba per member (5 models)
-    for a, b in zip(batched, grouped):
-        assert _max_diff(a, b) < TOL
     tau_d = [r.tau_d for r in batched]
     assert not np.allclose(tau_d[0], tau_d[1])  # the members' noises differ
     for sc, rb in zip(scenarios, batched):
@@ -202,7 +198,7 @@ def test_tiles_and_threads_do_not_change_results(name, monkeypatch):
 def test_non_finite_torque_stops_the_member_with_the_single_runs_message():
     scenarios = _members("paper_ct_20", 3, lambda i: {"controller.params.beta": 1e308 if i == 1 else 100.0,
                                                       "initial.q": [1.0, -1.0] if i == 1 else [0.05, 0.0]})
-    for dynamics in ("lanes", "grouped"):
+    for dynamics in ("lanes",):
         batched = run_batch(scenarios, dynamics=dynamics, progress=False)
         for i, (sc, rb) in enumerate(zip(scenarios, batched)):
             rs = run_setup(build(sc), progress=False)
@@ -211,13 +207,10 @@ def test_non_finite_torque_stops_the_member_with_the_single_runs_message():
         assert batched[1].t.size == 0 and batched[0].t.size == 400
 
 
-def test_identical_plants_share_one_pool(two_link):
+def test_identical_disturbances_share_one_table(two_link):
     plants = [Plant(two_link, error=ScaleError(0.2), disturbance=PaperDisturbance()) for _ in range(3)]
-    pb = PlantBatch(two_link, plants, dynamics="grouped")
-    assert (pb.route, pb.groups, pb.n_disturbances) == ("grouped", [[0, 1, 2]], 1)
-    pb = PlantBatch(two_link, [Plant(two_link, error=ScaleError(p)) for p in (0.1, 0.2)], dynamics="scaled")
-    assert (pb.route, pb.SCALE.tolist()) == ("scaled", [1.1, 1.2])
-    assert PlantBatch(two_link, plants).route == "lanes"
+    pb = PlantBatch(two_link, plants)
+    assert (pb.route, pb.n_disturbances) == ("lanes", 1)
 
 
 def test_diverging_member_stops_alone():
@@ -260,13 +253,19 @@ def test_rule_bases_are_checked_over_the_whole_batch_not_per_tile(monkeypatch):
         run_batch(scenarios, progress=False)
 
 
+class PythonLaw(ComputedTorque):
+    """A plugin-like controller: its law is Python, not one of the compiled laws."""
+
+    law = None
+
+
 def test_unsupported_configurations(two_link, pendulum_continuous):
     timing = Timing(0.01, 0.001)
     traj = PaperTrajectory()
     plants = [Plant(two_link), Plant(two_link)]
-    with raises_exactly(SimulationError, "batched simulation does not support PDGravity; supported: "
-                                         "AdaptiveFuzzyController, ComputedTorque, RobustController"):
-        simulate_batch(two_link, plants, [PDGravity(two_link, 0.001)] * 2, traj, timing)
+    with raises_exactly(SimulationError, "batched simulation does not support PythonLaw; supported: "
+                                         "AdaptiveFuzzyController, ComputedTorque, PDGravity, RobustController"):
+        simulate_batch(two_link, plants, [PythonLaw(two_link, 0.001)] * 2, traj, timing)
     with raises_exactly(SimulationError, "a batch needs controllers of one class, got ComputedTorque, PDGravity"):
         simulate_batch(two_link, plants, [ComputedTorque(two_link, 0.001), PDGravity(two_link, 0.001)], traj,
                        timing)

@@ -1,11 +1,11 @@
 """The batch on the "lanes" route, fused: one numba call advances a tile of members over a block of steps.
 
 On the lanes route every per-step operation is a numba kernel: the
-controller's law (:mod:`afcontrol.batch.kernels`), τ = h0 + M0 u (eq. 4) by
+controller's own law on each member's workspace (:mod:`afcontrol.controllers.laws`), τ = h0 + M0 u (eq. 4) by
 :func:`~afcontrol.batch.aba.rnea_lanes` on the nominal tree, the plant torque
 and :func:`~afcontrol.batch.aba.aba_lanes` on the plants' trees, the
-integrator, the checks and the logs. So one call (:func:`advance_afc`,
-:func:`advance_robust`, :func:`advance_ct`, which share :func:`_plant_step`)
+integrator, the checks and the logs. So one call (:func:`advance`, the same
+compiled function whatever the controller: the law is chosen by its code)
 runs a whole block of control steps without returning to Python.
 
 The members are split into tiles of at most :data:`TILE` (at least one tile
@@ -35,7 +35,8 @@ import numpy as np
 
 from afcontrol.batch import kernels as bk
 from afcontrol.batch.aba import TreeModel, aba_lanes, rnea_lanes
-from afcontrol.batch.controllers import BatchAdaptiveFuzzy, BatchComputedTorque, BatchRobust
+from afcontrol.batch.controllers import BatchController
+from afcontrol.controllers.laws import apply_law
 from afcontrol.simulation.simulator import TABLE_STEPS
 
 #: Most members per tile.
@@ -44,8 +45,8 @@ TILE = 64
 #: Control steps per call of an advance kernel.
 BLOCK = 256
 
-#: Index of the active-member mask in a tile's state tuple S (see :func:`advance_ct`).
-_ACTIVE = 17
+#: Indices of the active-member mask and of the drive rows W, C in a tile's state tuple S (see :func:`advance`).
+_ACTIVE, _W, _C = 17, 20, 21
 
 # Stop codes in ST[b, 2]: why member b stopped.
 RUNNING, TORQUE_STOP, DIVERGED_STOP = -1, 0, 1
@@ -62,25 +63,46 @@ def _stop(b, row, k, code, joint, value, ST):  # pragma: no cover - compiled
     STV[b] = value
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
+def _law_step(code, Q, V, ref, WS, layout, active, DIAG, U, W, C):  # pragma: no cover - compiled
+    """The controller's law on every active member's workspace row, then its diagnostics and drive copied out."""
+    d0, D, o = layout[0], layout[1], layout[2]
+    B, n = Q.shape
+    for b in range(B):
+        if not active[b]:
+            continue
+        ws = WS[b]
+        apply_law(code, Q[b], ref[0], V[b], ref[1], ref[2], ws)
+        for j in range(D):
+            DIAG[b, j] = ws[d0 + j]
+        for i in range(n):
+            U[b, i] = ws[o + i]
+            W[b, i] = ws[o + n + i]
+            C[b, i] = ws[o + 2 * n + i]
+
+
+@numba.njit(cache=True, nogil=True)
 def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST):  # pragma: no cover - compiled
     """Everything of control step k after the law: τ, the hold, the plant over n_sub steps, logs, checks.
 
-    Returns (row, active members). See :func:`advance_ct` for the arguments.
+    Returns (row, active members). See :func:`advance` for the arguments.
     """
     n_sub, log_every, rk4 = int(cfg[0]), int(cfg[1]), cfg[2] == 1.0
     h, v_limit, q_limit = cfg[3], cfg[4], cfg[5]
     hh = 0.5 * h
-    Q, V, DIAG, U, TAU, TAUH, A1, A2, A3, A4, V2, V3, V4, QS, TT, APP, FA, active, bad = S
-    PP, SM, SC, didx = P
+    Q, V, DIAG, U, TAU, TAUH, A1, A2, A3, A4, V2, V3, V4, QS, TT, APP, FA, active, bad, VR, W, C = S
+    PP, SM, didx = P
     LQ, LV, LA, LTAU, LTD, LDIAG, LF = L
     B, n = Q.shape
-    # τ = rnea0(q, q̇, u) = h0 + M0 u  (eq. 4); a stopped member keeps its last τ (its law is skipped too)
-    rnea_lanes(Q, V, U, TAU, *N)
+    # τ = rnea0(q, c q̇, u) + w = h0 + M0 u (eq. 4; c = 1, w = 0) or g0 + w (c = 0, u = 0);
+    # a stopped member keeps its last τ (its law is skipped too)
     for b in range(B):
-        if not active[b]:
-            for i in range(n):
-                TAU[b, i] = TAUH[b, i]
+        for i in range(n):
+            VR[b, i] = C[b, i] * V[b, i]
+    rnea_lanes(Q, VR, U, TAU, *N)
+    for b in range(B):
+        for i in range(n):
+            TAU[b, i] = TAU[b, i] + W[b, i] if active[b] else TAUH[b, i]
     if bk.hold_torque(TAU, TAUH, active, bad):
         for b in range(B):
             if bad[b] >= 0:
@@ -90,7 +112,7 @@ def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST):  # pragma: no cover 
             return row, 0
     for s in range(n_sub):
         ts = table[kk, s]
-        bk.plant_torque(TAUH, ts[0], didx, V, PP, SM, SC, TT)
+        bk.plant_torque(TAUH, ts[0], didx, V, PP, SM, TT)
         aba_lanes(Q, V, TT, A1, *T)
         if s == 0 and k % log_every == 0:
             bk.log_rows(row, Q, V, A1, TAUH, ts[0], didx, DIAG, LQ, LV, LA, LTAU, LTD, LDIAG)
@@ -102,11 +124,11 @@ def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST):  # pragma: no cover 
                     LF[b, row, i] = A1[b, i] - FA[b, i]
             row += 1
         if rk4:
-            bk.rk4_stage(Q, V, A1, V, hh, hh, QS, V2, TAUH, ts[1], didx, PP, SM, SC, TT)
+            bk.rk4_stage(Q, V, A1, V, hh, hh, QS, V2, TAUH, ts[1], didx, PP, SM, TT)
             aba_lanes(QS, V2, TT, A2, *T)
-            bk.rk4_stage(Q, V, A2, V2, hh, hh, QS, V3, TAUH, ts[1], didx, PP, SM, SC, TT)
+            bk.rk4_stage(Q, V, A2, V2, hh, hh, QS, V3, TAUH, ts[1], didx, PP, SM, TT)
             aba_lanes(QS, V3, TT, A3, *T)
-            bk.rk4_stage(Q, V, A3, V3, h, h, QS, V4, TAUH, ts[2], didx, PP, SM, SC, TT)
+            bk.rk4_stage(Q, V, A3, V3, h, h, QS, V4, TAUH, ts[2], didx, PP, SM, TT)
             aba_lanes(QS, V4, TT, A4, *T)
             count = bk.rk4_update(Q, V, V2, V3, V4, A1, A2, A3, A4, h, v_limit, q_limit, active, bad)
             check = s == n_sub - 1
@@ -123,100 +145,70 @@ def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST):  # pragma: no cover 
 
 
 @numba.njit(cache=True, nogil=True)
-def advance_ct(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pragma: no cover - compiled
-    """Control steps k0 .. k1 − 1 of a tile with the computed-torque law; returns (row, next step).
+def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pragma: no cover - compiled
+    """Control steps k0 .. k1 − 1 of a tile, whatever its controllers' law; returns (row, next step).
 
     REF (k1 − k0, 3, n): q_d, q̇_d, q̈_d at each step; table: the disturbance
     table of :meth:`~afcontrol.batch.PlantBatch.disturbance_table`, row kk =
     k − k0; cfg: [n_sub, log_every, rk4 (1/0), h, runaway velocity, q limit];
     S: the tile's state and scratch (Q, V, DIAG, U, τ, held τ, 4 accelerations,
     3 stage velocities, stage q, plant torque, applied torque, ABA0, active,
-    bad); P: plant constants (PP, smoothing, scale, disturbance index); T, N:
+    bad, c ⊙ q̇, W, C); P: plant constants (PP, smoothing, disturbance index); T, N:
     the plants' and the nominal tree arrays (:attr:`TreeModel.arrays`); L:
     the tile's logs (q, q̇, q̈, τ, τ_d, diagnostics, f); ST: stop records,
     (B, 4) [row, steps done, code, joint] (code −1: running) and (B,) the
-    faulty value; law: the law's arrays
-    (:meth:`BatchController.law_args`). Stops early when no member is active.
+    faulty value; law: (code, stacked workspaces, layout) of
+    :attr:`BatchController.law`. Stops early when no member is active.
 
-    There is one such kernel per law (this one, :func:`advance_robust`,
-    :func:`advance_afc`) rather than one taking the law as an argument:
-    numba does not cache a function compiled for a function argument, and
-    these take about 20 s each to compile.
+    One kernel for every registered law: the law is chosen by its code
+    (:func:`afcontrol.controllers.laws.apply_law`), so it is compiled and
+    cached once.
     """
+    code, WS, layout = law
     Q, V, DIAG, U = S[0], S[1], S[2], S[3]
+    W, C = S[_W], S[_C]
     for k in range(k0, k1):
         ref = REF[k - k0]
-        bk.computed_torque_batch(Q, V, ref[0], ref[1], ref[2], *law, S[_ACTIVE], DIAG, U)
+        _law_step(code, Q, V, ref, WS, layout, S[_ACTIVE], DIAG, U, W, C)
         row, alive = _plant_step(k, k - k0, row, table, cfg, S, P, T, N, L, ST)
         if alive == 0:
             return row, k + 1
     return row, k1
-
-
-@numba.njit(cache=True, nogil=True)
-def advance_robust(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pragma: no cover - compiled
-    """:func:`advance_ct` with the robust controller's law."""
-    Q, V, DIAG, U = S[0], S[1], S[2], S[3]
-    for k in range(k0, k1):
-        ref = REF[k - k0]
-        bk.robust_batch(Q, V, ref[0], ref[1], ref[2], *law, S[_ACTIVE], DIAG, U)
-        row, alive = _plant_step(k, k - k0, row, table, cfg, S, P, T, N, L, ST)
-        if alive == 0:
-            return row, k + 1
-    return row, k1
-
-
-@numba.njit(cache=True, nogil=True)
-def advance_afc(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pragma: no cover - compiled
-    """:func:`advance_ct` with the adaptive fuzzy controller's law."""
-    Q, V, DIAG, U = S[0], S[1], S[2], S[3]
-    for k in range(k0, k1):
-        ref = REF[k - k0]
-        bk.afc_batch(Q, V, ref[0], ref[1], ref[2], *law, S[_ACTIVE], DIAG, U)
-        row, alive = _plant_step(k, k - k0, row, table, cfg, S, P, T, N, L, ST)
-        if alive == 0:
-            return row, k + 1
-    return row, k1
-
-
-ADVANCE = {BatchComputedTorque: advance_ct, BatchRobust: advance_robust, BatchAdaptiveFuzzy: advance_afc}
 
 
 class Tile:
     """Members b0 .. b1 − 1 of a batch on the lanes route: their controllers, trees, state and logs (views)."""
 
-    def __init__(self, b0, b1, robot, controllers, pb, nominal, Q, V, logs, LDIAG, cls):
+    def __init__(self, b0, b1, robot, controllers, pb, nominal, Q, V, logs, LDIAG):
         self.b0, self.b1 = b0, b1
         B, n = b1 - b0, robot.nv
-        self.ctrl = cls(controllers[b0:b1], robot, checked=True)
-        self.advance = ADVANCE[type(self.ctrl)]
+        self.ctrl = ctrl = BatchController(controllers[b0:b1], robot)
         self.tree = pb.tree.select(b0, b1)
         self.nominal = nominal.select(0, B)
         sl = slice(b0, b1)
         scratch = tuple(np.zeros((B, n)) for _ in range(12))  # held τ, A1-A4, V2-V4, QS, TT, APP, FA
         self.active = np.ones(B, dtype=np.bool_)
-        self.S = (Q[sl], V[sl], self.ctrl.DIAG, self.ctrl.U, self.ctrl.TAU, *scratch, self.active,
-                  np.zeros(B, dtype=np.int64))
-        self.P = (np.ascontiguousarray(pb.PP[:, sl]), pb.SMOOTH[sl].copy(), pb.SCALE[sl].copy(), pb.didx[sl].copy())
+        self.S = (Q[sl], V[sl], ctrl.DIAG, ctrl.U, ctrl.TAU, *scratch, self.active, np.zeros(B, dtype=np.int64),
+                  np.zeros((B, n)), ctrl.W, ctrl.C)
+        self.P = (np.ascontiguousarray(pb.PP[:, sl]), pb.SMOOTH[sl].copy(), pb.didx[sl].copy())
         self.L = (*(logs[k][sl] for k in ("q", "v", "a", "tau", "tau_d")), LDIAG[sl], logs["f"][sl])
         self.ST = (np.full((B, 4), RUNNING, dtype=np.int64), np.zeros(B))
-        self.law = self.ctrl.law_args()
+        self.law = ctrl.law
         self.row, self.done = 0, False
 
     def run(self, k0, k1, REF, table, cfg) -> None:
         if self.done:
             return
-        self.row, k_next = self.advance(k0, k1, self.row, REF, table, cfg, self.S, self.P, self.tree.arrays,
+        self.row, k_next = advance(k0, k1, self.row, REF, table, cfg, self.S, self.P, self.tree.arrays,
                                         self.nominal.arrays, self.L, self.ST, self.law)
         self.done = k_next < k1 or not self.active.any()
 
 
 def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LDIAG, t_log, LR, integrator,
-              runaway_velocity, threads, progress, q_limit, cls):
+              runaway_velocity, threads, progress, q_limit):
     """Advance the whole batch on the lanes route; returns (tiles, rows logged, wall time).
 
-    ``cls`` is the members' batch controller class, from :func:`~afcontrol.batch.controllers.batch_class`
-    (which checked them over the whole batch).
+    The controllers were checked over the whole batch (:func:`~afcontrol.batch.controllers.check_controllers`).
 
     The logs, Q and V are filled in place; each tile's ST holds its members' stop records.
     """
@@ -225,7 +217,7 @@ def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LD
     count = max(-(-B // TILE), min(threads, B))  # at least one tile per thread, tiles of equal size
     size = -(-B // count)
     nominal = TreeModel(robot.model, [robot.model] * size)
-    tiles = [Tile(b0, min(b0 + size, B), robot, controllers, pb, nominal, Q, V, logs, LDIAG, cls)
+    tiles = [Tile(b0, min(b0 + size, B), robot, controllers, pb, nominal, Q, V, logs, LDIAG)
              for b0 in range(0, B, size)]
     cfg = np.array([n_sub, timing.log_every, 1.0 if integrator == "rk4" else 0.0, h, runaway_velocity, q_limit])
     pool = ThreadPoolExecutor(threads) if threads > 1 and len(tiles) > 1 else None

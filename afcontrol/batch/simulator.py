@@ -3,24 +3,14 @@
 Same scheme as :func:`afcontrol.simulation.simulate` (zero-order hold over
 ``dt_control``, RK4 or semi-implicit Euler at ``dt_sim``, the disturbance
 tabulated at the stage times, divergence detection), with every per-member
-operation done for the whole batch at once:
-
-* controller: one batched numba kernel (:mod:`afcontrol.batch.controllers`)
-  and τ = rnea0(q, q̇, u) (eq. 4) for the batch;
-* plant: one numba kernel for sat(τ) + τ_d − τ_f, then ABA by the route of
-  :class:`~afcontrol.batch.dynamics.PlantBatch`;
-* integrator, logging and checks: numba kernels over the (B, n) state;
-* the lumped uncertainty f (eq. 6): ABA on the nominal model at each logged
-  row (lanes route), or one ``abaInParallel`` over every logged row of every
-  member after the run, as the single simulator does.
-
-On the "lanes" route (the default for revolute/prismatic robots) all of this
-is numba, so :mod:`afcontrol.batch.fused` runs it without returning to
-Python: one call advances a tile of up to 64 members over up to 256 control
-steps, RNEA and ABA in lanes (:mod:`afcontrol.batch.aba`). ``threads`` > 1
-advances the tiles on that many threads. On the Pinocchio routes
-("grouped", "scaled") a Python loop calls ``pin.rneaInParallel`` and
-``pin.abaInParallel`` at every step, with ``threads`` OpenMP threads.
+operation done in numba for the whole batch: the controllers' own laws on
+their stacked workspaces (:mod:`afcontrol.batch.controllers`), τ = rnea0(q,
+q̇, u) (eq. 4), the plant torque sat(τ) + τ_d − τ_f, ABA, the integrator, the
+logs, the checks and the lumped uncertainty f (eq. 6), RNEA and ABA in lanes
+(:mod:`afcontrol.batch.aba`). :mod:`afcontrol.batch.fused` runs all of it
+without returning to Python: one call of one compiled function advances a
+tile of up to 64 members over up to 256 control steps; ``threads`` > 1
+advances the tiles on that many threads.
 
 Each member's result equals the single simulator's to about 1e-12 (ABA
 conventions and rounding, see :mod:`afcontrol.batch.dynamics` and
@@ -41,15 +31,13 @@ import mmap
 import time
 
 import numpy as np
-import pinocchio as pin
 
-from afcontrol.batch import kernels as bk
-from afcontrol.batch.controllers import batch_class
+from afcontrol.batch.controllers import check_controllers
 from afcontrol.batch.dynamics import PlantBatch
 from afcontrol.batch.fused import DIVERGED_STOP, TORQUE_STOP, run_lanes
 from afcontrol.errors import SimulationError
 from afcontrol.simulation.result import Result
-from afcontrol.simulation.simulator import (INTEGRATORS, POSITION_LIMIT, TABLE_STEPS, Timing, divergence_message,
+from afcontrol.simulation.simulator import (INTEGRATORS, POSITION_LIMIT, Timing, divergence_message,
                                             software_versions, torque_message)
 
 
@@ -91,8 +79,7 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
         robot: Nominal :class:`~afcontrol.model.RobotModel`, vector-space joints only.
         plants: B :class:`~afcontrol.plant.Plant` objects (parameter errors,
             friction, limits and disturbances may differ; no payloads).
-        controllers: B controllers of one class among adaptive fuzzy, robust
-            and computed torque (gains may differ), or a callable ``f(b)``
+        controllers: B controllers of one registered class (any parameters), or a callable ``f(b)``
             returning member b's controller. They are reset, and hold the
             final state afterwards.
         trajectory: The shared reference, n = robot.nv.
@@ -101,12 +88,8 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
             default the reference at t = 0 and zero.
         integrator: "rk4" or "euler".
         runaway_velocity: |q̇| (rad/s) beyond which a member is declared diverged.
-        dynamics: ABA route, "auto", "grouped" or "scaled" (:mod:`afcontrol.batch.dynamics`).
-        threads: Threads: on the lanes route, of the tiles advanced in
-            parallel; on the Pinocchio routes, of the per-step calls
-            (``rneaInParallel``, ``abaInParallel``; there the lumped
-            uncertainty f is computed after the run with 2 threads, as the
-            single simulator does).
+        dynamics: ABA route, "auto" or "lanes" (the one route, :mod:`afcontrol.batch.dynamics`).
+        threads: Threads that advance the tiles of members in parallel.
         progress: True, False or "auto" (a bar when the batch takes more than ~3 s).
         metadata: None, one dict for all, or a list of B dicts, merged into each result's metadata.
 
@@ -149,8 +132,8 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
         raise SimulationError(f"threads must be an integer >= 1, got {threads!r}")
     for p in plants:
         p.reset()
-    cls = batch_class(controllers, robot)  # checked before any work
-    pb = PlantBatch(robot, plants, dynamics, threads=threads)
+    check_controllers(controllers, robot)  # before any work
+    pb = PlantBatch(robot, plants, dynamics)
     D = len(controllers[0].diag)
 
     # logs: member-major, so that each member's result arrays are views of contiguous rows (fresh memory is
@@ -162,24 +145,16 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
     rows = np.full(B, -1)
     k_done = np.full(B, N)
     messages = ["completed"] * B
-    if pb.route == "lanes":
-        tiles, row, wall = run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, LM, LDIAG, t_log, LR,
-                                     integrator, runaway_velocity, threads, progress, POSITION_LIMIT, cls)
-        for tile in tiles:
-            tile.ctrl.write_back()
-            STI, STV = tile.ST
-            for j in np.flatnonzero(STI[:, 2] >= 0):
-                b = tile.b0 + j
-                rows[b], k_done[b] = STI[j, 0], STI[j, 1]
-                messages[b] = _message(STI[j, 2], STI[j, 3], STV[j], STI[j, 1], dtc, names, n, runaway_velocity)
-        layout = tiles[0].ctrl.diag_layout
-    else:
-        ctrl = cls(controllers, robot, threads, checked=True)
-        row, wall = _run_steps(robot, ctrl, pb, trajectory, timing, Q, V, LM, LDIAG, t_log, LR, integrator,
-                               runaway_velocity, progress, rows, k_done, messages)
-        _lumped_uncertainty(robot.model, LM, pb.PP, row)
-        ctrl.write_back()
-        layout = ctrl.diag_layout
+    tiles, row, wall = run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, LM, LDIAG, t_log, LR,
+                                 integrator, runaway_velocity, threads, progress, POSITION_LIMIT)
+    for tile in tiles:
+        tile.ctrl.write_back()
+        STI, STV = tile.ST
+        for j in np.flatnonzero(STI[:, 2] >= 0):
+            b = tile.b0 + j
+            rows[b], k_done[b] = STI[j, 0], STI[j, 1]
+            messages[b] = _message(STI[j, 2], STI[j, 3], STV[j], STI[j, 1], dtc, names, n, runaway_velocity)
+    layout = controllers[0].diag_layout
     rows[rows < 0] = row
     for arr in (t_log, *LR.values()):  # shared by every member's result: read-only
         arr.setflags(write=False)
@@ -199,109 +174,6 @@ def _message(code, joint, value, k_done, dtc, names, n, runaway_velocity) -> str
     if joint < n:
         return divergence_message(t, names[joint], value, runaway_velocity)
     return divergence_message(t, names[min(joint - n, n - 1)])
-
-
-def _run_steps(robot, ctrl, pb, trajectory, timing, Q, V, LM, LDIAG, t_log, LR, integrator, runaway_velocity,
-               progress, rows, k_done, messages):
-    """The step-by-step loop (routes "grouped" and "scaled": Pinocchio calls per step); returns (rows, wall time)."""
-    B, n = Q.shape
-    h, dtc, n_sub = timing.dt_sim, timing.dt_control, timing.substeps
-    N = timing.control_steps
-    names = robot.joint_names
-    qd_c, vd, ad = np.zeros(n), np.zeros(n), np.zeros(n)
-    LQ, LV, LA, LTAU, LTD = (LM[k] for k in ("q", "v", "a", "tau", "tau_d"))
-    A1, A2, A3, A4, V2, V3, V4, QS, TT, TAUH = (np.zeros((B, n)) for _ in range(10))
-    bad = np.zeros(B, dtype=np.int64)
-    active = np.ones(B, dtype=np.bool_)
-    PP, SM, SC, didx = pb.PP, pb.SMOOTH, pb.SCALE, pb.didx
-    aba = pb.aba_into
-    rk4 = integrator == "rk4"
-    hh = 0.5 * h
-    log_every = timing.log_every
-    diag = ctrl.DIAG
-
-    start = time.perf_counter()
-    bar, next_check = None, min(N, 50)
-    row = 0
-    table = None
-    for k in range(N):
-        t = k * dtc
-        kk = k % TABLE_STEPS
-        if kk == 0:
-            table = pb.disturbance_table(t, min(TABLE_STEPS, N - k), n_sub, h)
-        trajectory.evaluate_into(t, qd_c, vd, ad)
-        if bk.hold_torque(ctrl.compute(Q, V, qd_c, vd, ad, active), TAUH, active, bad):
-            for b in np.flatnonzero(bad >= 0):
-                messages[b] = _message(TORQUE_STOP, bad[b], np.nan, k, dtc, names, n, runaway_velocity)
-                active[b], rows[b], k_done[b] = False, row, k
-            if not active.any():
-                break
-        for s in range(n_sub):
-            ts = table[kk, s]
-            bk.plant_torque(TAUH, ts[0], didx, V, PP, SM, SC, TT)
-            aba(Q, V, TT, A1)
-            if s == 0 and k % log_every == 0:
-                t_log[row] = t
-                LR["q_d"][row], LR["v_d"][row], LR["a_d"][row] = qd_c, vd, ad
-                bk.log_rows(row, Q, V, A1, TAUH, ts[0], didx, diag, LQ, LV, LA, LTAU, LTD, LDIAG)
-                row += 1
-            if rk4:
-                bk.rk4_stage(Q, V, A1, V, hh, hh, QS, V2, TAUH, ts[1], didx, PP, SM, SC, TT)
-                aba(QS, V2, TT, A2)
-                bk.rk4_stage(Q, V, A2, V2, hh, hh, QS, V3, TAUH, ts[1], didx, PP, SM, SC, TT)
-                aba(QS, V3, TT, A3)
-                bk.rk4_stage(Q, V, A3, V3, h, h, QS, V4, TAUH, ts[2], didx, PP, SM, SC, TT)
-                aba(QS, V4, TT, A4)
-                if bk.rk4_update(Q, V, V2, V3, V4, A1, A2, A3, A4, h, runaway_velocity, POSITION_LIMIT, active, bad) \
-                        and s == n_sub - 1:
-                    _diverged(bad, V, k, dtc, names, runaway_velocity, messages, active, rows, k_done, row)
-            elif bk.euler_update_rows(Q, V, A1, h, runaway_velocity, POSITION_LIMIT, active, bad):
-                _diverged(bad, V, k, dtc, names, runaway_velocity, messages, active, rows, k_done, row)
-        if not active.any():
-            break
-        if k + 1 == next_check:
-            next_check = -1
-            elapsed = time.perf_counter() - start
-            if progress is True or (progress and elapsed / (k + 1) * N > 3.0):
-                from tqdm import tqdm
-
-                bar = tqdm(total=N, initial=k + 1, unit="step", desc=f"simulating x{B}", leave=False,
-                           mininterval=0.5)
-        elif bar is not None and (k + 1) % 100 == 0:
-            bar.update(k + 1 - bar.n)
-    if bar is not None:
-        bar.close()
-    return row, time.perf_counter() - start
-
-
-def _lumped_uncertainty(nominal, LM, PP, K: int) -> None:
-    """Fill LM["f"][:, :K]: f = q̈ − ABA0(q, q̇, sat(τ) + τ_d) (eq. 6), one ``abaInParallel`` over every row.
-
-    As the single simulator: Pinocchio's batched ABA with 2 threads, after the run.
-    """
-    if K == 0:
-        return
-    B, n = LM["q"].shape[0], LM["q"].shape[2]
-
-    def rows(name):  # (B·K, n), a view unless the run stopped early
-        return np.ascontiguousarray(LM[name][:, :K]).reshape(B * K, n)
-
-    applied = prefaulted_zeros((B, K, n))
-    bk.applied_torque_rows(LM["tau"][:, :K], LM["tau_d"][:, :K], PP, applied)
-    acc = prefaulted_zeros((B * K, n))
-    pool = pin.ModelPool(nominal, 2)
-    pin.abaInParallel(2, pool, rows("q").T, rows("v").T, applied.reshape(B * K, n).T, acc.T)
-    np.subtract(LM["a"][:, :K], acc.reshape(B, K, n), out=LM["f"][:, :K])
-
-
-def _diverged(bad, V, k, dtc, names, runaway_velocity, messages, active, rows, k_done, row) -> None:
-    """Stop the members with bad[b] >= 0 at the end of control step k, with the single simulator's message."""
-    n = V.shape[1]
-    for b in np.flatnonzero(bad >= 0):
-        i = bad[b]
-        messages[b] = _message(DIVERGED_STOP, i, V[b, i] if i < n else np.nan, k + 1, dtc, names, n,
-                               runaway_velocity)
-        active[b], rows[b], k_done[b] = False, row, k + 1
 
 
 def _result(b, r, k_done, message, t_log, LR, LM, LDIAG, c, layout, robot, plant, trajectory, timing, integrator,

@@ -37,7 +37,7 @@ from afcontrol.controllers.gains import error_gains, positive_scalar
 from afcontrol.controllers.kernels import (_DIAG, _DRIVE, COMMON, drive_rows, filtered_error, pack,
                                            pd_acceleration, slots)
 from afcontrol.controllers.workspace import f1, f2, f3, header, i1, i2
-from afcontrol.errors import GainError
+from afcontrol.errors import GainError, SimulationError
 from afcontrol.fuzzy import GaussianSets, RuleBase
 from afcontrol.fuzzy.kernels import estimate_adapt_t_into, normalized_into, outer_basis_into, outer_work_size
 
@@ -290,6 +290,22 @@ class AdaptiveFuzzyController(Controller):
         return (r1.max_levels == r2.max_levels and np.array_equal(r1.nlev[:n], r2.nlev[:n])
                 and np.array_equal(r1.centres[:n], r2.centres[:n])
                 and np.array_equal(r1.inv_widths[:n], r2.inv_widths[:n]))
+
+    @classmethod
+    def check_batch(cls, controllers) -> None:
+        """Members of one batch need the same rule-base structure (layout, level counts)."""
+        cs = list(controllers)
+        c0 = cs[0]
+        for b, c in enumerate(cs):
+            for rb, rb0, which in ((c.rules1, c0.rules1, "F1"), (c.rules2, c0.rules2, "F2")):
+                same = (rb.centres.shape == rb0.centres.shape and np.array_equal(rb.nlev, rb0.nlev)
+                        and np.array_equal(rb.group_inputs, rb0.group_inputs)
+                        and np.array_equal(rb.group_outputs, rb0.group_outputs))
+                if not same:
+                    raise SimulationError(
+                        f"batched adaptive fuzzy controllers need the same rule-base structure; member {b} "
+                        f"has {which} layout {rb.layout!r} with levels {rb.nlev.tolist()}, member 0 has "
+                        f"{rb0.layout!r} with {rb0.nlev.tolist()}")
 
     def reset(self) -> None:
         """θ(0) = 0 (the paper), no previous velocity."""

@@ -118,6 +118,10 @@ class Controller(ABC):
         np.subtract(self._qc, self._e, out=self._qdc)
         return self._qc, self._qdc
 
+    @classmethod
+    def check_batch(cls, controllers) -> None:
+        """Refuse members of this class that cannot share one batch (beyond their workspace layout); nothing here."""
+
     @abstractmethod
     def reset(self) -> None:
         """Forget any internal state (adaptive weights, previous velocity)."""
