@@ -280,8 +280,7 @@ def test_unsupported_configurations(two_link, pendulum_continuous):
                                          "simulate that member alone"):
         simulate_batch(two_link, [Plant(two_link), payload], lambda b: ComputedTorque(two_link, 0.001), traj,
                        timing)
-    with raises_exactly(SimulationError, "dynamics='scaled' needs plants that differ from the nominal model by a "
-                                         "ScaleError only (and no armature)"):
+    with raises_exactly(SimulationError, "dynamics must be one of 'auto', 'lanes', got 'scaled'"):
         simulate_batch(two_link, [Plant(two_link, error=RandomError(), rng=np.random.default_rng(0))],
                        [ComputedTorque(two_link, 0.001)], traj, timing, dynamics="scaled")
     with raises_exactly(SimulationError, "member 1's plant differs from the nominal model in more than its inertias"):

@@ -22,8 +22,9 @@ _AFC, _ROBUST, _CT, _PD = range(len(LAWS))
 
 
 def law_code(controller) -> int:
-    """The code of a controller's compiled law in :func:`apply_law`, or -1 if it has none."""
-    law = getattr(type(controller), "law", None)
+    """The code of a controller's (or controller class's) compiled law in :func:`apply_law`, or -1 if it has none."""
+    cls = controller if isinstance(controller, type) else type(controller)
+    law = getattr(cls, "law", None)
     for code, f in enumerate(LAWS):
         if law is f:
             return code
