@@ -14,7 +14,7 @@
 Timings exclude worker start-up and model building (both done before the clock starts); every
 figure is the best of --repeat runs (the machine may be shared: other processes take cores).
 "threads" is the batch's thread count: on the default "lanes" route, the threads that advance the
-tiles of members (afcontrol.batch.fused); the one-at-a-time runs use one core (their Python loop
+tiles of members (afcontrol.simulation.fused); the one-at-a-time runs use one core (their Python loop
 holds the GIL; only their lumped uncertainty f is computed after the run on 2 threads).
 """
 

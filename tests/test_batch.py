@@ -20,7 +20,7 @@ import pytest
 import pinocchio as pin
 
 from afcontrol.batch import PlantBatch, fused, run_batch, run_setups_batched, simulate_batch
-from afcontrol.batch.aba import TreeModel
+from afcontrol.simulation.aba import TreeModel
 from afcontrol.controllers import ComputedTorque, PDGravity
 from afcontrol.errors import SimulationError
 from afcontrol.plant import PaperDisturbance, Payload, Plant, RandomError, ScaleError

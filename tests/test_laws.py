@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from afcontrol.batch import simulate_batch
-from afcontrol.batch.controllers import check_controllers
+from afcontrol.simulation.members import check_controllers
 from afcontrol.controllers import REGISTRY, make_controller
 from afcontrol.controllers.base import DiagLayout
 from afcontrol.controllers.laws import LAWS, law_code

@@ -53,7 +53,7 @@ def run_batch(scenarios, *, dynamics: str = "auto", threads: int = 1, progress="
 
     Args:
         scenarios: Scenarios sharing robot, reference, timing, integrator and controller class.
-        dynamics: ABA route (:mod:`afcontrol.batch.dynamics`).
+        dynamics: ABA route (:mod:`afcontrol.simulation.plants`).
         threads: Threads (see :func:`~afcontrol.batch.simulate_batch`).
         progress: As :func:`~afcontrol.batch.simulate_batch`.
     """

@@ -4,58 +4,37 @@ Same scheme as :func:`afcontrol.simulation.simulate` (zero-order hold over
 ``dt_control``, RK4 or semi-implicit Euler at ``dt_sim``, the disturbance
 tabulated at the stage times, divergence detection), with every per-member
 operation done in numba for the whole batch: the controllers' own laws on
-their stacked workspaces (:mod:`afcontrol.batch.controllers`), τ = rnea0(q,
+their stacked workspaces (:mod:`afcontrol.simulation.members`), τ = rnea0(q,
 q̇, u) (eq. 4), the plant torque sat(τ) + τ_d − τ_f, ABA, the integrator, the
 logs, the checks and the lumped uncertainty f (eq. 6), RNEA and ABA in lanes
-(:mod:`afcontrol.batch.aba`). :mod:`afcontrol.batch.fused` runs all of it
+(:mod:`afcontrol.simulation.aba`). :mod:`afcontrol.simulation.fused` runs all of it
 without returning to Python: one call of one compiled function advances a
 tile of up to 64 members over up to 256 control steps; ``threads`` > 1
 advances the tiles on that many threads.
 
 Each member's result equals the single simulator's to about 1e-12 (ABA
-conventions and rounding, see :mod:`afcontrol.batch.dynamics` and
-:mod:`afcontrol.batch.kernels`), whatever the tiles, blocks and threads
+conventions and rounding, see :mod:`afcontrol.simulation.plants` and
+:mod:`afcontrol.simulation.lane_kernels`), whatever the tiles, blocks and threads
 (those change no number); a member that diverges stops there, with the
 single simulator's message, while the others go on.
 
 Memory: the logs take about 8 · K · B · (6n + D) bytes (K logged rows, D the
 controller's diagnostics size); use ``timing.log_every`` for long runs. The
 results' arrays are views of these logs (one block per batch, never copied,
-mapped in one call: see :func:`prefaulted_zeros`); t, q_d, v_d, a_d are
+mapped in one call: see :func:`afcontrol.simulation.fused.prefaulted_zeros`); t, q_d, v_d, a_d are
 shared, read-only.
 """
 
 from __future__ import annotations
 
-import mmap
-import time
-
 import numpy as np
 
-from afcontrol.batch.controllers import check_controllers
-from afcontrol.batch.dynamics import PlantBatch
-from afcontrol.batch.fused import DIVERGED_STOP, TORQUE_STOP, run_lanes
+from afcontrol.simulation.fused import run_members
+from afcontrol.simulation.members import check_controllers
+from afcontrol.simulation.plants import PlantBatch
 from afcontrol.errors import SimulationError
 from afcontrol.simulation.result import Result
-from afcontrol.simulation.simulator import (INTEGRATORS, POSITION_LIMIT, Timing, divergence_message,
-                                            software_versions, torque_message)
-
-
-def prefaulted_zeros(shape) -> np.ndarray:
-    """``np.zeros(shape)`` (float64) whose memory is mapped at once (``mmap`` with ``MAP_POPULATE``, Linux).
-
-    A fresh array's pages are otherwise mapped one fault at a time as they are
-    first written; in a virtual machine each fault is a trap to the
-    hypervisor, about 12 µs per 4 KB page here, and the batch's logs are
-    written once, row by row: populating them in one call is 6-8x cheaper.
-    Small arrays, and systems without ``MAP_POPULATE``, get plain ``np.zeros``.
-    """
-    size = int(np.prod(shape)) * 8
-    populate = getattr(mmap, "MAP_POPULATE", None)
-    if populate is None or size < (1 << 20):
-        return np.zeros(shape)
-    buf = mmap.mmap(-1, size, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | populate)
-    return np.frombuffer(buf, dtype=np.float64).reshape(shape)  # anonymous pages are zero
+from afcontrol.simulation.simulator import INTEGRATORS, Timing, software_versions
 
 
 def _initial(values, B: int, n: int, default: np.ndarray, what: str) -> np.ndarray:
@@ -88,7 +67,7 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
             default the reference at t = 0 and zero.
         integrator: "rk4" or "euler".
         runaway_velocity: |q̇| (rad/s) beyond which a member is declared diverged.
-        dynamics: ABA route, "auto" or "lanes" (the one route, :mod:`afcontrol.batch.dynamics`).
+        dynamics: ABA route, "auto" or "lanes" (the one route, :mod:`afcontrol.simulation.plants`).
         threads: Threads that advance the tiles of members in parallel.
         progress: True, False or "auto" (a bar when the batch takes more than ~3 s).
         metadata: None, one dict for all, or a list of B dicts, merged into each result's metadata.
@@ -134,46 +113,16 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
         p.reset()
     check_controllers(controllers, robot)  # before any work
     pb = PlantBatch(robot, plants, dynamics)
-    D = len(controllers[0].diag)
-
-    # logs: member-major, so that each member's result arrays are views of contiguous rows (fresh memory is
-    # expensive: first-touch page faults; the logs are written once and never copied)
-    t_log = np.zeros(K)
-    LR = {k: np.zeros((K, n)) for k in ("q_d", "v_d", "a_d")}
-    LM = {k: prefaulted_zeros((B, K, n)) for k in ("q", "v", "a", "tau", "tau_d", "f")}
-    LDIAG = prefaulted_zeros((B, K, D))
-    rows = np.full(B, -1)
-    k_done = np.full(B, N)
-    messages = ["completed"] * B
-    tiles, row, wall = run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, LM, LDIAG, t_log, LR,
-                                 integrator, runaway_velocity, threads, progress, POSITION_LIMIT)
-    for tile in tiles:
-        tile.ctrl.write_back()
-        STI, STV = tile.ST
-        for j in np.flatnonzero(STI[:, 2] >= 0):
-            b = tile.b0 + j
-            rows[b], k_done[b] = STI[j, 0], STI[j, 1]
-            messages[b] = _message(STI[j, 2], STI[j, 3], STV[j], STI[j, 1], dtc, names, n, runaway_velocity)
+    t_log, LR, LM, LDIAG, rows, k_done, messages, wall = run_members(robot, plants, controllers, trajectory, timing,
+                                                                     pb, Q, V, integrator, runaway_velocity,
+                                                                     threads, progress)
     layout = controllers[0].diag_layout
-    rows[rows < 0] = row
     for arr in (t_log, *LR.values()):  # shared by every member's result: read-only
         arr.setflags(write=False)
     versions = software_versions()
     return [_result(b, rows[b], k_done[b], messages[b], t_log, LR, LM, LDIAG, controllers[b], layout, robot,
                     plants[b], trajectory, timing, integrator, wall, B, pb.route, versions, metas[b])
             for b in range(B)]
-
-
-def _message(code, joint, value, k_done, dtc, names, n, runaway_velocity) -> str:
-    """The single simulator's message for a member stopped after ``k_done`` control steps with ``code``
-    (TORQUE_STOP: non-finite torque on ``joint``; DIVERGED_STOP: ``joint`` < n its velocity ``value``, else
-    position ``joint`` − n; see :mod:`afcontrol.batch.fused`)."""
-    t = k_done * dtc
-    if code == TORQUE_STOP:
-        return torque_message(t, names[joint])
-    if joint < n:
-        return divergence_message(t, names[joint], value, runaway_velocity)
-    return divergence_message(t, names[min(joint - n, n - 1)])
 
 
 def _result(b, r, k_done, message, t_log, LR, LM, LDIAG, c, layout, robot, plant, trajectory, timing, integrator,

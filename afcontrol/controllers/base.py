@@ -11,7 +11,7 @@ declaration.
 
 A registered controller's law is one numba function over its packed workspace
 (:mod:`afcontrol.controllers.laws`), called by the controller's ``compute`` for a
-single run and by the compiled step of :mod:`afcontrol.batch.fused` for batches.
+single run and by the compiled step of :mod:`afcontrol.simulation.fused` for batches.
 """
 
 from __future__ import annotations

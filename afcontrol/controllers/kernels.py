@@ -13,7 +13,7 @@ starts with the same two float pieces (:data:`COMMON`):
   h0 + M0 u (eq. 4) for c = 1, w = 0, or g0(q) + w for c = 0, u = 0 (PD + gravity).
 
 The single run calls the law and then Pinocchio's RNEA; the batch's compiled
-step (:mod:`afcontrol.batch.fused`) calls the same law on each member's
+step (:mod:`afcontrol.simulation.fused`) calls the same law on each member's
 workspace (one row of the stacked workspaces) and its own RNEA in lanes. No
 allocation.
 """

@@ -3,7 +3,7 @@
 Each registered controller class names its law (``law``, a numba function
 ``law(qc, qdc, v, vd, ad, ws)``, see :mod:`afcontrol.controllers.kernels`).
 :data:`LAWS` lists them; a law's code is its position there. The batch's
-compiled step (:mod:`afcontrol.batch.fused`) calls ``apply_law(code, ...)``
+compiled step (:mod:`afcontrol.simulation.fused`) calls ``apply_law(code, ...)``
 on each member's workspace, so one compiled step serves every law. A
 controller whose law is not listed (a plugin written in Python) runs on the
 single simulator's Python loop only.

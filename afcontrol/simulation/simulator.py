@@ -95,6 +95,13 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
              metadata: dict | None = None) -> Result:
     """Run one tracking simulation.
 
+    Three stages: :func:`_prepare` (checks, initial state), the step loop
+    :func:`_python_loop` (Pinocchio's ABA, the controller's ``compute``: any
+    controller, registered or written in Python) and :func:`_finish` (the Result).
+    (The batch's compiled step, :mod:`afcontrol.simulation.fused`, runs the same
+    laws; for one member it is slower than this loop, whose Pinocchio calls are
+    faster than the lanes ABA at a batch of one.)
+
     Args:
         robot: Nominal :class:`~afcontrol.model.RobotModel` (for the reference
             configuration and the lumped uncertainty f; the controller has its own).
@@ -115,22 +122,48 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
     Returns:
         A :class:`Result`; ``success`` is False if the run diverged.
     """
+    run = _prepare(robot, plant, controller, trajectory, timing, q0, v0, integrator, runaway_velocity)
+    return _finish(run, _python_loop(run, progress, callback, callback_every), metadata)
+
+
+@dataclass
+class _Run:
+    """What a run is about, checked: the objects, the timing and the initial state (configuration q, velocity v)."""
+
+    robot: object
+    plant: object
+    controller: object
+    trajectory: object
+    timing: Timing
+    integrator: str
+    runaway_velocity: float
+    q: np.ndarray
+    v: np.ndarray
+
+
+@dataclass
+class _Loop:
+    """What a loop leaves: the logged fields (t (K,), JOINT_FIELDS (K, n)), diagnostics (K, D) and the outcome."""
+
+    fields: dict
+    diag: np.ndarray
+    success: bool
+    message: str
+    k_done: int
+    events: list
+    wall: float
+
+
+def _prepare(robot, plant, controller, trajectory, timing, q0, v0, integrator, runaway_velocity) -> _Run:
+    """Check the run's pieces and form the initial configuration and velocity."""
     if integrator not in INTEGRATORS:
         raise SimulationError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
-    n, nq = robot.nv, robot.nq
+    n = robot.nv
     if trajectory.n != n:
         raise SimulationError(f"trajectory has {trajectory.n} joints, the robot has {n}")
     if controller.n != n or plant.nv != n:
         raise SimulationError(f"controller ({controller.n}) and plant ({plant.nv}) joint counts must equal the "
                               f"robot's ({n})")
-    vs = robot.is_vector_space
-    h = timing.dt_sim
-    dtc = timing.dt_control
-    n_sub = timing.substeps
-    N = timing.control_steps
-    K = timing.logged_before(N)
-    names = robot.joint_names
-
     qd_c, vd, ad = np.zeros(n), np.zeros(n), np.zeros(n)
     trajectory.evaluate_into(0.0, qd_c, vd, ad)
     q_coords0 = qd_c.copy() if q0 is None else np.asarray(q0, dtype=float)
@@ -140,11 +173,27 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
     v = np.zeros(n) if v0 is None else np.array(v0, dtype=float)
     if v.shape != (n,) or not np.all(np.isfinite(v)):
         raise SimulationError(f"v0 must be {n} finite joint velocities, got {np.asarray(v0).tolist()}")
+    return _Run(robot, plant, controller, trajectory, timing, integrator, runaway_velocity, q, v)
+
+
+def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
+    """The step loop in Python: one ``pin.aba`` and one kernel per plant evaluation, the controller's ``compute``."""
+    robot, plant, controller, trajectory, timing = run.robot, run.plant, run.controller, run.trajectory, run.timing
+    runaway_velocity = run.runaway_velocity
+    n, nq = robot.nv, robot.nq
+    vs = robot.is_vector_space
+    h = timing.dt_sim
+    dtc = timing.dt_control
+    n_sub = timing.substeps
+    N = timing.control_steps
+    K = timing.logged_before(N)
+    names = robot.joint_names
+    q = run.q.copy()
 
     # state: the velocity-sized rows of S (see afcontrol.simulation.kernels), q in S on a vector space
     S = np.zeros((sk.N_ROWS, n))
     qd_c, vd, ad = S[sk.QD], S[sk.VD], S[sk.AD]
-    S[sk.V] = v
+    S[sk.V] = run.v
     v, v2, v3, v4, tot, dq = S[sk.V], S[sk.V2], S[sk.V3], S[sk.V4], S[sk.TOT], S[sk.DQ]
     if vs:
         S[sk.Q] = q
@@ -160,7 +209,6 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
     QCFG = None if vs else np.zeros((K, nq))
     nominal = robot.model
     events: list[str] = []
-
     plant.reset()
     controller.reset()
     # each plant evaluation: its ABA on the total torque the previous kernel left in S[TOT]
@@ -170,7 +218,7 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
     evaluate = trajectory.evaluate_into
     cdiag = controller.diag
     log_every = timing.log_every
-    rk4 = integrator == "rk4"
+    rk4 = run.integrator == "rk4"
     message, success, k_done = "completed", True, 0
     start = time.perf_counter()
     bar, next_check, t200 = None, min(N, 1000), start
@@ -253,28 +301,36 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
     LOG = LOG[:row]
     _lumped_uncertainty(LOG, QCFG[:row] if QCFG is not None else None, plant, nominal, n)
     wall = time.perf_counter() - start
+    fields = {name: np.ascontiguousarray(LOG[:, i * n:(i + 1) * n]) for i, name in enumerate(JOINT_FIELDS)}
+    fields["t"] = LOG[:, 9 * n + D].copy()
+    diag = LOG[:, 9 * n:9 * n + D].copy()  # row blocks: one pass; the diagnostics are views of it
+    return _Loop(fields, diag, success, message, k_done, events, wall)
+
+
+def _finish(run: _Run, out: _Loop, metadata) -> Result:
+    """The frozen Result of a loop's logs: fields, diagnostics by name, metadata."""
+    robot, plant, controller, timing = run.robot, run.plant, run.controller, run.timing
+    dtc, wall, row = timing.dt_control, out.wall, out.fields["t"].shape[0]
     meta = {
-        "robot": {"name": robot.name, "origin": robot.origin, "nq": nq, "nv": n, "locked": robot.locked},
+        "robot": {"name": robot.name, "origin": robot.origin, "nq": robot.nq, "nv": robot.nv, "locked": robot.locked},
         "plant": plant.to_dict(),
         "controller": {"name": controller.name, "params": controller.params(), "repr": repr(controller)},
-        "trajectory": trajectory.to_dict(),
-        "timing": {"duration": timing.duration, "dt_sim": h, "dt_control": dtc, "log_every": timing.log_every,
-                   "integrator": integrator, "control_steps_done": k_done},
-        "events": events,
+        "trajectory": run.trajectory.to_dict(),
+        "timing": {"duration": timing.duration, "dt_sim": timing.dt_sim, "dt_control": dtc,
+                   "log_every": timing.log_every, "integrator": run.integrator, "control_steps_done": out.k_done},
+        "events": out.events,
         "wall_time": wall,
-        "real_time_factor": (k_done * dtc) / wall if wall > 0 else float("inf"),
+        "real_time_factor": (out.k_done * dtc) / wall if wall > 0 else float("inf"),
         "versions": software_versions(),
         "diag_layout": {key: [off, list(shape)] for key, (off, shape) in controller.diag_layout.items()},
     }
     meta.update(metadata or {})
-    diag_log = LOG[:, 9 * n:9 * n + D].copy()  # row blocks: one pass; the diagnostics are views of it
     diagnostics = {}
     for key, (off, shape) in controller.diag_layout.items():
         size = int(np.prod(shape)) if shape else 1
-        diagnostics[key] = diag_log[:, off:off + size].reshape((row, *shape))
-    fields = {name: np.ascontiguousarray(LOG[:, i * n:(i + 1) * n]) for i, name in enumerate(JOINT_FIELDS)}
-    return Result(t=LOG[:, 9 * n + D].copy(), **fields, diagnostics=diagnostics,
-                  joint_names=names, success=success, message=message, metadata=meta)
+        diagnostics[key] = out.diag[:, off:off + size].reshape((row, *shape))
+    return Result(**out.fields, diagnostics=diagnostics, joint_names=robot.joint_names, success=out.success,
+                  message=out.message, metadata=meta)
 
 
 def _joint_of_q(model, iq: int) -> int:

@@ -4,7 +4,7 @@ Every member's plant acceleration is the single run's
 
     q̈_b = ABA_b(q_b, q̇_b, τ_total,b),   τ_total = sat(τ) + τ_d − τ_f(q̇)      (plant eq. 1)
 
-computed by :mod:`afcontrol.batch.aba`, the articulated-body algorithm in
+computed by :mod:`afcontrol.simulation.aba`, the articulated-body algorithm in
 numba with the members innermost (vectorized across them), each member with
 its own inertias: one pass for the whole batch whatever the parameter errors
 (the "lanes" route). For trees of revolute and prismatic joints
@@ -22,8 +22,8 @@ import json
 
 import numpy as np
 
-from afcontrol.batch.aba import TreeModel
 from afcontrol.errors import SimulationError
+from afcontrol.simulation.aba import TreeModel
 from afcontrol.simulation.simulator import disturbance_table as plant_disturbance_table
 
 DYNAMICS = ("auto", "lanes")
@@ -53,7 +53,7 @@ class PlantBatch:
         PP: (3, B, n): torque limits (0 = none), viscous and Coulomb friction coefficients.
         SMOOTH: Coulomb smoothing (B,).
         didx: Index of each member's disturbance among the distinct ones, (B,).
-        tree: The members' :class:`~afcontrol.batch.aba.TreeModel`.
+        tree: The members' :class:`~afcontrol.simulation.aba.TreeModel`.
 
     Raises:
         SimulationError: A payload event, a joint count that is not the robot's, or a joint the lanes ABA

@@ -4,7 +4,7 @@ Every registered controller keeps its whole law state (parameters, state,
 scratch, diagnostics, drive) in one packed workspace
 (:mod:`afcontrol.controllers.kernels`). A :class:`BatchController` resets B
 such controllers and stacks their workspaces into one (B, W) array, WS[b] =
-member b's workspace, so the compiled step (:mod:`afcontrol.batch.fused`)
+member b's workspace, so the compiled step (:mod:`afcontrol.simulation.fused`)
 calls the controller's own law (:func:`afcontrol.controllers.laws.apply_law`)
 on each row: nothing of a law is written twice, and every constructor
 parameter a member was given is in its row. :meth:`write_back` copies each

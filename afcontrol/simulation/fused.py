@@ -1,12 +1,14 @@
-"""The batch on the "lanes" route, fused: one numba call advances a tile of members over a block of steps.
+"""The compiled step: one numba call advances a tile of members over a block of control steps.
 
-On the lanes route every per-step operation is a numba kernel: the
-controller's own law on each member's workspace (:mod:`afcontrol.controllers.laws`), τ = h0 + M0 u (eq. 4) by
-:func:`~afcontrol.batch.aba.rnea_lanes` on the nominal tree, the plant torque
-and :func:`~afcontrol.batch.aba.aba_lanes` on the plants' trees, the
-integrator, the checks and the logs. So one call (:func:`advance`, the same
-compiled function whatever the controller: the law is chosen by its code)
-runs a whole block of control steps without returning to Python.
+Every per-step operation is numba: the controller's own law on each member's
+workspace (:func:`afcontrol.controllers.laws.apply_law`), τ = h0 + M0 u (eq. 4) by
+:func:`~afcontrol.simulation.aba.rnea_lanes` on the nominal tree, the plant torque
+and :func:`~afcontrol.simulation.aba.aba_lanes` on the plants' trees, the
+integrator, the checks and the logs. So one call of :func:`advance` (the same
+compiled function whatever the controller: the law is chosen by its code, so it
+is compiled and cached once) runs a whole block of control steps without
+returning to Python. :func:`run_members` runs B members on it
+(:func:`afcontrol.batch.simulate_batch`).
 
 The members are split into tiles of at most :data:`TILE` (at least one tile
 per thread, the tiles of equal size to one member); each tile is
@@ -27,17 +29,18 @@ integrated (unused: its results end at its stop).
 
 from __future__ import annotations
 
+import mmap
 import time
 from concurrent.futures import ThreadPoolExecutor
 
 import numba
 import numpy as np
 
-from afcontrol.batch import kernels as bk
-from afcontrol.batch.aba import TreeModel, aba_lanes, rnea_lanes
-from afcontrol.batch.controllers import BatchController
 from afcontrol.controllers.laws import apply_law
-from afcontrol.simulation.simulator import TABLE_STEPS
+from afcontrol.simulation import lane_kernels as bk
+from afcontrol.simulation.aba import TreeModel, aba_lanes, rnea_lanes
+from afcontrol.simulation.members import BatchController
+from afcontrol.simulation.simulator import POSITION_LIMIT, TABLE_STEPS, divergence_message, torque_message
 
 #: Most members per tile.
 TILE = 64
@@ -177,7 +180,7 @@ def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pragma: no
 
 
 class Tile:
-    """Members b0 .. b1 − 1 of a batch on the lanes route: their controllers, trees, state and logs (views)."""
+    """Members b0 .. b1 − 1 of a batch: their stacked workspaces, trees, state and logs (views)."""
 
     def __init__(self, b0, b1, robot, controllers, pb, nominal, Q, V, logs, LDIAG):
         self.b0, self.b1 = b0, b1
@@ -200,7 +203,7 @@ class Tile:
         if self.done:
             return
         self.row, k_next = advance(k0, k1, self.row, REF, table, cfg, self.S, self.P, self.tree.arrays,
-                                        self.nominal.arrays, self.L, self.ST, self.law)
+                                   self.nominal.arrays, self.L, self.ST, self.law)
         self.done = k_next < k1 or not self.active.any()
 
 
@@ -208,7 +211,7 @@ def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LD
               runaway_velocity, threads, progress, q_limit):
     """Advance the whole batch on the lanes route; returns (tiles, rows logged, wall time).
 
-    The controllers were checked over the whole batch (:func:`~afcontrol.batch.controllers.check_controllers`).
+    The controllers were checked over the whole batch (:func:`~afcontrol.simulation.members.check_controllers`).
 
     The logs, Q and V are filled in place; each tile's ST holds its members' stop records.
     """
@@ -221,7 +224,6 @@ def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LD
              for b0 in range(0, B, size)]
     cfg = np.array([n_sub, timing.log_every, 1.0 if integrator == "rk4" else 0.0, h, runaway_velocity, q_limit])
     pool = ThreadPoolExecutor(threads) if threads > 1 and len(tiles) > 1 else None
-    qd, vd, ad = np.zeros(n), np.zeros(n), np.zeros(n)
     start = time.perf_counter()
     bar, k0 = None, 0
     try:
@@ -232,8 +234,8 @@ def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LD
             k1 = min(N, k0 + BLOCK, c0 + TABLE_STEPS)
             REF = np.zeros((k1 - k0, 3, n))
             for k in range(k0, k1):
-                trajectory.evaluate_into(k * dtc, qd, vd, ad)
-                REF[k - k0, 0], REF[k - k0, 1], REF[k - k0, 2] = qd, vd, ad
+                ref = REF[k - k0]
+                trajectory.evaluate_into(k * dtc, ref[0], ref[1], ref[2])
             logged = np.arange(k0, k1)
             logged = logged[logged % timing.log_every == 0]
             r0 = timing.logged_before(k0)
@@ -262,3 +264,75 @@ def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LD
         if bar is not None:
             bar.close()
     return tiles, max(t.row for t in tiles), time.perf_counter() - start
+
+
+def prefaulted_zeros(shape) -> np.ndarray:
+    """``np.zeros(shape)`` (float64) whose memory is mapped at once (``mmap`` with ``MAP_POPULATE``, Linux).
+
+    A fresh array's pages are otherwise mapped one fault at a time as they are
+    first written; in a virtual machine each fault is a trap to the
+    hypervisor, about 12 µs per 4 KB page here, and the batch's logs are
+    written once, row by row: populating them in one call is 6-8x cheaper.
+    Small arrays, and systems without ``MAP_POPULATE``, get plain ``np.zeros``.
+    """
+    size = int(np.prod(shape)) * 8
+    populate = getattr(mmap, "MAP_POPULATE", None)
+    if populate is None or size < (1 << 20):
+        return np.zeros(shape)
+    buf = mmap.mmap(-1, size, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | populate)
+    return np.frombuffer(buf, dtype=np.float64).reshape(shape)  # anonymous pages are zero
+
+
+def run_members(robot, plants, controllers, trajectory, timing, pb, Q, V, integrator, runaway_velocity, threads,
+                progress):
+    """Run B members (checked, :func:`~afcontrol.simulation.members.check_controllers`) on the compiled step.
+
+    Args:
+        robot, plants, controllers, trajectory, timing: As
+            :func:`~afcontrol.batch.simulate_batch` (the controllers are
+            reset, and hold their final state afterwards).
+        pb: The members' :class:`~afcontrol.simulation.plants.PlantBatch`.
+        Q, V: Initial coordinates and velocities (B, n), advanced in place.
+        integrator, runaway_velocity, threads, progress: As ``simulate_batch``.
+
+    Returns:
+        (t (K,), {q_d, v_d, a_d: (K, n)}, {q, v, a, tau, tau_d, f: (B, K, n)}, diagnostics (B, K, D),
+        rows logged per member (B,), control steps done (B,), B messages, wall time (s)).
+    """
+    B, n = Q.shape
+    dtc, N = timing.dt_control, timing.control_steps
+    K = timing.logged_before(N)
+    names = robot.joint_names
+    D = len(controllers[0].diag)
+    # logs: member-major, so that each member's result arrays are views of contiguous rows (fresh memory is
+    # expensive: first-touch page faults; the logs are written once and never copied)
+    t_log = np.zeros(K)
+    LR = {k: np.zeros((K, n)) for k in ("q_d", "v_d", "a_d")}
+    LM = {k: prefaulted_zeros((B, K, n)) for k in ("q", "v", "a", "tau", "tau_d", "f")}
+    LDIAG = prefaulted_zeros((B, K, D))
+    rows = np.full(B, -1)
+    k_done = np.full(B, N)
+    messages = ["completed"] * B
+    tiles, row, wall = run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, LM, LDIAG, t_log, LR,
+                                 integrator, runaway_velocity, threads, progress, POSITION_LIMIT)
+    for tile in tiles:
+        tile.ctrl.write_back()
+        STI, STV = tile.ST
+        for j in np.flatnonzero(STI[:, 2] >= 0):
+            b = tile.b0 + j
+            rows[b], k_done[b] = STI[j, 0], STI[j, 1]
+            messages[b] = _message(STI[j, 2], STI[j, 3], STV[j], STI[j, 1], dtc, names, n, runaway_velocity)
+    rows[rows < 0] = row
+    return t_log, LR, LM, LDIAG, rows, k_done, messages, wall
+
+
+def _message(code, joint, value, k_done, dtc, names, n, runaway_velocity) -> str:
+    """The single simulator's message for a member stopped after ``k_done`` control steps with ``code``
+    (TORQUE_STOP: non-finite torque on ``joint``; DIVERGED_STOP: ``joint`` < n its velocity ``value``, else
+    position ``joint`` − n; see :mod:`afcontrol.simulation.fused`)."""
+    t = k_done * dtc
+    if code == TORQUE_STOP:
+        return torque_message(t, names[joint])
+    if joint < n:
+        return divergence_message(t, names[joint], value, runaway_velocity)
+    return divergence_message(t, names[min(joint - n, n - 1)])

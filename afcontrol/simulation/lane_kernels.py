@@ -7,7 +7,7 @@ Those kernels are recompiled from their own Python source with
 ``inline="always"`` (:func:`_inlined`): the same arithmetic, without a
 function call and its array-argument marshalling per member (which cost more
 than the arithmetic). The controllers' laws are not here: the compiled step
-(:mod:`afcontrol.batch.fused`) calls each controller's own law
+(:mod:`afcontrol.simulation.fused`) calls each controller's own law
 (:mod:`afcontrol.controllers.laws`) on its member's workspace.
 """
 
