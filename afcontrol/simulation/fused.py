@@ -66,7 +66,7 @@ def _stop(b, row, k, code, joint, value, ST):  # pragma: no cover - compiled
     STV[b] = value
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def _law_step(code, Q, V, ref, WS, layout, active, DIAG, U, W, C):  # pragma: no cover - compiled
     """The controller's law on every active member's workspace row, then its diagnostics and drive copied out."""
     d0, D, o = layout[0], layout[1], layout[2]
@@ -84,7 +84,7 @@ def _law_step(code, Q, V, ref, WS, layout, active, DIAG, U, W, C):  # pragma: no
             C[b, i] = ws[o + 2 * n + i]
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST):  # pragma: no cover - compiled
     """Everything of control step k after the law: τ, the hold, the plant over n_sub steps, logs, checks.
 
@@ -165,7 +165,9 @@ def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pragma: no
 
     One kernel for every registered law: the law is chosen by its code
     (:func:`afcontrol.controllers.laws.apply_law`), so it is compiled and
-    cached once.
+    cached once. :func:`_law_step` and :func:`_plant_step` are inlined into it
+    (numba links each callee's code into its caller and optimizes it again
+    there, so a separate level costs a second optimization of the whole step).
     """
     code, WS, layout = law
     Q, V, DIAG, U = S[0], S[1], S[2], S[3]
