@@ -167,3 +167,12 @@ def pd_gravity_law(qc, qdc, v, vd, ad, ws):  # pragma: no cover - compiled
         for j in range(n):
             acc -= kp[i, j] * diag[_PD_E * n + j] + kd[i, j] * diag[_PD_DE * n + j]
         drive[1, i] = acc
+
+
+@numba.njit(cache=True)
+def pd_gravity_step(qc, qdc, v, vd, ad, ws, g, tau):  # pragma: no cover - compiled
+    """The single run's PD + gravity step in one call: :func:`pd_gravity_law`, then τ = g + w (g = g0(q), (n,))."""
+    pd_gravity_law(qc, qdc, v, vd, ad, ws)
+    drive = f2(ws, header(ws), _DRIVE)
+    for i in range(tau.shape[0]):
+        tau[i] = g[i] + drive[1, i]

@@ -7,7 +7,7 @@ import pinocchio as pin
 
 from afcontrol.controllers.base import Controller
 from afcontrol.controllers.gains import as_matrix, check_positive_definite
-from afcontrol.controllers.kernels import PD_DIAG, PD_FLOATS, drive_rows, pack, pd_gravity_law
+from afcontrol.controllers.kernels import PD_DIAG, PD_FLOATS, drive_rows, pack, pd_gravity_law, pd_gravity_step
 
 
 class PDGravity(Controller):
@@ -37,16 +37,14 @@ class PDGravity(Controller):
                                    "kd": self.kd})
         self._ws = self._w.ws  # the law's only buffer
         self.diag = self._w.view("diag")
-        self._torque = self._w.view("drive")[1]
 
     def reset(self) -> None:
         self.diag[:] = 0.0
 
     def compute(self, t, q, v, q_d, v_d, a_d):
         qc, qdc = (q, q_d) if self.robot.is_vector_space else self._coords(q, q_d)
-        pd_gravity_law(qc, qdc, v, v_d, a_d, self._ws)
         g = pin.computeGeneralizedGravity(self.robot.model, self._data, q)
-        np.add(g, self._torque, out=self.tau)  # τ = g0(q) + w, w = −Kp e − Kd ė
+        pd_gravity_step(qc, qdc, v, v_d, a_d, self._ws, g, self.tau)  # the law, then τ = g0(q) + w
         return self.tau
 
     def params(self) -> dict:
