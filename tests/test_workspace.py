@@ -82,16 +82,16 @@ def test_the_layout_is_checked():
 
 def test_adaptive_fuzzy_slot_constants_point_at_their_pieces(two_link):
     ctrl = AdaptiveFuzzyController(two_link, 1e-3, alpha=[30.0, 40.0], k_sl=[2.0, 3.0])
-    assert list(afc.SLOTS) == list(afc.FLOAT_PIECES + afc.INT_PIECES)
+    assert list(afc._S) == list(afc.AFC_FLOATS + afc.AFC_INTS)
     assert (afc._ALPHA, afc._KSL, afc._TH1, afc._DIAG, afc._FLAGS, afc._SHARE_Q) == tuple(
-        afc.SLOTS[k] for k in ("alpha", "k_sl", "theta1", "diag", "flags", "share_q"))
+        afc._S[k] for k in ("alpha", "k_sl", "theta1", "diag", "flags", "share_q"))
     ws = ctrl._ws
     iws = ws.view(np.int64)
-    for name, slot in afc.SLOTS.items():
+    for name, slot in afc._S.items():
         off, d0, d1, d2 = iws[4 * slot: 4 * slot + 4]
         view = ctrl._w.view(name)
         assert view.size == d0 * d1 * d2, name
-        base = ws if name in afc.FLOAT_PIECES else iws
+        base = ws if name in afc.AFC_FLOATS else iws
         assert np.shares_memory(view, base[off:off + view.size]), name
     np.testing.assert_array_equal(ctrl._w.view("k_sl"), [2.0, 3.0])
     np.testing.assert_array_equal(np.diag(ctrl._w.view("alpha")), [30.0, 40.0])

@@ -1,0 +1,340 @@
+"""The compiled step: one numba call advances a tile of members over a block of control steps.
+
+Every per-step operation is numba: the controller's own law on each member's
+workspace (:func:`afcontrol.controllers.laws.apply_law`), τ = h0 + M0 u (eq. 4) by
+:func:`~afcontrol.simulation.aba.rnea_lanes` on the nominal tree, the plant torque
+and :func:`~afcontrol.simulation.aba.aba_lanes` on the plants' trees, the
+integrator, the checks and the logs. So one call of :func:`advance` (the same
+compiled function whatever the controller: the law is chosen by its code, so it
+is compiled and cached once) runs a whole block of control steps without
+returning to Python. :func:`run_members` runs B members on it
+(:func:`afcontrol.batch.simulate_batch`).
+
+The members are split into tiles of at most :data:`TILE` (at least one tile
+per thread, the tiles of equal size to one member); each tile is
+advanced over a block of :data:`BLOCK` steps before the next: the adaptive
+controller's weights of a tile (20 KB per member for the paper's 2-link grid)
+then stay in the core's cache across the block instead of streaming through
+it at every step. Tiles are independent, so ``threads`` > 1 advances them on
+worker threads (the kernels release the GIL).
+
+Each member's arithmetic is that of the single simulator's step (the same
+order of operations; the same law and plant-torque kernels), with RNEA and
+ABA in lanes instead of ``pin.rnea`` / ``pin.aba`` (agreeing to rounding,
+tested) and f computed at each logged row instead of after the run. A
+stopped member is skipped by the law and keeps its last τ, so its final
+controller state is the single run's; its plant state goes on being
+integrated (unused: its results end at its stop).
+"""
+
+from __future__ import annotations
+
+import mmap
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import numba
+import numpy as np
+
+from afcontrol.controllers.laws import apply_law
+from afcontrol.simulation import lane_kernels as bk
+from afcontrol.simulation.aba import TreeModel, aba_lanes, rnea_lanes
+from afcontrol.simulation.members import BatchController
+from afcontrol.simulation.simulator import POSITION_LIMIT, TABLE_STEPS, divergence_message, torque_message
+
+#: Most members per tile.
+TILE = 64
+
+#: Control steps per call of an advance kernel.
+BLOCK = 256
+
+#: Indices of the active-member mask and of the drive rows W, C in a tile's state tuple S (see :func:`advance`).
+_ACTIVE, _W, _C = 17, 20, 21
+
+# Stop codes in ST[b, 2]: why member b stopped.
+RUNNING, TORQUE_STOP, DIVERGED_STOP = -1, 0, 1
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _stop(b, row, k, code, joint, value, ST):  # pragma: no cover - compiled
+    """Record member b's stop: ST[0][b] = [row, steps done, code, joint], ST[1][b] = the value at fault."""
+    STI, STV = ST
+    STI[b, 0] = row
+    STI[b, 1] = k
+    STI[b, 2] = code
+    STI[b, 3] = joint
+    STV[b] = value
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _law_step(code, Q, V, ref, WS, layout, active, DIAG, U, W, C):  # pragma: no cover - compiled
+    """The controller's law on every active member's workspace row, then its diagnostics and drive copied out."""
+    d0, D, o = layout[0], layout[1], layout[2]
+    B, n = Q.shape
+    for b in range(B):
+        if not active[b]:
+            continue
+        ws = WS[b]
+        apply_law(code, Q[b], ref[0], V[b], ref[1], ref[2], ws)
+        for j in range(D):
+            DIAG[b, j] = ws[d0 + j]
+        for i in range(n):
+            U[b, i] = ws[o + i]
+            W[b, i] = ws[o + n + i]
+            C[b, i] = ws[o + 2 * n + i]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST):  # pragma: no cover - compiled
+    """Everything of control step k after the law: τ, the hold, the plant over n_sub steps, logs, checks.
+
+    Returns (row, active members). See :func:`advance` for the arguments.
+    """
+    n_sub, log_every, rk4 = int(cfg[0]), int(cfg[1]), cfg[2] == 1.0
+    h, v_limit, q_limit = cfg[3], cfg[4], cfg[5]
+    hh = 0.5 * h
+    Q, V, DIAG, U, TAU, TAUH, A1, A2, A3, A4, V2, V3, V4, QS, TT, APP, FA, active, bad, VR, W, C = S
+    PP, SM, didx = P
+    LQ, LV, LA, LTAU, LTD, LDIAG, LF = L
+    B, n = Q.shape
+    # τ = rnea0(q, c q̇, u) + w = h0 + M0 u (eq. 4; c = 1, w = 0) or g0 + w (c = 0, u = 0);
+    # a stopped member keeps its last τ (its law is skipped too)
+    for b in range(B):
+        for i in range(n):
+            VR[b, i] = C[b, i] * V[b, i]
+    rnea_lanes(Q, VR, U, TAU, *N)
+    for b in range(B):
+        for i in range(n):
+            TAU[b, i] = TAU[b, i] + W[b, i] if active[b] else TAUH[b, i]
+    if bk.hold_torque(TAU, TAUH, active, bad):
+        for b in range(B):
+            if bad[b] >= 0:
+                _stop(b, row, k, TORQUE_STOP, bad[b], TAU[b, bad[b]], ST)
+                active[b] = False
+        if not active.any():
+            return row, 0
+    for s in range(n_sub):
+        ts = table[kk, s]
+        bk.plant_torque(TAUH, ts[0], didx, V, PP, SM, TT)
+        aba_lanes(Q, V, TT, A1, *T)
+        if s == 0 and k % log_every == 0:
+            bk.log_rows(row, Q, V, A1, TAUH, ts[0], didx, DIAG, LQ, LV, LA, LTAU, LTD, LDIAG)
+            # f = q̈ − ABA0(q, q̇, sat(τ) + τ_d)   (eq. 6)
+            bk.applied_torque(TAUH, ts[0], didx, PP, APP)
+            aba_lanes(Q, V, APP, FA, *N)
+            for b in range(B):
+                for i in range(n):
+                    LF[b, row, i] = A1[b, i] - FA[b, i]
+            row += 1
+        if rk4:
+            bk.rk4_stage(Q, V, A1, V, hh, hh, QS, V2, TAUH, ts[1], didx, PP, SM, TT)
+            aba_lanes(QS, V2, TT, A2, *T)
+            bk.rk4_stage(Q, V, A2, V2, hh, hh, QS, V3, TAUH, ts[1], didx, PP, SM, TT)
+            aba_lanes(QS, V3, TT, A3, *T)
+            bk.rk4_stage(Q, V, A3, V3, h, h, QS, V4, TAUH, ts[2], didx, PP, SM, TT)
+            aba_lanes(QS, V4, TT, A4, *T)
+            count = bk.rk4_update(Q, V, V2, V3, V4, A1, A2, A3, A4, h, v_limit, q_limit, active, bad)
+            check = s == n_sub - 1
+        else:
+            count = bk.euler_update_rows(Q, V, A1, h, v_limit, q_limit, active, bad)
+            check = True
+        if count and check:
+            for b in range(B):
+                if bad[b] >= 0:
+                    i = bad[b]
+                    _stop(b, row, k + 1, DIVERGED_STOP, i, V[b, i] if i < n else np.nan, ST)
+                    active[b] = False
+    return row, int(active.sum())
+
+
+@numba.njit(cache=True, nogil=True)
+def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pragma: no cover - compiled
+    """Control steps k0 .. k1 − 1 of a tile, whatever its controllers' law; returns (row, next step).
+
+    REF (k1 − k0, 3, n): q_d, q̇_d, q̈_d at each step; table: the disturbance
+    table of :meth:`~afcontrol.batch.PlantBatch.disturbance_table`, row kk =
+    k − k0; cfg: [n_sub, log_every, rk4 (1/0), h, runaway velocity, q limit];
+    S: the tile's state and scratch (Q, V, DIAG, U, τ, held τ, 4 accelerations,
+    3 stage velocities, stage q, plant torque, applied torque, ABA0, active,
+    bad, c ⊙ q̇, W, C); P: plant constants (PP, smoothing, disturbance index); T, N:
+    the plants' and the nominal tree arrays (:attr:`TreeModel.arrays`); L:
+    the tile's logs (q, q̇, q̈, τ, τ_d, diagnostics, f); ST: stop records,
+    (B, 4) [row, steps done, code, joint] (code −1: running) and (B,) the
+    faulty value; law: (code, stacked workspaces, layout) of
+    :attr:`BatchController.law`. Stops early when no member is active.
+
+    One kernel for every registered law: the law is chosen by its code
+    (:func:`afcontrol.controllers.laws.apply_law`), so it is compiled and
+    cached once. :func:`_law_step` and :func:`_plant_step` are inlined into it
+    (numba links each callee's code into its caller and optimizes it again
+    there, so a separate level costs a second optimization of the whole step).
+    """
+    code, WS, layout = law
+    Q, V, DIAG, U = S[0], S[1], S[2], S[3]
+    W, C = S[_W], S[_C]
+    for k in range(k0, k1):
+        ref = REF[k - k0]
+        _law_step(code, Q, V, ref, WS, layout, S[_ACTIVE], DIAG, U, W, C)
+        row, alive = _plant_step(k, k - k0, row, table, cfg, S, P, T, N, L, ST)
+        if alive == 0:
+            return row, k + 1
+    return row, k1
+
+
+class Tile:
+    """Members b0 .. b1 − 1 of a batch: their stacked workspaces, trees, state and logs (views)."""
+
+    def __init__(self, b0, b1, robot, controllers, pb, nominal, Q, V, logs, LDIAG):
+        self.b0, self.b1 = b0, b1
+        B, n = b1 - b0, robot.nv
+        self.ctrl = ctrl = BatchController(controllers[b0:b1], robot)
+        self.tree = pb.tree.select(b0, b1)
+        self.nominal = nominal.select(0, B)
+        sl = slice(b0, b1)
+        scratch = tuple(np.zeros((B, n)) for _ in range(12))  # held τ, A1-A4, V2-V4, QS, TT, APP, FA
+        self.active = np.ones(B, dtype=np.bool_)
+        self.S = (Q[sl], V[sl], ctrl.DIAG, ctrl.U, ctrl.TAU, *scratch, self.active, np.zeros(B, dtype=np.int64),
+                  np.zeros((B, n)), ctrl.W, ctrl.C)
+        self.P = (np.ascontiguousarray(pb.PP[:, sl]), pb.SMOOTH[sl].copy(), pb.didx[sl].copy())
+        self.L = (*(logs[k][sl] for k in ("q", "v", "a", "tau", "tau_d")), LDIAG[sl], logs["f"][sl])
+        self.ST = (np.full((B, 4), RUNNING, dtype=np.int64), np.zeros(B))
+        self.law = ctrl.law
+        self.row, self.done = 0, False
+
+    def run(self, k0, k1, REF, table, cfg) -> None:
+        if self.done:
+            return
+        self.row, k_next = advance(k0, k1, self.row, REF, table, cfg, self.S, self.P, self.tree.arrays,
+                                   self.nominal.arrays, self.L, self.ST, self.law)
+        self.done = k_next < k1 or not self.active.any()
+
+
+def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LDIAG, t_log, LR, integrator,
+              runaway_velocity, threads, progress, q_limit):
+    """Advance the whole batch on the lanes route; returns (tiles, rows logged, wall time).
+
+    The controllers were checked over the whole batch (:func:`~afcontrol.simulation.members.check_controllers`).
+
+    The logs, Q and V are filled in place; each tile's ST holds its members' stop records.
+    """
+    B, n = len(plants), robot.nv
+    h, dtc, n_sub, N = timing.dt_sim, timing.dt_control, timing.substeps, timing.control_steps
+    count = max(-(-B // TILE), min(threads, B))  # at least one tile per thread, tiles of equal size
+    size = -(-B // count)
+    nominal = TreeModel(robot.model, [robot.model] * size)
+    tiles = [Tile(b0, min(b0 + size, B), robot, controllers, pb, nominal, Q, V, logs, LDIAG)
+             for b0 in range(0, B, size)]
+    cfg = np.array([n_sub, timing.log_every, 1.0 if integrator == "rk4" else 0.0, h, runaway_velocity, q_limit])
+    pool = ThreadPoolExecutor(threads) if threads > 1 and len(tiles) > 1 else None
+    start = time.perf_counter()
+    bar, k0 = None, 0
+    try:
+        table, c0 = None, 0
+        while k0 < N and not all(t.done for t in tiles):
+            if k0 % TABLE_STEPS == 0:  # the single simulator's disturbance tables: the same stage times, bit for bit
+                table, c0 = pb.disturbance_table(k0 * dtc, min(TABLE_STEPS, N - k0), n_sub, h), k0
+            k1 = min(N, k0 + BLOCK, c0 + TABLE_STEPS)
+            REF = np.zeros((k1 - k0, 3, n))
+            for k in range(k0, k1):
+                ref = REF[k - k0]
+                trajectory.evaluate_into(k * dtc, ref[0], ref[1], ref[2])
+            logged = np.arange(k0, k1)
+            logged = logged[logged % timing.log_every == 0]
+            r0 = timing.logged_before(k0)
+            t_log[r0:r0 + logged.size] = logged * dtc
+            for j, key in enumerate(("q_d", "v_d", "a_d")):
+                LR[key][r0:r0 + logged.size] = REF[logged - k0, j]
+            block = table[k0 - c0:]
+            if pool is None:
+                for t in tiles:
+                    t.run(k0, k1, REF, block, cfg)
+            else:
+                list(pool.map(lambda t: t.run(k0, k1, REF, block, cfg), tiles))
+            first, k0 = k0 == 0, k1
+            if first and k0 < N:  # decide once, from the first block, whether the run deserves a bar
+                elapsed = time.perf_counter() - start
+                if progress is True or (progress and elapsed / k0 * N > 3.0):
+                    from tqdm import tqdm
+
+                    bar = tqdm(total=N, initial=k0, unit="step", desc=f"simulating x{B}", leave=False,
+                               mininterval=0.5)
+            elif bar is not None:
+                bar.update(k0 - bar.n)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+        if bar is not None:
+            bar.close()
+    return tiles, max(t.row for t in tiles), time.perf_counter() - start
+
+
+def prefaulted_zeros(shape) -> np.ndarray:
+    """``np.zeros(shape)`` (float64) whose memory is mapped at once (``mmap`` with ``MAP_POPULATE``, Linux).
+
+    A fresh array's pages are otherwise mapped one fault at a time as they are
+    first written; in a virtual machine each fault is a trap to the
+    hypervisor, about 12 µs per 4 KB page here, and the batch's logs are
+    written once, row by row: populating them in one call is 6-8x cheaper.
+    Small arrays, and systems without ``MAP_POPULATE``, get plain ``np.zeros``.
+    """
+    size = int(np.prod(shape)) * 8
+    populate = getattr(mmap, "MAP_POPULATE", None)
+    if populate is None or size < (1 << 20):
+        return np.zeros(shape)
+    buf = mmap.mmap(-1, size, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | populate)
+    return np.frombuffer(buf, dtype=np.float64).reshape(shape)  # anonymous pages are zero
+
+
+def run_members(robot, plants, controllers, trajectory, timing, pb, Q, V, integrator, runaway_velocity, threads,
+                progress):
+    """Run B members (checked, :func:`~afcontrol.simulation.members.check_controllers`) on the compiled step.
+
+    Args:
+        robot, plants, controllers, trajectory, timing: As
+            :func:`~afcontrol.batch.simulate_batch` (the controllers are
+            reset, and hold their final state afterwards).
+        pb: The members' :class:`~afcontrol.simulation.plants.PlantBatch`.
+        Q, V: Initial coordinates and velocities (B, n), advanced in place.
+        integrator, runaway_velocity, threads, progress: As ``simulate_batch``.
+
+    Returns:
+        (t (K,), {q_d, v_d, a_d: (K, n)}, {q, v, a, tau, tau_d, f: (B, K, n)}, diagnostics (B, K, D),
+        rows logged per member (B,), control steps done (B,), B messages, wall time (s)).
+    """
+    B, n = Q.shape
+    dtc, N = timing.dt_control, timing.control_steps
+    K = timing.logged_before(N)
+    names = robot.joint_names
+    D = len(controllers[0].diag)
+    # logs: member-major, so that each member's result arrays are views of contiguous rows (fresh memory is
+    # expensive: first-touch page faults; the logs are written once and never copied)
+    t_log = np.zeros(K)
+    LR = {k: np.zeros((K, n)) for k in ("q_d", "v_d", "a_d")}
+    LM = {k: prefaulted_zeros((B, K, n)) for k in ("q", "v", "a", "tau", "tau_d", "f")}
+    LDIAG = prefaulted_zeros((B, K, D))
+    rows = np.full(B, -1)
+    k_done = np.full(B, N)
+    messages = ["completed"] * B
+    tiles, row, wall = run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, LM, LDIAG, t_log, LR,
+                                 integrator, runaway_velocity, threads, progress, POSITION_LIMIT)
+    for tile in tiles:
+        tile.ctrl.write_back()
+        STI, STV = tile.ST
+        for j in np.flatnonzero(STI[:, 2] >= 0):
+            b = tile.b0 + j
+            rows[b], k_done[b] = STI[j, 0], STI[j, 1]
+            messages[b] = _message(STI[j, 2], STI[j, 3], STV[j], STI[j, 1], dtc, names, n, runaway_velocity)
+    rows[rows < 0] = row
+    return t_log, LR, LM, LDIAG, rows, k_done, messages, wall
+
+
+def _message(code, joint, value, k_done, dtc, names, n, runaway_velocity) -> str:
+    """The single simulator's message for a member stopped after ``k_done`` control steps with ``code``
+    (TORQUE_STOP: non-finite torque on ``joint``; DIVERGED_STOP: ``joint`` < n its velocity ``value``, else
+    position ``joint`` − n; see :mod:`afcontrol.simulation.fused`)."""
+    t = k_done * dtc
+    if code == TORQUE_STOP:
+        return torque_message(t, names[joint])
+    if joint < n:
+        return divergence_message(t, names[joint], value, runaway_velocity)
+    return divergence_message(t, names[min(joint - n, n - 1)])
