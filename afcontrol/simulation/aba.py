@@ -83,10 +83,13 @@ class TreeModel:
                     and all(m.joints[i].shortname() == model.joints[i].shortname() for i in range(1, nj + 1))
                     and all(np.array_equal(m.jointPlacements[i].homogeneous, model.jointPlacements[i].homogeneous)
                             for i in range(nj + 1))
-                    and np.array_equal(m.armature, model.armature)
                     and np.array_equal(m.gravity.linear, model.gravity.linear))
             if not same:
                 raise SimulationError(f"member {b}'s plant differs from the nominal model in more than its inertias")
+            if not np.array_equal(m.armature, model.armature):
+                raise SimulationError(f"member {b}'s plant has another armature ({np.asarray(m.armature).tolist()}) "
+                                      f"than the nominal model ({np.asarray(model.armature).tolist()}): the batch "
+                                      f"needs them equal (robot.armature_in_model = true), or run it on its own")
             for i in range(1, nj + 1):
                 self.Y0[i, :, :, b] = m.inertias[i].matrix()
         self.B = B
