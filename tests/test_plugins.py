@@ -269,7 +269,7 @@ def test_batch_refuses_slotine_li_and_plugin_controllers(two_link):
     for name, cls_name in (("slotine_li", "SlotineLi"), ("hold_gravity", "Hold")):
         ctrls = [make_controller(name, two_link, 1e-3) for _ in range(2)]
         with raises_exactly(SimulationError, f"batched simulation does not support {cls_name}; supported: "
-                                             f"AdaptiveFuzzyController, ComputedTorque, RobustController"):
+                                             f"AdaptiveFuzzyController, ComputedTorque, PDGravity, RobustController"):
             simulate_batch(two_link, [Plant(two_link), Plant(two_link)], ctrls, traj, timing, progress=False)
 
 

@@ -44,7 +44,7 @@ import numba
 import numpy as np
 import pinocchio as pin
 
-from afcontrol.controllers.base import Controller
+from afcontrol.controllers.base import Controller, DiagLayout
 from afcontrol.controllers.gains import as_matrix, check_positive_definite, positive_scalar
 from afcontrol.errors import GainError
 
@@ -234,6 +234,9 @@ class SlotineLi(Controller):
         theta0: θ̂(0), (P,).
     """
 
+    #: The diagnostics, declared once.
+    DIAG = DiagLayout(("e", "de", "s"), ("theta_change",))
+
     name = "slotine_li"
     #: Built from a scenario without a preset, the gains are derived from it (:func:`slotine_li_gains`).
     default_preset = "tuned"
@@ -273,7 +276,7 @@ class SlotineLi(Controller):
                           axis1=1, axis2=2)
         self._floor = 1e-6 * np.maximum(traces, 1e-6)
         self.theta = self.theta0.copy()
-        self._set_layout({"e": (n,), "de": (n,), "s": (n,), "theta_change": ()})
+        self._set_layout()
         self._ref = np.zeros((6, n))
         self._zero = np.zeros(n)
         self._Y = np.zeros((n, P))
