@@ -152,3 +152,25 @@ def _process_runs(pid: int) -> bool:
     except (PermissionError, OverflowError, OSError):
         return True  # exists but is not ours, or cannot tell: leave its folder alone
     return True
+
+
+def write_bytes_atomic(path: Path, data: bytes) -> tuple[Path, int]:
+    """Write ``data`` to ``path`` through a temporary file in the same folder, then rename it into place.
+
+    Nothing half-written is left: on any error the temporary file is removed. Returns (path, bytes written).
+    """
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise
+    return path, len(data)

@@ -20,7 +20,6 @@ import gzip
 import html
 import json
 import logging
-import os
 import re
 import struct
 import tempfile
@@ -142,16 +141,6 @@ def write_atomic(path, text: str) -> tuple[Path, int]:
     path = Path(path)
     if not path.parent.is_dir():
         raise VisualizationError(f"cannot write {str(path)!r}: folder {str(path.parent)!r} does not exist")
-    data = text.encode("utf-8")
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
-        raise
-    return path, len(data)
+    from afcontrol.output import write_bytes_atomic
+
+    return write_bytes_atomic(path, text.encode("utf-8"))

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import html as _html
 import logging
-import os
 from pathlib import Path
 
 import numpy as np
@@ -193,21 +192,9 @@ def export_html(result, robot, path, fps: float = 30, *, ghost: bool = True, pla
         title = f"afcontrol: {robot.name}" + (f", {controller}" if controller else "")
     page = page.replace("<title>MeshCat</title>", f"<title>{_html.escape(title)}</title>", 1)
     page = _aim_orbit_controls(page, scene.camera_target)
-    data = page.encode("utf-8")
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
-        raise
-    return path, len(data)
+    from afcontrol.output import write_bytes_atomic
+
+    return write_bytes_atomic(path, page.encode("utf-8"))
 
 
 def _aim_orbit_controls(page: str, target) -> str:
