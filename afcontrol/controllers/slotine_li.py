@@ -334,20 +334,10 @@ class SlotineLiGains:
 
     def explain(self) -> str:
         """Every derived number with its reason."""
-        lines = ["slotine_li gains (afcontrol.controllers.slotine_li.slotine_li_gains)"]
-        for key, value in self.numbers.items():
-            lines.append(f"  {key} = {_fmt(value)}")
-            if key in self.reasons:
-                lines.append(f"      {self.reasons[key]}")
-        return "\n".join(lines)
+        from afcontrol.controllers.tuning import explain_numbers
 
-
-def _fmt(v) -> str:
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_fmt(x) for x in v) + "]"
-    return str(v)
+        return explain_numbers("slotine_li gains (afcontrol.controllers.slotine_li.slotine_li_gains)", self.numbers,
+                               self.reasons)
 
 
 def _parameter_scales(model) -> np.ndarray:

@@ -111,17 +111,23 @@ class Tuning:
 
     def explain(self) -> str:
         """Every derived number with its reason, one block per number."""
-        lines = ["tuned adaptive fuzzy preset (afcontrol.controllers.tuning)"]
-        for key, value in self.numbers.items():
-            lines.append(f"  {key} = {_fmt(value)}")
-            if key in self.reasons:
-                lines.append(f"      {self.reasons[key]}")
-        return "\n".join(lines)
+        return explain_numbers("tuned adaptive fuzzy preset (afcontrol.controllers.tuning)", self.numbers,
+                               self.reasons)
 
     def __repr__(self) -> str:
         nb = self.numbers
         return (f"Tuning(n={len(nb['lambda'])}, layout={nb['layout']!r}, lambda={_fmt(nb['lambda'])}, "
                 f"eta={nb['eta']:.4g}, k_sl={_fmt(nb['k_sl'])}, mu={_fmt(nb['mu'])})")
+
+
+def explain_numbers(title: str, numbers: dict, reasons: dict) -> str:
+    """``title``, then each derived number (``  key = value``) with its reason indented below it."""
+    lines = [title]
+    for key, value in numbers.items():
+        lines.append(f"  {key} = {_fmt(value)}")
+        if key in reasons:
+            lines.append(f"      {reasons[key]}")
+    return "\n".join(lines)
 
 
 def _fmt(v) -> str:
