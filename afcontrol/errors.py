@@ -34,6 +34,13 @@ class MeshNotFoundError(ModelFileNotFoundError):
         self.searched = searched
 
 
+class MimicError(ModelError):
+    """A mimic joint is malformed, named where only a leader may be, or used by a part that cannot model it.
+
+    The message names the joint and its leader.
+    """
+
+
 class UnknownRobotError(AfcontrolError, KeyError):
     """An example-robot-data name that does not exist."""
 

@@ -47,6 +47,10 @@ import pinocchio as pin
 from afcontrol.controllers.base import Controller, DiagLayout
 from afcontrol.controllers.gains import as_matrix, check_positive_definite, positive_scalar
 from afcontrol.errors import GainError
+from afcontrol.model.mimic import refuse_mimic
+
+#: Why Slotine–Li refuses a robot with mimic joints (the regressor Y(q, q̇, q̇_r, q̈_r) is Pinocchio's).
+_MIMIC_HINT = "Pinocchio's joint torque regressor refuses them; use another controller, or lock the leader"
 
 #: Inertial parameters per moving link (Pinocchio's dynamic parameters).
 LINK_PARAMS = 10
@@ -246,6 +250,7 @@ class SlotineLi(Controller):
                  adapt: bool = True):
         super().__init__(robot, dt)
         who = type(self).__name__
+        refuse_mimic(robot.model, who, _MIMIC_HINT)
         n = self.n
         for flag, what in ((viscous, "viscous"), (coulomb, "coulomb"), (projection, "projection"), (adapt, "adapt")):
             if not isinstance(flag, bool):
@@ -395,6 +400,7 @@ def slotine_li_gains(robot, dt: float, qd=None, vd=None, ad=None, *, q0=None, v0
     if unknown:
         raise ConfigError(f"slotine_li_gains: unknown option {unknown[0]!r}; allowed: {', '.join(GAIN_DEFAULTS)}")
     o = {**GAIN_DEFAULTS, **options}
+    refuse_mimic(robot.model, "slotine_li_gains", _MIMIC_HINT)
     n = robot.nv
     dt = positive_scalar(dt, "dt", who="slotine_li_gains")
     p = float(error_bound)

@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from afcontrol.errors import ModelError, UnknownNameError
+from afcontrol.errors import MimicError, ModelError, UnknownNameError
+from afcontrol.model.mimic import MimicJoint
 from afcontrol.model.robot import RobotModel
 from afcontrol.model.robots import ARMS, robot_files
 from afcontrol.model.urdf_source import UrdfSource, parse_urdf, read_urdf_file
@@ -93,7 +94,7 @@ def build_robot(src: UrdfSource, *, name: str, joints=None, locked=None, pose=No
     """Build a :class:`RobotModel` from a checked :class:`UrdfSource` (see :func:`load_robot`)."""
     with _captured_stderr() as said:
         try:
-            full = pin.buildModelFromXML(src.xml)
+            full = pin.buildModelFromXML(src.xml)  # every joint on its own: the mimics are applied after locking
             error = None
         except (RuntimeError, ValueError) as exc:
             error = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
@@ -109,43 +110,63 @@ def build_robot(src: UrdfSource, *, name: str, joints=None, locked=None, pose=No
         if posture in full.referenceConfigurations:
             q_ref = np.array(full.referenceConfigurations[posture])
     movable = [full.names[j] for j in range(1, full.njoints)]
+    followers = {m.name: m for m in _mimic_joints(full, src)}
     if joints is not None and locked is not None:
         raise ModelError("give either joints (the ones to control) or locked (the ones to hold), not both")
     if joints is not None:
         _check_names(joints, movable, "joint")
         if len(joints) == 0:
             raise ModelError("joints is empty: name at least one joint to control")
-        to_lock = [n for n in movable if n not in set(joints)]
+        for n in joints:
+            if n in followers:
+                m = followers[n]
+                raise MimicError(f"joint {n!r} mimics {m.leader!r} ({m.law}): it moves with its leader and is not "
+                                 f"a controlled joint; control {m.leader!r} instead")
+        to_lock = [n for n in movable if n not in set(joints) and n not in followers]
     elif locked is not None:
         _check_names(locked, movable, "joint")
-        to_lock = list(locked)
+        for n in locked:
+            if n in followers and followers[n].leader not in set(locked):
+                m = followers[n]
+                raise MimicError(f"joint {n!r} mimics {m.leader!r} ({m.law}) and cannot be locked on its own; "
+                                 f"lock {m.leader!r}, which holds its followers with it")
+        to_lock = [n for n in locked if n not in followers]
     else:
-        to_lock = [n for n in default_locked if n in movable]
+        to_lock = [n for n in default_locked if n in movable and n not in followers]
     if pose:
         _check_names(list(pose), movable, "joint")
         for jname, value in pose.items():
-            jid = full.getJointId(jname)
-            jm = full.joints[jid]
             value = float(value)
             if not np.isfinite(value):
                 raise ModelError(f"pose of joint {jname!r} must be finite, got {value}")
+            if jname in followers:
+                continue  # checked below, against its leader's pose
+            jm = full.joints[full.getJointId(jname)]
             if jm.nq == 2:
                 q_ref[jm.idx_q:jm.idx_q + 2] = (np.cos(value), np.sin(value))
             else:
                 q_ref[jm.idx_q] = value
-    if len(to_lock) == len(movable):
+    for m in followers.values():  # a follower sits where its leader puts it
+        want = m.position(q_ref[full.joints[full.getJointId(m.leader)].idx_q])
+        if pose and m.name in pose and abs(float(pose[m.name]) - want) > 1e-9 * max(1.0, abs(want)):
+            raise MimicError(f"pose of joint {m.name!r} is {float(pose[m.name]):g}, but it mimics {m.leader!r} "
+                             f"({m.law}) and sits at {want:g}; give its leader's pose only")
+        q_ref[full.joints[full.getJointId(m.name)].idx_q] = want
+    if all(n in to_lock for n in movable if n not in followers):
         raise ModelError(f"every movable joint of {src.origin} would be locked; control at least one")
+    to_lock += [f for f, m in followers.items() if m.leader in set(to_lock)]  # held with their leader
     lock_ids = [full.getJointId(n) for n in to_lock]
     locked_values = {}
     for n in to_lock:
         jm = full.joints[full.getJointId(n)]
         locked_values[n] = float(q_ref[jm.idx_q]) if jm.nq == 1 else float(np.arctan2(q_ref[jm.idx_q + 1], q_ref[jm.idx_q]))
-    if lock_ids:
-        model, visual = _reduced_model(full, visual, lock_ids, q_ref)
-        keep = [full.getJointId(n) for n in movable if n not in set(to_lock)]
-        q_red = np.concatenate([q_ref[full.joints[j].idx_q: full.joints[j].idx_q + full.joints[j].nq] for j in keep])
-    else:
-        model, q_red = full, q_ref
+    model, visual = _reduced_model(full, visual, lock_ids, q_ref) if lock_ids else (full, visual)
+    free = tuple(m for m in followers.values() if m.name not in set(to_lock))
+    for m in free:
+        model = _as_mimic(model, m, src.origin)
+    q_red = np.concatenate([q_ref[full.joints[full.getJointId(model.names[j])].idx_q:
+                                  full.joints[full.getJointId(model.names[j])].idx_q + model.joints[j].nq]
+                            for j in range(1, model.njoints) if model.joints[j].nq > 0])
     model.name = name
     if armature is not None:
         model.armature = _armature(armature, model, srdf, src.origin)
@@ -154,9 +175,33 @@ def build_robot(src: UrdfSource, *, name: str, joints=None, locked=None, pose=No
     robot = RobotModel(model, visual, name=name, origin=src.origin, urdf_xml=src.xml, q_ref=q_red,
                       locked=locked_values, missing_meshes=src.missing_meshes,
                       has_visual_meshes=src.has_visual_meshes, package_dirs=src.package_dirs,
-                      rejected_meshes=src.rejected_meshes)
+                      rejected_meshes=src.rejected_meshes, mimic=free)
     _check_inertia_matrix(model, q_red, src.origin)
     return robot
+
+
+def _mimic_joints(full: pin.Model, src: UrdfSource) -> list[MimicJoint]:
+    """The URDF's mimic joints (``src.mimics``) with their own limits and dynamics, read from the plain model."""
+    out = []
+    for name, leader, k, c in src.mimics:
+        jm = full.joints[full.getJointId(name)]
+        iq, iv = jm.idx_q, jm.idx_v
+        lo, hi = float(full.lowerPositionLimit[iq]), float(full.upperPositionLimit[iq])
+        if lo == hi == 0.0:
+            lo, hi = -np.inf, np.inf
+        out.append(MimicJoint(name, leader, k, c, "prismatic" if jm.shortname().startswith("JointModelP") else "revolute",
+                              lo, hi, float(full.velocityLimit[iv]) or np.inf, float(full.damping[iv]),
+                              float(full.friction[iv])))
+    return out
+
+
+def _as_mimic(model: pin.Model, m: MimicJoint, origin: str) -> pin.Model:
+    """``model`` with joint ``m.name`` turned into a mimic of ``m.leader`` (Pinocchio's ``transformJointIntoMimic``)."""
+    lid, fid = model.getJointId(m.leader), model.getJointId(m.name)
+    if lid > fid:
+        raise MimicError(f"{origin}: joint {m.name!r} mimics {m.leader!r}, which comes after it in Pinocchio's joint "
+                         f"order (another branch of the tree); Pinocchio needs a leader before its followers")
+    return pin.transformJointIntoMimic(model, lid, fid, m.multiplier, m.offset)
 
 
 def _visual_geometry(full: pin.Model, src: UrdfSource, missing_meshes: str):
@@ -267,7 +312,8 @@ def _check_inertia_matrix(model, q, origin: str) -> None:
     M = np.triu(M) + np.triu(M, 1).T
     diag = np.diag(M)
     scale = max(float(np.abs(diag).max()), 1e-300)
-    dead = [model.names[j] for j in range(1, model.njoints) if diag[model.joints[j].idx_v] <= 1e-12 * scale]
+    dead = [model.names[j] for j in range(1, model.njoints)
+            if model.joints[j].nv > 0 and diag[model.joints[j].idx_v] <= 1e-12 * scale]
     if dead or np.linalg.eigvalsh(M)[0] <= 1e-14 * scale:
         which = f": joint(s) {', '.join(repr(d) for d in dead)} move no mass" if dead else ""
         raise ModelError(f"{origin}: the mass matrix M0 is singular at the reference pose{which} "

@@ -11,7 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from afcontrol.errors import DimensionError
+from afcontrol.errors import DimensionError, ModelError
+from afcontrol.model.mimic import MimicJoint, mimic_pairs
 
 #: Pinocchio joint types whose configuration is a plain angle or length.
 _VECTOR_JOINTS = ("JointModelR", "JointModelP")
@@ -60,11 +61,16 @@ class RobotModel:
         package_dirs: Folders given for ``package://`` meshes.
         rejected_meshes: ``(filename, why)`` of the mesh files that were
             found but refused (not a mesh), dropped like missing ones.
+        mimic: The :class:`~afcontrol.model.mimic.MimicJoint` followers of the
+            controlled joints (not controlled; in the model as Pinocchio mimic
+            joints, nq = nv = 0). A leader's ``JointInfo`` damping and friction
+            include its followers' (k² b_f and |k| c_f: a follower's own
+            ``<dynamics>`` seen through q̇_f = k q̇_l).
     """
 
     def __init__(self, model: pin.Model, visual_model=None, *, name: str = "robot", origin: str = "",
                  urdf_xml: str = "", q_ref=None, locked=None, missing_meshes=(), has_visual_meshes=False,
-                 package_dirs=(), rejected_meshes=()):
+                 package_dirs=(), rejected_meshes=(), mimic=None):
         self.model = model
         self.data = model.createData()
         self.visual_model = visual_model
@@ -77,7 +83,13 @@ class RobotModel:
         self.has_visual_meshes = bool(has_visual_meshes)
         self.package_dirs = tuple(package_dirs)
         self.rejected_meshes = tuple(rejected_meshes)
-        self.joints = tuple(self._joint_info(j) for j in range(1, model.njoints))
+        self.mimic = tuple(mimic) if mimic is not None else tuple(
+            MimicJoint(model.names[f], model.names[lead], k, c) for f, lead, k, c in mimic_pairs(model))
+        if {m.name for m in self.mimic} != {model.names[f] for f, *_ in mimic_pairs(model)}:
+            raise ModelError(f"{name}: mimic names {sorted(m.name for m in self.mimic)}, but the model's mimic "
+                             f"joints are {sorted(model.names[f] for f, *_ in mimic_pairs(model))}")
+        self.joints = tuple(self._joint_info(j) for j in range(1, model.njoints)
+                            if model.joints[j].shortname() != "JointModelMimic")
         #: True when every joint is a plain revolute or prismatic one (q and q̇ have the same size).
         self.is_vector_space = model.nq == model.nv and all(j.type.startswith(_VECTOR_JOINTS) and "UB" not in j.type
                                                               for j in self.joints)
@@ -124,8 +136,6 @@ class RobotModel:
         jm = m.joints[jid]
         iq, iv = jm.idx_q, jm.idx_v
         if jm.nv != 1:
-            from afcontrol.errors import ModelError
-
             raise ModelError(f"joint {m.names[jid]!r} has {jm.nv} degrees of freedom ({jm.shortname()}); "
                              f"afcontrol controls 1-DoF joints (revolute, continuous, prismatic) only")
         continuous = jm.nq == 2
@@ -134,8 +144,10 @@ class RobotModel:
             lo, hi = -np.inf, np.inf  # a URDF that writes no usable limits
         vel = float(m.velocityLimit[iv]) or np.inf
         eff = float(m.effortLimit[iv]) or np.inf
-        return JointInfo(m.names[jid], jm.shortname(), continuous, lo, hi, vel, eff,
-                         float(m.damping[iv]), float(m.friction[iv]))
+        followers = [f for f in self.mimic if f.leader == m.names[jid]]
+        damping = float(m.damping[iv]) + sum(f.multiplier ** 2 * f.damping for f in followers)
+        friction = float(m.friction[iv]) + sum(abs(f.multiplier) * f.friction for f in followers)
+        return JointInfo(m.names[jid], jm.shortname(), continuous, lo, hi, vel, eff, damping, friction)
 
     # -- nominal dynamics -----------------------------------------------------------------
     def mass_matrix(self, q) -> np.ndarray:

@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from afcontrol.model.mimic import mimic_pairs
+
 
 def joint_axis(model: pin.Model, jid: int) -> tuple[float, float, float]:
     """The unit axis of a 1-DoF joint in its own frame (revolute or prismatic)."""
@@ -25,6 +27,8 @@ def joint_axis(model: pin.Model, jid: int) -> tuple[float, float, float]:
 
 
 def _kind(short: str) -> str:
+    if short == "JointModelMimic":
+        return "mimic"
     if "UB" in short:
         return "continuous"
     return "prismatic" if short.startswith("JointModelP") else "revolute"
@@ -34,7 +38,8 @@ def joint_mismatch(model: pin.Model, other: pin.Model) -> str:
     """The first way ``other``'s joints differ from ``model``'s, or ``""`` when they agree.
 
     Compared in order: the number of joints, then joint by joint its name, its
-    kind (revolute, continuous, prismatic), its axis (to 1e-9) and its parent
+    kind (revolute, continuous, prismatic, mimic), its axis (to 1e-9; for a
+    mimic joint its leader, multiplier and offset instead) and its parent
     joint. Messages read e.g. ``"joint 2 is named 'elbow', expected 'joint2'"``.
     """
     n, m = model.njoints - 1, other.njoints - 1
@@ -47,9 +52,16 @@ def joint_mismatch(model: pin.Model, other: pin.Model) -> str:
         a, b = _kind(model.joints[j].shortname()), _kind(other.joints[j].shortname())
         if a != b:
             return f"joint {name!r} is {b}, expected {a}"
-        ax, bx = np.asarray(joint_axis(model, j)), np.asarray(joint_axis(other, j))
-        if not np.allclose(ax, bx, rtol=0.0, atol=1e-9):
-            return f"joint {name!r} has axis {bx.tolist()}, expected {ax.tolist()}"
+        if a == "mimic":
+            law = {f: (model.names[lead], k, c) for f, lead, k, c in mimic_pairs(model)}[j]
+            got = {f: (other.names[lead], k, c) for f, lead, k, c in mimic_pairs(other)}[j]
+            if law[0] != got[0] or not np.allclose(law[1:], got[1:], rtol=0.0, atol=1e-12):
+                return (f"joint {name!r} mimics {got[0]!r} with multiplier {got[1]:g} and offset {got[2]:g}, "
+                        f"expected {law[0]!r}, {law[1]:g} and {law[2]:g}")
+        else:
+            ax, bx = np.asarray(joint_axis(model, j)), np.asarray(joint_axis(other, j))
+            if not np.allclose(ax, bx, rtol=0.0, atol=1e-9):
+                return f"joint {name!r} has axis {bx.tolist()}, expected {ax.tolist()}"
         pa, pb = model.names[model.parents[j]], other.names[other.parents[j]]
         if pa != pb:
             return f"joint {name!r} hangs from {pb!r}, expected {pa!r}"

@@ -24,6 +24,11 @@ def summary_text(robot) -> str:
         kind = j.type + (" (continuous)" if j.continuous else "")
         lines.append(f"{j.name:28s} {kind:22s} {_fmt(j.lower):>9s} {_fmt(j.upper):>9s} "
                      f"{_fmt(j.velocity):>8s} {_fmt(j.effort):>8s} {masses[j.name]:8.3f}")
+    if robot.mimic:
+        lines.append(f"mimic joints (not controlled, each moves with its leader): {len(robot.mimic)}")
+        for m in robot.mimic:
+            lines.append(f"  {m.name:26s} {m.kind:10s} {m.law:34s} limits [{_fmt(m.lower)}, {_fmt(m.upper)}] "
+                         f"mass {masses[m.name]:.3f} kg")
     lines.append(f"total moving mass: {robot.total_mass:.3f} kg")
     g = robot.model.gravity.linear
     lines.append(f"gravity: [{g[0]:.3g}, {g[1]:.3g}, {g[2]:.3g}] m/s^2")

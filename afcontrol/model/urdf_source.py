@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from afcontrol.errors import MeshNotFoundError, ModelError, ModelFileNotFoundError
+from afcontrol.errors import MeshNotFoundError, MimicError, ModelError, ModelFileNotFoundError
 
 #: Relative tolerance of the inertia checks (positive semi-definite, triangle inequality).
 INERTIA_TOL = 1e-9
@@ -64,6 +64,8 @@ class UrdfSource:
         package_dirs: Package directories given (step 1 of the lookup).
         rejected_meshes: ``(filename as written, why)`` for each file that
             was found but is not a mesh (dropped like a missing mesh).
+        mimics: ``(follower, leader, multiplier, offset)`` of each ``<mimic>``
+            joint (checked by :func:`mimic_specs`).
     """
 
     xml: str
@@ -74,6 +76,7 @@ class UrdfSource:
     has_visual_meshes: bool = False
     package_dirs: tuple[str, ...] = field(default=())
     rejected_meshes: tuple[tuple[str, str], ...] = ()
+    mimics: tuple[tuple[str, str, float, float], ...] = ()
 
     def mesh_report(self) -> str:
         """One line naming every missing and refused mesh ("" when there is none)."""
@@ -150,6 +153,7 @@ def parse_urdf(text: str, origin: str = "<string>", base_dir=None, package_dirs=
     _check_unique(root, "joint", origin)
     _check_numbers(root, origin)
     _check_tree(root, origin)
+    mimics = mimic_specs(root, origin)
     for link in root.findall("link"):
         _check_inertial(link, origin)
     base = Path(base_dir) if base_dir is not None else Path.cwd()
@@ -194,7 +198,46 @@ def parse_urdf(text: str, origin: str = "<string>", base_dir=None, package_dirs=
     xml = ET.tostring(root, encoding="unicode")
     return UrdfSource(xml=xml, origin=origin, name=root.get("name", ""), meshes=tuple(dict.fromkeys(found)),
                       missing_meshes=tuple(missing), has_visual_meshes=has_visual_meshes, package_dirs=pkgs,
-                      rejected_meshes=tuple(rejected))
+                      rejected_meshes=tuple(rejected), mimics=mimics)
+
+
+#: Joint types a mimic joint and its leader may have (Pinocchio's mimic joints have one configuration number).
+MIMIC_TYPES = ("revolute", "prismatic")
+
+
+def mimic_specs(root, origin: str) -> tuple[tuple[str, str, float, float], ...]:
+    """``(follower, leader, multiplier, offset)`` of every joint with a ``<mimic>``, checked.
+
+    A follower and its leader must be revolute or prismatic joints (not
+    continuous: Pinocchio's mimic joints have one configuration number), and
+    the leader must not itself be a follower.
+
+    Raises:
+        MimicError: naming the joint and what is wrong.
+    """
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    specs = []
+    for name, j in joints.items():
+        el = j.find("mimic")
+        if el is None:
+            continue
+        leader = el.get("joint")
+        if not leader:
+            raise MimicError(f"{origin}: the <mimic> of joint {name!r} names no leader (joint=...)")
+        if leader == name:
+            raise MimicError(f"{origin}: joint {name!r} mimics itself")
+        if leader not in joints:
+            raise MimicError(f"{origin}: joint {name!r} mimics {leader!r}, which is not a joint of the URDF")
+        for who, kind in ((name, j.get("type")), (leader, joints[leader].get("type"))):
+            if kind not in MIMIC_TYPES:
+                role = "mimic joint" if who == name else f"leader of mimic joint {name!r}"
+                raise MimicError(f"{origin}: joint {who!r} ({role}) is {kind}; a mimic joint and its leader must "
+                                 f"be {' or '.join(MIMIC_TYPES)}")
+        if joints[leader].find("mimic") is not None:
+            raise MimicError(f"{origin}: joint {name!r} mimics {leader!r}, which itself mimics "
+                             f"{joints[leader].find('mimic').get('joint')!r}; a leader must not be a mimic joint")
+        specs.append((name, leader, float(el.get("multiplier", "1")), float(el.get("offset", "0"))))
+    return tuple(specs)
 
 
 @dataclass(frozen=True)
@@ -365,7 +408,7 @@ _NUMERIC = {
     "origin": ("xyz", "rpy"), "axis": ("xyz",), "mass": ("value",),
     "inertia": ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"),
     "limit": ("lower", "upper", "effort", "velocity"), "dynamics": ("damping", "friction"),
-    "box": ("size",), "cylinder": ("radius", "length"), "sphere": ("radius",), "mesh": ("scale",),
+    "mimic": ("multiplier", "offset"), "box": ("size",), "cylinder": ("radius", "length"), "sphere": ("radius",), "mesh": ("scale",),
 }
 
 

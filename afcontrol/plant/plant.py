@@ -7,7 +7,8 @@ mutated) and owns its own ``pin.Data``. Its forward dynamics is
 
 computed by Pinocchio's ABA: the total torque sat(τ) + τ_d − τ_f(q̇) joint by
 joint (:func:`joint_torque`), then ``pin.aba(plant.model, plant.data, q, q̇,
-total)``. The simulator does exactly that in its own fused kernels, with the
+total)`` (for a model with mimic joints, which Pinocchio's ABA refuses, the same
+q̈ from CRBA and RNEA: :func:`afcontrol.model.mimic.forward_dynamics`). The simulator does exactly that in its own fused kernels, with the
 parameters :attr:`Plant.torque_limit` and :attr:`Plant.friction`.
 """
 
@@ -18,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from afcontrol.errors import DimensionError, ModelError, PhysicsError
+from afcontrol.model.mimic import forward_dynamics
 from afcontrol.model.structure import joint_mismatch
 from afcontrol.plant.disturbance import Disturbance, Zero
 from afcontrol.plant.friction import Friction
@@ -100,6 +102,7 @@ class Plant:
         check_physical(model)
         self.model = model
         self.data = model.createData()
+        self._aba = forward_dynamics(model)  # pin.aba, or CRBA + RNEA with mimic joints
         self.friction = friction if friction is not None else Friction.none(n)
         if self.friction.n != n:
             raise DimensionError(f"friction has {self.friction.n} joints, the robot has {n}")
@@ -164,13 +167,14 @@ class Plant:
         """out = q̈ (nv,) for configuration q (nq,), velocity v, command τ and disturbance τ_d (N·m)."""
         f = self.friction
         total_torque_into(tau, tau_d, v, self.torque_limit, f.viscous, f.coulomb, f.smoothing, self._tau_total)
-        out[:] = pin.aba(self.model, self.data, q, v, self._tau_total)
+        out[:] = self._aba(self.model, self.data, q, v, self._tau_total)
 
     def acceleration_view(self, q, v, tau, tau_d) -> np.ndarray:
-        """Like :meth:`acceleration_into`, but returns Pinocchio's own ``data.ddq`` (no copy; overwritten by the next call)."""
+        """Like :meth:`acceleration_into`, but returns Pinocchio's own ``data.ddq`` (no copy; overwritten by the next call;
+        a new array for a model with mimic joints)."""
         f = self.friction
         total_torque_into(tau, tau_d, v, self.torque_limit, f.viscous, f.coulomb, f.smoothing, self._tau_total)
-        return pin.aba(self.model, self.data, q, v, self._tau_total)
+        return self._aba(self.model, self.data, q, v, self._tau_total)
 
     def acceleration(self, q, v, tau, tau_d=None) -> np.ndarray:
         """q̈ = M⁻¹(sat(τ) + τ_d − h − τ_f), shape (nv,), rad/s²."""

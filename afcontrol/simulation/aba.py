@@ -34,6 +34,7 @@ import numba
 import numpy as np
 
 from afcontrol.errors import SimulationError
+from afcontrol.model.mimic import refuse_mimic
 
 #: Pinocchio joint types this module evaluates: name -> (kind, fixed axis or None for "Unaligned").
 JOINTS = {"JointModelRX": (0, (1.0, 0.0, 0.0)), "JointModelRY": (0, (0.0, 1.0, 0.0)),
@@ -53,9 +54,11 @@ class TreeModel:
     Raises:
         SimulationError: A joint type this module does not evaluate, or
             members whose models differ in more than their inertias.
+        MimicError: The model has mimic joints (named).
     """
 
     def __init__(self, model, inertia_models):
+        refuse_mimic(model, "the batch's lanes ABA", "run these scenarios one by one")
         nj = model.njoints - 1
         kind = np.zeros(nj + 1, dtype=np.int64)
         axis = np.zeros((nj + 1, 3))

@@ -24,6 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from afcontrol.errors import SimulationError
+from afcontrol.model.mimic import forward_dynamics, has_mimic, mimic_aba
 from afcontrol.simulation import kernels as sk
 from afcontrol.simulation.kernels import begin_period, euler_stage, log_step, rk4_stage, state_bad
 from afcontrol.simulation.result import JOINT_FIELDS, LOG_BUDGET, Result, _bytes  # peak memory: about 2 × LOG_BUDGET
@@ -251,7 +252,8 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
     plant.reset()
     controller.reset()
     # each plant evaluation: its ABA on the total torque the previous kernel left in S[TOT]
-    aba, pmodel, pdata = pin.aba, plant.model, plant.data
+    pmodel, pdata = plant.model, plant.data
+    aba = forward_dynamics(pmodel)  # pin.aba, or CRBA + RNEA for a model with mimic joints
     integrate = pin.integrate
     compute = controller.compute
     evaluate = trajectory.evaluate_into
@@ -382,8 +384,8 @@ def _joint_of_q(model, iq: int) -> int:
     for j in range(1, model.njoints):
         jm = model.joints[j]
         if jm.idx_q <= iq < jm.idx_q + jm.nq:
-            return j - 1
-    return model.njoints - 2
+            return jm.idx_v
+    return model.nv - 1
 
 
 def _lumped_uncertainty(LOG, qcfg, plant, nominal, n) -> None:
@@ -403,8 +405,13 @@ def _lumped_uncertainty(LOG, qcfg, plant, nominal, n) -> None:
         tau = np.clip(tau, -lim, lim)
     total = tau + LOG[:, 7 * n:8 * n]
     acc = np.zeros((nominal.nv, K), order="F")
-    pool = pin.ModelPool(nominal, 2)
-    pin.abaInParallel(2, pool, np.asfortranarray(q.T), np.asfortranarray(v.T), np.asfortranarray(total.T), acc)
+    if has_mimic(nominal):  # Pinocchio's ABA refuses mimic joints: CRBA + RNEA row by row
+        data = nominal.createData()
+        for k in range(K):
+            acc[:, k] = mimic_aba(nominal, data, q[k], v[k], total[k])
+    else:
+        pool = pin.ModelPool(nominal, 2)
+        pin.abaInParallel(2, pool, np.asfortranarray(q.T), np.asfortranarray(v.T), np.asfortranarray(total.T), acc)
     LOG[:, 8 * n:9 * n] = LOG[:, 2 * n:3 * n] - acc.T
 
 
