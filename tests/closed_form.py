@@ -81,3 +81,26 @@ def planar_gravity(q, lengths, masses, g: float = G) -> np.ndarray:
     """g(q) = Σ_k m_k g ∂z_k/∂q of a planar chain of tip point masses, shape (n,), N·m."""
     J = planar_tip_jacobians(q, lengths)
     return g * np.einsum("k,kj->j", np.asarray(masses, dtype=float), J[:, 1, :])
+
+
+# -- the same arm with joint 2 a mimic of joint 1 ----------------------------------------------
+# q2 = k q1 + c leaves one coordinate q = q1, and link 2 at the absolute angle φ = q + q2 = (1 + k) q + c.
+# The tips move with p1' = l1 q̇ (−sin q, cos q) and p2' = p1' + l2 (1 + k) q̇ (−sin φ, cos φ), so the
+# kinetic energy ½ m(q) q̇² and the potential V(q) = m1 g l1 sin q + m2 g (l1 sin q + l2 sin φ) give
+#
+#     m(q) = (m1 + m2) l1² + m2 l2² (1 + k)² + 2 m2 l1 l2 (1 + k) cos(k q + c)       (φ − q = k q + c)
+#     h(q, q̇) = ½ m'(q) q̇² + V'(q)
+#             = −m2 l1 l2 k (1 + k) sin(k q + c) q̇² + (m1 + m2) g l1 cos q + m2 g l2 (1 + k) cos((1 + k) q + c)
+
+
+def mimic_mass(q: float, k: float, c: float, m1: float = 1.0, m2: float = 1.0, l1: float = 1.0,
+               l2: float = 1.0) -> float:
+    """m(q) (kg·m²) of the two-link arm whose joint 2 mimics joint 1 (q2 = k q1 + c), q in rad."""
+    return (m1 + m2) * l1**2 + m2 * l2**2 * (1.0 + k) ** 2 + 2.0 * m2 * l1 * l2 * (1.0 + k) * np.cos(k * q + c)
+
+
+def mimic_bias(q: float, v: float, k: float, c: float, m1: float = 1.0, m2: float = 1.0, l1: float = 1.0,
+               l2: float = 1.0, g: float = G) -> float:
+    """h(q, q̇) (N·m) of the two-link arm whose joint 2 mimics joint 1 (q2 = k q1 + c)."""
+    return (-m2 * l1 * l2 * k * (1.0 + k) * np.sin(k * q + c) * v**2
+            + (m1 + m2) * g * l1 * np.cos(q) + m2 * g * l2 * (1.0 + k) * np.cos((1.0 + k) * q + c))

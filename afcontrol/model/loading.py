@@ -11,7 +11,7 @@ import numpy as np
 import pinocchio as pin
 
 from afcontrol.errors import MimicError, ModelError, UnknownNameError
-from afcontrol.model.mimic import MimicJoint
+from afcontrol.model.mimic import MimicJoint, mass_matrix
 from afcontrol.model.robot import RobotModel
 from afcontrol.model.robots import ARMS, robot_files
 from afcontrol.model.urdf_source import UrdfSource, parse_urdf, read_urdf_file
@@ -307,9 +307,7 @@ def _gravity(g) -> np.ndarray:
 
 def _check_inertia_matrix(model, q, origin: str) -> None:
     """Refuse a model whose M(q_ref) is singular (a moving link with no mass, e.g. no <inertial>)."""
-    data = model.createData()
-    M = pin.crba(model, data, q)
-    M = np.triu(M) + np.triu(M, 1).T
+    M = mass_matrix(model, model.createData(), q)
     diag = np.diag(M)
     scale = max(float(np.abs(diag).max()), 1e-300)
     dead = [model.names[j] for j in range(1, model.njoints)

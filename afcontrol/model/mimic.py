@@ -76,6 +76,18 @@ def has_mimic(model: pin.Model) -> bool:
     return len(model.mimicking_joints) > 0
 
 
+def mass_matrix(model: pin.Model, data, q) -> np.ndarray:
+    """M(q) from CRBA, symmetric, shape (nv, nv), kg·m².
+
+    With mimic joints CRBA runs in Pinocchio's WORLD convention: in 4.1 the
+    LOCAL one (the default) adds the mimic coupling into the off-diagonal of M
+    again at every call on the same ``data`` (``tests/test_mimic.py`` shows it).
+    """
+    conv = pin.Convention.WORLD if has_mimic(model) else pin.Convention.LOCAL
+    M = pin.crba(model, data, q, conv)
+    return np.triu(M) + np.triu(M, 1).T
+
+
 def mimic_aba(model: pin.Model, data, q, v, tau) -> np.ndarray:
     """q̈ = M(q)⁻¹ (τ − h(q, q̇)) from CRBA and RNEA (``pin.aba``'s result, for a model with mimic joints).
 
@@ -85,9 +97,7 @@ def mimic_aba(model: pin.Model, data, q, v, tau) -> np.ndarray:
     Returns:
         q̈ (nv,), rad/s², a new array.
     """
-    M = pin.crba(model, data, q)
-    M = np.triu(M) + np.triu(M, 1).T
-    return np.linalg.solve(M, tau - pin.nonLinearEffects(model, data, q, v))
+    return np.linalg.solve(mass_matrix(model, data, q), tau - pin.nonLinearEffects(model, data, q, v))
 
 
 def forward_dynamics(model: pin.Model):

@@ -12,7 +12,7 @@ import numpy as np
 import pinocchio as pin
 
 from afcontrol.errors import DimensionError, ModelError
-from afcontrol.model.mimic import MimicJoint, mimic_pairs
+from afcontrol.model.mimic import MimicJoint, mass_matrix, mimic_pairs
 
 #: Pinocchio joint types whose configuration is a plain angle or length.
 _VECTOR_JOINTS = ("JointModelR", "JointModelP")
@@ -152,9 +152,7 @@ class RobotModel:
     # -- nominal dynamics -----------------------------------------------------------------
     def mass_matrix(self, q) -> np.ndarray:
         """M0(q) from CRBA, symmetric, shape (nv, nv), kg·m²."""
-        q = self._check(q, self.nq, "q")
-        M = pin.crba(self.model, self.data, q)
-        return np.triu(M) + np.triu(M, 1).T
+        return mass_matrix(self.model, self.data, self._check(q, self.nq, "q"))
 
     def bias(self, q, v) -> np.ndarray:
         """h0(q, q̇): Coriolis, centrifugal and gravity torques (RNEA at zero acceleration), shape (nv,), N·m."""

@@ -1,7 +1,7 @@
 """Export the true plant as a URDF, so another simulator can load the same "true" robot.
 
 The URDF is the nominal robot's (with absolute mesh paths), rewritten with yourdfpy: the inertial of each
-controlled joint's child link becomes the plant's body inertia (what Pinocchio simulates: that link plus
+controlled (or mimic) joint's child link becomes the plant's body inertia (what Pinocchio simulates: that link plus
 every link merged into it through fixed or locked joints), and the merged links get no inertial. Loading the
 file with the same locked joints gives the plant's dynamics exactly (M, h to rounding; a test checks it).
 Payloads attached later in a run (t_on > 0) are not included; those attached from the start are.
@@ -42,7 +42,7 @@ def plant_urdf(plant, robot) -> str:
     children: dict[str, list] = {}
     for j in urdf.robot.joints:
         children.setdefault(j.parent, []).append(j)
-    controlled = set(robot.joint_names)
+    controlled = set(robot.joint_names) | {m.name for m in robot.mimic}  # a mimic joint's link is a body of its own
     model = plant.model
     for jid in range(1, model.njoints):
         name = model.names[jid]

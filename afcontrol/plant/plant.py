@@ -19,7 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from afcontrol.errors import DimensionError, ModelError, PhysicsError
-from afcontrol.model.mimic import forward_dynamics
+from afcontrol.model.mimic import forward_dynamics, mass_matrix
 from afcontrol.model.structure import joint_mismatch
 from afcontrol.plant.disturbance import Disturbance, Zero
 from afcontrol.plant.friction import Friction
@@ -193,8 +193,7 @@ class Plant:
 
     def mass_matrix(self, q) -> np.ndarray:
         """The plant's M(q), shape (nv, nv)."""
-        M = pin.crba(self.model, self.data, np.asarray(q, float))
-        return np.triu(M) + np.triu(M, 1).T
+        return mass_matrix(self.model, self.data, np.asarray(q, float))
 
     def bias(self, q, v) -> np.ndarray:
         """The plant's h(q, q̇) (without friction), shape (nv,)."""
