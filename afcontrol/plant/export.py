@@ -57,6 +57,7 @@ def plant_urdf(plant, robot) -> str:
         for other in merged:
             links[other].inertial = None
     tree = urdf.write_xml()
+    _restore_mimics(tree, urdf)
     head = etree.Comment(f" true plant of {robot.name} exported by afcontrol: {plant.error!r}; "
                          f"load it with the same locked joints: {sorted(robot.locked)} ")
     tree.getroot().insert(0, head)
@@ -84,6 +85,19 @@ def _merged_links(child: str, children: dict, controlled: set) -> list[str]:
             out.append(j.child)
             stack.append(j.child)
     return out
+
+
+def _restore_mimics(tree, urdf) -> None:
+    """Put back the ``<mimic>`` of each joint, which yourdfpy (0.0.60) reads but does not write."""
+    from lxml import etree
+
+    by_name = {el.get("name"): el for el in tree.getroot().iter("joint")}
+    for j in urdf.robot.joints:
+        if j.mimic is not None and by_name[j.name].find("mimic") is None:
+            etree.SubElement(by_name[j.name], "mimic", attrib={
+                "joint": j.mimic.joint, "multiplier": repr(float(j.mimic.multiplier if j.mimic.multiplier is not None
+                                                                 else 1.0)),
+                "offset": repr(float(j.mimic.offset if j.mimic.offset is not None else 0.0))})
 
 
 def _translation(p: np.ndarray) -> np.ndarray:
