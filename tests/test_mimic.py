@@ -190,6 +190,13 @@ def test_a_mimic_that_cannot_be_modelled_is_refused_naming_the_joint(xml, messag
         load_robot(xml)
 
 
+def test_a_mimic_on_a_fixed_joint_is_ignored_as_urdfdom_does():
+    xml = _edited('<joint name="tool_joint" type="fixed">', '<joint name="tool_joint" type="fixed">\n'
+                  '    <mimic joint="joint3" multiplier="2"/>')
+    robot = load_robot(xml)
+    assert robot.joint_names == ("joint1", "joint3") and [m.name for m in robot.mimic] == ["joint2"]
+
+
 def test_a_non_numeric_multiplier_is_a_model_error():
     with pytest.raises(ModelError, match=re.escape("<mimic multiplier='half'> of joint 'joint2' is not a number")):
         load_robot(_edited('multiplier="0.5"', 'multiplier="half"'))

@@ -238,7 +238,7 @@ def test_panda_fingers_are_locked_by_default(panda):
     assert set(panda.locked) == {"panda_finger_joint1", "panda_finger_joint2"}
     # The fingers' mass is merged into link 7, not lost.
     full = load_robot("panda", locked=[])
-    assert full.nv == 9
+    assert full.nv == 8  # finger 2 mimics finger 1 (issue 15.3): it is not a controlled joint
     assert panda.total_mass == pytest.approx(full.total_mass, rel=1e-12)
     # The SRDF default pose respects the joint limits (the all-zero pose does not).
     assert np.all(panda.q_ref >= panda.lower) and np.all(panda.q_ref <= panda.upper)

@@ -210,7 +210,9 @@ def mimic_specs(root, origin: str) -> tuple[tuple[str, str, float, float], ...]:
 
     A follower and its leader must be revolute or prismatic joints (not
     continuous: Pinocchio's mimic joints have one configuration number), and
-    the leader must not itself be a follower.
+    the leader must not itself be a follower. A ``<mimic>`` on a fixed joint
+    is ignored, as urdfdom does (a fixed joint does not move; Talos's arm URDF
+    has six).
 
     Raises:
         MimicError: naming the joint and what is wrong.
@@ -219,7 +221,7 @@ def mimic_specs(root, origin: str) -> tuple[tuple[str, str, float, float], ...]:
     specs = []
     for name, j in joints.items():
         el = j.find("mimic")
-        if el is None:
+        if el is None or j.get("type") == "fixed":
             continue
         leader = el.get("joint")
         if not leader:
