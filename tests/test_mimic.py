@@ -293,3 +293,16 @@ def test_run_a_mimic_urdf_from_the_command_line(tmp_path, capsys):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["status"] == "completed"
     assert max(np.abs(res.q - res.q_d)[-500:].max(axis=0)) < 0.01  # it tracks (rad)
+
+
+def test_a_batch_of_mimic_arm_scenarios_is_refused_naming_the_joint():
+    from afcontrol.batch import run_batch
+    from afcontrol.scenario import scenario_from_dict
+
+    sc = scenario_from_dict({"robot": {"source": str(MIMIC_ARM)}, "controller": {"name": "computed_torque"},
+                             "trajectory": {"kind": "sinusoid", "amplitude": 0.1, "frequency": 0.5},
+                             "timing": {"duration": 0.01}})
+    with pytest.raises(MimicError, match="^" + re.escape("the batch's lanes ABA does not handle mimic joints: joint "
+                                                         "'joint2' mimics 'joint1'; run these scenarios one by one")
+                       + "$"):
+        run_batch([sc, sc])

@@ -38,6 +38,9 @@ class MimicJoint:
         lower, upper: The follower's own position limits (rad or m; ``±inf`` when none).
         velocity: The follower's velocity limit (``inf`` when none).
         damping, friction: The follower's ``<dynamics>`` (N·m·s/rad, N·m), acting on its own axis.
+
+    ``kind``, the limits and the dynamics come from the URDF; a :class:`~afcontrol.model.RobotModel`
+    made from a bare Pinocchio model gets the defaults (Pinocchio's mimic joint does not expose them).
     """
 
     name: str
