@@ -137,6 +137,8 @@ def test_locking_a_leader_holds_its_follower_where_the_leader_puts_it():
     q = np.array([0.7])
     M_full = cf.planar_mass_matrix(np.array([0.4, K * 0.4 + C, 0.7]), LENGTHS, MASSES)
     np.testing.assert_allclose(robot.mass_matrix(q), M_full[2:, 2:], rtol=1e-13)
+    # a leader left out of `joints` is locked, and its follower with it
+    assert load_robot(MIMIC_ARM, joints=["joint3"]).locked == {"joint1": 0.0, "joint2": C}
 
 
 def test_a_follower_posed_where_its_leader_puts_it_is_accepted_and_q_ref_follows_the_leader():
