@@ -184,8 +184,8 @@ MIMIC_TAG = '<mimic joint="joint1" multiplier="0.5" offset="0.2"/>'
              '    <mimic joint="joint2"/>'),
      "<string>: joint 'joint3' mimics 'joint2', which itself mimics 'joint1'; a leader must not be a mimic joint"),
     (_edited(MIMIC_TAG, '<mimic joint="joint3"/>'),
-     "<string>: joint 'joint2' mimics 'joint3', which comes after it in Pinocchio's joint order (another branch "
-     "of the tree); Pinocchio needs a leader before its followers"),
+     "<string>: joint 'joint2' mimics 'joint3', which comes after it in Pinocchio's joint order (depth-first "
+     "over the tree); Pinocchio needs a leader before its followers"),
 ])
 def test_a_mimic_that_cannot_be_modelled_is_refused_naming_the_joint(xml, message):
     with pytest.raises(MimicError, match=f"^{re.escape(message)}$"):

@@ -111,28 +111,7 @@ def build_robot(src: UrdfSource, *, name: str, joints=None, locked=None, pose=No
             q_ref = np.array(full.referenceConfigurations[posture])
     movable = [full.names[j] for j in range(1, full.njoints)]
     followers = {m.name: m for m in _mimic_joints(full, src)}
-    if joints is not None and locked is not None:
-        raise ModelError("give either joints (the ones to control) or locked (the ones to hold), not both")
-    if joints is not None:
-        _check_names(joints, movable, "joint")
-        if len(joints) == 0:
-            raise ModelError("joints is empty: name at least one joint to control")
-        for n in joints:
-            if n in followers:
-                m = followers[n]
-                raise MimicError(f"joint {n!r} mimics {m.leader!r} ({m.law}): it moves with its leader and is not "
-                                 f"a controlled joint; control {m.leader!r} instead")
-        to_lock = [n for n in movable if n not in set(joints) and n not in followers]
-    elif locked is not None:
-        _check_names(locked, movable, "joint")
-        for n in locked:
-            if n in followers and followers[n].leader not in set(locked):
-                m = followers[n]
-                raise MimicError(f"joint {n!r} mimics {m.leader!r} ({m.law}) and cannot be locked on its own; "
-                                 f"lock {m.leader!r}, which holds its followers with it")
-        to_lock = [n for n in locked if n not in followers]
-    else:
-        to_lock = [n for n in default_locked if n in movable and n not in followers]
+    to_lock = _joints_to_lock(movable, followers, joints, locked, default_locked)
     if pose:
         _check_names(list(pose), movable, "joint")
         for jname, value in pose.items():
@@ -180,6 +159,36 @@ def build_robot(src: UrdfSource, *, name: str, joints=None, locked=None, pose=No
     return robot
 
 
+def _joints_to_lock(movable, followers, joints, locked, default_locked) -> list[str]:
+    """The joints to lock (followers not included: they are held with their leader), from ``joints`` or ``locked``.
+
+    Raises:
+        ModelError, UnknownNameError: both given, an empty ``joints``, an unknown name.
+        MimicError: a follower in ``joints``, or in ``locked`` without its leader.
+    """
+    if joints is not None and locked is not None:
+        raise ModelError("give either joints (the ones to control) or locked (the ones to hold), not both")
+    if joints is not None:
+        _check_names(joints, movable, "joint")
+        if len(joints) == 0:
+            raise ModelError("joints is empty: name at least one joint to control")
+        for n in joints:
+            if n in followers:
+                m = followers[n]
+                raise MimicError(f"joint {n!r} mimics {m.leader!r} ({m.law}): it moves with its leader and is not "
+                                 f"a controlled joint; control {m.leader!r} instead")
+        return [n for n in movable if n not in set(joints) and n not in followers]
+    if locked is not None:
+        _check_names(locked, movable, "joint")
+        for n in locked:
+            if n in followers and followers[n].leader not in set(locked):
+                m = followers[n]
+                raise MimicError(f"joint {n!r} mimics {m.leader!r} ({m.law}) and cannot be locked on its own; "
+                                 f"lock {m.leader!r}, which holds its followers with it")
+        return [n for n in locked if n not in followers]
+    return [n for n in default_locked if n in movable and n not in followers]
+
+
 def _mimic_joints(full: pin.Model, src: UrdfSource) -> list[MimicJoint]:
     """The URDF's mimic joints (``src.mimics``) with their own limits and dynamics, read from the plain model."""
     out = []
@@ -200,7 +209,7 @@ def _as_mimic(model: pin.Model, m: MimicJoint, origin: str) -> pin.Model:
     lid, fid = model.getJointId(m.leader), model.getJointId(m.name)
     if lid > fid:
         raise MimicError(f"{origin}: joint {m.name!r} mimics {m.leader!r}, which comes after it in Pinocchio's joint "
-                         f"order (another branch of the tree); Pinocchio needs a leader before its followers")
+                         f"order (depth-first over the tree); Pinocchio needs a leader before its followers")
     return pin.transformJointIntoMimic(model, lid, fid, m.multiplier, m.offset)
 
 

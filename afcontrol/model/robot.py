@@ -29,7 +29,8 @@ class JointInfo:
         lower, upper: Position limits (rad or m; ``±inf`` when unbounded).
         velocity: Velocity limit (rad/s or m/s; ``inf`` when none).
         effort: Effort limit (N·m or N; ``inf`` when none).
-        damping, friction: The URDF's ``<dynamics>`` values.
+        damping, friction: The URDF's ``<dynamics>`` values (a leader's include its
+            mimic followers', seen through q̇_f = k q̇_l: k² b_f and |k| c_f).
     """
 
     name: str
