@@ -212,6 +212,17 @@ def test_panda_fingers_are_one_mimic_pair():
                                                                   1.0, 0.0, "prismatic")
     # the follower's damping acts on the leader through q̇_f = k q̇_l: k² b_f (both fingers: 0.3 N·s/m each)
     assert free.joints[-1].damping == pytest.approx(0.6)
+    # the viewer opens both fingers when finger 1 moves: they are 2 q_finger1 apart
+    from afcontrol.viz.scene import geometry_placements
+
+    gm = free.visual_model
+    left, right = [i for i, g in enumerate(gm.geometryObjects) if g.name in ("panda_leftfinger_0",
+                                                                          "panda_rightfinger_0")]
+    for opening in (0.01, 0.03):
+        q = free.q_ref.copy()
+        q[-1] = opening
+        poses = geometry_placements(free.model, free.model.createData(), gm, gm.createData(), q)
+        assert np.linalg.norm(poses[left][:3, 3] - poses[right][:3, 3]) == pytest.approx(2 * opening, abs=1e-12)
     panda = load_robot("panda")  # default: finger 1 locked, and finger 2 with it, where finger 1 puts it
     assert panda.locked["panda_finger_joint2"] == panda.locked["panda_finger_joint1"]
 
