@@ -410,7 +410,7 @@ def test_timing_counts_logged_rows():
 def test_simulate_argument_errors(two_link, panda):
     ctrl, plant = ComputedTorque(two_link, 0.001), Plant(two_link)
     timing = Timing(0.01, 0.001)
-    with raises_exactly(SimulationError, "integrator must be one of rk4, euler, got 'rk45'"):
+    with raises_exactly(SimulationError, "integrator must be one of auto, rk4, euler, implicit, got 'rk45'"):
         simulate(two_link, plant, ctrl, STILL, timing, integrator="rk45")
     with raises_exactly(SimulationError, "trajectory has 7 joints, the robot has 2"):
         simulate(two_link, plant, ctrl, Sinusoid(amplitude=0.1, frequency=1.0, n=7), timing)

@@ -1,7 +1,8 @@
 """Batched fixed-step simulation: B rollouts of one robot advanced in lock-step.
 
 Same scheme as :func:`afcontrol.simulation.simulate` (zero-order hold over
-``dt_control``, RK4 or semi-implicit Euler at ``dt_sim``, the disturbance
+``dt_control``, RK4, semi-implicit Euler or the implicit-damping step at ``dt_sim``, "auto" choosing as
+:mod:`afcontrol.simulation.damping` says, for the whole batch), the disturbance
 tabulated at the stage times, divergence detection), with every per-member
 operation done in numba for the whole batch: the controllers' own laws on
 their stacked workspaces (:mod:`afcontrol.simulation.members`), τ = rnea0(q,
@@ -34,7 +35,9 @@ from afcontrol.simulation.members import check_controllers
 from afcontrol.simulation.plants import PlantBatch
 from afcontrol.errors import SimulationError
 from afcontrol.simulation.result import Result
-from afcontrol.simulation.simulator import INTEGRATORS, Timing, software_versions
+from afcontrol.simulation.damping import check_integrator, resolve_integrator, stiff_joints_note, stiffness, \
+    time_constants, with_cause
+from afcontrol.simulation.simulator import Timing, software_versions
 
 
 def _initial(values, B: int, n: int, default: np.ndarray, what: str) -> np.ndarray:
@@ -50,7 +53,7 @@ def _initial(values, B: int, n: int, default: np.ndarray, what: str) -> np.ndarr
 
 
 def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0s=None, v0s=None,
-                   integrator: str = "rk4", runaway_velocity: float = 1e4, dynamics: str = "auto",
+                   integrator: str = "auto", runaway_velocity: float = 1e4, dynamics: str = "auto",
                    threads: int = 1, progress="auto", metadata=None) -> list[Result]:
     """Run B tracking simulations of one robot together.
 
@@ -65,7 +68,8 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
         timing: The shared :class:`~afcontrol.simulation.Timing`.
         q0s, v0s: Initial coordinates / velocities, (B, n) or (n,) for all;
             default the reference at t = 0 and zero.
-        integrator: "rk4" or "euler".
+        integrator: "auto" (default), "rk4", "euler" or "implicit", as :func:`~afcontrol.simulation.simulate`;
+            "auto" picks "implicit" for the whole batch when any member's damping is stiff.
         runaway_velocity: |q̇| (rad/s) beyond which a member is declared diverged.
         dynamics: ABA route, "auto" or "lanes" (the one route, :mod:`afcontrol.simulation.plants`).
         threads: Threads that advance the tiles of members in parallel.
@@ -78,8 +82,7 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
     Raises:
         SimulationError: An unsupported or inconsistent configuration.
     """
-    if integrator not in INTEGRATORS:
-        raise SimulationError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+    check_integrator(integrator)
     plants = list(plants)
     B = len(plants)
     if B == 0:
@@ -106,6 +109,7 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
     trajectory.evaluate_into(0.0, qd_c, vd, ad)
     Q = _initial(q0s, B, n, qd_c.copy(), "q0s")
     V = _initial(v0s, B, n, np.zeros(n), "v0s")
+    Q0 = Q.copy()  # Q is advanced in place
 
     if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
         raise SimulationError(f"threads must be an integer >= 1, got {threads!r}")
@@ -114,20 +118,28 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
     check_controllers(controllers, robot)  # before any work
     timing.check_log(B * (6 * n + len(controllers[0].diag)) + 3 * n + 1)  # the logs run_members keeps
     pb = PlantBatch(robot, plants, dynamics)
+    h = timing.dt_sim
+    stiff = [stiffness(p.model, robot.configuration(Q[b]), p.friction.viscous, h) for b, p in enumerate(plants)]
+    integrator = resolve_integrator(integrator, stiff)
     t_log, LR, LM, LDIAG, rows, k_done, messages, wall = run_members(robot, plants, controllers, trajectory, timing,
                                                                      pb, Q, V, integrator, runaway_velocity,
                                                                      threads, progress)
+    for b, p in enumerate(plants):  # a diverged member's likely cause, as the single run names it
+        if not messages[b].startswith("simulation diverged"):
+            continue
+        taus = time_constants(p.model, robot.configuration(Q0[b]), p.friction.viscous)
+        messages[b] = with_cause(messages[b], stiff_joints_note(names, taus, h, integrator))
     layout = controllers[0].diag_layout
     for arr in (t_log, *LR.values()):  # shared by every member's result: read-only
         arr.setflags(write=False)
     versions = software_versions()
     return [_result(b, rows[b], k_done[b], messages[b], t_log, LR, LM, LDIAG, controllers[b], layout, robot,
-                    plants[b], trajectory, timing, integrator, wall, B, pb.route, versions, metas[b])
+                    plants[b], trajectory, timing, integrator, stiff[b], wall, B, pb.route, versions, metas[b])
             for b in range(B)]
 
 
 def _result(b, r, k_done, message, t_log, LR, LM, LDIAG, c, layout, robot, plant, trajectory, timing, integrator,
-            wall, B, route, versions, extra) -> Result:
+            stiff, wall, B, route, versions, extra) -> Result:
     """Member b's Result: views of the logs (LM, LDIAG member-major: (B, K, ...); t and LR shared: (K, ...))."""
     share = wall / B
     meta = {
@@ -136,7 +148,8 @@ def _result(b, r, k_done, message, t_log, LR, LM, LDIAG, c, layout, robot, plant
         "controller": {"name": c.name, "params": c.params(), "repr": repr(c)},
         "trajectory": trajectory.to_dict(),
         "timing": {"duration": timing.duration, "dt_sim": timing.dt_sim, "dt_control": timing.dt_control,
-                   "log_every": timing.log_every, "integrator": integrator, "control_steps_done": int(k_done)},
+                   "log_every": timing.log_every, "integrator": integrator, "damping_stiffness": stiff,
+                   "control_steps_done": int(k_done)},
         "events": [],
         "wall_time": share,
         "real_time_factor": (k_done * timing.dt_control) / share if share > 0 else float("inf"),

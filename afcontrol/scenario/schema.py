@@ -112,7 +112,7 @@ class TimingSection:
     dt_sim: Number = 0.001
     dt_control: Optional[Number] = None
     log_every: int = 1
-    integrator: Literal["rk4", "euler"] = "rk4"
+    integrator: Literal["auto", "rk4", "euler", "implicit"] = "auto"
 
 
 @dataclass(frozen=True)

@@ -13,8 +13,8 @@ across members and vectorize, and each member may have its own inertias
 
 Scope: kinematic trees of 1-DoF revolute and prismatic joints (Pinocchio's
 RX, RY, RZ, RevoluteUnaligned, PX, PY, PZ, PrismaticUnaligned), the models of
-``robot.is_vector_space``; the joint placements, axes, armature and gravity
-must be the same for every member (only the inertias may differ). Spatial
+``robot.is_vector_space``; the joint placements, axes and gravity must be the
+same for every member (the inertias and, through :meth:`TreeModel.damped`, the armature may differ). Spatial
 conventions are Pinocchio's (motion = [v; ω], force = [f; n], each joint's
 quantities in its own frame). The results agree with ``pin.aba`` to rounding
 (``tests/test_batch.py`` checks 1e-12 on the 2-link arm and the Panda).
@@ -74,7 +74,6 @@ class TreeModel:
         self.idx = np.array([0] + [model.joints[i].idx_v for i in range(1, nj + 1)], dtype=np.int64)
         self.Rp = np.stack([np.asarray(model.jointPlacements[i].rotation) for i in range(nj + 1)])
         self.pp = np.stack([np.asarray(model.jointPlacements[i].translation) for i in range(nj + 1)])
-        self.armature = np.asarray(model.armature, dtype=float).copy()
         self.gravity = np.asarray(model.gravity.linear, dtype=float).copy()
         B = len(inertia_models)
         self.Y0 = np.zeros((nj + 1, 6, 6, B))
@@ -92,6 +91,8 @@ class TreeModel:
                                       f"needs them equal (robot.armature_in_model = true), or run it on its own")
             for i in range(1, nj + 1):
                 self.Y0[i, :, :, b] = m.inertias[i].matrix()
+        #: Armature per member, (nv, B) (all the nominal model's here; :meth:`damped` raises it).
+        self.armature = np.ascontiguousarray(np.tile(np.asarray(model.armature, dtype=float)[:, None], (1, B)))
         self.B = B
         self._scratch = _scratch(nj, B)
 
@@ -100,9 +101,20 @@ class TreeModel:
         sub = object.__new__(TreeModel)
         sub.__dict__.update(self.__dict__)
         sub.Y0 = np.ascontiguousarray(self.Y0[..., b0:b1])
+        sub.armature = np.ascontiguousarray(self.armature[:, b0:b1])
         sub.B = b1 - b0
         sub._scratch = _scratch(self.nj, sub.B)
         return sub
+
+    def damped(self, h: float, viscous) -> "TreeModel":
+        """The members' trees with armature raised by h b: their mass matrices are M_b + h B_b.
+
+        viscous: (B, nv) damping coefficients (N·m·s/rad); the implicit-damping
+        step's matrix (:mod:`afcontrol.simulation.damping`), as ``damped_model``.
+        """
+        out = self.select(0, self.B)
+        out.armature = np.ascontiguousarray(self.armature + h * np.asarray(viscous, dtype=float).T)
+        return out
 
     @property
     def arrays(self) -> tuple:
@@ -364,7 +376,7 @@ def aba_lanes(Q, V, TAU, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, gra
             for b in range(B):
                 Ui[r, b] = Ys[r, off, b] * ax0 + Ys[r, off + 1, b] * ax1 + Ys[r, off + 2, b] * ax2
         for b in range(B):
-            d = ax0 * Ui[off, b] + ax1 * Ui[off + 1, b] + ax2 * Ui[off + 2, b] + armature[k]
+            d = ax0 * Ui[off, b] + ax1 * Ui[off + 1, b] + ax2 * Ui[off + 2, b] + armature[k, b]
             dinv[i, b] = 1.0 / d
             u[i, b] = TAU[b, k] - (ax0 * pai[off, b] + ax1 * pai[off + 1, b] + ax2 * pai[off + 2, b])
         par = parent[i]
@@ -447,7 +459,7 @@ def rnea_lanes(Q, V, QDD, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, gr
         k = idx[i]
         fi = pa[i]
         for b in range(B):
-            OUT[b, k] = ax0 * fi[off, b] + ax1 * fi[off + 1, b] + ax2 * fi[off + 2, b] + armature[k] * QDD[b, k]
+            OUT[b, k] = ax0 * fi[off, b] + ax1 * fi[off + 1, b] + ax2 * fi[off + 2, b] + armature[k, b] * QDD[b, k]
         par = parent[i]
         if par > 0:
             _act_force(R[i], p[i], fi, f6, B)

@@ -153,7 +153,8 @@ def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pragma: no
 
     REF (k1 − k0, 3, n): q_d, q̇_d, q̈_d at each step; table: the disturbance
     table of :meth:`~afcontrol.batch.PlantBatch.disturbance_table`, row kk =
-    k − k0; cfg: [n_sub, log_every, rk4 (1/0), h, runaway velocity, q limit];
+    k − k0; cfg: [n_sub, log_every, rk4 (1) or Euler (0: "euler", and "implicit" on trees of M + h B),
+    h, runaway velocity, q limit];
     S: the tile's state and scratch (Q, V, DIAG, U, τ, held τ, 4 accelerations,
     3 stage velocities, stage q, plant torque, applied torque, ABA0, active,
     bad, c ⊙ q̇, W, C); P: plant constants (PP, smoothing, disturbance index); T, N:
@@ -184,11 +185,11 @@ def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pragma: no
 class Tile:
     """Members b0 .. b1 − 1 of a batch: their stacked workspaces, trees, state and logs (views)."""
 
-    def __init__(self, b0, b1, robot, controllers, pb, nominal, Q, V, logs, LDIAG):
+    def __init__(self, b0, b1, robot, controllers, pb, tree, nominal, Q, V, logs, LDIAG):
         self.b0, self.b1 = b0, b1
         B, n = b1 - b0, robot.nv
         self.ctrl = ctrl = BatchController(controllers[b0:b1], robot)
-        self.tree = pb.tree.select(b0, b1)
+        self.tree = tree.select(b0, b1)
         self.nominal = nominal.select(0, B)
         sl = slice(b0, b1)
         scratch = tuple(np.zeros((B, n)) for _ in range(12))  # held τ, A1-A4, V2-V4, QS, TT, APP, FA
@@ -222,7 +223,9 @@ def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LD
     count = max(-(-B // TILE), min(threads, B))  # at least one tile per thread, tiles of equal size
     size = -(-B // count)
     nominal = TreeModel(robot.model, [robot.model] * size)
-    tiles = [Tile(b0, min(b0 + size, B), robot, controllers, pb, nominal, Q, V, logs, LDIAG)
+    # "implicit" is the Euler step on the plants' M + h B: their trees with the armature raised by h b
+    tree = pb.tree.damped(h, pb.PP[1]) if integrator == "implicit" else pb.tree
+    tiles = [Tile(b0, min(b0 + size, B), robot, controllers, pb, tree, nominal, Q, V, logs, LDIAG)
              for b0 in range(0, B, size)]
     cfg = np.array([n_sub, timing.log_every, 1.0 if integrator == "rk4" else 0.0, h, runaway_velocity, q_limit])
     pool = ThreadPoolExecutor(threads) if threads > 1 and len(tiles) > 1 else None

@@ -1,7 +1,8 @@
 """Fixed-step simulation of a controlled arm with an explicit zero-order hold.
 
-The plant is integrated at ``dt_sim`` (RK4 or semi-implicit Euler); the
-controller runs every ``dt_control`` (an integer multiple of ``dt_sim``) and
+The plant is integrated at ``dt_sim`` (RK4, semi-implicit Euler, or
+semi-implicit Euler with the joint damping implicit, chosen by "auto" when the
+damping is stiff: :mod:`afcontrol.simulation.damping`); the controller runs every ``dt_control`` (an integer multiple of ``dt_sim``) and
 its torque is held in between. The disturbance is evaluated at the
 integrator's stage times. The run returns a :class:`Result`; a non-finite or
 runaway state stops it with a message, keeping what was computed.
@@ -25,10 +26,11 @@ import pinocchio as pin
 
 from afcontrol.errors import SimulationError
 from afcontrol.simulation import kernels as sk
+from afcontrol.simulation.damping import (INTEGRATORS, check_integrator, damped_model, resolve_integrator,
+                                          stiff_joints_note, stiffness, time_constants, with_cause)
 from afcontrol.simulation.kernels import begin_period, euler_stage, log_step, rk4_stage, state_bad
 from afcontrol.simulation.result import JOINT_FIELDS, LOG_BUDGET, Result, _bytes  # peak memory: about 2 × LOG_BUDGET
 
-INTEGRATORS = ("rk4", "euler")
 #: Control steps per disturbance table (the disturbance is sampled at every stage time of this many periods at once).
 TABLE_STEPS = 2048
 #: A configuration entry beyond ±POSITION_LIMIT counts as diverged ("not finite").
@@ -123,7 +125,7 @@ class Timing:
         return need
 
 
-def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v0=None, integrator: str = "rk4",
+def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v0=None, integrator: str = "auto",
              runaway_velocity: float = 1e4, progress="auto", callback=None, callback_every: int = 0,
              metadata: dict | None = None, log_budget: int = LOG_BUDGET) -> Result:
     """Run one tracking simulation.
@@ -144,7 +146,9 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
         timing: :class:`Timing`.
         q0: Initial joint coordinates (nv,), rad; default: the reference at t = 0.
         v0: Initial velocity (nv,); default: zero.
-        integrator: "rk4" (default) or "euler" (semi-implicit).
+        integrator: "auto" (default: "rk4", or "implicit" where the joint damping is stiff for dt_sim),
+            "rk4", "euler" (semi-implicit) or "implicit" (semi-implicit Euler with the damping implicit);
+            see :mod:`afcontrol.simulation.damping`.
         runaway_velocity: |q̇| (rad/s) beyond which the run is declared diverged.
         progress: True, False or "auto" (a tqdm bar when the run takes more than ~3 s).
         callback: Optional ``callback(t, q_config, q_d_config)`` called every
@@ -176,6 +180,8 @@ class _Run:
     runaway_velocity: float
     q: np.ndarray
     v: np.ndarray
+    stiffness: float = 0.0
+    note: str = ""
 
 
 @dataclass
@@ -193,9 +199,8 @@ class _Loop:
 
 def _prepare(robot, plant, controller, trajectory, timing, q0, v0, integrator, runaway_velocity,
              log_budget: int = LOG_BUDGET) -> _Run:
-    """Check the run's pieces and form the initial configuration and velocity."""
-    if integrator not in INTEGRATORS:
-        raise SimulationError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+    """Check the run's pieces, form the initial configuration and velocity, resolve the integrator."""
+    check_integrator(integrator)
     n = robot.nv
     if trajectory.n != n:
         raise SimulationError(f"trajectory has {trajectory.n} joints, the robot has {n}")
@@ -212,7 +217,12 @@ def _prepare(robot, plant, controller, trajectory, timing, q0, v0, integrator, r
     v = np.zeros(n) if v0 is None else np.array(v0, dtype=float)
     if v.shape != (n,) or not np.all(np.isfinite(v)):
         raise SimulationError(f"v0 must be {n} finite joint velocities, got {np.asarray(v0).tolist()}")
-    return _Run(robot, plant, controller, trajectory, timing, integrator, runaway_velocity, q, v)
+    plant.reset()
+    stiff = stiffness(plant.model, q, plant.friction.viscous, timing.dt_sim)
+    used = resolve_integrator(integrator, [stiff])
+    note = stiff_joints_note(robot.joint_names, time_constants(plant.model, q, plant.friction.viscous),
+                             timing.dt_sim, used)
+    return _Run(robot, plant, controller, trajectory, timing, used, runaway_velocity, q, v, stiff, note)
 
 
 def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
@@ -258,6 +268,10 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
     cdiag = controller.diag
     log_every = timing.log_every
     rk4 = run.integrator == "rk4"
+    implicit = run.integrator == "implicit"  # the Euler step on M + h B (afcontrol.simulation.damping)
+    if implicit:
+        pmodel = damped_model(plant.model, plant.friction.viscous, h)
+        pdata = pmodel.createData()
     message, success, k_done = "completed", True, 0
     start = time.perf_counter()
     bar, next_check, t200 = None, min(N, 1000), start
@@ -272,6 +286,9 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
         if next_event <= t + 1e-12:
             events.extend(plant.apply_events(t + 1e-12))
             next_event = plant.next_event_time
+            if implicit:  # the payload's inertia into the damped copy
+                pmodel = damped_model(plant.model, plant.friction.viscous, h)
+                pdata = pmodel.createData()
         evaluate(t, qd_c, vd, ad)
         qd = qd_c if vs else robot.configuration(qd_c)
         r = 3 * n_sub * kk
@@ -320,6 +337,7 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
                 message = divergence_message(t_end, names[bad], v[bad], runaway_velocity)
             else:
                 message = divergence_message(t_end, names[_joint_of_q(nominal, bad - n)])
+            message = with_cause(message, run.note)
             success = False
             break
         if callback is not None and callback_every and k % callback_every == 0:
@@ -356,7 +374,8 @@ def _finish(run: _Run, out: _Loop, metadata) -> Result:
         "controller": {"name": controller.name, "params": controller.params(), "repr": repr(controller)},
         "trajectory": run.trajectory.to_dict(),
         "timing": {"duration": timing.duration, "dt_sim": timing.dt_sim, "dt_control": dtc,
-                   "log_every": timing.log_every, "integrator": run.integrator, "control_steps_done": out.k_done},
+                   "log_every": timing.log_every, "integrator": run.integrator,
+                   "damping_stiffness": run.stiffness, "control_steps_done": out.k_done},
         "events": out.events,
         "wall_time": wall,
         "real_time_factor": (out.k_done * dtc) / wall if wall > 0 else float("inf"),
