@@ -33,9 +33,10 @@ CHATTERING_RATIO = 1.5
 LABELS = {"adaptive_fuzzy": "tuned adaptive fuzzy", "robust": "robust", "computed_torque": "computed torque"}
 
 
-def arm_metrics(arm: str) -> dict:
-    """{controller: Metrics} of the default scenario of ``arm`` under COMPARE_CONTROLLERS."""
-    generated = default_scenario(arm)
+def arm_metrics(arm: str, overrides: dict | None = None) -> dict:
+    """{controller: Metrics} of the default scenario of ``arm`` (with ``--set``-style ``overrides``) under
+    COMPARE_CONTROLLERS."""
+    generated = default_scenario(arm, overrides=overrides)
     sc = generated.scenario(Path(tempfile.gettempdir()) / "scenario.toml")
     return {name: compute_metrics(run_setup(build(sc, controller=name), progress=False),
                                   window=sc.outputs.window) for name in COMPARE_CONTROLLERS}

@@ -38,6 +38,8 @@ POSITION_SHARE = 0.5
 VELOCITY_SHARE = 0.5
 #: A reference pose closer than this fraction of the range to a limit is replaced by mid-range.
 POSE_MARGIN = 0.1
+#: Phase of every joint's sine (rad): π/2, a cosine, so that the reference starts at rest.
+START_PHASE = math.pi / 2
 
 
 def names_a_robot(argument: str) -> bool:
@@ -84,7 +86,10 @@ def sine_parameters(robot, pose) -> tuple[list, list, list]:
     0.05 m for a prismatic joint; continuous joints get the cap) and
     f_i = min(0.2 + 0.05 i, 0.5 · v_max / (2π A_i)), both rounded down, so
     that |q − pose| ≤ A_i and the peak speed 2π f_i A_i stays within half
-    the velocity limit.
+    the velocity limit. φ_i = π/2 (:data:`START_PHASE`): q_d = pose + A cos(2π f t)
+    starts at rest, so an arm at rest on q_d(0) starts with no error and no
+    error rate (a reference moving at t = 0 kicks every controller with
+    ė(0) = −q̇_d(0), a start-up transient that dominated the run's chattering).
     """
     amps, freqs, phases = [], [], []
     for i, j in enumerate(robot.joints):
@@ -96,7 +101,7 @@ def sine_parameters(robot, pose) -> tuple[list, list, list]:
             f = min(f, _floor(VELOCITY_SHARE * j.velocity / (2 * math.pi * a)))
         amps.append(a)
         freqs.append(round(f, 4))
-        phases.append(round(0.7 * (i % 9), 4))
+        phases.append(START_PHASE)
     return amps, freqs, phases
 
 
@@ -138,16 +143,17 @@ _COMMENTS = {
     "robot": "source: a URDF path (written absolute) or an example-robot-data name.",
     "robot.armature": "Rotor inertia from the SRDF's rotor parameters (inertia x gear ratio^2),\n"
                       "in the model and the plant.",
-    "robot.pose": "Start pose (rad or m): the SRDF's reference pose where there is one and it lies inside the\n"
+    "robot.pose": "Pose (rad or m): the SRDF's reference pose where there is one and it lies inside the\n"
                   "limits, else the middle of the joint's range. The sines below oscillate around it.",
     "plant": "The true robot: the nominal model with 20 % more mass and inertia, the URDF's joint friction\n"
              "(<dynamics damping friction>, zero where the URDF gives none), and a sinusoidal disturbance\n"
              "scaled per joint by diag M0(q_ref), i.e. about 0.5 rad/s^2 on every joint.",
     "controller": "The tuned adaptive fuzzy controller (its settings are derived from this scenario).",
     "controller.baselines": "Used by `afcontrol compare` (and --controller): the paper's parameters.",
-    "trajectory": "One sine per joint around the start pose: amplitude = min(0.25 rad (0.05 m prismatic),\n"
-                  "half the distance to the nearer limit); 2*pi*frequency*amplitude <= half the velocity limit.",
-    "initial": "Start on the reference: q(0) = q_d(0), zero velocity.",
+    "trajectory": "One sine per joint around the pose: amplitude = min(0.25 rad (0.05 m prismatic),\n"
+                  "half the distance to the nearer limit); 2*pi*frequency*amplitude <= half the velocity limit;\n"
+                  "phase pi/2 (a cosine): the reference starts at rest, at pose + amplitude.",
+    "initial": "Start on the reference, at rest: q(0) = q_d(0), zero velocity (= dq_d(0)).",
     "timing": "Seconds.",
 }
 
