@@ -74,7 +74,7 @@ def test_the_slider_arm_in_numbers(slider, tmp_path):
     assert sc.trajectory.amplitude == [0.15, 0.0225]  # half the room to the nearer limit
     # f = min(0.2 + 0.05 i, 0.5 v_max / (2π A)), rounded down: 0.5 · 0.3 / (2π · 0.15), 0.5 · 0.05 / (2π · 0.0225)
     assert sc.trajectory.frequency == [0.1591, 0.1768]
-    assert sc.controller.params == {"preset": "tuned"}
+    assert sc.controller.params == {"preset": "tuned", "alpha": 200.0, "beta": 200.0}  # 0.2/dt_control
     assert (sc.plant.error.kind, sc.plant.error.p, sc.plant.friction.source) == ("scale", 0.2, "urdf")
     assert sc.plant.disturbance_scale == "inertia"
 
@@ -137,3 +137,20 @@ def test_a_urdf_without_srdf_starts_at_mid_range(tmp_path):
     sc = default_scenario(str(path)).scenario(tmp_path / "scenario.toml")
     assert sc.robot.pose == {"joint1": 1.25, "joint2": 0.0}  # 0 lies inside [-0.5, 3] but there is no SRDF pose
     assert sc.trajectory.amplitude == [0.25, 0.25]
+
+
+def test_the_reference_starts_at_rest_and_every_controller_gets_the_same_gains(slider, tmp_path):
+    sc = default_scenario(slider).scenario(tmp_path / "scenario.toml")
+    robot = build_robot(sc)
+    s = build_trajectory(sc, robot).sample(np.array([0.0]))
+    pose = robot.coordinates(robot.q_ref)
+    np.testing.assert_allclose(s.vd[0], 0.0, atol=1e-15)  # no kick ė(0) = −q̇_d(0) at the start
+    np.testing.assert_allclose(s.qd[0], pose + np.array(sc.trajectory.amplitude), rtol=0, atol=1e-15)
+    gains = {"alpha": 200.0, "beta": 200.0}
+    assert sc.controller.baselines == {"robust": {"preset": "paper", **gains},
+                                       "computed_torque": {"preset": "paper", **gains}}
+    setups = {name: build(sc, controller=name) for name in ("adaptive_fuzzy", "robust", "computed_torque")}
+    for name, setup in setups.items():
+        np.testing.assert_array_equal(np.diag(np.atleast_2d(setup.controller.params()["alpha"])) if
+                                      np.ndim(setup.controller.params()["alpha"]) == 2 else
+                                      np.broadcast_to(setup.controller.params()["alpha"], (2,)), [200.0, 200.0])

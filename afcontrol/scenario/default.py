@@ -3,7 +3,8 @@
 From a URDF path or an example-robot-data name this builds scenario data —
 a start pose inside the limits, per-joint sines inside the position and
 velocity limits, 20 % mass/inertia error, the URDF's friction, an
-inertia-scaled disturbance and the tuned adaptive fuzzy controller — and
+inertia-scaled disturbance and the tuned adaptive fuzzy controller with PD
+gains α = β = 0.2/dt_control (:data:`GAIN_RATE`) — and
 writes it as commented TOML (:mod:`afcontrol.scenario.toml_text`). The
 scenario that runs is read back from that text by the normal loader, so the
 ``scenario.toml`` written next to the results is exactly what ran.
@@ -40,6 +41,13 @@ VELOCITY_SHARE = 0.5
 POSE_MARGIN = 0.1
 #: Phase of every joint's sine (rad): π/2, a cosine, so that the reference starts at rest.
 START_PHASE = math.pi / 2
+#: Control period of the default scenario (s); dt_sim is the same.
+DT = 0.001
+#: PD gains of eq. (9) for every controller: α = β = GAIN_RATE / dt_control (200 at 1 ms), the fastest error
+#: dynamics the tuned preset's surface uses (λ ≤ surface_rate/dt = 0.2/dt); the paper's α = β = 100 capped its
+#: λ at 0.9 α/(1 + p) = 75/s, too slow for a light joint with large URDF friction (xarm7's wrist: 3.8x instead
+#: of 36x better than the baselines). The same gains for the baselines, so the comparison is of the laws.
+GAIN_RATE = 0.2
 
 
 def names_a_robot(argument: str) -> bool:
@@ -148,8 +156,11 @@ _COMMENTS = {
     "plant": "The true robot: the nominal model with 20 % more mass and inertia, the URDF's joint friction\n"
              "(<dynamics damping friction>, zero where the URDF gives none), and a sinusoidal disturbance\n"
              "scaled per joint by diag M0(q_ref), i.e. about 0.5 rad/s^2 on every joint.",
-    "controller": "The tuned adaptive fuzzy controller (its settings are derived from this scenario).",
-    "controller.baselines": "Used by `afcontrol compare` (and --controller): the paper's parameters.",
+    "controller": "The tuned adaptive fuzzy controller (its settings are derived from this scenario), with the\n"
+                  "PD gains alpha = beta = 0.2/dt_control of eq. (9) (the paper's 100 is too slow for light joints\n"
+                  "with large friction).",
+    "controller.baselines": "Used by `afcontrol compare` (and --controller): the paper's parameters with the\n"
+                            "same PD gains as the tuned controller.",
     "trajectory": "One sine per joint around the pose: amplitude = min(0.25 rad (0.05 m prismatic),\n"
                   "half the distance to the nearer limit); 2*pi*frequency*amplitude <= half the velocity limit;\n"
                   "phase pi/2 (a cosine): the reference starts at rest, at pose + amplitude.",
@@ -184,6 +195,7 @@ def default_scenario(source: str, *, overrides: dict | None = None, robot=None, 
     amps, freqs, phases = sine_parameters(robot, pose)
     stem = Path(source).stem if is_path else source
     name = re.sub(r"[^A-Za-z0-9_.-]", "_", stem).strip(".") or "robot"
+    gains = {"alpha": round(GAIN_RATE / DT, 6), "beta": round(GAIN_RATE / DT, 6)}
     data = {
         "name": name,
         "description": f"default scenario of {stem}: tuned adaptive fuzzy, 20 % error, URDF friction, "
@@ -194,12 +206,13 @@ def default_scenario(source: str, *, overrides: dict | None = None, robot=None, 
                   "error": {"kind": "scale", "p": 0.2},
                   "friction": {"source": "urdf"},
                   "disturbance": [{"kind": "sinusoidal", "amplitude": 0.5, "frequency": 0.5, "phase": 1.0}]},
-        "controller": {"name": "adaptive_fuzzy", "params": {"preset": "tuned"},
-                       "baselines": {"robust": {"preset": "paper"}, "computed_torque": {"preset": "paper"}}},
+        "controller": {"name": "adaptive_fuzzy", "params": {"preset": "tuned", **gains},
+                       "baselines": {"robust": {"preset": "paper", **gains},
+                                     "computed_torque": {"preset": "paper", **gains}}},
         "trajectory": {"kind": "sinusoid", "amplitude": amps, "frequency": freqs, "phase": phases,
                        "offset": "pose"},
         "initial": {"q": "reference"},
-        "timing": {"duration": 10.0, "dt_sim": 0.001, "dt_control": 0.001},
+        "timing": {"duration": 10.0, "dt_sim": DT, "dt_control": DT},
     }
     if dirs:
         data["robot"]["package_dirs"] = dirs
