@@ -20,7 +20,7 @@ from afcontrol.batch import simulate_batch
 from afcontrol.controllers import ComputedTorque
 from afcontrol.errors import ConfigError, SimulationError
 from afcontrol.model import load_robot
-from afcontrol.plant import Friction, Plant
+from afcontrol.plant import Friction, Payload, Plant
 from afcontrol.scenario import build, load_scenario, run_setup, scenario_from_dict
 from afcontrol.scenario.default import default_scenario
 from afcontrol.simulation import JOINT_FIELDS, Timing, simulate
@@ -196,3 +196,17 @@ def test_scenario_integrator_key(two_link_dict=None):
         scenario_from_dict({**data, "timing": {"integrator": "rk45"}})
     assert "\n" not in str(info.value)
     assert "'auto', 'rk4', 'euler', 'implicit'" in str(info.value) and "'rk45'" in str(info.value)
+
+
+def test_a_payload_during_an_implicit_run_enters_the_damped_model(light):
+    traj = Sinusoid(amplitude=[0.3, 0.2], frequency=[0.5, 0.8], n=2)
+    timing = Timing(0.3, 1e-3)
+    friction = Friction.from_urdf(light)
+    runs = [simulate(light, Plant(light, friction=friction, payloads=payloads), ComputedTorque(light, 1e-3), traj,
+                     timing, progress=False)
+            for payloads in ((), (Payload("l2", 0.01, offset=(0.05, 0.0, 0.0), t_on=0.15),))]
+    assert all(r.metadata["timing"]["integrator"] == "implicit" and r.success for r in runs)
+    before, after = runs[0].t < 0.15, runs[0].t > 0.16
+    np.testing.assert_array_equal(runs[0].q[before], runs[1].q[before])
+    # without the damped copy rebuilt at the event the two runs would be equal bit for bit (measured 5e-4 rad/s²)
+    assert np.abs(runs[0].a[after] - runs[1].a[after]).max() > 1e-4

@@ -2,8 +2,9 @@
 
 The plant is integrated at ``dt_sim`` (RK4, semi-implicit Euler, or
 semi-implicit Euler with the joint damping implicit, chosen by "auto" when the
-damping is stiff: :mod:`afcontrol.simulation.damping`); the controller runs every ``dt_control`` (an integer multiple of ``dt_sim``) and
-its torque is held in between. The disturbance is evaluated at the
+damping is stiff: :mod:`afcontrol.simulation.damping`); the controller runs
+every ``dt_control`` (an integer multiple of ``dt_sim``) and its torque is
+held in between. The disturbance is evaluated at the
 integrator's stage times. The run returns a :class:`Result`; a non-finite or
 runaway state stops it with a message, keeping what was computed.
 
