@@ -316,9 +316,17 @@ def basis_power(n: int, layout: str, q_sets, qd_sets, qdd_sets, ref: _Reference,
     for k in range(qd.shape[0]):
         rules1.basis_into(np.concatenate([qd[k], vd[k]]), F1, s1)
         rules2.basis_into(np.concatenate([qd[k], ad[k]]), F2, s2)
-        sq = (F1**2).sum(axis=1) + (F2**2).sum(axis=1)
-        phi[k] = sq[0] if layout == "full" else sq
+        phi[k] = _output_power(rules1, F1) + _output_power(rules2, F2)
     return phi, rules1, rules2
+
+
+def _output_power(rules: RuleBase, F) -> np.ndarray:
+    """Σ over the groups feeding output i of ‖F_g‖²: how fast θᵀF of output i moves per unit δ_i, (n,)."""
+    sq = (F**2).sum(axis=1)
+    out = np.zeros(rules.n)
+    for g in range(rules.n_groups):
+        out[rules.group_outputs[g]] += sq[g]
+    return out
 
 
 def adaptation_gains(phi_mean, alpha, lam, adapt_ratio: float):

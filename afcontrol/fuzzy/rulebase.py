@@ -52,10 +52,10 @@ from afcontrol.errors import ConfigError, DimensionError
 from afcontrol.fuzzy import kernels
 from afcontrol.fuzzy.membership import GaussianSets
 
-__all__ = ["DEFAULT_MAX_RULES", "LAYOUTS", "RuleBase", "count_rules"]
+__all__ = ["DEFAULT_MAX_RULES", "LAYOUTS", "RuleBase", "count_rules", "layout_groups"]
 
 #: The accepted layout names.
-LAYOUTS = ("full", "per_joint")
+LAYOUTS = ("full", "per_joint", "coupled")
 
 #: Default cap on the number of rules stored per group.
 DEFAULT_MAX_RULES = 20_000
@@ -84,7 +84,7 @@ def _gb(nbytes: int) -> str:
 
 def _check_layout(layout: object) -> str:
     if not isinstance(layout, str) or layout not in LAYOUTS:
-        raise ConfigError(f"layout must be 'full' or 'per_joint', got {layout!r}")
+        raise ConfigError(f"layout must be 'full', 'per_joint' or 'coupled', got {layout!r}")
     return layout
 
 
@@ -92,6 +92,33 @@ def _check_n(n: object, where: str) -> int:
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ConfigError(f"{where}: n must be a positive integer (joint count), got {n!r}")
     return int(n)
+
+
+def layout_groups(n: int, layout: str) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """The rule groups of a layout: ``(group_inputs (G, k), group_outputs (G, m))``, int64.
+
+    Input indices refer to ``x = [first n, second n]`` (``[q, q̇]`` or ``[q, q̈]``).
+
+    * ``"full"``: G = 1, k = 2n, m = n: one group over every input, feeding every output.
+    * ``"per_joint"``: G = n, k = 2, m = 1: group i is (x_i, x_{n+i}) → output i.
+    * ``"coupled"``: G = n(2n − 1), k = 2, m = 1: output i owns its per-joint group
+      (x_i, x_{n+i}), then (x_i, x_j) and (x_i, x_{n+j}) for every other joint j in
+      increasing order: f̂_i = g_ii(q_i, y_i) + Σ_{j≠i} [g_ij(q_i, q_j) + h_ij(q_i, y_j)], an
+      additive (second-order ANOVA) expansion that sees the other joints' positions and
+      velocities (F¹) or accelerations (F²), which a random per-link error couples in.
+    """
+    n = _check_n(n, "layout_groups")
+    layout = _check_layout(layout)
+    if layout == "full":
+        return np.arange(2 * n, dtype=np.int64)[None, :], np.arange(n, dtype=np.int64)[None, :]
+    pairs = []
+    for i in range(n):
+        pairs.append((i, n + i))
+        if layout == "coupled":
+            others = [j for j in range(n) if j != i]
+            pairs += [(i, j) for j in others] + [(i, n + j) for j in others]
+    gi = np.array(pairs, dtype=np.int64).reshape(-1, 2)
+    return gi, gi[:, :1].copy()
 
 
 def count_rules(n: int, layout: str, levels: int = 5) -> int:
@@ -105,7 +132,8 @@ def count_rules(n: int, layout: str, levels: int = 5) -> int:
         levels: Sets per input (5 in the paper).
 
     Returns:
-        ``levels**(2n)`` for "full", ``n * levels**2`` for "per_joint".
+        ``levels**(2n)`` for "full", ``n * levels**2`` for "per_joint",
+        ``n (2n − 1) levels**2`` for "coupled".
 
     Raises:
         ConfigError: On a bad n, layout or level count.
@@ -115,7 +143,9 @@ def count_rules(n: int, layout: str, levels: int = 5) -> int:
     if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 1:
         raise ConfigError(f"count_rules: levels must be a positive integer, got {levels!r}")
     levels = int(levels)
-    return levels ** (2 * n) if layout == "full" else n * levels**2
+    if layout == "full":
+        return levels ** (2 * n)
+    return (n if layout == "per_joint" else n * (2 * n - 1)) * levels**2
 
 
 def _readonly(a: NDArray) -> NDArray:
@@ -184,14 +214,7 @@ class RuleBase:
 
         nlev = np.array([s.levels for s in sets], dtype=np.int64)
         lmax = int(nlev.max())
-        if layout == "full":
-            group_inputs = np.arange(n_in, dtype=np.int64)[None, :]
-            group_outputs = np.arange(n, dtype=np.int64)[None, :]
-        else:
-            group_inputs = np.stack(
-                [np.arange(n, dtype=np.int64), np.arange(n, 2 * n, dtype=np.int64)], axis=1
-            )
-            group_outputs = np.arange(n, dtype=np.int64)[:, None]
+        group_inputs, group_outputs = layout_groups(n, layout)
         k = group_inputs.shape[1]
 
         stored = lmax**k  # Python int: no overflow
@@ -203,7 +226,7 @@ class RuleBase:
                     f"({n} groups of {lmax}^2 = {lmax**2} rules) or pass a larger max_rules"
                 )
             raise ConfigError(
-                f"per_joint rule base has {lmax}^{k} = {stored} rules per group, more than "
+                f"{layout} rule base has {lmax}^{k} = {stored} rules per group, more than "
                 f"max_rules = {max_rules}; use fewer levels or pass a larger max_rules"
             )
 
