@@ -22,6 +22,7 @@ from afcontrol.fuzzy import (
     kron_basis,
     literal_basis,
 )
+from afcontrol.fuzzy.rulebase import layout_groups
 
 from conftest import REPO, raises_exactly
 
@@ -400,14 +401,76 @@ def test_paper_full_grid_has_625_rules_and_max_rules_is_a_hard_limit():
     )
 
 
+# ---------------------------------------------------------------- the coupled layout
+def test_coupled_layout_groups_and_rule_count_are_exact():
+    """Output i: (q_i, y_i), then (q_i, q_j) and (q_i, y_j) for the other joints j; n(2n − 1) groups of 25 rules."""
+    gi, go = layout_groups(3, "coupled")
+    np.testing.assert_array_equal(gi, [[0, 3], [0, 1], [0, 2], [0, 4], [0, 5],
+                                       [1, 4], [1, 0], [1, 2], [1, 3], [1, 5],
+                                       [2, 5], [2, 0], [2, 1], [2, 3], [2, 4]])
+    np.testing.assert_array_equal(go, [[0]] * 5 + [[1]] * 5 + [[2]] * 5)
+    rb = RuleBase.paper(3, "coupled")
+    np.testing.assert_array_equal(rb.group_inputs, gi)
+    assert (rb.n_groups, rb.inputs_per_group, rb.n_outputs_per_group) == (15, 2, 1)
+    assert rb.n_active_rules == count_rules(3, "coupled") == 375
+    assert count_rules(7, "coupled") == 2275 and count_rules(7, "coupled", levels=3) == 91 * 9
+    assert count_rules(1, "coupled") == count_rules(1, "per_joint") == 25
+    np.testing.assert_array_equal(layout_groups(1, "coupled")[0], layout_groups(1, "per_joint")[0])
+    assert repr(rb) == "RuleBase(n=3, layout='coupled', groups=15, rules=375, theta_shape=(15, 25, 1))"
+    with raises_exactly(ConfigError, "coupled rule base has 5^2 = 25 rules per group, more than max_rules = 24; "
+                                     "use fewer levels or pass a larger max_rules"):
+        RuleBase.paper(2, "coupled", max_rules=24)
+
+
+def test_coupled_basis_is_the_kronecker_product_of_each_groups_two_inputs():
+    rng = np.random.default_rng(5)
+    sets = [GaussianSets(np.linspace(-1.0, 1.0, 3 + j % 3), 0.4 + 0.1 * j) for j in range(8)]
+    rb = RuleBase(4, "coupled", sets)
+    x = rng.uniform(-1.2, 1.2, size=8)
+    F = rb.basis(x)
+    for g, (a, b) in enumerate(rb.group_inputs):
+        row = np.zeros(rb.n_rules)
+        row[rb.active_rules(g)] = np.kron(sets[a].normalized(x[a]), sets[b].normalized(x[b]))
+        np.testing.assert_allclose(F[g], row, rtol=1e-14, atol=1e-300)
+        assert F[g].sum() == pytest.approx(1.0, abs=1e-14)
+
+
+def test_coupled_estimate_with_only_the_per_joint_groups_is_the_per_joint_estimate():
+    """Identity: θ zero on the coupling groups gives exactly the per_joint estimator; θ on one of them adds
+    θ_gᵀ F_g to its output only; the adaptation feeds every group its output's δ."""
+    rng = np.random.default_rng(6)
+    n = 3
+    pj, cp = RuleBase.paper(n, "per_joint"), RuleBase.paper(n, "coupled")
+    x = rng.uniform(-0.5, 0.5, size=2 * n)
+    theta_pj = rng.normal(size=pj.theta_shape)
+    theta_cp = cp.zeros_theta()
+    own = [g for g in range(cp.n_groups) if cp.group_inputs[g, 1] == n + cp.group_outputs[g, 0]]
+    assert own == [0, 5, 10]
+    theta_cp[own] = theta_pj
+    F = cp.basis(x)
+    np.testing.assert_array_equal(cp.estimate(theta_cp, F), pj.estimate(theta_pj, pj.basis(x)))
+    theta_cp[7, :, 0] = rng.normal(size=cp.n_rules)  # output 1's (q_1, q_2) group
+    extra = theta_cp[7, :, 0] @ F[7]
+    np.testing.assert_allclose(cp.estimate(theta_cp, F) - pj.estimate(theta_pj, pj.basis(x)), [0.0, extra, 0.0],
+                               atol=1e-14)
+    delta = np.array([0.5, -2.0, 1.5])
+    theta = cp.adapt_into(cp.zeros_theta(), F, delta, 0.01)
+    for g in range(cp.n_groups):
+        np.testing.assert_array_equal(theta[g, :, 0], 0.01 * F[g] * delta[cp.group_outputs[g, 0]])
+
+
 # ---------------------------------------------------------------- rule-base errors
 def test_bad_layout_name():
     with pytest.raises(ConfigError) as info:
         RuleBase.paper(2, "grid")
-    assert str(info.value) == "layout must be 'full' or 'per_joint', got 'grid'"
+    assert str(info.value) == "layout must be 'full', 'per_joint' or 'coupled', got 'grid'"
     with pytest.raises(ConfigError) as info:
         count_rules(2, "grid")
-    assert str(info.value) == "layout must be 'full' or 'per_joint', got 'grid'"
+    assert str(info.value) == "layout must be 'full', 'per_joint' or 'coupled', got 'grid'"
+    with raises_exactly(ConfigError, "layout must be 'full', 'per_joint' or 'coupled', got 'Coupled'"):
+        layout_groups(2, "Coupled")
+    with raises_exactly(ConfigError, "layout_groups: n must be a positive integer (joint count), got 0"):
+        layout_groups(0, "coupled")
 
 
 @pytest.mark.parametrize(
