@@ -8,7 +8,10 @@ computed torque with the scenario's parameters. For every joint the ratio is
 min(robust, computed torque) / fuzzy of the RMS error over the second half; the
 target is a ratio >= 100 on every joint of every draw.
 
-    python scripts/coupling_mc.py [--draws 6] [--configs per_joint coupled coupled:adapt_ratio=0.7]
+    python scripts/coupling_mc.py [--draws 6] [--configs per_joint coupled coupled:adapt_ratio=0.7] [--slotine-li]
+
+A configuration is ``layout[:option=value,...]`` with options of
+:func:`afcontrol.controllers.tuning.tuned_params` (e.g. ``adapt_ratio``).
 """
 
 from __future__ import annotations
@@ -26,10 +29,13 @@ from afcontrol.scenario.design import scenario_tuning
 TARGET = 100.0
 
 
-def rms(setup) -> np.ndarray:
-    """RMS error over the second half per joint (rad), inf when the run did not complete."""
+def run(setup) -> tuple[np.ndarray, float]:
+    """RMS error over the second half per joint (rad; inf when the run did not complete) and the mean
+    chattering index (N·m/step)."""
     m = compute_metrics(run_setup(setup, progress=False))
-    return np.asarray(m.rms_error_window) if m.rms_error_window is not None else np.full(setup.robot.nv, np.inf)
+    if m.rms_error_window is None:
+        return np.full(setup.robot.nv, np.inf), float("nan")
+    return np.asarray(m.rms_error_window), float(np.mean(m.chattering))
 
 
 def fuzzy_setup(sc, config: str):
@@ -48,28 +54,33 @@ def main(argv=None) -> int:
     ap.add_argument("--mass", type=float, default=0.3)
     ap.add_argument("--com", type=float, default=0.02)
     ap.add_argument("--inertia", type=float, default=0.3)
-    ap.add_argument("--configs", nargs="+", default=["per_joint", "coupled", "coupled:adapt_ratio=0.7"])
+    ap.add_argument("--configs", nargs="+", default=["per_joint", "per_joint:adapt_ratio=0.7", "coupled",
+                                                      "coupled:adapt_ratio=0.7"])
+    ap.add_argument("--slotine-li", action="store_true", help="also run slotine_li (its derived gains)")
     args = ap.parse_args(argv)
     base = load_scenario(args.scenario)
     error = {"kind": "random", "mass": args.mass, "com": args.com, "inertia": args.inertia}
     print(f"{base.name}: random per-link errors mass {args.mass:g}, com {args.com:g} m, inertia {args.inertia:g}; "
           f"draws 1..{args.draws}; ratio = min(robust, computed torque) / fuzzy, RMS e over the second half")
-    print("| draw | configuration | fuzzy max RMS e (rad) | worst joint | worst ratio | ratio per joint | "
-          "better baseline max RMS e (rad) | s |")
-    print("|---:|---|---:|---:|---:|---|---:|---:|")
-    worst = {c: np.inf for c in args.configs}
+    print("| draw | controller | max RMS e (rad) | worst joint | worst ratio | ratio per joint | "
+          "chattering × computed torque | better baseline max RMS e (rad) | s |")
+    print("|---:|---|---:|---:|---:|---|---:|---:|---:|")
+    configs = args.configs + (["slotine_li"] if args.slotine_li else [])
+    worst = {c: np.inf for c in configs}
     for d in range(1, args.draws + 1):
         sc = base.with_overrides({"plant.error": error, "seed": d})
-        best = np.minimum(rms(build(sc, controller="robust")), rms(build(sc, controller="computed_torque")))
-        for config in args.configs:
+        e_rb, _ = run(build(sc, controller="robust"))
+        e_ct, chat_ct = run(build(sc, controller="computed_torque"))
+        best = np.minimum(e_rb, e_ct)
+        for config in configs:
             t0 = time.perf_counter()
-            e = rms(fuzzy_setup(sc, config))
+            e, chat = run(build(sc, controller="slotine_li") if config == "slotine_li" else fuzzy_setup(sc, config))
             ratio = best / e
             j = int(np.argmin(ratio))
             worst[config] = min(worst[config], float(ratio[j]))
             print(f"| {d} | {config} | {e.max():.2e} | {j + 1} | {ratio[j]:.0f} | "
-                  f"{', '.join(f'{r:.0f}' for r in ratio)} | {best.max():.2e} | {time.perf_counter() - t0:.0f} |",
-                  flush=True)
+                  f"{', '.join(f'{r:.0f}' for r in ratio)} | {chat / chat_ct:.2f} | {best.max():.2e} | "
+                  f"{time.perf_counter() - t0:.0f} |", flush=True)
     print()
     for config, w in worst.items():
         verdict = "PASS" if w >= TARGET else "FAIL"

@@ -103,6 +103,26 @@ def test_batch_equals_single_runs_for_every_parameter(two_link, name, param):
         assert np.abs(rs.tau).max() > 0
 
 
+def test_batch_equals_single_runs_for_the_coupled_layout(two_link):
+    """The coupled layout (n(2n − 1) groups of two inputs, :func:`afcontrol.fuzzy.rulebase.layout_groups`) runs the
+    one compiled law: batched = single to 1e-9, and it learns (θ moves on every group)."""
+    kwargs = {"layout": "coupled", "q_sets": _SETS, "qd_sets": [_SETS, GaussianSets.paper()], "eta1": 5.0,
+              "eta2": 5.0, "switching": "sat", "mu": 0.05}
+    traj, timing = PaperTrajectory(), Timing(0.25, DT)
+    plants = [Plant(two_link, error=ScaleError(p), disturbance=PaperDisturbance()) for p in (0.2, 0.5)]
+    q0s = [[0.05, -0.02], [-0.03, 0.04]]
+    controllers = [make_controller("adaptive_fuzzy", two_link, DT, **kwargs) for _ in plants]
+    assert controllers[0].theta1.shape == (6, 25, 1) and controllers[0].rules2.n_active_rules == 150
+    batched = simulate_batch(two_link, plants, controllers, traj, timing, q0s=q0s, progress=False)
+    for b, (plant, rb) in enumerate(zip(plants, batched)):
+        single = make_controller("adaptive_fuzzy", two_link, DT, **kwargs)
+        rs = simulate(two_link, plant, single, traj, timing, q0=q0s[b], progress=False)
+        assert rb.success and rs.success
+        assert _max_diff(rb, rs) < 1e-9
+        assert np.abs(controllers[b].diag - single.diag).max() < 1e-9
+        assert np.all(np.abs(single.theta1).sum(axis=(1, 2)) > 0)
+
+
 def test_every_compiled_law_is_a_registered_controllers():
     assert sorted(law_code(cls) for cls in REGISTRY.values() if law_code(cls) >= 0) == list(range(len(LAWS)))
 

@@ -284,3 +284,30 @@ def test_tuned_params_takes_plain_values_and_refuses_a_signal_and_its_bound(two_
     b = scenario_tuning(sc, two_link, traj, timing, samples=201)
     assert a.numbers == b.numbers and a.numbers["error_bound_p"] == 0.5
     assert b.reasons["error_bound_p"] == "plant.error: scale, p = 0.5"
+
+
+def test_tuned_coupled_layout_sums_the_basis_power_of_every_group_feeding_an_output(two_link):
+    """Φ_i = Σ over output i's groups of ‖F_g‖² (eq. 37: θᵀF of output i moves at η Φ_i δ_i); then η c Φ = ω²."""
+    from afcontrol.plant import PaperDisturbance
+    from afcontrol.simulation import Timing
+    from afcontrol.trajectories import PaperTrajectory
+
+    traj, timing = PaperTrajectory(), Timing(1.0, 1e-3)
+    t = tuned_params(two_link, traj, timing, error_bound=0.5, disturbance=PaperDisturbance(), samples=51,
+                     layout="coupled")
+    nb, p = t.numbers, t.params
+    assert nb["layout"] == p["layout"] == "coupled" and nb["rules"] == [150, 150]  # 2 (2·2 − 1) groups of 25
+    c = AdaptiveFuzzyController(two_link, 1e-3, **p)
+    ref = traj.sample(np.linspace(0.0, 1.0, 51))
+    phi = np.zeros(2)
+    for qd, vd, ad in zip(ref.qd, ref.vd, ref.ad):
+        F1 = c.rules1.basis(np.concatenate([qd, vd]))
+        F2 = c.rules2.basis(np.concatenate([qd, ad]))
+        for g in range(c.rules1.n_groups):
+            phi[c.rules1.group_outputs[g, 0]] += F1[g] @ F1[g] + F2[g] @ F2[g]
+    np.testing.assert_allclose(nb["phi_mean"], phi / 51, rtol=1e-12)
+    np.testing.assert_allclose(nb["eta"] * np.array(nb["c"]) * np.array(nb["phi_mean"]), np.square(nb["omega"]),
+                               rtol=1e-12)
+    per_joint = tuned_params(two_link, traj, timing, error_bound=0.5, disturbance=PaperDisturbance(), samples=51,
+                             layout="per_joint")
+    assert nb["eta"] < per_joint.numbers["eta"] / 2  # three groups per output share the same integral action
