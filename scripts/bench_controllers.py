@@ -1,7 +1,7 @@
 """Benchmark one control step of each controller against the raw Pinocchio calls it needs.
 
 Medians over many calls, in one run: the 2-link arm (625-rule full bases) and
-the 7-joint panda (per_joint bases). The raw call of every controller is one
+the 7-joint panda (per_joint bases, and the opt-in coupled bases). The raw call of every controller is one
 RNEA (the feedback linearization τ = h0 + M0 u is a single rnea(q, q̇, u));
 PD + gravity needs one computeGeneralizedGravity.
 
@@ -48,6 +48,12 @@ def bench_robot(source: str, calls: int) -> list[tuple]:
         step = median_us(lambda: c.compute(0.0, q, v, qd, vd, ad), calls)
         raw = raw_grav if name == "pd_gravity" else raw_rnea
         rows.append((robot.name, n, name, repr(c).split("(")[0], step, raw, step / raw))
+    if n > 2:  # the opt-in coupled rule bases (n (2n - 1) groups per estimator instead of n)
+        c = make_controller("adaptive_fuzzy", robot, 1e-3, layout="coupled")
+        c.reset()
+        step = median_us(lambda: c.compute(0.0, q, v, qd, vd, ad), calls)
+        rows.append((robot.name, n, "adaptive_fuzzy[coupled]", "AdaptiveFuzzyController", step, raw_rnea,
+                     step / raw_rnea))
     return rows
 
 
@@ -55,10 +61,10 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--calls", type=int, default=20000)
     args = ap.parse_args(argv)
-    print(f"{'robot':10s} {'n':>2s} {'controller':16s} {'step (us)':>10s} {'raw (us)':>9s} {'ratio':>6s}")
+    print(f"{'robot':10s} {'n':>2s} {'controller':24s} {'step (us)':>10s} {'raw (us)':>9s} {'ratio':>6s}")
     for src in ("urdf/two_link.urdf", "panda"):
         for robot, n, name, _, step, raw, ratio in bench_robot(src, args.calls):
-            print(f"{robot:10s} {n:2d} {name:16s} {step:10.2f} {raw:9.2f} {ratio:6.2f}")
+            print(f"{robot:10s} {n:2d} {name:24s} {step:10.2f} {raw:9.2f} {ratio:6.2f}")
 
 
 if __name__ == "__main__":

@@ -78,13 +78,13 @@ def main(argv=None) -> int:
             ratio = best / e
             j = int(np.argmin(ratio))
             worst[config] = min(worst[config], float(ratio[j]))
-            print(f"| {d} | {config} | {e.max():.2e} | {j + 1} | {ratio[j]:.0f} | "
+            print(f"| {d} | {config} | {e.max():.2e} | {j + 1} | {ratio[j]:.3g} | "
                   f"{', '.join(f'{r:.0f}' for r in ratio)} | {chat / chat_ct:.2f} | {best.max():.2e} | "
                   f"{time.perf_counter() - t0:.0f} |", flush=True)
     print()
     for config, w in worst.items():
         verdict = "PASS" if w >= TARGET else "FAIL"
-        print(f"{verdict}: {config}: worst ratio over every joint and draw {w:.0f} (target >= {TARGET:.0f})")
+        print(f"{verdict}: {config}: worst ratio over every joint and draw {w:.3g} (target >= {TARGET:.0f})")
     return 0
 
 

@@ -311,3 +311,21 @@ def test_tuned_coupled_layout_sums_the_basis_power_of_every_group_feeding_an_out
     per_joint = tuned_params(two_link, traj, timing, error_bound=0.5, disturbance=PaperDisturbance(), samples=51,
                              layout="per_joint")
     assert nb["eta"] < per_joint.numbers["eta"] / 2  # three groups per output share the same integral action
+
+
+def test_tuned_preset_with_layout_coupled_from_a_scenario():
+    """[controller.params] preset = "tuned", layout = "coupled": derived for the coupled rule bases, and runs them."""
+    from afcontrol.scenario import build, scenario_from_dict
+
+    data = {"robot": {"source": str(REPO / "urdf" / "three_link.urdf")},
+            "plant": {"error": {"kind": "random", "mass": 0.3, "com": 0.02, "inertia": 0.3}},
+            "controller": {"params": {"preset": "tuned", "layout": "coupled"}},
+            "trajectory": {"kind": "sinusoid", "amplitude": 0.5, "frequency": 0.2}, "timing": {"duration": 2.0}}
+    s = build(scenario_from_dict(data))
+    assert (s.controller.layout, s.tuning.numbers["layout"]) == ("coupled", "coupled")
+    assert s.tuning.numbers["rules"] == [375, 375] and s.controller.theta1.shape == (15, 25, 1)
+    assert s.controller.eta1 == s.tuning.numbers["eta"]
+    data["controller"]["params"]["layout"] = "pairs"
+    with raises_exactly(ConfigError, "<scenario>: controller.params: layout must be 'full', 'per_joint' or 'coupled', "
+                                     "got 'pairs'"):
+        build(scenario_from_dict(data))

@@ -174,7 +174,9 @@ class AdaptiveFuzzyController(Controller):
         d0: Disturbance bound (eq. 7); paper: 0.5.
         k_sl: Switching gain override, scalar or (n,); default σ1 + σ2 + d0 (eq. 33).
         eta1, eta2: Adaptation rates of eq. (37); paper: 0.1.
-        layout: "full" (the paper's grid), "per_joint", or "auto" (full for n <= 2).
+        layout: "full" (the paper's grid), "per_joint", "coupled" (per-joint groups plus pairs
+            with the other joints' q and q̇ or q̈: n(2n − 1) groups, see
+            :func:`afcontrol.fuzzy.rulebase.layout_groups`), or "auto" (full for n <= 2, else per_joint).
         q_sets, qd_sets, qdd_sets: Membership sets of the q, q̇, q̈ inputs
             (one GaussianSets for all joints or a list of n); default: the
             paper's five sets, centres ±π/6, ±π/12, 0, width π/24 (eq. 47).

@@ -373,8 +373,9 @@ def tuned_params(robot, trajectory, timing, *, alpha=100.0, beta=100.0, error_bo
         friction_bound: Instead, |τ_f| per joint, N·m (scalar or (n,)).
         max_rules: Largest rule base accepted (:class:`~afcontrol.fuzzy.RuleBase`).
         **options: Overrides of :data:`DEFAULTS` (levels, margin, range_margin, adapt_ratio,
-            loop_rate, surface_rate, lambda_ratio, samples) and ``layout`` ("full" or "per_joint";
-            default full for n <= 2): the settings are derived for that layout.
+            loop_rate, surface_rate, lambda_ratio, samples) and ``layout`` ("full", "per_joint" or
+            "coupled"; default full for n <= 2): the settings are derived for that layout (Φ_i sums
+            ‖F_g‖² over the groups feeding output i).
 
     Returns:
         A :class:`Tuning`.

@@ -5,7 +5,8 @@
   inference is the Kronecker product μ̄_1 ⊗ ... ⊗ μ̄_k of the per-input
   normalized memberships (computed stably).
 * :mod:`~afcontrol.fuzzy.rulebase`: rule-base layouts of one estimator
-  ("full", the paper's grid, or "per_joint"), sized by the joint count.
+  ("full", the paper's grid, "per_joint", or "coupled": per-joint groups plus
+  pairs with the other joints' inputs), sized by the joint count.
 * :mod:`~afcontrol.fuzzy.kernels`: allocation-free numba kernels for the
   basis (eq. 17), the estimate f̂ = θᵀ F (eq. 20) and the adaptation step of
   θ̇ = η F δᵀ (eq. 37), callable from other njit code.

@@ -16,6 +16,11 @@ weights ``θ[g]`` of shape (R, m) whose column j feeds output
   Π_j L_j rules; θ[0] is the paper's (N, n) matrix θ.
 * ``"per_joint"`` (decoupled): G = n groups, group i sees (x_i, x_{n+i}) and
   feeds output i only (m = 1), L_i · L_{n+i} rules each.
+* ``"coupled"``: G = n(2n − 1) groups of two inputs, m = 1: output i owns its
+  per-joint group and, for every other joint j, (x_i, x_j) and (x_i, x_{n+j})
+  (:func:`layout_groups`): an additive expansion in pairs that sees the other
+  joints' states, which a random per-link error couples into f_i (M0⁻¹ΔM is
+  then not diagonal). 25 n(2n − 1) rules with five levels: 2275 on 7 joints.
 
 Sizes with five levels per input (the paper's NB..PB):
 
