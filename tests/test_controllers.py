@@ -231,6 +231,37 @@ def test_adaptive_step_per_joint_layout(panda):
         np.testing.assert_allclose(c.theta2[:, :, 0], theta2, rtol=1e-12, atol=1e-20)
 
 
+def test_adaptive_step_coupled_layout(panda):
+    """The compiled step on the coupled layout against its closed form: group g of output i is the Kronecker
+    product of the memberships of its two inputs (q_i with y_i, q_j or y_j; y = q̇ for F1, q̈_d for F2), f̂_i sums
+    output i's 13 groups, and every group of output i adapts with δ_i."""
+    eta1, eta2 = 0.4, 0.9
+    c = AdaptiveFuzzyController(panda, DT, eta1=eta1, eta2=eta2, layout="coupled")
+    assert c.layout == "coupled" and c.theta1.shape == (91, 25, 1) and c.F2.shape == (91, 25)
+    gin, gout = c.rules1.group_inputs, c.rules1.group_outputs[:, 0]
+    paper = GaussianSets.paper()
+    rng = np.random.default_rng(8)
+    theta1, theta2 = np.zeros((91, 25)), np.zeros((91, 25))
+    for step in range(3):
+        q, v, qd = rng.uniform(-0.4, 0.4, 7), rng.uniform(-0.4, 0.4, 7), rng.uniform(-0.4, 0.4, 7)
+        vd, ad = rng.uniform(-0.4, 0.4, 7), rng.uniform(-0.4, 0.4, 7)
+        tau = c.compute(0.0, q, v, qd, vd, ad).copy()
+        d = c.diagnostics
+        x1, x2 = np.concatenate([q, v]), np.concatenate([q, ad])
+        for g, (a, b) in enumerate(gin):
+            np.testing.assert_allclose(c.F1[g], kron_basis([x1[a], x1[b]], [paper, paper]), rtol=1e-12, atol=1e-16)
+            np.testing.assert_allclose(c.F2[g], kron_basis([x2[a], x2[b]], [paper, paper]), rtol=1e-12, atol=1e-16)
+        fh = np.bincount(gout, np.einsum("gr,gr->g", theta1, c.F1) + np.einsum("gr,gr->g", theta2, c.F2), 7)
+        np.testing.assert_allclose(d["fhat"], fh, rtol=1e-9, atol=1e-15)
+        u = pd_accel(c.alpha, c.beta, q, v, qd, vd, ad) - fh - 2.5 * np.sign(d["delta"])
+        np.testing.assert_allclose(tau, panda.feedback_torque(q, v, u), rtol=1e-10, atol=1e-10)
+        theta1 = theta1 + eta1 * DT * c.F1 * d["delta"][gout][:, None]
+        theta2 = theta2 + eta2 * DT * c.F2 * d["delta"][gout][:, None]
+        np.testing.assert_allclose(c.theta1[:, :, 0], theta1, rtol=1e-12, atol=1e-20)
+        np.testing.assert_allclose(c.theta2[:, :, 0], theta2, rtol=1e-12, atol=1e-20)
+    assert np.abs(theta1).sum(axis=1).min() > 0  # every group learned
+
+
 @pytest.mark.parametrize("kwargs", [dict(eta1=0.0, eta2=0.0), dict(adapt=False)])
 def test_without_adaptation_it_is_computed_torque_plus_switching(robot, kwargs):
     rng = np.random.default_rng(5)
