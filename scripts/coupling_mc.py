@@ -51,6 +51,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default=str(Path(__file__).resolve().parent / "scenarios" / "panda.toml"))
     ap.add_argument("--draws", type=int, default=6)
+    ap.add_argument("--first", type=int, default=1, help="seed of the first draw")
     ap.add_argument("--mass", type=float, default=0.3)
     ap.add_argument("--com", type=float, default=0.02)
     ap.add_argument("--inertia", type=float, default=0.3)
@@ -61,13 +62,13 @@ def main(argv=None) -> int:
     base = load_scenario(args.scenario)
     error = {"kind": "random", "mass": args.mass, "com": args.com, "inertia": args.inertia}
     print(f"{base.name}: random per-link errors mass {args.mass:g}, com {args.com:g} m, inertia {args.inertia:g}; "
-          f"draws 1..{args.draws}; ratio = min(robust, computed torque) / fuzzy, RMS e over the second half")
+          f"draws {args.first}..{args.first + args.draws - 1}; ratio = min(robust, computed torque) / fuzzy, RMS e over the second half")
     print("| draw | controller | max RMS e (rad) | worst joint | worst ratio | ratio per joint | "
           "chattering × computed torque | better baseline max RMS e (rad) | s |")
     print("|---:|---|---:|---:|---:|---|---:|---:|---:|")
     configs = args.configs + (["slotine_li"] if args.slotine_li else [])
     worst = {c: np.inf for c in configs}
-    for d in range(1, args.draws + 1):
+    for d in range(args.first, args.first + args.draws):
         sc = base.with_overrides({"plant.error": error, "seed": d})
         e_rb, _ = run(build(sc, controller="robust"))
         e_ct, chat_ct = run(build(sc, controller="computed_torque"))

@@ -456,7 +456,8 @@ def _reasons(o: dict, p_source: str) -> dict:
         "delta_damping_K": f"{o['loop_rate']:g}/dt: damping of the delta loop inside the boundary layer, 1/s",
         "boundary_gain_g": "K - (alpha - lambda): the damping u_sl = -(k/mu) delta adds inside the layer, 1/s",
         "mu": "c k_sl / g, boundary layer of sat(delta/mu), in units of delta",
-        "layout": "full grid for n <= 2, per-joint groups beyond",
+        "layout": "the layout asked for (controller.params.layout), else full grid for n <= 2, per-joint groups "
+                  "beyond",
         "levels": "Gaussian sets per input, widths = centre spacing",
         "rules": "rules of F1 and F2",
         "q_universe": f"[first centre, last centre, width] over q_d's range +-{rm:g} span, within joint limits, rad",

@@ -24,17 +24,17 @@ weights ``θ[g]`` of shape (R, m) whose column j feeds output
 
 Sizes with five levels per input (the paper's NB..PB):
 
-===  ===  =======================  =================
- n    J   full: 5^(2n) rules        per_joint: 25 n
-===  ===  =======================  =================
- 1    2   25                        25
- 2    4   625 (the paper)           50
- 3    6   15 625                    75
- 4    8   390 625 (refused)         100
- 5   10   9 765 625 (refused)       125
- 6   12   244 140 625 (refused)     150
- 7   14   6 103 515 625 (refused)   175
-===  ===  =======================  =================
+===  ===  =======================  =================  ========================
+ n    J   full: 5^(2n) rules        per_joint: 25 n    coupled: 25 n (2n − 1)
+===  ===  =======================  =================  ========================
+ 1    2   25                        25                 25
+ 2    4   625 (the paper)           50                 150
+ 3    6   15 625                    75                 375
+ 4    8   390 625 (refused)         100                700
+ 5   10   9 765 625 (refused)       125                1 125
+ 6   12   244 140 625 (refused)     150                1 650
+ 7   14   6 103 515 625 (refused)   175                2 275
+===  ===  =======================  =================  ========================
 
 "refused" means above the default ``max_rules = 20_000``: the full grid grows
 as 5^(2n) and is only usable for small arms; use ``layout='per_joint'`` there.
@@ -133,7 +133,7 @@ def count_rules(n: int, layout: str, levels: int = 5) -> int:
 
     Args:
         n: Joint count (the estimator has J = 2n inputs).
-        layout: "full" or "per_joint".
+        layout: "full", "per_joint" or "coupled".
         levels: Sets per input (5 in the paper).
 
     Returns:
@@ -167,7 +167,8 @@ class RuleBase:
     Args:
         n: Joint count; the estimator input is x ∈ R^J with J = 2n,
             ``x = [first n, second n]`` (``[q, q̇]`` for F¹, ``[q, q̈]`` for F²).
-        layout: "full" (one group, the paper) or "per_joint" (n groups).
+        layout: "full" (one group, the paper), "per_joint" (n groups) or "coupled"
+            (n(2n − 1) groups of two inputs, :func:`layout_groups`).
         sets: J :class:`GaussianSets`, one per input, in the order of x; they
             may have different level counts.
         max_rules: Largest accepted number of stored rules per group,
@@ -279,7 +280,7 @@ class RuleBase:
 
         Args:
             n: Joint count.
-            layout: "full" or "per_joint".
+            layout: "full", "per_joint" or "coupled".
             first: Sets of the n first inputs (e.g. q, in rad).
             second: Sets of the n second inputs (e.g. q̇ in rad/s or q̈ in rad/s²).
             max_rules: As in the constructor.
@@ -313,17 +314,17 @@ class RuleBase:
 
     @property
     def n_groups(self) -> int:
-        """G, the number of rule groups (1 for "full", n for "per_joint")."""
+        """G, the number of rule groups (1 for "full", n for "per_joint", n(2n − 1) for "coupled")."""
         return int(self.group_inputs.shape[0])
 
     @property
     def inputs_per_group(self) -> int:
-        """k, the inputs of each group (2n for "full", 2 for "per_joint")."""
+        """k, the inputs of each group (2n for "full", 2 otherwise)."""
         return self._k
 
     @property
     def n_outputs_per_group(self) -> int:
-        """m, the weight columns of each group (n for "full", 1 for "per_joint")."""
+        """m, the weight columns of each group (n for "full", 1 otherwise)."""
         return int(self.group_outputs.shape[1])
 
     @property
