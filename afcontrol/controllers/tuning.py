@@ -316,9 +316,17 @@ def basis_power(n: int, layout: str, q_sets, qd_sets, qdd_sets, ref: _Reference,
     for k in range(qd.shape[0]):
         rules1.basis_into(np.concatenate([qd[k], vd[k]]), F1, s1)
         rules2.basis_into(np.concatenate([qd[k], ad[k]]), F2, s2)
-        sq = (F1**2).sum(axis=1) + (F2**2).sum(axis=1)
-        phi[k] = sq[0] if layout == "full" else sq
+        phi[k] = _output_power(rules1, F1) + _output_power(rules2, F2)
     return phi, rules1, rules2
+
+
+def _output_power(rules: RuleBase, F) -> np.ndarray:
+    """Σ over the groups feeding output i of ‖F_g‖²: how fast θᵀF of output i moves per unit δ_i, (n,)."""
+    sq = (F**2).sum(axis=1)
+    out = np.zeros(rules.n)
+    for g in range(rules.n_groups):
+        out[rules.group_outputs[g]] += sq[g]
+    return out
 
 
 def adaptation_gains(phi_mean, alpha, lam, adapt_ratio: float):
@@ -365,8 +373,9 @@ def tuned_params(robot, trajectory, timing, *, alpha=100.0, beta=100.0, error_bo
         friction_bound: Instead, |τ_f| per joint, N·m (scalar or (n,)).
         max_rules: Largest rule base accepted (:class:`~afcontrol.fuzzy.RuleBase`).
         **options: Overrides of :data:`DEFAULTS` (levels, margin, range_margin, adapt_ratio,
-            loop_rate, surface_rate, lambda_ratio, samples) and ``layout`` ("full" or "per_joint";
-            default full for n <= 2): the settings are derived for that layout.
+            loop_rate, surface_rate, lambda_ratio, samples) and ``layout`` ("full", "per_joint" or
+            "coupled"; default full for n <= 2): the settings are derived for that layout (Φ_i sums
+            ‖F_g‖² over the groups feeding output i).
 
     Returns:
         A :class:`Tuning`.
@@ -447,7 +456,8 @@ def _reasons(o: dict, p_source: str) -> dict:
         "delta_damping_K": f"{o['loop_rate']:g}/dt: damping of the delta loop inside the boundary layer, 1/s",
         "boundary_gain_g": "K - (alpha - lambda): the damping u_sl = -(k/mu) delta adds inside the layer, 1/s",
         "mu": "c k_sl / g, boundary layer of sat(delta/mu), in units of delta",
-        "layout": "full grid for n <= 2, per-joint groups beyond",
+        "layout": "the layout asked for (controller.params.layout), else full grid for n <= 2, per-joint groups "
+                  "beyond",
         "levels": "Gaussian sets per input, widths = centre spacing",
         "rules": "rules of F1 and F2",
         "q_universe": f"[first centre, last centre, width] over q_d's range +-{rm:g} span, within joint limits, rad",

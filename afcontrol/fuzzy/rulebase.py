@@ -16,20 +16,25 @@ weights ``θ[g]`` of shape (R, m) whose column j feeds output
   Π_j L_j rules; θ[0] is the paper's (N, n) matrix θ.
 * ``"per_joint"`` (decoupled): G = n groups, group i sees (x_i, x_{n+i}) and
   feeds output i only (m = 1), L_i · L_{n+i} rules each.
+* ``"coupled"``: G = n(2n − 1) groups of two inputs, m = 1: output i owns its
+  per-joint group and, for every other joint j, (x_i, x_j) and (x_i, x_{n+j})
+  (:func:`layout_groups`): an additive expansion in pairs that sees the other
+  joints' states, which a random per-link error couples into f_i (M0⁻¹ΔM is
+  then not diagonal). 25 n(2n − 1) rules with five levels: 2275 on 7 joints.
 
 Sizes with five levels per input (the paper's NB..PB):
 
-===  ===  =======================  =================
- n    J   full: 5^(2n) rules        per_joint: 25 n
-===  ===  =======================  =================
- 1    2   25                        25
- 2    4   625 (the paper)           50
- 3    6   15 625                    75
- 4    8   390 625 (refused)         100
- 5   10   9 765 625 (refused)       125
- 6   12   244 140 625 (refused)     150
- 7   14   6 103 515 625 (refused)   175
-===  ===  =======================  =================
+===  ===  =======================  =================  ========================
+ n    J   full: 5^(2n) rules        per_joint: 25 n    coupled: 25 n (2n − 1)
+===  ===  =======================  =================  ========================
+ 1    2   25                        25                 25
+ 2    4   625 (the paper)           50                 150
+ 3    6   15 625                    75                 375
+ 4    8   390 625 (refused)         100                700
+ 5   10   9 765 625 (refused)       125                1 125
+ 6   12   244 140 625 (refused)     150                1 650
+ 7   14   6 103 515 625 (refused)   175                2 275
+===  ===  =======================  =================  ========================
 
 "refused" means above the default ``max_rules = 20_000``: the full grid grows
 as 5^(2n) and is only usable for small arms; use ``layout='per_joint'`` there.
@@ -52,10 +57,10 @@ from afcontrol.errors import ConfigError, DimensionError
 from afcontrol.fuzzy import kernels
 from afcontrol.fuzzy.membership import GaussianSets
 
-__all__ = ["DEFAULT_MAX_RULES", "LAYOUTS", "RuleBase", "count_rules"]
+__all__ = ["DEFAULT_MAX_RULES", "LAYOUTS", "RuleBase", "count_rules", "layout_groups"]
 
 #: The accepted layout names.
-LAYOUTS = ("full", "per_joint")
+LAYOUTS = ("full", "per_joint", "coupled")
 
 #: Default cap on the number of rules stored per group.
 DEFAULT_MAX_RULES = 20_000
@@ -84,7 +89,7 @@ def _gb(nbytes: int) -> str:
 
 def _check_layout(layout: object) -> str:
     if not isinstance(layout, str) or layout not in LAYOUTS:
-        raise ConfigError(f"layout must be 'full' or 'per_joint', got {layout!r}")
+        raise ConfigError(f"layout must be 'full', 'per_joint' or 'coupled', got {layout!r}")
     return layout
 
 
@@ -94,6 +99,33 @@ def _check_n(n: object, where: str) -> int:
     return int(n)
 
 
+def layout_groups(n: int, layout: str) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """The rule groups of a layout: ``(group_inputs (G, k), group_outputs (G, m))``, int64.
+
+    Input indices refer to ``x = [first n, second n]`` (``[q, q̇]`` or ``[q, q̈]``).
+
+    * ``"full"``: G = 1, k = 2n, m = n: one group over every input, feeding every output.
+    * ``"per_joint"``: G = n, k = 2, m = 1: group i is (x_i, x_{n+i}) → output i.
+    * ``"coupled"``: G = n(2n − 1), k = 2, m = 1: output i owns its per-joint group
+      (x_i, x_{n+i}), then (x_i, x_j) and (x_i, x_{n+j}) for every other joint j in
+      increasing order: f̂_i = g_ii(q_i, y_i) + Σ_{j≠i} [g_ij(q_i, q_j) + h_ij(q_i, y_j)], an
+      additive (second-order ANOVA) expansion that sees the other joints' positions and
+      velocities (F¹) or accelerations (F²), which a random per-link error couples in.
+    """
+    n = _check_n(n, "layout_groups")
+    layout = _check_layout(layout)
+    if layout == "full":
+        return np.arange(2 * n, dtype=np.int64)[None, :], np.arange(n, dtype=np.int64)[None, :]
+    pairs = []
+    for i in range(n):
+        pairs.append((i, n + i))
+        if layout == "coupled":
+            others = [j for j in range(n) if j != i]
+            pairs += [(i, j) for j in others] + [(i, n + j) for j in others]
+    gi = np.array(pairs, dtype=np.int64).reshape(-1, 2)
+    return gi, gi[:, :1].copy()
+
+
 def count_rules(n: int, layout: str, levels: int = 5) -> int:
     """Documented rule count of one estimator with ``levels`` sets per input.
 
@@ -101,11 +133,12 @@ def count_rules(n: int, layout: str, levels: int = 5) -> int:
 
     Args:
         n: Joint count (the estimator has J = 2n inputs).
-        layout: "full" or "per_joint".
+        layout: "full", "per_joint" or "coupled".
         levels: Sets per input (5 in the paper).
 
     Returns:
-        ``levels**(2n)`` for "full", ``n * levels**2`` for "per_joint".
+        ``levels**(2n)`` for "full", ``n * levels**2`` for "per_joint",
+        ``n (2n − 1) levels**2`` for "coupled".
 
     Raises:
         ConfigError: On a bad n, layout or level count.
@@ -115,7 +148,9 @@ def count_rules(n: int, layout: str, levels: int = 5) -> int:
     if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 1:
         raise ConfigError(f"count_rules: levels must be a positive integer, got {levels!r}")
     levels = int(levels)
-    return levels ** (2 * n) if layout == "full" else n * levels**2
+    if layout == "full":
+        return levels ** (2 * n)
+    return (n if layout == "per_joint" else n * (2 * n - 1)) * levels**2
 
 
 def _readonly(a: NDArray) -> NDArray:
@@ -132,7 +167,8 @@ class RuleBase:
     Args:
         n: Joint count; the estimator input is x ∈ R^J with J = 2n,
             ``x = [first n, second n]`` (``[q, q̇]`` for F¹, ``[q, q̈]`` for F²).
-        layout: "full" (one group, the paper) or "per_joint" (n groups).
+        layout: "full" (one group, the paper), "per_joint" (n groups) or "coupled"
+            (n(2n − 1) groups of two inputs, :func:`layout_groups`).
         sets: J :class:`GaussianSets`, one per input, in the order of x; they
             may have different level counts.
         max_rules: Largest accepted number of stored rules per group,
@@ -184,14 +220,7 @@ class RuleBase:
 
         nlev = np.array([s.levels for s in sets], dtype=np.int64)
         lmax = int(nlev.max())
-        if layout == "full":
-            group_inputs = np.arange(n_in, dtype=np.int64)[None, :]
-            group_outputs = np.arange(n, dtype=np.int64)[None, :]
-        else:
-            group_inputs = np.stack(
-                [np.arange(n, dtype=np.int64), np.arange(n, 2 * n, dtype=np.int64)], axis=1
-            )
-            group_outputs = np.arange(n, dtype=np.int64)[:, None]
+        group_inputs, group_outputs = layout_groups(n, layout)
         k = group_inputs.shape[1]
 
         stored = lmax**k  # Python int: no overflow
@@ -203,7 +232,7 @@ class RuleBase:
                     f"({n} groups of {lmax}^2 = {lmax**2} rules) or pass a larger max_rules"
                 )
             raise ConfigError(
-                f"per_joint rule base has {lmax}^{k} = {stored} rules per group, more than "
+                f"{layout} rule base has {lmax}^{k} = {stored} rules per group, more than "
                 f"max_rules = {max_rules}; use fewer levels or pass a larger max_rules"
             )
 
@@ -251,7 +280,7 @@ class RuleBase:
 
         Args:
             n: Joint count.
-            layout: "full" or "per_joint".
+            layout: "full", "per_joint" or "coupled".
             first: Sets of the n first inputs (e.g. q, in rad).
             second: Sets of the n second inputs (e.g. q̇ in rad/s or q̈ in rad/s²).
             max_rules: As in the constructor.
@@ -285,17 +314,17 @@ class RuleBase:
 
     @property
     def n_groups(self) -> int:
-        """G, the number of rule groups (1 for "full", n for "per_joint")."""
+        """G, the number of rule groups (1 for "full", n for "per_joint", n(2n − 1) for "coupled")."""
         return int(self.group_inputs.shape[0])
 
     @property
     def inputs_per_group(self) -> int:
-        """k, the inputs of each group (2n for "full", 2 for "per_joint")."""
+        """k, the inputs of each group (2n for "full", 2 otherwise)."""
         return self._k
 
     @property
     def n_outputs_per_group(self) -> int:
-        """m, the weight columns of each group (n for "full", 1 for "per_joint")."""
+        """m, the weight columns of each group (n for "full", 1 otherwise)."""
         return int(self.group_outputs.shape[1])
 
     @property
