@@ -264,7 +264,7 @@ def test_unsupported_configurations(two_link, pendulum_continuous):
     traj = PaperTrajectory()
     plants = [Plant(two_link), Plant(two_link)]
     with raises_exactly(SimulationError, "batched simulation does not support PythonLaw; supported: "
-                                         "AdaptiveFuzzyController, ComputedTorque, PDGravity, RobustController"):
+                                         "AdaptiveFuzzyController, ComputedTorque, PDGravity, RobustController, SlotineLi"):
         simulate_batch(two_link, plants, [PythonLaw(two_link, 0.001)] * 2, traj, timing)
     with raises_exactly(SimulationError, "a batch needs controllers of one class, got ComputedTorque, PDGravity"):
         simulate_batch(two_link, plants, [ComputedTorque(two_link, 0.001), PDGravity(two_link, 0.001)], traj,

@@ -47,6 +47,13 @@ NON_DEFAULT = {
                "gamma": {"gamma": 0.05}},
     "computed_torque": {"alpha": {"alpha": [60.0, 90.0]}, "beta": {"beta": 150.0}},
     "pd_gravity": {"kp": {"kp": [300.0, 80.0]}, "kd": {"kd": [20.0, 5.0]}},
+    # Λ = 10 and a small Γ: the derived ones are tuned for no initial error (q0s have one)
+    "slotine_li": {"lam": {"lam": [8.0, 12.0]}, "kd": {"kd": [30.0, 10.0], "lam": 10.0, "gamma": 0.5},
+                   "gamma": {"gamma": 0.5, "lam": 10.0}, "viscous": {"viscous": True, "lam": 10.0, "gamma": 0.5},
+                   "coulomb": {"coulomb": True, "lam": 10.0, "gamma": 0.5},
+                   "coulomb_smoothing": {"coulomb": True, "coulomb_smoothing": 0.05, "lam": 10.0, "gamma": 0.5},
+                   "projection": {"projection": True, "lam": 10.0, "gamma": 5.0},  # it clips θ̂ here
+                   "adapt": {"adapt": False, "lam": 10.0}},
 }
 
 
@@ -126,5 +133,5 @@ def test_a_controller_without_compiled_law_is_refused_by_the_batch(two_link):
         law = None
 
     with raises_exactly(SimulationError, "batched simulation does not support PythonLaw; supported: "
-                                         "AdaptiveFuzzyController, ComputedTorque, PDGravity, RobustController"):
+                                         "AdaptiveFuzzyController, ComputedTorque, PDGravity, RobustController, SlotineLi"):
         check_controllers([PythonLaw(two_link, DT)], two_link)

@@ -5,7 +5,7 @@ Checked: the worked example (examples/pid_gravity.py) runs through ``run``,
 ``controller.name`` on a scenario with adaptive-fuzzy parameters gives every
 controller its own; a scenario naming a plugin controller is refused unless
 the plugin was loaded explicitly; every bad plugin gets its one-line message;
-the batch refuses slotine_li and plugin controllers and a batched sweep falls
+the batch refuses plugin controllers (slotine_li has a compiled law) and a batched sweep falls
 back to one-at-a-time runs.
 """
 
@@ -261,15 +261,15 @@ def test_sweep_over_controllers_gives_each_its_parameters_and_loads_plugins_in_w
     assert len({r["worker"] for r in rows.values()}) >= 1 and report.failed == 0
 
 
-def test_batch_refuses_slotine_li_and_plugin_controllers(two_link):
+def test_batch_refuses_plugin_controllers(two_link):
     from afcontrol.batch import simulate_batch
 
     register(Hold)
     traj, timing = PaperTrajectory(), Timing(duration=0.01, dt_sim=1e-3)
-    for name, cls_name in (("slotine_li", "SlotineLi"), ("hold_gravity", "Hold")):
+    for name, cls_name in (("hold_gravity", "Hold"),):
         ctrls = [make_controller(name, two_link, 1e-3) for _ in range(2)]
         with raises_exactly(SimulationError, f"batched simulation does not support {cls_name}; supported: "
-                                             f"AdaptiveFuzzyController, ComputedTorque, PDGravity, RobustController"):
+                                             f"AdaptiveFuzzyController, ComputedTorque, PDGravity, RobustController, SlotineLi"):
             simulate_batch(two_link, [Plant(two_link), Plant(two_link)], ctrls, traj, timing, progress=False)
 
 

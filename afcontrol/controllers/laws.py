@@ -15,10 +15,11 @@ import numba
 
 from afcontrol.controllers.adaptive_fuzzy import afc_step
 from afcontrol.controllers.kernels import computed_torque_law, pd_gravity_law, robust_law
+from afcontrol.controllers.slotine_kernels import slotine_li_step
 
 #: The compiled laws; the code of a law is its index.
-LAWS = (afc_step, robust_law, computed_torque_law, pd_gravity_law)
-_AFC, _ROBUST, _CT, _PD = range(len(LAWS))
+LAWS = (afc_step, robust_law, computed_torque_law, pd_gravity_law, slotine_li_step)
+_AFC, _ROBUST, _CT, _PD, _SL = range(len(LAWS))
 
 
 def law_code(controller) -> int:
@@ -40,5 +41,7 @@ def apply_law(code, qc, qdc, v, vd, ad, ws):  # pragma: no cover - compiled
         robust_law(qc, qdc, v, vd, ad, ws)
     elif code == _CT:
         computed_torque_law(qc, qdc, v, vd, ad, ws)
+    elif code == _SL:
+        slotine_li_step(qc, qdc, v, vd, ad, ws)
     else:
         pd_gravity_law(qc, qdc, v, vd, ad, ws)

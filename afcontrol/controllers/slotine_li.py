@@ -46,29 +46,13 @@ import pinocchio as pin
 
 from afcontrol.controllers.base import Controller, DiagLayout
 from afcontrol.controllers.gains import as_matrix, check_positive_definite, positive_scalar
+from afcontrol.controllers.kernels import drive_rows, pack
+from afcontrol.controllers.slotine_kernels import (SL_FLOATS, SL_INTS, law_into, project_into, reference_into,
+                                                   slotine_li_step, tree_arrays)
 from afcontrol.errors import GainError
 
 #: Inertial parameters per moving link (Pinocchio's dynamic parameters).
 LINK_PARAMS = 10
-
-
-@numba.njit(cache=True)
-def reference_into(qc, qdc, v, vd, ad, lam, out):
-    """Rows of out (6, n): e = q − q_d, ė, q̇_r = q̇_d − Λe, q̈_r = q̈_d − Λė, q̇ + q̇_r, q̇ − q̇_r."""
-    n = qc.shape[0]
-    for i in range(n):
-        out[0, i] = qc[i] - qdc[i]
-        out[1, i] = v[i] - vd[i]
-    for i in range(n):
-        le = 0.0
-        lde = 0.0
-        for j in range(n):
-            le += lam[i, j] * out[0, j]
-            lde += lam[i, j] * out[1, j]
-        out[2, i] = vd[i] - le
-        out[3, i] = ad[i] - lde
-        out[4, i] = v[i] + out[2, i]
-        out[5, i] = v[i] - out[2, i]
 
 
 @numba.njit(cache=True)
@@ -88,30 +72,6 @@ def assemble_into(r0, rp, rm, v, viscous, coulomb, eps, Y):
     if coulomb:
         for i in range(n):
             Y[i, col + i] = math.tanh(v[i] / eps)
-
-
-@numba.njit(cache=True)
-def law_into(Y, e, de, lam, kd, gamma, theta, dt, adapt, tau, s):
-    """The law, in place: s = ė + Λe, τ = Y θ̂ − K_D s, then (adapt) θ̂ ← θ̂ − Δt Γ Yᵀ s (explicit Euler)."""
-    n, P = Y.shape
-    for i in range(n):
-        acc = de[i]
-        for j in range(n):
-            acc += lam[i, j] * e[j]
-        s[i] = acc
-    for i in range(n):
-        acc = 0.0
-        for j in range(P):
-            acc += Y[i, j] * theta[j]
-        for j in range(n):
-            acc -= kd[i, j] * s[j]
-        tau[i] = acc
-    if adapt:
-        for j in range(P):
-            acc = 0.0
-            for i in range(n):
-                acc += Y[i, j] * s[i]
-            theta[j] -= dt * gamma[j] * acc
 
 
 def slotine_li_law(Y, e, de, lam, kd, gamma, theta, dt):
@@ -197,21 +157,11 @@ def from_pseudo_inertia(J: np.ndarray) -> np.ndarray:
 
 
 def project_consistent(theta: np.ndarray, n_links: int, floor: np.ndarray) -> bool:
-    """Clip each link's pseudo-inertia eigenvalues at ``floor`` (L,) and friction at 0, in place; True if changed."""
-    pi = theta[:LINK_PARAMS * n_links].reshape(n_links, LINK_PARAMS)
-    J = pseudo_inertia(pi)
-    w, V = np.linalg.eigh(J)
-    bad = w[:, 0] < floor
-    changed = bool(bad.any())
-    if changed:
-        wc = np.maximum(w[bad], floor[bad, None])
-        Vb = V[bad]
-        pi[bad] = from_pseudo_inertia((Vb * wc[:, None, :]) @ Vb.transpose(0, 2, 1))
-    rest = theta[LINK_PARAMS * n_links:]
-    if (rest < 0).any():
-        np.maximum(rest, 0.0, out=rest)
-        changed = True
-    return changed
+    """Clip each link's pseudo-inertia eigenvalues at ``floor`` (L,) and friction at 0, in place; True if changed.
+
+    The law's own projection (:func:`~afcontrol.controllers.slotine_kernels.project_into`).
+    """
+    return bool(project_into(theta, int(n_links), np.ascontiguousarray(floor, dtype=float)))
 
 
 class SlotineLi(Controller):
@@ -238,6 +188,7 @@ class SlotineLi(Controller):
     DIAG = DiagLayout(("e", "de", "s"), ("theta_change",))
 
     name = "slotine_li"
+    law = staticmethod(slotine_li_step)
     #: Built from a scenario without a preset, the gains are derived from it (:func:`slotine_li_gains`).
     default_preset = "tuned"
 
@@ -274,36 +225,39 @@ class SlotineLi(Controller):
         self.gamma = g
         traces = np.trace(pseudo_inertia(self.theta0[:LINK_PARAMS * self.n_links].reshape(-1, LINK_PARAMS)),
                           axis1=1, axis2=2)
-        self._floor = 1e-6 * np.maximum(traces, 1e-6)
-        self.theta = self.theta0.copy()
         self._set_layout()
-        self._ref = np.zeros((6, n))
-        self._zero = np.zeros(n)
-        self._Y = np.zeros((n, P))
-        self._s = self.diag[2 * n:3 * n]
+        g0 = np.asarray(model.gravity.linear, dtype=float)
+        tree = tree_arrays(model, who)
+        J = model.njoints
+        floats = {"diag": self.diag, "drive": drive_rows(n, velocity=0.0), "lam": self.lam, "kd": self.kd,
+                  "gamma": self.gamma, "theta": self.theta0, "theta0": self.theta0,
+                  "floor": 1e-6 * np.maximum(traces, 1e-6), "scal": [self.dt, self.coulomb_smoothing, *g0],
+                  "Rp": tree["Rp"], "pp": tree["pp"], "axis": tree["axis"], "ref": np.zeros((6, n)),
+                  "Y": np.zeros((n, P)), "R": np.zeros((J, 3, 3)), "p": np.zeros((J, 3)), "kin": np.zeros((8, J, 6)),
+                  "Phi": np.zeros((J, J, 6)), "A": np.zeros((6, LINK_PARAMS)), "torque": np.zeros(n),
+                  "g0": np.zeros(n)}
+        ints = {"parent": tree["parent"], "kind": tree["kind"], "idx": tree["idx"],
+                "flags": [int(viscous), int(coulomb), int(projection), int(adapt)]}
+        self._w = pack(SL_FLOATS, floats, SL_INTS, ints)
+        self._ws = self._w.ws  # the law's only buffer
+        self.diag = self._w.view("diag")
+        self.theta = self._w.view("theta")
+        self._drive_w = self._w.view("drive")[1]
 
     def reset(self) -> None:
         self.theta[:] = self.theta0
         self.diag[:] = 0.0
 
     def regressor(self, q, v, vr, ar) -> np.ndarray:
-        """Y (n, P) at (q, q̇, q̇_r, q̈_r), friction columns included."""
+        """Y (n, P) at (q, q̇, q̇_r, q̈_r), friction columns included (Pinocchio's regressor)."""
         return regressor(self.robot.model, self._data, q, v, vr, ar, self.viscous, self.coulomb,
                          self.coulomb_smoothing)
 
     def compute(self, t, q, v, q_d, v_d, a_d):
         qc, qdc = self._coords(q, q_d)
-        n, ref, z = self.n, self._ref, self._zero
-        reference_into(qc, qdc, v, v_d, a_d, self.lam, ref)  # e, ė, q̇_r, q̈_r, q̇ ± q̇_r
-        r0, rp, rm = regressor_parts(self.robot.model, self._data, q, ref[4], ref[5], ref[3], z)
-        assemble_into(r0, rp, rm, v, self.viscous, self.coulomb, self.coulomb_smoothing, self._Y)
-        law_into(self._Y, ref[0], ref[1], self.lam, self.kd, self.gamma, self.theta, self.dt, self.adapt,
-                 self.tau, self._s)
-        if self.adapt and self.projection:
-            project_consistent(self.theta, self.n_links, self._floor)
-        d = self.diag
-        d[:2 * n] = ref[:2].ravel()
-        d[3 * n] = float(np.sqrt(np.sum((self.theta - self.theta0) ** 2)))
+        slotine_li_step(qc, qdc, v, v_d, a_d, self._ws)  # the law: drive w = Y θ̂ − K_D s − g0(q)
+        g = pin.computeGeneralizedGravity(self.robot.model, self._data, q)
+        np.add(g, self._drive_w, out=self.tau)
         return self.tau
 
     def params(self) -> dict:
