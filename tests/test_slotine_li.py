@@ -244,3 +244,139 @@ def test_a_bad_value_for_the_slotine_li_tuning_is_one_line(tmp_path, capsys, ove
     assert main(args) == 2
     assert capsys.readouterr().err == f"afcontrol: error: {PAPER_20}: {message}\n"
     assert not (tmp_path / "o").exists()
+
+
+# ------------------------------------------------------------------ the compiled law (single run and batch)
+
+
+def _compiled_regressor(c, q, v, q_d, v_d, a_d):
+    """Run the law once on a throw-away copy of c's workspace; return (Y, g0, q̇_r, q̈_r) as it computed them."""
+    from afcontrol.controllers.slotine_kernels import slotine_li_step
+
+    ws = c._ws.copy()
+    slotine_li_step(*c._coords(q, q_d), v, v_d, a_d, ws)
+    view = lambda name: ws[c._w.iws[4 * c._w.slots[name]]:][:c._w.view(name).size].reshape(c._w.view(name).shape)
+    ref = view("ref")
+    return view("Y"), view("g0"), ref[2].copy(), ref[3].copy()
+
+
+@pytest.mark.parametrize("arm", ["panda", "ur5", "three_link"])
+def test_compiled_regressor_equals_pinocchios(arm, three_link):
+    robot = three_link if arm == "three_link" else afcontrol.load_robot(arm)
+    n, m, d = robot.nv, robot.model, robot.model.createData()
+    c = SlotineLi(robot, DT, lam=np.linspace(3.0, 7.0, n), kd=2.0, gamma=0.1, viscous=True, coulomb=True)
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        q, v, v_d, a_d = rng.uniform(-1.5, 1.5, size=(4, n))
+        q_d = q + rng.normal(scale=0.1, size=n)
+        Y, g0, vr, ar = _compiled_regressor(c, q, v, q_d, v_d, a_d)
+        np.testing.assert_allclose(vr, v_d - c.lam @ (q - q_d), rtol=0, atol=1e-14)
+        np.testing.assert_allclose(ar, a_d - c.lam @ (v - v_d), rtol=0, atol=1e-14)
+        ref = regressor(m, d, q, v, vr, ar, True, True, 0.01)
+        assert np.abs(ref).max() > 1.0 and np.abs(Y - ref).max() < 1e-12 * np.abs(ref).max()
+        np.testing.assert_allclose(g0, pin.computeGeneralizedGravity(m, d, q), rtol=0, atol=1e-12)
+
+
+def test_compiled_regressor_handles_prismatic_and_refuses_other_joints():
+    model = pin.Model()
+    j1 = model.addJoint(0, pin.JointModelPZ(), pin.SE3.Identity(), "slide")
+    model.appendBodyToJoint(j1, pin.Inertia(2.0, np.array([0.1, 0.0, 0.2]), np.diag([0.1, 0.2, 0.3])), pin.SE3.Identity())
+    j2 = model.addJoint(j1, pin.JointModelRevoluteUnaligned(np.array([0.6, 0.0, 0.8])),
+                        pin.SE3(pin.utils.rotate("x", 0.3), np.array([0.0, 0.5, 0.1])), "turn")
+    model.appendBodyToJoint(j2, pin.Inertia(1.0, np.array([0.3, 0.1, 0.0]), np.diag([0.05, 0.1, 0.1])),
+                            pin.SE3.Identity())
+    from afcontrol.model.robot import RobotModel
+
+    robot = RobotModel(model)
+    c = SlotineLi(robot, DT, lam=5.0, kd=1.0, gamma=0.1)
+    q, v, q_d, v_d, a_d = np.array([[0.2, -0.7], [0.5, 1.1], [0.1, -0.5], [0.3, 0.2], [-1.0, 2.0]])
+    Y, g0, vr, ar = _compiled_regressor(c, q, v, q_d, v_d, a_d)
+    d = model.createData()
+    np.testing.assert_allclose(Y, regressor(model, d, q, v, vr, ar), rtol=0, atol=1e-12)
+    from afcontrol.controllers.slotine_kernels import tree_arrays
+
+    model.addJoint(j2, pin.JointModelSpherical(), pin.SE3.Identity(), "ball")  # RobotModel refuses it first
+    with raises_exactly(GainError, "SlotineLi: the regressor handles 1-DoF revolute and prismatic joints only; "
+                                   "joint 'ball' is JointModelSpherical"):
+        tree_arrays(model)
+
+
+def test_batched_slotine_li_equals_single_runs_with_non_default_parameters(two_link):
+    from afcontrol.batch import simulate_batch
+    from afcontrol.plant import Friction, PaperDisturbance
+    from afcontrol.trajectories import PaperTrajectory
+
+    kw = dict(lam=[8.0, 12.0], kd=[[20.0, 2.0], [2.0, 10.0]], gamma=np.linspace(0.2, 2.0, 24), viscous=True,
+              coulomb=True, coulomb_smoothing=0.05, projection=True)
+    traj, timing = PaperTrajectory(), Timing(0.3, DT)
+    plants = [Plant(two_link, error=ScaleError(p), disturbance=PaperDisturbance(),
+                    friction=Friction(np.full(2, 0.2), np.full(2, 0.1), 0.05)) for p in (0.2, 0.6, -0.3)]
+    q0s = [[0.05, -0.02], [-0.03, 0.04], [0.0, 0.0]]
+    batch = [SlotineLi(two_link, DT, **kw) for _ in plants]
+    results = simulate_batch(two_link, plants, batch, traj, timing, q0s=q0s, progress=False)
+    for b, (plant, rb) in enumerate(zip(plants, results)):
+        single = SlotineLi(two_link, DT, **kw)
+        rs = simulate(two_link, plant, single, traj, timing, q0=q0s[b], progress=False)
+        assert rb.success and rs.success and rb.metadata["controller"] == rs.metadata["controller"]
+        for key in ("q", "v", "tau"):
+            assert np.abs(getattr(rb, key) - getattr(rs, key)).max() < 1e-9
+        for key in rs.diagnostics:
+            assert np.abs(rb.diagnostics[key] - rs.diagnostics[key]).max() < 1e-9
+        assert np.abs(batch[b].theta - single.theta).max() < 1e-9  # the final estimate too
+        assert rs.diagnostics["theta_change"][-1] > 0.1  # it adapted
+
+
+# ------------------------------------------------------------------ the tuned preset from a scenario
+
+
+def test_scenario_alpha_and_beta_set_the_slotine_li_gains_own_or_inherited():
+    from afcontrol.errors import ConfigError
+    from afcontrol.scenario import build, load_scenario
+
+    sc = load_scenario(PAPER_20)
+    own = build(sc, controller="slotine_li", params={"alpha": 50.0, "beta": 400.0})
+    np.testing.assert_allclose(np.diag(own.controller.lam), [40.0, 40.0])  # fast root of s^2 + 50 s + 400
+    assert own.tuning.numbers["alpha"] == [50.0, 50.0] and own.tuning.numbers["beta"] == [400.0, 400.0]
+    shared = sc.with_overrides({"controller.params.alpha": 50.0, "controller.params.beta": 400.0})
+    baseline = build(shared, controller="slotine_li")  # a baseline: the scenario's bandwidth
+    np.testing.assert_array_equal(baseline.controller.lam, own.controller.lam)
+    np.testing.assert_array_equal(baseline.controller.gamma, own.controller.gamma)
+    with raises_exactly(ConfigError, f"{PAPER_20}: controller.params.alpha is read by preset = 'tuned' only "
+                                     f"(for slotine_li)"):
+        build(sc, controller="slotine_li", params={"preset": "paper", "alpha": 50.0})
+
+
+def test_any_class_with_a_tune_gets_the_tuned_preset(two_link):
+    from types import SimpleNamespace
+
+    from afcontrol.controllers import ComputedTorque, register
+    from afcontrol.controllers.registry import REGISTRY
+    from afcontrol.errors import ConfigError
+    from afcontrol.scenario import build, load_scenario
+
+    seen = {}
+
+    def tune(robot, trajectory, timing, *, alpha=100.0, error_bound=0.0, q0=None):
+        seen.update(alpha=alpha, error_bound=error_bound, q0=q0)
+        return SimpleNamespace(params={"alpha": 2.0 * alpha, "beta": 25.0}, explain=lambda: "tuned")
+
+    class TunedCT(ComputedTorque):
+        name = "tuned_ct"
+
+    TunedCT.tune = staticmethod(tune)
+    sc = load_scenario(PAPER_20)
+    register(TunedCT)
+    try:
+        setup = build(sc, controller="tuned_ct", params={"preset": "tuned", "alpha": 30.0, "error_bound": 0.4})
+        assert seen["alpha"] == 30.0 and seen["error_bound"] == 0.4 and seen["q0"] is not None
+        np.testing.assert_array_equal(np.diag(setup.controller.alpha), [30.0, 30.0])  # an explicit value wins
+        np.testing.assert_array_equal(np.diag(setup.controller.beta), [25.0, 25.0])  # the derived one
+        assert setup.tuning.explain() == "tuned"
+        with raises_exactly(ConfigError, f"{PAPER_20}: controller.params: design bound 'friction_bound' is not used "
+                                         f"by tuned_ct's tuned preset; allowed: error_bound"):
+            build(sc, controller="tuned_ct", params={"preset": "tuned", "friction_bound": 1.0})
+        with raises_exactly(ConfigError, f"{PAPER_20}: controller.params: preset 'tuned' exists for adaptive_fuzzy, "
+                                         f"slotine_li and tuned_ct only, not 'pd_gravity'"):
+            build(sc, controller="pd_gravity", params={"preset": "tuned"})
+    finally:
+        REGISTRY.pop("tuned_ct", None)

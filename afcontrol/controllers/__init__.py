@@ -34,12 +34,13 @@ def unknown_parameters(name: str, params, scenario: bool = False) -> tuple[list[
     """THE check of controller parameters: (unknown keys, sorted; the constructor keywords).
 
     ``scenario=True`` checks ``[controller.params]`` as scenarios and sweeps give
-    it: ``preset`` and the tuned preset's design bounds (``DESIGN_KEYS``) are
-    allowed too, since they are resolved before the controller is made.
+    it: ``preset``, the tuned preset's design bounds (``DESIGN_KEYS``) and the
+    class's ``tuning_keys`` are allowed too, since they are resolved before the controller is made.
     ``make_controller`` checks constructor keywords only.
     """
-    allowed = parameter_names(controller_class(name))
-    extra = set(SCENARIO_KEYS) if scenario else set()
+    cls = controller_class(name)
+    allowed = parameter_names(cls)
+    extra = set(SCENARIO_KEYS) | set(cls.tuning_keys) if scenario else set()
     return sorted(set(params) - set(allowed) - extra), allowed
 
 

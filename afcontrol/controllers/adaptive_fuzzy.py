@@ -34,6 +34,7 @@ import pinocchio as pin
 
 from afcontrol.controllers.base import Controller, DiagLayout
 from afcontrol.controllers.gains import error_gains, positive_scalar
+from afcontrol.controllers.tuning import tuned_params
 from afcontrol.controllers.kernels import (_DIAG, _DRIVE, COMMON, drive_rows, filtered_error, pack,
                                            pd_acceleration, slots)
 from afcontrol.controllers.workspace import f1, f2, f3, header, i1, i2
@@ -198,6 +199,7 @@ class AdaptiveFuzzyController(Controller):
     name = "adaptive_fuzzy"
     DIAG = AFC_DIAG
     law = staticmethod(afc_step)
+    tune = staticmethod(tuned_params)  # the tuned preset
 
     def __init__(self, robot, dt: float, alpha=100.0, beta=100.0, Q=1.0, sigma1=1.0, sigma2=1.0, d0=0.5,
                  k_sl=None, eta1=0.1, eta2=0.1, layout="auto", q_sets=None, qd_sets=None, qdd_sets=None,

@@ -67,6 +67,13 @@ class Controller(ABC):
     """
 
     name: ClassVar[str] = ""
+    #: The tuned preset (``preset = "tuned"``), or None: a function of plain values
+    #: ``tune(robot, trajectory, timing, **inputs)`` returning an object with ``params`` (constructor keywords)
+    #: and ``explain()``. Its keyword names say which inputs it takes (see
+    #: :func:`afcontrol.scenario.design.tuned_settings`).
+    tune: ClassVar = None
+    #: Keys of a scenario's [controller.params] that only the tuned preset reads (not constructor keywords).
+    tuning_keys: ClassVar[tuple[str, ...]] = ()
     #: The diagnostics' layout, declared once (a plugin may instead call ``_set_layout`` with its own entries).
     DIAG: ClassVar[DiagLayout] = DiagLayout(())
 

@@ -189,8 +189,10 @@ class SlotineLi(Controller):
 
     name = "slotine_li"
     law = staticmethod(slotine_li_step)
-    #: Built from a scenario without a preset, the gains are derived from it (:func:`slotine_li_gains`).
+    #: Built from a scenario without a preset, the gains are derived from it (:func:`slotine_li_tuned`).
     default_preset = "tuned"
+    #: The tuned preset reads the scenario's α and β (its shared bandwidth), not constructor keywords.
+    tuning_keys = ("alpha", "beta")
 
     def __init__(self, robot, dt: float, lam=None, kd=None, gamma=None, viscous: bool = False,
                  coulomb: bool = False, coulomb_smoothing: float = 0.01, projection: bool = False,
@@ -434,3 +436,25 @@ def slotine_li_gains(robot, dt: float, qd=None, vd=None, ad=None, *, q0=None, v0
         "reference_samples": "samples of the reference the gains were computed on",
     }
     return SlotineLiGains(params=params, numbers=numbers, reasons=reasons)
+
+
+def slotine_li_tuned(robot, trajectory, timing, *, q0=None, v0=None, alpha=100.0, beta=100.0,
+                     error_bound: float = 0.2, viscous: bool = False, coulomb: bool = False,
+                     coulomb_smoothing: float = 0.01, samples: int = 2001) -> SlotineLiGains:
+    """The tuned preset of :class:`SlotineLi` (its ``tune``): :func:`slotine_li_gains` on the reference
+    sampled at ``samples`` points over [0, timing.duration], at the control period.
+
+    Args:
+        robot, trajectory, timing: Nominal model, reference, :class:`~afcontrol.simulation.Timing`.
+        q0, v0: Initial state (n,); default at rest on the reference's start.
+        alpha, beta: PD gains of the shared bandwidth (scalar or (n,)), 1/s and 1/s².
+        error_bound: Bound p of the relative parameter error (≥ 0.95 is taken as 0.95).
+        viscous, coulomb, coulomb_smoothing: The friction columns the gains are derived for.
+    """
+    ref = trajectory.sample(np.linspace(0.0, float(timing.duration), samples))
+    return slotine_li_gains(robot, timing.dt_control, ref.qd, ref.vd, ref.ad, q0=q0, v0=v0, alpha=alpha, beta=beta,
+                            error_bound=min(float(error_bound), 0.95), viscous=bool(viscous),
+                            coulomb=bool(coulomb), coulomb_smoothing=float(coulomb_smoothing))
+
+
+SlotineLi.tune = staticmethod(slotine_li_tuned)

@@ -15,7 +15,7 @@ from afcontrol.errors import AfcontrolError, ConfigError
 from afcontrol.fuzzy import GaussianSets
 from afcontrol.model import RobotModel, load_robot
 from afcontrol.plant import Plant
-from afcontrol.scenario.design import tuning_inputs
+from afcontrol.scenario.design import tuned_settings
 from afcontrol.scenario.parts import build_plant, build_trajectory, initial_state, load_robot_of
 from afcontrol.scenario.schema import Scenario
 from afcontrol.simulation import Result, Timing, simulate
@@ -156,23 +156,22 @@ def controller_and_tuning(sc: Scenario, robot: RobotModel, trajectory: Trajector
     design = {k: params.pop(k) for k in DESIGN_KEYS if k in params}
     if design and preset is None:
         raise ConfigError(f"{o}: controller.params.{sorted(design)[0]} is a design bound of preset = 'tuned'")
+    unused = sorted(k for k in cls.tuning_keys if k in params) if preset != "tuned" else []
+    if unused:
+        raise ConfigError(f"{o}: controller.params.{unused[0]} is read by preset = 'tuned' only (for {name})")
     tuning = None
     if preset is not None:
         try:
             if design and preset != "tuned":
                 raise ConfigError(f"{', '.join(sorted(design))}: design bounds belong to preset 'tuned', "
                                   f"not {preset!r}")
-            if name == "slotine_li" and preset == "tuned":
-                from afcontrol.scenario.slotine_li import slotine_li_tuning
-
-                tuning = slotine_li_tuning(sc, robot, trajectory, timing, params, design=design)
-                derived = tuning.params
+            if preset == "tuned":
+                derived, tuning = tuned_settings(cls, sc, robot, trajectory, timing, design, params)
             else:
-                inputs = tuning_inputs(sc, robot, design, params) if preset == "tuned" else {}
-                derived, tuning = preset_settings(preset, name, robot, trajectory, timing, **inputs)
+                derived, tuning = preset_settings(preset, name, robot, trajectory, timing)
         except ConfigError as exc:
             raise ConfigError(f"{o}: controller.params: {exc}") from None
-        params = {**derived, **params}
+        params = {**derived, **{k: v for k, v in params.items() if k not in cls.tuning_keys}}
     if any(k in params for k in SET_PARAMS):
         ranges = reference_ranges(trajectory, timing.duration)
         for key, rng in zip(SET_PARAMS, ranges[0:1] + ranges[1:2] + ranges[2:3]):

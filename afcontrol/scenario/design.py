@@ -88,3 +88,58 @@ def scenario_tuning(sc: Scenario, robot: RobotModel, trajectory, timing, design:
                     params: dict | None = None, **options) -> Tuning:
     """:func:`tuned_params` with the values :func:`tuning_inputs` reads from the scenario."""
     return tuned_params(robot, trajectory, timing, **tuning_inputs(sc, robot, design, params), **options)
+
+
+def _names(items) -> str:
+    items = list(items)
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
+def tuned_settings(cls, sc: Scenario, robot: RobotModel, trajectory, timing, design: dict | None = None,
+                   params: dict | None = None):
+    """The tuned preset of any controller class with a ``tune`` (its derived parameters, and the derivation).
+
+    ``cls.tune(robot, trajectory, timing, **inputs)`` receives those of the
+    scenario's values below that its signature names (a ``**`` catch-all
+    takes the derivation options ``layout`` and ``max_rules`` too):
+    :func:`tuning_inputs` (α, β, ``error_bound`` and ``error_source``, the
+    disturbance and friction or their design bounds), ``q0`` and ``v0`` (the
+    initial state), and any other keyword the user gave in ``params`` (e.g.
+    Slotine–Li's friction columns). A key of ``cls.tuning_keys`` (e.g. α, β)
+    missing from ``params`` is read from the scenario's [controller.params],
+    so a baseline is tuned at the scenario's bandwidth.
+
+    Returns:
+        (parameters, the tune's result).
+
+    Raises:
+        ConfigError: The class has no tuned preset, or a design bound its tune does not take.
+    """
+    import inspect
+
+    from afcontrol.controllers.registry import REGISTRY
+    from afcontrol.scenario.parts import initial_state
+
+    tune = getattr(cls, "tune", None)
+    if tune is None:
+        have = sorted(name for name, c in REGISTRY.items() if getattr(c, "tune", None) is not None)
+        raise ConfigError(f"preset 'tuned' exists for {_names(have)} only, not {cls.name!r}")
+    params = dict(params or {})
+    design = dict(design or {})
+    sig = inspect.signature(tune).parameters
+    catch_all = any(p.kind is p.VAR_KEYWORD for p in sig.values())
+    takes = [k for k in DESIGN_KEYS if k in sig]
+    bad = sorted(set(design) - set(takes))
+    if bad:
+        raise ConfigError(f"design bound {bad[0]!r} is not used by {cls.name}'s tuned preset; "
+                          f"allowed: {', '.join(takes)}")
+    for key in cls.tuning_keys:
+        if key not in params and key in sc.controller.params:
+            params[key] = sc.controller.params[key]
+    pool = tuning_inputs(sc, robot, design, params)
+    if "q0" in sig or "v0" in sig:
+        pool["q0"], pool["v0"] = initial_state(sc, robot, trajectory.evaluate(0.0).qd.copy())
+    pool.update({k: v for k, v in params.items() if k in sig and k not in pool})
+    inputs = {k: v for k, v in pool.items() if k in sig or (catch_all and k in TUNING_PARAMS)}
+    result = tune(robot, trajectory, timing, **inputs)
+    return result.params, result
