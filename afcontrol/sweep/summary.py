@@ -130,6 +130,57 @@ def plot_error_vs(rows, column: str, path, metric: str = "rms_error_window") -> 
     return path
 
 
+def plot_joint_metric(tables: dict, path, metric: str = "rms_error_window") -> Path:
+    """Per joint, ``metric`` of every completed run (dots) and the median per controller (bars), one panel per table.
+
+    Args:
+        tables: ``{title: rows}`` (e.g. one sweep's :func:`~afcontrol.sweep.read_rows` per arm); a row's
+            per-joint values are the columns ``<metric>_1 .. <metric>_n``.
+        path: Output ``.png``.
+        metric: A per-joint metric column prefix (rad for the error metrics; log scale).
+
+    Returns:
+        The written path. Failed runs are counted in the legend, not drawn.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(4.0 * len(tables) + 1.0, 4.0), dpi=100)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(tables), squeeze=False)[0]
+    for ax, (title, rows) in zip(axes, tables.items()):
+        controllers = list(dict.fromkeys(str(r.get("controller")) for r in rows))
+        width = 0.8 / max(len(controllers), 1)
+        for i, c in enumerate(controllers):
+            sel = [r for r in rows if str(r.get("controller")) == c]
+            ok = [r for r in sel if r.get("status") == COMPLETED]
+            n = int(max((r.get("n_joints") or 0) for r in sel))
+            ys = np.array([[r.get(f"{metric}_{j + 1}", np.nan) for j in range(n)] for r in ok], float).reshape(-1, n)
+            x = np.arange(1, n + 1) + (i - (len(controllers) - 1) / 2) * width
+            color = f"C{i % 10}"
+            failed = len(sel) - len(ok)
+            label = c + (f" ({failed} failed)" if failed else "")
+            if ys.size:
+                ax.bar(x, np.nanmedian(ys, axis=0), width=width, color=color, alpha=0.35, label=label)
+                ax.plot(np.repeat(x[None, :], ys.shape[0], 0).ravel(), np.maximum(ys, 1e-12).ravel(), ".",
+                        color=color, ms=4)
+            else:
+                ax.plot([], [], color=color, label=label)
+        ax.set_yscale("log")
+        ax.set_xticks(range(1, max(int(max((r.get("n_joints") or 0) for r in rows)), 1) + 1))
+        ax.set_xlabel("joint")
+        ax.set_title(title, fontsize=10)
+        ax.grid(True, which="both", axis="y", alpha=0.3)
+        ax.legend(fontsize=7)
+    axes[0].set_ylabel(f"{metric} (rad)")
+    fig.tight_layout()
+    path = Path(path)
+    tmp = path.with_name(path.name + ".part.png")
+    fig.savefig(tmp)
+    os.replace(tmp, path)
+    return path
+
+
 def write_summary(rows, param_columns, out_dir, title: str = "", plots: bool = True) -> list[Path]:
     """summary.md, summary.json and the error-vs-parameter plots into ``out_dir``; returns the paths."""
     out_dir = Path(out_dir)
