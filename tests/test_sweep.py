@@ -611,3 +611,40 @@ def test_sweep_robot_options_reach_every_member(tmp_path):
     for member in sweep.members:
         assert member.scenario["robot"]["missing_meshes"] == "skip"
         assert member.scenario["robot"]["package_dirs"] == [str((tmp_path / "meshes").resolve())]
+
+
+@pytest.mark.parametrize("arm, joints", [("two_link", 2), ("panda", 7), ("ur5", 6)])
+def test_adaptive_monte_carlo_sweeps_pair_each_random_plant_with_both_adaptive_controllers(arm, joints):
+    sweep = load_sweep(REPO / "scripts" / "sweeps" / f"adaptive_mc_{arm}.toml")
+    members = [m.scenario for m in sweep.members]
+    assert len(members) == 12 and {m["robot"]["source"] for m in members} == {members[0]["robot"]["source"]}
+    by = {}
+    for m in members:
+        by.setdefault(m["controller"]["name"], []).append((m["seed"], m["plant"]["error"]))
+    assert sorted(by) == ["adaptive_fuzzy", "slotine_li"] and by["adaptive_fuzzy"] == by["slotine_li"]
+    assert len({seed for seed, _ in by["slotine_li"]}) == 6  # 6 different plants, the same 6 for both
+    assert by["slotine_li"][0][1] == {"kind": "random", "mass": 0.3, "com": 0.02, "inertia": 0.3}
+    assert len(members[0]["trajectory"].get("amplitude", [0.0] * joints)) == joints
+
+
+def test_a_batched_sweep_runs_slotine_li_members_together(tmp_path):
+    from afcontrol.sweep.worker import payload, run_members
+
+    path = _write(tmp_path, "sl", '[grid]\n"controller.name" = ["slotine_li"]\n"plant.error.p" = [0.2, 0.5]\n'
+                                  '[overrides]\n"timing.duration" = 0.2\n[outputs]\nwindow = [0.1, 0.2]\n')
+    sweep = load_sweep(path)
+    batched = run_members([payload(sweep, m) for m in sweep.members], batch=True)
+    alone = run_members([payload(sweep, m) for m in sweep.members], batch=False)
+    assert [r["status"] for r in batched] == ["completed", "completed"]
+    assert batched[0]["wall_time"] == batched[1]["wall_time"]  # one batch, its time shared
+    for b, a in zip(batched, alone):
+        assert abs(b["rms_error_window"] - a["rms_error_window"]) <= 1e-9 * a["rms_error_window"]
+
+
+def test_joint_metric_plot_draws_every_table(tmp_path):
+    from afcontrol.sweep.summary import plot_joint_metric
+
+    rows = [{"controller": c, "status": s, "n_joints": 2, "rms_error_window_1": 1e-5 * (d + 1),
+             "rms_error_window_2": 2e-4} for c in ("a", "b") for d, s in enumerate(["completed", "diverged"])]
+    path = plot_joint_metric({"arm one": rows, "arm two": rows[:2]}, tmp_path / "j.png")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and not list(tmp_path.glob("*.part*"))
