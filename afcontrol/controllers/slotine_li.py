@@ -17,7 +17,12 @@ c(q, v) = C(q, v) v, so by polarization
 
     Y = R(q, 0, q̈_r) + ¼ [R(q, q̇ + q̇_r, 0) − R(q, q̇ − q̇_r, 0)]
 
-(gravity cancels in the difference): three regressor calls per step.
+(gravity cancels in the difference). The law is compiled
+(:func:`~afcontrol.controllers.slotine_kernels.slotine_li_step`, one numba
+function for the single run and the batch): it builds this Y in one
+Newton–Euler pass, equal to Pinocchio's to rounding; :func:`regressor` (three
+Pinocchio calls) is the reference the tests and the gain derivation use. The
+single run's τ is g0(q) + w, w = Y θ̂ − K_D s − g0(q) the law's drive.
 
 Discrete time, like the fuzzy law: the torque at t_k uses θ̂(t_k), then
 θ̂(t_{k+1}) = θ̂(t_k) − Δt Γ Yᵀ s (explicit Euler), then the optional
@@ -32,7 +37,8 @@ Lyapunov argument holds exactly without it.
 
 :func:`slotine_li_gains` derives Λ, K_D and Γ from plain values (the robot,
 samples of the reference, dt, an error bound), so that the controller is a
-strong baseline on any arm.
+strong baseline on any arm; :func:`slotine_li_tuned` (the class's ``tune``) is
+it on a sampled reference, the tuned preset of a scenario.
 """
 
 from __future__ import annotations
@@ -47,7 +53,7 @@ import pinocchio as pin
 from afcontrol.controllers.base import Controller, DiagLayout
 from afcontrol.controllers.gains import as_matrix, check_positive_definite, positive_scalar
 from afcontrol.controllers.kernels import drive_rows, pack
-from afcontrol.controllers.slotine_kernels import (SL_FLOATS, SL_INTS, law_into, project_into, reference_into,
+from afcontrol.controllers.slotine_kernels import (SL_FLOATS, SL_INTS, law_into, project_into,
                                                    slotine_li_step, tree_arrays)
 from afcontrol.errors import GainError
 
