@@ -380,3 +380,16 @@ def test_any_class_with_a_tune_gets_the_tuned_preset(two_link):
             build(sc, controller="pd_gravity", params={"preset": "tuned"})
     finally:
         REGISTRY.pop("tuned_ct", None)
+
+
+def test_the_nominal_armature_is_a_known_term_of_the_law():
+    from conftest import TWO_LINK_URDF
+
+    robot = afcontrol.load_robot(TWO_LINK_URDF, armature=[0.3, 0.1])
+    q, v, a = np.array([0.4, -0.8]), np.array([1.0, -0.5]), np.array([2.0, 3.0])
+    for arm in (robot, afcontrol.load_robot(TWO_LINK_URDF)):
+        c = SlotineLi(arm, DT, lam=5.0, kd=2.0, gamma=0.0)
+        # on the reference (e = ė = 0: s = 0, q̇_r = q̇, q̈_r = q̈_d) the law is the nominal inverse dynamics
+        np.testing.assert_allclose(c.compute(0.0, q, v, q, v, a), pin.rnea(arm.model, arm.model.createData(), q, v, a),
+                                   rtol=0, atol=1e-12)
+    assert np.asarray(robot.model.armature).tolist() == [0.3, 0.1]

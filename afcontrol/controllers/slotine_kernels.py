@@ -22,6 +22,10 @@ w = τ − g0(q): τ = Y θ̂ − K_D s comes out as g0(q) + w, the single run a
 Pinocchio's g0, the batch its RNEA lanes' (g0 = Σ_k Φ_{k,i}ᵀ I0_k a_g,k, the
 nominal gravity torque, computed here too).
 
+The nominal model's armature (rotor inertia, a known constant part of M) is
+added as diag(armature) q̈_r and not adapted, so that Y θ̂(0) + diag(armature) q̈_r
+is the nominal model's M0 q̈_r + C0 q̇_r + g0 whatever its armature.
+
 Joints: 1-DoF revolute (also unbounded: q is the angle coordinate) and prismatic.
 """
 
@@ -47,12 +51,12 @@ JOINTS = {"JointModelRX": (0, (1.0, 0.0, 0.0)), "JointModelRY": (0, (0.0, 1.0, 0
 #: The law's workspace: float pieces (after :data:`~afcontrol.controllers.kernels.COMMON`), then int pieces.
 #: scal = [dt, ε, g_x, g_y, g_z]; kin (8, J, 6) = rows a⁰ (no gravity), a_g, v⁺, a⁺, v⁻, a⁻, scratch, zero.
 SL_FLOATS = COMMON + ("lam", "kd", "gamma", "theta", "theta0", "floor", "scal", "Rp", "pp", "axis", "ref", "Y",
-                      "R", "p", "kin", "Phi", "A", "torque", "g0")
+                      "R", "p", "kin", "Phi", "A", "torque", "g0", "armature")
 #: flags = [viscous, coulomb, projection, adapt] (1/0).
 SL_INTS = ("parent", "kind", "idx", "flags")
 _S = slot_numbers(SL_FLOATS, SL_INTS)
 (_LAM, _KD, _GAMMA, _THETA, _THETA0, _FLOOR, _SCAL, _RP, _PP, _AXIS, _REF, _Y, _R, _P, _KIN, _PHI, _A, _TORQUE,
- _G0, _PARENT, _KIND, _IDX, _FLAGS) = (_S[k] for k in SL_FLOATS[2:] + SL_INTS)
+ _G0, _ARMATURE, _PARENT, _KIND, _IDX, _FLAGS) = (_S[k] for k in SL_FLOATS[2:] + SL_INTS)
 #: Rows of kin.
 _AQ, _AG, _VP, _AP, _VM, _AM, _TMP, _ZERO = range(8)
 
@@ -352,15 +356,16 @@ def parent_links(iws):  # pragma: no cover - compiled
 
 @numba.njit(cache=True)
 def slotine_li_step(qc, qdc, v, vd, ad, ws):  # pragma: no cover - compiled
-    """The Slotine–Li law on its workspace: Y, τ = Y θ̂ − K_D s, θ̂ ← θ̂ − Δt Γ Yᵀ s [, projection];
-    diag = [e, ė, s, ‖θ̂ − θ̂(0)‖]; drive u = 0, c = 0, w = τ − g0(q)."""
+    """The Slotine–Li law on its workspace: Y, τ = Y θ̂ + diag(armature) q̈_r − K_D s, θ̂ ← θ̂ − Δt Γ Yᵀ s
+    [, projection]; diag = [e, ė, s, ‖θ̂ − θ̂(0)‖]; drive u = 0, c = 0, w = τ − g0(q). The armature (the
+    nominal model's rotor inertia, a known constant part of M) is not adapted."""
     n = qc.shape[0]
     iws = header(ws)
     diag, drive = f1(ws, iws, _DIAG), f2(ws, iws, _DRIVE)
     lam, kd = f2(ws, iws, _LAM), f2(ws, iws, _KD)
     theta, theta0 = f1(ws, iws, _THETA), f1(ws, iws, _THETA0)
     scal, ref, Y, flags = f1(ws, iws, _SCAL), f2(ws, iws, _REF), f2(ws, iws, _Y), i1(iws, _FLAGS)
-    tau, g0 = f1(ws, iws, _TORQUE), f1(ws, iws, _G0)
+    tau, g0, armature = f1(ws, iws, _TORQUE), f1(ws, iws, _G0), f1(ws, iws, _ARMATURE)
     reference_into(qc, qdc, v, vd, ad, lam, ref)  # e, ė, q̇_r, q̈_r, q̇ ± q̇_r
     regressor_into(qc, v, ref, i1(iws, _PARENT), i1(iws, _KIND), f2(ws, iws, _AXIS), i1(iws, _IDX),
                    f3(ws, iws, _RP), f2(ws, iws, _PP), scal[2:5], f3(ws, iws, _R), f2(ws, iws, _P),
@@ -378,6 +383,7 @@ def slotine_li_step(qc, qdc, v, vd, ad, ws):  # pragma: no cover - compiled
         diag[i] = ref[0, i]
         diag[n + i] = ref[1, i]
         drive[0, i] = 0.0
+        tau[i] += armature[i] * ref[3, i]
         drive[1, i] = tau[i] - g0[i]
         drive[2, i] = 0.0
     diag[3 * n] = math.sqrt(acc)

@@ -243,7 +243,7 @@ class SlotineLi(Controller):
                   "Rp": tree["Rp"], "pp": tree["pp"], "axis": tree["axis"], "ref": np.zeros((6, n)),
                   "Y": np.zeros((n, P)), "R": np.zeros((J, 3, 3)), "p": np.zeros((J, 3)), "kin": np.zeros((8, J, 6)),
                   "Phi": np.zeros((J, J, 6)), "A": np.zeros((6, LINK_PARAMS)), "torque": np.zeros(n),
-                  "g0": np.zeros(n)}
+                  "g0": np.zeros(n), "armature": np.asarray(model.armature, dtype=float)}
         ints = {"parent": tree["parent"], "kind": tree["kind"], "idx": tree["idx"],
                 "flags": [int(viscous), int(coulomb), int(projection), int(adapt)]}
         self._w = pack(SL_FLOATS, floats, SL_INTS, ints)
