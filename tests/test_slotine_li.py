@@ -378,6 +378,14 @@ def test_any_class_with_a_tune_gets_the_tuned_preset(two_link):
         with raises_exactly(ConfigError, f"{PAPER_20}: controller.params: preset 'tuned' exists for adaptive_fuzzy, "
                                          f"slotine_li and tuned_ct only, not 'pd_gravity'"):
             build(sc, controller="pd_gravity", params={"preset": "tuned"})
+        TunedCT.tune = staticmethod(lambda robot, timing: None)
+        with raises_exactly(ConfigError, f"{PAPER_20}: controller.params: tuned_ct's tune must take (robot, "
+                                         f"trajectory, timing, ...) first, got (robot, timing)"):
+            build(sc, controller="tuned_ct", params={"preset": "tuned"})
+        TunedCT.tune = staticmethod(lambda robot, trajectory, timing: {"alpha": 1.0})
+        with raises_exactly(ConfigError, f"{PAPER_20}: controller.params: tuned_ct's tune must return an object "
+                                         f"with a dict 'params', got dict"):
+            build(sc, controller="tuned_ct", params={"preset": "tuned"})
     finally:
         REGISTRY.pop("tuned_ct", None)
 

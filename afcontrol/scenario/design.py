@@ -127,6 +127,9 @@ def tuned_settings(cls, sc: Scenario, robot: RobotModel, trajectory, timing, des
     params = dict(params or {})
     design = dict(design or {})
     sig = inspect.signature(tune).parameters
+    if list(sig)[:3] != ["robot", "trajectory", "timing"]:
+        raise ConfigError(f"{cls.name}'s tune must take (robot, trajectory, timing, ...) first, got "
+                          f"{inspect.signature(tune)}")
     catch_all = any(p.kind is p.VAR_KEYWORD for p in sig.values())
     takes = [k for k in DESIGN_KEYS if k in sig]
     bad = sorted(set(design) - set(takes))
@@ -142,4 +145,6 @@ def tuned_settings(cls, sc: Scenario, robot: RobotModel, trajectory, timing, des
     pool.update({k: v for k, v in params.items() if k in sig and k not in pool})
     inputs = {k: v for k, v in pool.items() if k in sig or (catch_all and k in TUNING_PARAMS)}
     result = tune(robot, trajectory, timing, **inputs)
+    if not isinstance(getattr(result, "params", None), dict):
+        raise ConfigError(f"{cls.name}'s tune must return an object with a dict 'params', got {type(result).__name__}")
     return result.params, result
