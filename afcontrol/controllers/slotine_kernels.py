@@ -99,6 +99,20 @@ def _act_inv(R, p, m, out):  # pragma: no cover - compiled
         out[3 + k] = R[0, k] * w0 + R[1, k] * w1 + R[2, k] * w2
 
 
+#: (r, s) of the inertia parameters I_xx, I_xy, I_yy, I_xz, I_yz, I_zz.
+_SYM_R, _SYM_S = (0, 0, 1, 0, 1, 2), (0, 1, 1, 2, 2, 2)
+
+
+@numba.njit(cache=True, inline="always")
+def _sym_apply(r, s, x0, x1, x2):  # pragma: no cover - compiled
+    """E x for E = e_r e_sᵀ + e_s e_rᵀ (r ≠ s) or e_r e_rᵀ (r = s)."""
+    xr = x0 if r == 0 else (x1 if r == 1 else x2)
+    xs = x0 if s == 0 else (x1 if s == 1 else x2)
+    return ((xs if r == 0 else 0.0) + (xr if s == 0 and r != s else 0.0),
+            (xs if r == 1 else 0.0) + (xr if s == 1 and r != s else 0.0),
+            (xs if r == 2 else 0.0) + (xr if s == 2 and r != s else 0.0))
+
+
 @numba.njit(cache=True)
 def body_regressor_add(v, a, c, A):  # pragma: no cover - compiled
     """A (6, 10) += c A(v, a): I a + v ×* I v = A(v, a) π, π = [m, m c, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]
@@ -135,20 +149,6 @@ def body_regressor_add(v, a, c, A):  # pragma: no cover - compiled
         A[3, 4 + col] += c * (ea0 + t0)
         A[4, 4 + col] += c * (ea1 + t1)
         A[5, 4 + col] += c * (ea2 + t2)
-
-
-#: (r, s) of the inertia parameters I_xx, I_xy, I_yy, I_xz, I_yz, I_zz.
-_SYM_R, _SYM_S = (0, 0, 1, 0, 1, 2), (0, 1, 1, 2, 2, 2)
-
-
-@numba.njit(cache=True, inline="always")
-def _sym_apply(r, s, x0, x1, x2):  # pragma: no cover - compiled
-    """E x for E = e_r e_sᵀ + e_s e_rᵀ (r ≠ s) or e_r e_rᵀ (r = s)."""
-    xr = x0 if r == 0 else (x1 if r == 1 else x2)
-    xs = x0 if s == 0 else (x1 if s == 1 else x2)
-    return ((xs if r == 0 else 0.0) + (xr if s == 0 and r != s else 0.0),
-            (xs if r == 1 else 0.0) + (xr if s == 1 and r != s else 0.0),
-            (xs if r == 2 else 0.0) + (xr if s == 2 and r != s else 0.0))
 
 
 @numba.njit(cache=True)
