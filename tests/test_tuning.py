@@ -329,3 +329,25 @@ def test_tuned_preset_with_layout_coupled_from_a_scenario():
     with raises_exactly(ConfigError, "<scenario>: controller.params: layout must be 'full', 'per_joint' or 'coupled', "
                                      "got 'pairs'"):
         build(scenario_from_dict(data))
+
+
+def test_adapt_ratio_from_a_scenario_sets_the_adaptation_rate_of_the_tuned_preset():
+    """controller.params.adapt_ratio: ω = adapt_ratio · α (at most λ) in the derivation; tuned preset only; checked."""
+    from afcontrol.scenario import build, scenario_from_dict
+
+    data = {"robot": {"source": str(REPO / "urdf" / "two_link.urdf")},
+            "controller": {"params": {"preset": "tuned", "alpha": 100.0, "adapt_ratio": 0.3}},
+            "trajectory": {"kind": "sinusoid", "amplitude": 0.5, "frequency": 0.2}, "timing": {"duration": 2.0}}
+    s = build(scenario_from_dict(data))
+    lam = np.asarray(s.tuning.numbers["lambda"])
+    assert np.allclose(s.tuning.numbers["omega"], np.minimum(30.0, lam))
+    assert "0.3 alpha" in s.tuning.explain()
+    data["controller"]["params"]["adapt_ratio"] = 1.5
+    with raises_exactly(ConfigError, "<scenario>: controller.params: tuned_params: adapt_ratio must be a number in "
+                                     "(0, 1] (the adaptation's rate ω = adapt_ratio · α, at most λ), got 1.5"):
+        build(scenario_from_dict(data))
+    data["controller"]["params"]["preset"] = "paper"
+    data["controller"]["params"]["adapt_ratio"] = 0.3
+    with raises_exactly(ConfigError, "<scenario>: controller.params.adapt_ratio is read by preset = 'tuned' only "
+                                     "(for adaptive_fuzzy)"):
+        build(scenario_from_dict(data))

@@ -202,6 +202,7 @@ class AdaptiveFuzzyController(Controller):
     DIAG = AFC_DIAG
     law = staticmethod(afc_step)
     tune = staticmethod(tuned_params)  # the tuned preset
+    tuning_keys = ("adapt_ratio",)  # read by the tuned preset only (the adaptation's rate ω = adapt_ratio · α)
 
     def __init__(self, robot, dt: float, alpha=100.0, beta=100.0, Q=1.0, sigma1=1.0, sigma2=1.0, d0=0.5,
                  k_sl=None, eta1=0.1, eta2=0.1, layout="auto", q_sets=None, qd_sets=None, qdd_sets=None,

@@ -225,6 +225,11 @@ def _checked_options(options: dict) -> tuple[dict, str | None]:
     if unknown:
         raise ConfigError(f"tuned_params: unknown option {unknown[0]!r}; allowed: "
                           f"{', '.join(sorted(DEFAULTS))}, layout")
+    if "adapt_ratio" in options:
+        r = options["adapt_ratio"]
+        if isinstance(r, bool) or not isinstance(r, (int, float)) or not (0.0 < r <= 1.0):
+            raise ConfigError(f"tuned_params: adapt_ratio must be a number in (0, 1] (the adaptation's rate "
+                              f"ω = adapt_ratio · α, at most λ), got {r!r}")
     return {**DEFAULTS, **{k: v for k, v in options.items() if k != "layout"}}, options.get("layout")
 
 

@@ -19,7 +19,7 @@ from afcontrol.scenario.parts import build_disturbance, build_error, build_frict
 from afcontrol.scenario.schema import Scenario
 
 #: Controller parameters that are options of the derivation too (it derives the settings for them).
-TUNING_PARAMS = ("layout", "max_rules")
+TUNING_PARAMS = ("layout", "max_rules", "adapt_ratio")
 
 
 def error_bound(sc: Scenario, robot: RobotModel) -> tuple[float, str]:
@@ -101,7 +101,7 @@ def tuned_settings(cls, sc: Scenario, robot: RobotModel, trajectory, timing, des
 
     ``cls.tune(robot, trajectory, timing, **inputs)`` receives those of the
     scenario's values below that its signature names (a ``**`` catch-all
-    takes the derivation options ``layout`` and ``max_rules`` too):
+    takes the derivation options ``layout``, ``max_rules`` and ``adapt_ratio`` too):
     :func:`tuning_inputs` (α, β, ``error_bound`` and ``error_source``, the
     disturbance and friction or their design bounds), ``q0`` and ``v0`` (the
     initial state), and any other keyword the user gave in ``params`` (e.g.
