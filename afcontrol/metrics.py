@@ -5,9 +5,10 @@ simulation. This module needs numpy (and the plant's sat(τ) kernel); never matp
 
 Notation: the result logs K rows at times t_k (s) with the spacing
 dt_log = dt_control · log_every (``metadata['timing']``); e_k ∈ Rⁿ is the
-tracking error (``diagnostics['e']`` when the controller logged it, which is
-wrapped to (−π, π] on continuous joints, else q − q_d), τ_k ∈ Rⁿ the
-commanded torque. Every metric is per joint, an array (n,):
+tracking error of the TRUE state (``diagnostics['e']`` when the controller
+logged it, which is wrapped to (−π, π] on continuous joints, else q − q_d; with
+a measurement model, whose controller saw the measured state, always q − q_d),
+τ_k ∈ Rⁿ the commanded torque. Every metric is per joint, an array (n,):
 
     RMS(e)      = sqrt( (1/K) Σ_k e_k² )                     rad
     max |e|     = max_k |e_k|                                rad
@@ -16,6 +17,8 @@ commanded torque. Every metric is per joint, an array (n,):
     TV(τ)       = Σ_k |τ_{k+1} − τ_k|                        N·m
     chattering  = TV(τ) / ((K − 1) · log_every)              N·m per control step
     R²          = 1 − Σ(f − f̂)² / Σ(f − mean f)²             (window rows only)
+    measurement = RMS_window(q_measured − q), RMS_window(v_measured − v)   rad, rad/s
+                  (runs with a measurement model only; else None)
 
 Units are those of revolute joints; prismatic joints use m and N instead of
 rad and N·m.
@@ -62,9 +65,10 @@ from afcontrol.errors import ConfigError, DimensionError
 #: Per-joint array fields of :class:`Metrics`, in display order.
 ARRAY_FIELDS = ("rms_error", "max_error", "rms_error_window", "max_error_window", "iae", "rms_torque",
                 "peak_torque", "chattering", "total_variation", "r2_window", "saturated_fraction",
-                "peak_applied_torque", "reference_rms", "rms_error_start", "rms_error_end")
+                "peak_applied_torque", "reference_rms", "rms_error_start", "rms_error_end",
+                "measurement_error_q", "measurement_error_v")
 #: Fields that describe the window; None for a diverged run.
-WINDOW_FIELDS = ("rms_error_window", "max_error_window", "r2_window")
+WINDOW_FIELDS = ("rms_error_window", "max_error_window", "r2_window", "measurement_error_q", "measurement_error_v")
 
 #: Run outcomes (:attr:`Metrics.status`).
 COMPLETED, DIVERGED = "completed", "diverged"
@@ -98,6 +102,8 @@ TABLE_COLUMNS = {
     "reference_rms": ("reference RMS (rad)", ".3e"),
     "rms_error_start": ("RMS e, first tenth (rad)", ".3e"),
     "rms_error_end": ("RMS e, last tenth (rad)", ".3e"),
+    "measurement_error_q": ("RMS q meas − q, window (rad)", ".3e"),
+    "measurement_error_v": ("RMS v meas − v, window (rad/s)", ".3e"),
 }
 
 #: Fields shown by default in :func:`metrics_table`.
@@ -131,12 +137,16 @@ class Metrics:
         r2_window: R² of f̂ against the true f over the window (see
             :func:`r2_score`), or None when the run has no ``diagnostics['fhat']``
             (non-adaptive controllers).
-        saturated_fraction: Share of the logged rows whose commanded |τ|
-            exceeds the plant's torque limit (0 where there is no limit).
-        peak_applied_torque: max |sat(τ)|, the actuator's torque, N·m.
+        saturated_fraction: Share of the logged rows whose |τ| reaching the
+            plant (the command, or with a measurement model the actuator's
+            torque ``tau_applied``) exceeds its torque limit (0 where there is no limit).
+        peak_applied_torque: max |sat(τ)| of that torque, N·m.
         reference_rms: The reference's RMS amplitude about its mean, rad.
         rms_error_start: RMS error over the first tenth of the rows, rad.
         rms_error_end: RMS error over the last tenth of the rows, rad.
+        measurement_error_q: RMS of (measured − true) position over the
+            window, rad; None without a measurement model (or diverged).
+        measurement_error_v: RMS of (velocity estimate − true velocity) over the window, rad/s; None likewise.
         wall_time: Wall-clock time of the run, s (NaN if not recorded).
         real_time_factor: Simulated time / wall time (NaN if not recorded).
         success: False if the run diverged.
@@ -169,6 +179,8 @@ class Metrics:
     reference_rms: np.ndarray
     rms_error_start: np.ndarray
     rms_error_end: np.ndarray
+    measurement_error_q: np.ndarray | None
+    measurement_error_v: np.ndarray | None
     wall_time: float
     real_time_factor: float
     success: bool
@@ -268,14 +280,16 @@ def tracking_error(result) -> np.ndarray:
         result: A :class:`~afcontrol.simulation.Result` with K >= 1 rows.
 
     Returns:
-        e (K, n), rad: ``diagnostics['e']`` when the controller logged it
-        (wrapped to (−π, π] on continuous joints), else q − q_d.
+        e (K, n), rad, of the true state: ``diagnostics['e']`` when the controller
+        logged it (wrapped to (−π, π] on continuous joints) and saw the true
+        state, else q − q_d (a run with a measurement model: its controller's e
+        is the measured one).
 
     Raises:
         ConfigError: Empty result.
         DimensionError: Arrays whose shapes do not match (K, n).
     """
-    if "e" in result.diagnostics:
+    if "e" in result.diagnostics and getattr(result, "q_measured", None) is None:
         return _joint_array(result, "diagnostics['e']", result.diagnostics["e"])
     q = _joint_array(result, "q", result.q)
     return q - _joint_array(result, "q_d", result.q_d)
@@ -314,8 +328,11 @@ def compute_metrics(result, window: tuple[float, float] | None = None) -> Metric
     else:
         chattering = np.full(tau.shape[1], np.nan)
 
-    rms_window = max_window = r2 = None
+    rms_window = max_window = r2 = meas_q = meas_v = None
     if completed:
+        if getattr(result, "q_measured", None) is not None:
+            meas_q = _rms((_joint_array(result, "q_measured", result.q_measured) - result.q)[mask])
+            meas_v = _rms((_joint_array(result, "v_measured", result.v_measured) - result.v)[mask])
         ew = e[mask]
         rms_window, max_window = _rms(ew), np.abs(ew).max(axis=0)
         fhat = result.diagnostics.get("fhat")
@@ -325,11 +342,13 @@ def compute_metrics(result, window: tuple[float, float] | None = None) -> Metric
             r2 = r2_score(f[mask], fhat[mask])
 
     limit = torque_limits(result, n)
-    saturated = np.abs(tau) > np.where(limit > 0, limit, np.inf)
+    applied = tau if getattr(result, "tau_applied", None) is None else _joint_array(result, "tau_applied",
+                                                                                    result.tau_applied)
+    saturated = np.abs(applied) > np.where(limit > 0, limit, np.inf)
     saturated_fraction = saturated.sum(axis=0) / K
     from afcontrol.plant.plant import saturate_rows
 
-    peak_applied = np.abs(saturate_rows(np.ascontiguousarray(tau), limit)).max(axis=0)
+    peak_applied = np.abs(saturate_rows(np.ascontiguousarray(applied), limit)).max(axis=0)
     reference_rms = _rms(q_d - q_d.mean(axis=0))
     edge = max(1, math.ceil(EDGE_SHARE * K))
     rms_start, rms_end = _rms(e[:edge]), _rms(e[K - edge:])
@@ -365,6 +384,8 @@ def compute_metrics(result, window: tuple[float, float] | None = None) -> Metric
         reference_rms=reference_rms,
         rms_error_start=rms_start,
         rms_error_end=rms_end,
+        measurement_error_q=meas_q,
+        measurement_error_v=meas_v,
         wall_time=_float(meta.get("wall_time")),
         real_time_factor=_float(meta.get("real_time_factor")),
         success=completed,

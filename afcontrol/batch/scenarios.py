@@ -45,7 +45,7 @@ def run_setups_batched(setups, *, dynamics: str = "auto", threads: int = 1, prog
     return simulate_batch(s0.robot, [s.plant for s in setups], [s.controller for s in setups], s0.trajectory,
                           s0.timing, q0s=[s.q0 for s in setups], v0s=[s.v0 for s in setups],
                           integrator=s0.integrator, dynamics=dynamics, threads=threads, progress=progress,
-                          metadata=metas)
+                          metadata=metas, sensings=[s.sensing for s in setups])
 
 
 def run_batch(scenarios, *, dynamics: str = "auto", threads: int = 1, progress="auto") -> list:

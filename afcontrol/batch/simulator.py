@@ -34,7 +34,7 @@ from afcontrol.simulation.members import check_controllers
 from afcontrol.simulation.plants import PlantBatch
 from afcontrol.errors import SimulationError
 from afcontrol.simulation.result import Result
-from afcontrol.simulation.simulator import INTEGRATORS, Timing, software_versions
+from afcontrol.simulation.simulator import INTEGRATORS, Timing, check_sensing, software_versions
 
 
 def _initial(values, B: int, n: int, default: np.ndarray, what: str) -> np.ndarray:
@@ -51,7 +51,7 @@ def _initial(values, B: int, n: int, default: np.ndarray, what: str) -> np.ndarr
 
 def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0s=None, v0s=None,
                    integrator: str = "rk4", runaway_velocity: float = 1e4, dynamics: str = "auto",
-                   threads: int = 1, progress="auto", metadata=None) -> list[Result]:
+                   threads: int = 1, progress="auto", metadata=None, sensings=None) -> list[Result]:
     """Run B tracking simulations of one robot together.
 
     Args:
@@ -71,6 +71,8 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
         threads: Threads that advance the tiles of members in parallel.
         progress: True, False or "auto" (a bar when the batch takes more than ~3 s).
         metadata: None, one dict for all, or a list of B dicts, merged into each result's metadata.
+        sensings: None, or B :class:`~afcontrol.simulation.sensing.Sensing` (or None: ideal) measurement
+            models, one per member (as ``simulate``'s ``sensing``).
 
     Returns:
         B :class:`~afcontrol.simulation.Result` objects, in member order.
@@ -112,22 +114,31 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
     for p in plants:
         p.reset()
     check_controllers(controllers, robot)  # before any work
-    timing.check_log(B * (6 * n + len(controllers[0].diag)) + 3 * n + 1)  # the logs run_members keeps
+    if sensings is not None:
+        sensings = list(sensings)
+        if len(sensings) != B:
+            raise SimulationError(f"sensings must be one per plant, got {len(sensings)} for {B} plants")
+        sensings = [check_sensing(s, robot, timing) for s in sensings]
+        if all(s is None for s in sensings):
+            sensings = None
+    extra = 3 * n if sensings is not None else 0
+    timing.check_log(B * (6 * n + extra + len(controllers[0].diag)) + 3 * n + 1)  # the logs run_members keeps
     pb = PlantBatch(robot, plants, dynamics)
     t_log, LR, LM, LDIAG, rows, k_done, messages, wall = run_members(robot, plants, controllers, trajectory, timing,
                                                                      pb, Q, V, integrator, runaway_velocity,
-                                                                     threads, progress)
+                                                                     threads, progress, sensings)
     layout = controllers[0].diag_layout
     for arr in (t_log, *LR.values()):  # shared by every member's result: read-only
         arr.setflags(write=False)
     versions = software_versions()
     return [_result(b, rows[b], k_done[b], messages[b], t_log, LR, LM, LDIAG, controllers[b], layout, robot,
-                    plants[b], trajectory, timing, integrator, wall, B, pb.route, versions, metas[b])
+                    plants[b], trajectory, timing, integrator, wall, B, pb.route, versions, metas[b],
+                    None if sensings is None else sensings[b])
             for b in range(B)]
 
 
 def _result(b, r, k_done, message, t_log, LR, LM, LDIAG, c, layout, robot, plant, trajectory, timing, integrator,
-            wall, B, route, versions, extra) -> Result:
+            wall, B, route, versions, extra, sensing=None) -> Result:
     """Member b's Result: views of the logs (LM, LDIAG member-major: (B, K, ...); t and LR shared: (K, ...))."""
     share = wall / B
     meta = {
@@ -144,12 +155,17 @@ def _result(b, r, k_done, message, t_log, LR, LM, LDIAG, c, layout, robot, plant
         "diag_layout": {key: [off, list(shape)] for key, (off, shape) in layout.items()},
         "batch": {"size": B, "index": b, "dynamics": route, "wall_time": wall},
     }
+    if sensing is not None:
+        meta["sensing"] = sensing.to_dict()
     meta.update(extra)
     diagnostics = {}
     for key, (off, shape) in layout.items():
         size = int(np.prod(shape)) if shape else 1
         diagnostics[key] = LDIAG[b, :r, off:off + size].reshape((r, *shape))
     arrays = {k: v[:r] for k, v in LR.items()}
-    arrays.update({k: v[b, :r] for k, v in LM.items()})
+    arrays.update({k: LM[k][b, :r] for k in ("q", "v", "a", "tau", "tau_d", "f")})
+    if sensing is not None:  # the log's τ is the actuator's; the command is the controller's
+        arrays.update(tau_applied=arrays["tau"], tau=LM["tau_cmd"][b, :r], q_measured=LM["q_measured"][b, :r],
+                      v_measured=LM["v_measured"][b, :r])
     return Result(t=t_log[:r], **arrays, diagnostics=diagnostics, joint_names=robot.joint_names,
                   success=message == "completed", message=message, metadata=meta)

@@ -18,7 +18,9 @@ from afcontrol.plant import Plant
 from afcontrol.scenario.design import tuning_inputs
 from afcontrol.scenario.parts import build_plant, build_trajectory, initial_state, load_robot_of
 from afcontrol.scenario.schema import Scenario
+from afcontrol.scenario.sensing import build_sensing
 from afcontrol.simulation import Result, Timing, simulate
+from afcontrol.simulation.sensing import Sensing
 from afcontrol.simulation.simulator import log_row_size
 from afcontrol.trajectories import Trajectory, check_limits
 
@@ -40,6 +42,7 @@ class Setup:
     v0: np.ndarray
     integrator: str
     tuning: Tuning | None = None  # the tuned preset's derivation, when the controller was made from it
+    sensing: Sensing | None = None  # [sensing] and [actuation]; None: the controller sees the exact state
 
 
 def build_robot(sc: Scenario) -> RobotModel:
@@ -203,13 +206,14 @@ def build(sc: Scenario, controller: str | None = None, params: dict | None = Non
     if sc.trajectory.check_limits:
         check_limits(trajectory, timing.duration, robot.lower, robot.upper, robot.velocity_limit, robot.joint_names)
     plant = build_plant(sc, robot)
+    sensing = build_sensing(sc, robot, timing.dt_control)
     q0, v0 = initial_state(sc, robot, trajectory.evaluate(0.0).qd.copy())
     ctrl, tuning = controller_and_tuning(sc, robot, trajectory, timing, controller, params)
     try:
         timing.check_log(log_row_size(robot.nv, robot.nq, ctrl.diag.size))
     except AfcontrolError as exc:
         raise ConfigError(f"{o}: timing: {exc}") from None
-    return Setup(sc, robot, plant, ctrl, trajectory, timing, q0, v0, tm.integrator, tuning)
+    return Setup(sc, robot, plant, ctrl, trajectory, timing, q0, v0, tm.integrator, tuning, sensing)
 
 
 def run_setup(setup: Setup, *, progress="auto", callback=None, callback_every: int = 0) -> Result:
@@ -219,7 +223,7 @@ def run_setup(setup: Setup, *, progress="auto", callback=None, callback_every: i
             "seed": sc.seed}
     return simulate(setup.robot, setup.plant, setup.controller, setup.trajectory, setup.timing, q0=setup.q0,
                     v0=setup.v0, integrator=setup.integrator, progress=progress, callback=callback,
-                    callback_every=callback_every, metadata=meta)
+                    callback_every=callback_every, metadata=meta, sensing=setup.sensing)
 
 
 def run_scenario(scenario, *, controller: str | None = None, params: dict | None = None, overrides=None,

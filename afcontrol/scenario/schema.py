@@ -116,6 +116,39 @@ class TimingSection:
 
 
 @dataclass(frozen=True)
+class SensingSection:
+    """[sensing]: what the controller sees (:mod:`afcontrol.simulation.sensing`); the defaults: the exact state.
+
+    ``encoder_bits`` (revolute joints: Δ = 2π / 2^bits) or ``position_resolution`` (rad or m);
+    ``position_noise`` (std); ``velocity`` "true" | "difference"; ``velocity_cutoff`` (Hz, 0 = none);
+    ``velocity_noise`` (std); ``delay`` (whole control periods).
+    """
+
+    encoder_bits: Union[int, list, None] = None
+    position_resolution: Union[int, float, list, None] = None
+    position_noise: NumberOrList = 0.0
+    velocity: Literal["true", "difference"] = "true"
+    velocity_cutoff: Number = 0.0
+    velocity_noise: NumberOrList = 0.0
+    delay: Number = 0
+
+
+@dataclass(frozen=True)
+class ActuationSection:
+    """[actuation]: what the plant receives; the defaults: the command, exactly.
+
+    ``bandwidth`` (Hz of a first-order lag, 0 = ideal); ``torque_resolution`` (N·m or N, 0 = none).
+    """
+
+    bandwidth: Number = 0.0
+    torque_resolution: NumberOrList = 0.0
+
+
+#: Sections whose keys are easily put in the other one: an unknown key that belongs there is named so.
+_SIBLINGS = {"sensing": ("actuation", ActuationSection), "actuation": ("sensing", SensingSection)}
+
+
+@dataclass(frozen=True)
 class OutputsSection:
     """[outputs]: what ``afcontrol run`` writes."""
 
@@ -138,6 +171,8 @@ class Scenario:
     initial: InitialSection = field(default_factory=InitialSection)
     timing: TimingSection = field(default_factory=TimingSection)
     outputs: OutputsSection = field(default_factory=OutputsSection)
+    sensing: SensingSection = field(default_factory=SensingSection)
+    actuation: ActuationSection = field(default_factory=ActuationSection)
     path: Optional[str] = None
     raw: dict = field(default_factory=dict, compare=False, repr=False)
 
@@ -319,6 +354,10 @@ def _build(cls, data: dict, origin: str, prefix: str, skip=()) -> dict:
     fields = [f for f in dataclasses.fields(cls) if f.name not in skip]
     allowed = [f.name for f in fields]
     for key in data:
+        sibling = _SIBLINGS.get(prefix[:-1])
+        if key not in allowed and sibling and key in {f.name for f in dataclasses.fields(sibling[1])}:
+            raise ConfigError(f"{origin}: {prefix + key} is a key of [{sibling[0]}], not of [{prefix[:-1]}]; "
+                              f"allowed keys in [{prefix[:-1]}]: {', '.join(allowed)}")
         if key not in allowed:
             raise ConfigError(f"{origin}: unknown key {prefix + key!r}; allowed keys"
                               f"{' in [' + prefix[:-1] + ']' if prefix else ''}: {', '.join(allowed)}")

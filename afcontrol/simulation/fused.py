@@ -25,6 +25,12 @@ tested) and f computed at each logged row instead of after the run. A
 stopped member is skipped by the law and keeps its last τ, so its final
 controller state is the single run's; its plant state goes on being
 integrated (unused: its results end at its stop).
+
+With a measurement model (:mod:`afcontrol.simulation.sensing`, any member's
+options not at their defaults) the law and the RNEA of eq. (4) run on each
+member's measured state, and the plant gets the actuator's torque (the same
+per-member functions as the single run's); an ideal member's measurement is
+its state and its actuator torque its command, bit for bit.
 """
 
 from __future__ import annotations
@@ -38,6 +44,7 @@ import numpy as np
 
 from afcontrol.controllers.laws import apply_law
 from afcontrol.simulation import lane_kernels as bk
+from afcontrol.simulation import sensing as se
 from afcontrol.simulation.aba import TreeModel, aba_lanes, rnea_lanes
 from afcontrol.simulation.members import BatchController
 from afcontrol.simulation.simulator import POSITION_LIMIT, TABLE_STEPS, divergence_message, torque_message
@@ -85,12 +92,15 @@ def _law_step(code, Q, V, ref, WS, layout, active, DIAG, U, W, C):  # pragma: no
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST):  # pragma: no cover - compiled
+def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI):  # pragma: no cover - compiled
     """Everything of control step k after the law: τ, the hold, the plant over n_sub steps, logs, checks.
 
+    QI, VI: the state the controller saw (the measured one with sensing, else Q, V).
     Returns (row, active members). See :func:`advance` for the arguments.
     """
     n_sub, log_every, rk4 = int(cfg[0]), int(cfg[1]), cfg[2] == 1.0
+    sensing, lag = cfg[6] == 1.0, cfg[7] == 1.0
+    XB, _, _, _, TC, TA, LQM, LVM, LTC = SE
     h, v_limit, q_limit = cfg[3], cfg[4], cfg[5]
     hh = 0.5 * h
     Q, V, DIAG, U, TAU, TAUH, A1, A2, A3, A4, V2, V3, V4, QS, TT, APP, FA, active, bad, VR, W, C = S
@@ -101,8 +111,8 @@ def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST):  # pragma: no cover 
     # a stopped member keeps its last τ (its law is skipped too)
     for b in range(B):
         for i in range(n):
-            VR[b, i] = C[b, i] * V[b, i]
-    rnea_lanes(Q, VR, U, TAU, *N)
+            VR[b, i] = C[b, i] * VI[b, i]
+    rnea_lanes(QI, VR, U, TAU, *N)
     for b in range(B):
         for i in range(n):
             TAU[b, i] = TAU[b, i] + W[b, i] if active[b] else TAUH[b, i]
@@ -113,25 +123,37 @@ def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST):  # pragma: no cover 
                 active[b] = False
         if not active.any():
             return row, 0
+    TP = TAUH  # the torque the plant gets (before its limit): the held command, or the actuator's
+    if sensing:
+        se.actuate_rows(TAUH, XB, n_sub, TC, TA, active)
+        TP = TA
     for s in range(n_sub):
         ts = table[kk, s]
-        bk.plant_torque(TAUH, ts[0], didx, V, PP, SM, TT)
+        if lag and s > 0 and not rk4:  # RK4 set it at its last stage
+            se.lag_rows(XB, 2 * s, TA)
+        bk.plant_torque(TP, ts[0], didx, V, PP, SM, TT)
         aba_lanes(Q, V, TT, A1, *T)
         if s == 0 and k % log_every == 0:
-            bk.log_rows(row, Q, V, A1, TAUH, ts[0], didx, DIAG, LQ, LV, LA, LTAU, LTD, LDIAG)
+            bk.log_rows(row, Q, V, A1, TP, ts[0], didx, DIAG, LQ, LV, LA, LTAU, LTD, LDIAG)
+            if sensing:
+                se.log_sensing_rows(row, QI, VI, TC, LQM, LVM, LTC)
             # f = q̈ − ABA0(q, q̇, sat(τ) + τ_d)   (eq. 6)
-            bk.applied_torque(TAUH, ts[0], didx, PP, APP)
+            bk.applied_torque(TP, ts[0], didx, PP, APP)
             aba_lanes(Q, V, APP, FA, *N)
             for b in range(B):
                 for i in range(n):
                     LF[b, row, i] = A1[b, i] - FA[b, i]
             row += 1
         if rk4:
-            bk.rk4_stage(Q, V, A1, V, hh, hh, QS, V2, TAUH, ts[1], didx, PP, SM, TT)
+            if lag:  # the actuator's torque at t_k + (s + 1/2) h
+                se.lag_rows(XB, 2 * s + 1, TA)
+            bk.rk4_stage(Q, V, A1, V, hh, hh, QS, V2, TP, ts[1], didx, PP, SM, TT)
             aba_lanes(QS, V2, TT, A2, *T)
-            bk.rk4_stage(Q, V, A2, V2, hh, hh, QS, V3, TAUH, ts[1], didx, PP, SM, TT)
+            bk.rk4_stage(Q, V, A2, V2, hh, hh, QS, V3, TP, ts[1], didx, PP, SM, TT)
             aba_lanes(QS, V3, TT, A3, *T)
-            bk.rk4_stage(Q, V, A3, V3, h, h, QS, V4, TAUH, ts[2], didx, PP, SM, TT)
+            if lag:  # ... at t_k + (s + 1) h
+                se.lag_rows(XB, 2 * s + 2, TA)
+            bk.rk4_stage(Q, V, A3, V3, h, h, QS, V4, TP, ts[2], didx, PP, SM, TT)
             aba_lanes(QS, V4, TT, A4, *T)
             count = bk.rk4_update(Q, V, V2, V3, V4, A1, A2, A3, A4, h, v_limit, q_limit, active, bad)
             check = s == n_sub - 1
@@ -148,12 +170,13 @@ def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST):  # pragma: no cover 
 
 
 @numba.njit(cache=True, nogil=True)
-def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pragma: no cover - compiled
+def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law, SE):  # pragma: no cover - compiled
     """Control steps k0 .. k1 − 1 of a tile, whatever its controllers' law; returns (row, next step).
 
     REF (k1 − k0, 3, n): q_d, q̇_d, q̈_d at each step; table: the disturbance
     table of :meth:`~afcontrol.batch.PlantBatch.disturbance_table`, row kk =
-    k − k0; cfg: [n_sub, log_every, rk4 (1/0), h, runaway velocity, q limit];
+    k − k0; cfg: [n_sub, log_every, rk4 (1/0), h, runaway velocity, q limit,
+    sensing (1/0), actuator lag (1/0)];
     S: the tile's state and scratch (Q, V, DIAG, U, τ, held τ, 4 accelerations,
     3 stage velocities, stage q, plant torque, applied torque, ABA0, active,
     bad, c ⊙ q̇, W, C); P: plant constants (PP, smoothing, disturbance index); T, N:
@@ -161,7 +184,9 @@ def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pragma: no
     the tile's logs (q, q̇, q̈, τ, τ_d, diagnostics, f); ST: stop records,
     (B, 4) [row, steps done, code, joint] (code −1: running) and (B,) the
     faulty value; law: (code, stacked workspaces, layout) of
-    :attr:`BatchController.law`. Stops early when no member is active.
+    :attr:`BatchController.law`; SE: the sensing arrays (sensor states X (B, rows, n),
+    noise W (B, k1 − k0, 2, n), measured q and q̇, command, actuator torque (B, n),
+    their logs (B, K, n); placeholders without sensing). Stops early when no member is active.
 
     One kernel for every registered law: the law is chosen by its code
     (:func:`afcontrol.controllers.laws.apply_law`), so it is compiled and
@@ -172,10 +197,15 @@ def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pragma: no
     code, WS, layout = law
     Q, V, DIAG, U = S[0], S[1], S[2], S[3]
     W, C = S[_W], S[_C]
+    sensing = cfg[6] == 1.0
+    XB, WB, QM, VM = SE[0], SE[1], SE[2], SE[3]
+    QI, VI = (QM, VM) if sensing else (Q, V)  # what the controller sees
     for k in range(k0, k1):
         ref = REF[k - k0]
-        _law_step(code, Q, V, ref, WS, layout, S[_ACTIVE], DIAG, U, W, C)
-        row, alive = _plant_step(k, k - k0, row, table, cfg, S, P, T, N, L, ST)
+        if sensing:
+            se.measure_rows(k, k - k0, Q, V, WB, XB, QM, VM, S[_ACTIVE])
+        _law_step(code, QI, VI, ref, WS, layout, S[_ACTIVE], DIAG, U, W, C)
+        row, alive = _plant_step(k, k - k0, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI)
         if alive == 0:
             return row, k + 1
     return row, k1
@@ -184,7 +214,7 @@ def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law):  # pragma: no
 class Tile:
     """Members b0 .. b1 − 1 of a batch: their stacked workspaces, trees, state and logs (views)."""
 
-    def __init__(self, b0, b1, robot, controllers, pb, nominal, Q, V, logs, LDIAG):
+    def __init__(self, b0, b1, robot, controllers, pb, nominal, Q, V, logs, LDIAG, sensors):
         self.b0, self.b1 = b0, b1
         B, n = b1 - b0, robot.nv
         self.ctrl = ctrl = BatchController(controllers[b0:b1], robot)
@@ -200,18 +230,33 @@ class Tile:
         self.ST = (np.full((B, 4), RUNNING, dtype=np.int64), np.zeros(B))
         self.law = ctrl.law
         self.row, self.done = 0, False
+        self.sensors = sensors
+        if sensors is None:  # placeholders of the compiled step's types
+            self.noises = []
+            self.SE = (np.zeros((B, se.N_FIXED, n)), np.zeros((B, 1, 2, n)), *(np.zeros((B, n)) for _ in range(4)),
+                       *(np.zeros((B, 1, n)) for _ in range(3)))
+        else:
+            X, noises = sensors
+            self.noises = noises[b0:b1]
+            self.SE = (X[sl], np.zeros((B, BLOCK, 2, n)), *(np.zeros((B, n)) for _ in range(4)),
+                       *(logs[k][sl] for k in ("q_measured", "v_measured", "tau_cmd")))
 
     def run(self, k0, k1, REF, table, cfg) -> None:
         if self.done:
             return
+        WB = self.SE[1]
+        for j, noise in enumerate(self.noises):  # each member's draws, in the single run's order
+            noise.block(k1 - k0, WB[j])
         self.row, k_next = advance(k0, k1, self.row, REF, table, cfg, self.S, self.P, self.tree.arrays,
-                                   self.nominal.arrays, self.L, self.ST, self.law)
+                                   self.nominal.arrays, self.L, self.ST, self.law, self.SE)
         self.done = k_next < k1 or not self.active.any()
 
 
 def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LDIAG, t_log, LR, integrator,
-              runaway_velocity, threads, progress, q_limit):
+              runaway_velocity, threads, progress, q_limit, sensors=None):
     """Advance the whole batch on the lanes route; returns (tiles, rows logged, wall time).
+
+    ``sensors``: None (ideal), or (X (B, rows, n) sensor states, B noise sources) of the members.
 
     The controllers were checked over the whole batch (:func:`~afcontrol.simulation.members.check_controllers`).
 
@@ -222,9 +267,11 @@ def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LD
     count = max(-(-B // TILE), min(threads, B))  # at least one tile per thread, tiles of equal size
     size = -(-B // count)
     nominal = TreeModel(robot.model, [robot.model] * size)
-    tiles = [Tile(b0, min(b0 + size, B), robot, controllers, pb, nominal, Q, V, logs, LDIAG)
+    tiles = [Tile(b0, min(b0 + size, B), robot, controllers, pb, nominal, Q, V, logs, LDIAG, sensors)
              for b0 in range(0, B, size)]
-    cfg = np.array([n_sub, timing.log_every, 1.0 if integrator == "rk4" else 0.0, h, runaway_velocity, q_limit])
+    lag = sensors is not None and bool((sensors[0][:, se.OMEGA, 0] != 0.0).any())
+    cfg = np.array([n_sub, timing.log_every, 1.0 if integrator == "rk4" else 0.0, h, runaway_velocity, q_limit,
+                    1.0 if sensors is not None else 0.0, 1.0 if lag else 0.0])
     pool = ThreadPoolExecutor(threads) if threads > 1 and len(tiles) > 1 else None
     start = time.perf_counter()
     bar, k0 = None, 0
@@ -286,7 +333,7 @@ def prefaulted_zeros(shape) -> np.ndarray:
 
 
 def run_members(robot, plants, controllers, trajectory, timing, pb, Q, V, integrator, runaway_velocity, threads,
-                progress):
+                progress, sensings=None):
     """Run B members (checked, :func:`~afcontrol.simulation.members.check_controllers`) on the compiled step.
 
     Args:
@@ -296,9 +343,11 @@ def run_members(robot, plants, controllers, trajectory, timing, pb, Q, V, integr
         pb: The members' :class:`~afcontrol.simulation.plants.PlantBatch`.
         Q, V: Initial coordinates and velocities (B, n), advanced in place.
         integrator, runaway_velocity, threads, progress: As ``simulate_batch``.
+        sensings: None, or B checked :class:`~afcontrol.simulation.sensing.Sensing` or None (ideal members).
 
     Returns:
-        (t (K,), {q_d, v_d, a_d: (K, n)}, {q, v, a, tau, tau_d, f: (B, K, n)}, diagnostics (B, K, D),
+        (t (K,), {q_d, v_d, a_d: (K, n)}, {q, v, a, tau, tau_d, f: (B, K, n)} (with sensing also q_measured,
+        v_measured and tau_cmd; tau is then the actuator's torque), diagnostics (B, K, D),
         rows logged per member (B,), control steps done (B,), B messages, wall time (s)).
     """
     B, n = Q.shape
@@ -310,13 +359,22 @@ def run_members(robot, plants, controllers, trajectory, timing, pb, Q, V, integr
     # expensive: first-touch page faults; the logs are written once and never copied)
     t_log = np.zeros(K)
     LR = {k: np.zeros((K, n)) for k in ("q_d", "v_d", "a_d")}
-    LM = {k: prefaulted_zeros((B, K, n)) for k in ("q", "v", "a", "tau", "tau_d", "f")}
+    sensors = None
+    if sensings is not None and any(s is not None for s in sensings):
+        ideal = se.Sensing(n)
+        members = [ideal if s is None else s for s in sensings]
+        height = se.N_FIXED + max(s.delay for s in members)
+        sensors = (np.ascontiguousarray(np.stack([s.state(dtc, timing.dt_sim, V[b], height)
+                                                  for b, s in enumerate(members)])),
+                   [s.noise() for s in members])
+    keys = ("q", "v", "a", "tau", "tau_d", "f") + (("q_measured", "v_measured", "tau_cmd") if sensors else ())
+    LM = {k: prefaulted_zeros((B, K, n)) for k in keys}
     LDIAG = prefaulted_zeros((B, K, D))
     rows = np.full(B, -1)
     k_done = np.full(B, N)
     messages = ["completed"] * B
     tiles, row, wall = run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, LM, LDIAG, t_log, LR,
-                                 integrator, runaway_velocity, threads, progress, POSITION_LIMIT)
+                                 integrator, runaway_velocity, threads, progress, POSITION_LIMIT, sensors)
     for tile in tiles:
         tile.ctrl.write_back()
         STI, STV = tile.ST

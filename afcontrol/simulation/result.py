@@ -23,6 +23,8 @@ LOG_BUDGET = 2 * 2**30
 HEADER_BUDGET = 64 * 2**20
 #: The arrays that must be finite in every row: what a replay draws.
 FINITE_FIELDS = ("t", "q", "q_d")
+#: Per-joint arrays (K, n) a run with a measurement model (:mod:`afcontrol.simulation.sensing`) adds; None otherwise.
+SENSING_FIELDS = ("q_measured", "v_measured", "tau_applied")
 
 
 @dataclass(frozen=True)
@@ -33,7 +35,8 @@ class Result:
         t: Logged control times (K,), s.
         q, v, a: Joint coordinates (rad or m), velocities, accelerations (K, n).
         q_d, v_d, a_d: Reference (K, n).
-        tau: Commanded torque τ held over each control period (K, n), N·m.
+        tau: Commanded torque τ held over each control period (K, n), N·m
+            (with sensing: the controller's output at t_k, before quantization and delay).
         tau_d: External disturbance τ_d(t) (K, n), N·m.
         f: True lumped uncertainty of eq. (6), f = q̈ − u − d (K, n), rad/s²,
             with u = M0⁻¹(sat(τ) − h0) and d = M0⁻¹ τ_d: what f̂ estimates.
@@ -42,7 +45,13 @@ class Result:
         success: False when the run stopped early (diverged).
         message: Why it stopped, or "completed".
         metadata: JSON-able data (robot, plant, controller, trajectory,
-            timing, seed, scenario, versions, wall time, events).
+            timing, seed, scenario, versions, wall time, events, sensing).
+        q_measured, v_measured: What the controller saw at t_k (K, n): the
+            encoder reading and the velocity estimate; None for a run
+            without a measurement model (then it saw q and v).
+        tau_applied: The actuator's torque at t_k, τ_a(t_k) (K, n), N·m,
+            before the plant's torque limit (after quantization, delay and
+            lag); None without a measurement model (then it is ``tau``).
     """
 
     t: np.ndarray
@@ -60,6 +69,14 @@ class Result:
     success: bool = True
     message: str = "completed"
     metadata: dict = field(default_factory=dict)
+    q_measured: np.ndarray | None = None
+    v_measured: np.ndarray | None = None
+    tau_applied: np.ndarray | None = None
+
+    @property
+    def applied_torque(self) -> np.ndarray:
+        """The torque the actuators produced before the plant's limit (K, n): ``tau_applied``, else ``tau``."""
+        return self.tau if self.tau_applied is None else self.tau_applied
 
     @property
     def e(self) -> np.ndarray:
@@ -83,6 +100,7 @@ class Result:
         if path.suffix != ".npz":
             raise ConfigError(f"result files end in .npz, got {str(path)!r}")
         arrays = {name: getattr(self, name) for name in ("t", *JOINT_FIELDS)}
+        arrays.update({name: getattr(self, name) for name in SENSING_FIELDS if getattr(self, name) is not None})
         for k, v in self.diagnostics.items():
             arrays[f"diag__{k}"] = v
         header = {"format": FORMAT_VERSION, "joint_names": list(self.joint_names), "success": self.success,
@@ -116,6 +134,7 @@ class Result:
                 _check_sizes(z.zip, bad)
                 header = json.loads(str(z["header"]))
                 fields = {name: z[name] for name in ("t", *JOINT_FIELDS)}
+                fields.update({name: z[name] for name in SENSING_FIELDS if name in z.files})
                 diags = {k[len("diag__"):]: z[k] for k in z.files if k.startswith("diag__")}
         except ConfigError:
             raise
@@ -130,10 +149,12 @@ class Result:
                    message=header["message"], metadata=header["metadata"])
 
     def to_csv(self, path: str | os.PathLike) -> Path:
-        """Write the joint arrays as CSV: ``t, q[joint], ..., f[joint]`` (one row per logged step)."""
+        """Write the joint arrays as CSV: ``t, q[joint], ..., f[joint]`` (then the sensing fields, if any; one row
+        per logged step)."""
         path = Path(path)
-        cols = ["t"] + [f"{fld}[{j}]" for fld in JOINT_FIELDS for j in self.joint_names]
-        data = np.column_stack([self.t] + [getattr(self, fld) for fld in JOINT_FIELDS])
+        names = JOINT_FIELDS + tuple(f for f in SENSING_FIELDS if getattr(self, f) is not None)
+        cols = ["t"] + [f"{fld}[{j}]" for fld in names for j in self.joint_names]
+        data = np.column_stack([self.t] + [getattr(self, fld) for fld in names])
         tmp = path.with_name(path.name + ".part")
         np.savetxt(tmp, data, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
         os.replace(tmp, path)
@@ -211,7 +232,7 @@ def _check_arrays(fields: dict, diags: dict, n: int, bad: str) -> None:
     if t.ndim != 1:
         raise ConfigError(f"{bad}: 't' must have shape (K,), got {t.shape}")
     K = t.shape[0]
-    for name in JOINT_FIELDS:
+    for name in (*JOINT_FIELDS, *(f for f in SENSING_FIELDS if f in fields)):
         if fields[name].shape != (K, n):
             raise ConfigError(f"{bad}: {name!r} must have shape ({K}, {n}) for {K} times and the header's {n} "
                               f"joint name{'s' if n != 1 else ''}, got {fields[name].shape}")

@@ -3,7 +3,9 @@
 The plant is integrated at ``dt_sim`` (RK4 or semi-implicit Euler); the
 controller runs every ``dt_control`` (an integer multiple of ``dt_sim``) and
 its torque is held in between. The disturbance is evaluated at the
-integrator's stage times. The run returns a :class:`Result`; a non-finite or
+integrator's stage times. An optional measurement and actuation model
+(:mod:`afcontrol.simulation.sensing`) sits between the plant and the
+controller: encoder readings, a velocity estimate, delay and an actuator lag. The run returns a :class:`Result`; a non-finite or
 runaway state stops it with a message, keeping what was computed.
 
 Each plant evaluation is one ``pin.aba`` call on the plant's own model and
@@ -25,6 +27,7 @@ import pinocchio as pin
 
 from afcontrol.errors import SimulationError
 from afcontrol.simulation import kernels as sk
+from afcontrol.simulation import sensing as se
 from afcontrol.simulation.kernels import begin_period, euler_stage, log_step, rk4_stage, state_bad
 from afcontrol.simulation.result import JOINT_FIELDS, LOG_BUDGET, Result, _bytes  # peak memory: about 2 × LOG_BUDGET
 
@@ -125,7 +128,7 @@ class Timing:
 
 def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v0=None, integrator: str = "rk4",
              runaway_velocity: float = 1e4, progress="auto", callback=None, callback_every: int = 0,
-             metadata: dict | None = None, log_budget: int = LOG_BUDGET) -> Result:
+             metadata: dict | None = None, log_budget: int = LOG_BUDGET, sensing=None) -> Result:
     """Run one tracking simulation.
 
     Three stages: :func:`_prepare` (checks, initial state), the step loop
@@ -152,6 +155,9 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
             change the arrays).
         metadata: Extra JSON-able metadata stored in the result.
         log_budget: Bytes the log may take (:meth:`Timing.check_log`); a larger run is refused before it starts.
+        sensing: Optional :class:`~afcontrol.simulation.sensing.Sensing`: the controller sees the
+            measured state and the plant gets the actuator's torque. None, or every option at its
+            default: the ideal run (exact state, exact torque).
 
     Returns:
         A :class:`Result`; ``success`` is False if the run diverged.
@@ -159,7 +165,8 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
     Raises:
         SimulationError: Inconsistent inputs, or a log beyond ``log_budget``.
     """
-    run = _prepare(robot, plant, controller, trajectory, timing, q0, v0, integrator, runaway_velocity, log_budget)
+    run = _prepare(robot, plant, controller, trajectory, timing, q0, v0, integrator, runaway_velocity, log_budget,
+                   sensing)
     return _finish(run, _python_loop(run, progress, callback, callback_every), metadata)
 
 
@@ -176,6 +183,7 @@ class _Run:
     runaway_velocity: float
     q: np.ndarray
     v: np.ndarray
+    sensing: se.Sensing | None = None
 
 
 @dataclass
@@ -192,7 +200,7 @@ class _Loop:
 
 
 def _prepare(robot, plant, controller, trajectory, timing, q0, v0, integrator, runaway_velocity,
-             log_budget: int = LOG_BUDGET) -> _Run:
+             log_budget: int = LOG_BUDGET, sensing=None) -> _Run:
     """Check the run's pieces and form the initial configuration and velocity."""
     if integrator not in INTEGRATORS:
         raise SimulationError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
@@ -202,7 +210,8 @@ def _prepare(robot, plant, controller, trajectory, timing, q0, v0, integrator, r
     if controller.n != n or plant.nv != n:
         raise SimulationError(f"controller ({controller.n}) and plant ({plant.nv}) joint counts must equal the "
                               f"robot's ({n})")
-    timing.check_log(log_row_size(n, robot.nq, controller.diag.size), log_budget)
+    sensing = check_sensing(sensing, robot, timing)
+    timing.check_log(log_row_size(n, robot.nq, controller.diag.size) + (3 * n if sensing else 0), log_budget)
     qd_c, vd, ad = np.zeros(n), np.zeros(n), np.zeros(n)
     trajectory.evaluate_into(0.0, qd_c, vd, ad)
     q_coords0 = qd_c.copy() if q0 is None else np.asarray(q0, dtype=float)
@@ -212,7 +221,30 @@ def _prepare(robot, plant, controller, trajectory, timing, q0, v0, integrator, r
     v = np.zeros(n) if v0 is None else np.array(v0, dtype=float)
     if v.shape != (n,) or not np.all(np.isfinite(v)):
         raise SimulationError(f"v0 must be {n} finite joint velocities, got {np.asarray(v0).tolist()}")
-    return _Run(robot, plant, controller, trajectory, timing, integrator, runaway_velocity, q, v)
+    return _Run(robot, plant, controller, trajectory, timing, integrator, runaway_velocity, q, v, sensing)
+
+
+def check_sensing(sensing, robot, timing):
+    """The run's measurement model, or None for the ideal one (None, or every option at its default).
+
+    Raises:
+        SimulationError: Not a Sensing, another joint count, a robot with continuous joints.
+        ConfigError: A velocity cutoff at or above the control rate's Nyquist frequency.
+    """
+    if sensing is None:
+        return None
+    if not isinstance(sensing, se.Sensing):
+        raise SimulationError(f"sensing must be an afcontrol.simulation.sensing.Sensing or None, got "
+                              f"{type(sensing).__name__}")
+    if sensing.n != robot.nv:
+        raise SimulationError(f"sensing is for {sensing.n} joints, the robot has {robot.nv}")
+    sensing.check(timing.dt_control)
+    if sensing.is_ideal:
+        return None
+    if not robot.is_vector_space:
+        raise SimulationError(f"sensing supports vector-space joints only (revolute/prismatic); {robot.name} has "
+                              f"nq = {robot.nq}, nv = {robot.nv}")
+    return sensing
 
 
 def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
@@ -264,18 +296,35 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
     row = 0
     table = None
     next_event = plant.next_event_time
+    sense = run.sensing  # None: the ideal path, the controller sees (q, v) and τ is applied as computed
+    if sense is not None:
+        X = sense.state(dtc, h, run.v)
+        noise, W = sense.noise(), None
+        M = np.zeros((4, n))
+        qm, vm, tc, ta = M  # the reading, the velocity estimate, the command, the actuator's torque at t_k
+        SLOG = np.zeros((K, 3 * n))
+        measure, actuate, lag_stage, log_sensing = se.measure, se.actuate, se.lag_stage, se.log_sensing
+    lag = sense is not None and sense.bandwidth > 0
     for k in range(N):
         t = k * dtc
         kk = k % TABLE_STEPS
         if kk == 0:  # τ_d at the stage times, row 3 (kk n_sub + s) + c for times t + (s + c/2) h
             table = disturbance_table(plant, t, min(TABLE_STEPS, N - k), n_sub, h).reshape(-1, n)
+            if sense is not None:
+                W = noise.block(min(TABLE_STEPS, N - k))
         if next_event <= t + 1e-12:
             events.extend(plant.apply_events(t + 1e-12))
             next_event = plant.next_event_time
         evaluate(t, qd_c, vd, ad)
         qd = qd_c if vs else robot.configuration(qd_c)
         r = 3 * n_sub * kk
-        bad = begin_period(compute(t, q, v, qd, vd, ad), S, table, r)
+        if sense is None:
+            bad = begin_period(compute(t, q, v, qd, vd, ad), S, table, r)
+        else:  # the controller sees the measurement; the plant gets the actuator's torque
+            measure(k, kk, q, v, W, X, qm, vm)
+            bad = actuate(compute(t, qm, vm, qd, vd, ad), X, n_sub, tc, ta)
+            if bad < 0:
+                bad = begin_period(ta, S, table, r)
         if bad >= 0:
             message = torque_message(t, names[bad])
             success = False
@@ -291,14 +340,20 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
                     # coordinates q_d + (q ⊖ q_d): q stays next to q_d across the ±π wrap of continuous joints
                     log_step(LOG, row, t, qd_c + pin.difference(nominal, qd, q), acc, S, table, r, cdiag)
                     QCFG[row] = q
+                if sense is not None:
+                    log_sensing(SLOG, row, qm, vm, tc)
                 row += 1
             if rk4:
+                if lag:  # the actuator's torque at the next stage time (t_k + (s + 1/2) h)
+                    lag_stage(S, X, 2 * s + 1)
                 rk4_stage(1, acc, S, table, r + 1)
                 if not vs:
                     qs[:] = integrate(nominal, q, dq)
                 rk4_stage(2, aba(pmodel, pdata, qs, v2, tot), S, table, r + 1)
                 if not vs:
                     qs[:] = integrate(nominal, q, dq)
+                if lag:  # ... at t_k + (s + 1) h
+                    lag_stage(S, X, 2 * s + 2)
                 rk4_stage(3, aba(pmodel, pdata, qs, v3, tot), S, table, r + 2)
                 if not vs:
                     qs[:] = integrate(nominal, q, dq)
@@ -306,6 +361,8 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
                 if not vs:
                     q[:] = integrate(nominal, q, dq)
             else:
+                if lag:
+                    lag_stage(S, X, 2 * s + 2)
                 bad = euler_stage(acc, S, table, r_next)
                 if bad >= 0:
                     break
@@ -342,6 +399,10 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
     wall = time.perf_counter() - start
     fields = {name: np.ascontiguousarray(LOG[:, i * n:(i + 1) * n]) for i, name in enumerate(JOINT_FIELDS)}
     fields["t"] = LOG[:, 9 * n + D].copy()
+    if sense is not None:  # LOG's τ is the torque the plant got: the actuator's; the command is the controller's
+        SLOG = SLOG[:row]
+        fields["tau_applied"] = fields["tau"]
+        fields.update(q_measured=SLOG[:, :n].copy(), v_measured=SLOG[:, n:2 * n].copy(), tau=SLOG[:, 2 * n:].copy())
     diag = LOG[:, 9 * n:9 * n + D].copy()  # row blocks: one pass; the diagnostics are views of it
     return _Loop(fields, diag, success, message, k_done, events, wall)
 
@@ -363,6 +424,8 @@ def _finish(run: _Run, out: _Loop, metadata) -> Result:
         "versions": software_versions(),
         "diag_layout": {key: [off, list(shape)] for key, (off, shape) in controller.diag_layout.items()},
     }
+    if run.sensing is not None:
+        meta["sensing"] = run.sensing.to_dict()
     meta.update(metadata or {})
     diagnostics = {}
     for key, (off, shape) in controller.diag_layout.items():
