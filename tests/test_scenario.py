@@ -52,7 +52,7 @@ BAD = [
      "torque_limit, payload, source"),
     ("unknown_top", "colour = 1\n" + BASE,
      "{f}: unknown key 'colour'; allowed keys: robot, name, description, seed, plant, controller, trajectory, "
-     "initial, timing, outputs"),
+     "initial, timing, outputs, sensing, actuation"),
     ("wrong_type", BASE.replace("duration = 0.1", 'duration = "long"'),
      "{f}: timing.duration must be an integer or a number, got 'long' (a string)"),
     ("wrong_literal", BASE.replace('kind = "paper"', 'kind = "circle"'),

@@ -263,3 +263,16 @@ def test_simulate_refuses_sensing_of_another_size(two_link):
     with raises_exactly(SimulationError, "sensings must be one per plant, got 2 for 1 plants"):
         su = build(_scenario({}))
         simulate_batch(su.robot, [su.plant], [su.controller], su.trajectory, su.timing, sensings=[None, None])
+
+
+def test_every_sensing_and_actuation_key_is_in_the_readme_table():
+    import dataclasses
+    import re
+
+    from afcontrol.scenario.schema import ActuationSection, SensingSection
+    from test_readme import scenario_table
+
+    table = scenario_table()
+    missing = [f"{section}.{f.name}" for section, cls in (("sensing", SensingSection), ("actuation", ActuationSection))
+               for f in dataclasses.fields(cls) if not re.search(rf"`[^`]*\b{re.escape(f.name)}\b[^`]*`", table)]
+    assert missing == []
