@@ -276,3 +276,22 @@ def test_every_sensing_and_actuation_key_is_in_the_readme_table():
     missing = [f"{section}.{f.name}" for section, cls in (("sensing", SensingSection), ("actuation", ActuationSection))
                for f in dataclasses.fields(cls) if not re.search(rf"`[^`]*\b{re.escape(f.name)}\b[^`]*`", table)]
     assert missing == []
+
+
+def test_continuous_joints_are_read_as_angles_and_their_difference_wrapped(pendulum_continuous):
+    """A free double pendulum spinning through ±π: the difference velocity has no 2π / T jump."""
+    robot = pendulum_continuous
+    step = 2 * math.pi / 2 ** 14
+    timing = Timing(0.5, 0.001, 0.001)
+    spy = Spy(robot, 0.001, lambda t: np.zeros(2))
+    q0 = robot.configuration(np.array([3.0, -3.0]))
+    r = simulate(robot, Plant(robot), spy, PaperTrajectory(), timing, q0=robot.coordinates(q0), v0=[6.0, -6.0],
+                 sensing=Sensing(2, position_resolution=step, velocity="difference"), progress=False)
+    assert r.success
+    wrapped = lambda x: (x + np.pi) % (2 * np.pi) - np.pi  # noqa: E731
+    assert np.max(np.abs(wrapped(r.q_measured - r.q))) <= 0.5 * step * (1 + 1e-9)
+    angles = np.stack([robot.coordinates(c[1]) for c in spy.calls])  # what the controller got: configurations
+    assert np.allclose(angles / step, np.rint(angles / step), atol=1e-6)
+    assert np.ptp(angles[:, 0]) > 6.0  # it did cross ±π
+    # one encoder step per period (0.38 rad/s) plus the mean-vs-end lag; without the wrap: 2π / T = 6283 rad/s
+    assert np.max(np.abs(r.v_measured[1:] - r.v[1:])) < 2.0

@@ -15,6 +15,11 @@ preset (:mod:`afcontrol.controllers.tuning`) beside it:
 * every shipped larger-arm scenario (``scripts/scenarios/*.toml`` other
   than ``paper_*`` and ``tuned_*``, robots with more than 2 joints): the
   tuned AFC against computed torque and the robust controller;
+* "with sensors": the 2-link cases again (tuned, tuned without adaptation,
+  robust, computed torque) and, with the arms, the larger arms (tuned,
+  computed torque, robust), all seeing 18-bit encoders, velocity by
+  difference filtered at 200 Hz and one control period of delay
+  (:data:`WITH_SENSORS`, :mod:`afcontrol.simulation.sensing`);
 * the targets of the issue, each with its measured numbers and a verdict.
 
 Files written by :func:`beyond_the_paper`: ``beyond.md``,
@@ -53,6 +58,12 @@ CHATTER_FACTOR = 1.5
 FROZEN_R2_TARGET = 0.8
 #: An arm run "oscillates" if its torque's mean |Δτ| per step over the second half exceeds this × computed torque's.
 OSCILLATION_FACTOR = 2.0
+#: "With sensors": 18-bit encoders, velocity by difference filtered at 200 Hz, one control period of delay.
+WITH_SENSORS = {"sensing.encoder_bits": 18, "sensing.velocity": "difference", "sensing.velocity_cutoff": 200.0,
+                "sensing.delay": 1}
+#: The 2-link runs repeated with sensors, and the larger-arm ones.
+SENSOR_RUNS = ("tuned AFC", "tuned AFC, no adaptation", "robust", "computed torque")
+ARM_SENSOR_RUNS = ("tuned AFC", "computed torque", "robust")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -181,16 +192,20 @@ def _lst(a) -> list:
     return [None if not math.isfinite(float(x)) else float(x) for x in np.atleast_1d(a)]
 
 
-def run_two_link(p: float, echo=print, duration: float = TWO_LINK_DURATION) -> dict:
-    """The six 2-link runs at error p; ``{label: Run}`` in :data:`TWO_LINK_RUNS` order.
+def run_two_link(p: float, echo=print, duration: float = TWO_LINK_DURATION, labels=TWO_LINK_RUNS,
+                 overrides: dict | None = None) -> dict:
+    """The 2-link runs at error p (``labels``, default all six); ``{label: Run}`` in :data:`TWO_LINK_RUNS` order.
 
-    Windows: :data:`LATE` = [T − 5, T] and :data:`EARLY`.
+    Windows: :data:`LATE` = [T − 5, T] and :data:`EARLY`. ``overrides``: dotted scenario keys set on the
+    scenario (e.g. ``[sensing]``'s, :data:`WITH_SENSORS`).
     """
     from afcontrol.controllers.tuning import frozen_estimate
     from afcontrol.metrics import COMPLETED, compute_metrics, r2_score, window_rms
 
     late = (duration - 5.0, duration)
     sc = two_link_scenario(p, duration)
+    if overrides:
+        sc = sc.with_overrides(overrides)
     base = _base_setup(sc)
     builders = {
         "paper AFC": lambda: (preset_setup(sc, "adaptive_fuzzy", base), None),
@@ -201,7 +216,7 @@ def run_two_link(p: float, echo=print, duration: float = TWO_LINK_DURATION) -> d
         "computed torque": lambda: (preset_setup(sc, "computed_torque", base), None),
     }
     runs = {}
-    for label in TWO_LINK_RUNS:
+    for label in [x for x in TWO_LINK_RUNS if x in labels]:
         setup, tuning = builders[label]()
         result, snap = _simulate(setup, late[0])
         m = compute_metrics(result, window=late)
@@ -229,13 +244,16 @@ def run_two_link(p: float, echo=print, duration: float = TWO_LINK_DURATION) -> d
         if tuning is not None:
             nb["tuning"] = tuning.to_dict()["numbers"]
         runs[label] = Run(label, result, setup.controller, nb, frozen, tuning, fd)
+        if result.q_measured is not None:
+            nb["measurement_error_q"] = _lst(m.measurement_error_q) if done else none
         if echo:
             echo(f"  2-link {100 * p:g} % {label:26s} RMS e [{late[0]:g}, {late[1]:g}] s = "
                  + ", ".join("–" if x is None else f"{x:.2e}" for x in nb["rms_late"])
                  + f" rad, {nb['status']}  ({nb['wall_time']:.1f} s)")
-    ct = runs["computed torque"].numbers["chattering"]
-    for r in runs.values():
-        r.numbers["chattering_vs_ct"] = _lst(_ratio(r.numbers["chattering"], ct))
+    if "computed torque" in runs:
+        ct = runs["computed torque"].numbers["chattering"]
+        for r in runs.values():
+            r.numbers["chattering_vs_ct"] = _lst(_ratio(r.numbers["chattering"], ct))
     return runs
 
 
@@ -253,22 +271,23 @@ def arm_scenarios(folder: Path = SCENARIO_DIR) -> list[Path]:
     return sorted(p for p in Path(folder).glob("*.toml") if not p.name.startswith(("paper_", "tuned_")))
 
 
-def run_arm(path, echo=print) -> dict | None:
-    """Tuned AFC, computed torque, robust and Slotine-Li on one scenario file; ``{label: Run}``, None if n <= 2.
+def run_arm(path, echo=print, labels=ARM_RUNS, overrides: dict | None = None) -> dict | None:
+    """Tuned AFC, computed torque, robust and Slotine-Li (``labels``) on one scenario file; ``{label: Run}``, None
+    if n <= 2.
 
     Numbers: RMS error over the second half [T/2, T], chattering (whole
-    run), mean |Δτ| per step over the second half, success.
+    run), mean |Δτ| per step over the second half, success. ``overrides``: as :func:`run_two_link`.
     """
     from afcontrol.metrics import COMPLETED, compute_metrics
     from afcontrol.scenario import load_scenario
 
-    sc = load_scenario(path)
+    sc = load_scenario(path, overrides=overrides)
     base = _base_setup(sc)
     if base.robot.nv <= 2:
         return None
     T = float(sc.timing.duration)
     runs = {}
-    for label in ARM_RUNS:
+    for label in [x for x in ARM_RUNS if x in labels]:
         if label == "tuned AFC":
             setup, tuning = tuned_setup(sc, base)
         elif label == "Slotine-Li":
@@ -293,7 +312,7 @@ def run_arm(path, echo=print) -> dict | None:
     for r in runs.values():
         r.numbers["chattering_vs_ct"] = _lst(_ratio(r.numbers["chattering"], ct["chattering"]))
         r.numbers["steady_tv_vs_ct"] = _lst(_ratio(r.numbers["steady_tv"], ct["steady_tv"]))
-    if echo:
+    if echo and all(k in runs for k in ("tuned AFC", "computed torque", "robust")):
         tu, ct, rb = (_Nan(runs[k]).numbers for k in ("tuned AFC", "computed torque", "robust"))
         echo(f"  {sc.name:12s} tuned RMS e max {_max(tu['rms_second_half']):.2e} rad, computed torque "
              f"{_max(ct['rms_second_half']):.2e}, robust {_max(rb['rms_second_half']):.2e} "
@@ -388,14 +407,17 @@ def measure(echo=print, arms: bool = True) -> dict:
     """
     t0 = time.perf_counter()
     two = {p: run_two_link(p, echo) for p in ERRORS}
-    arm_runs = {}
+    said = (lambda text: echo("  with sensors:" + text[1:])) if echo else None
+    sensors = {p: run_two_link(p, said, labels=SENSOR_RUNS, overrides=WITH_SENSORS) for p in ERRORS}
+    arm_runs, arm_sensors = {}, {}
     if arms:
         for path in arm_scenarios():
             runs = run_arm(path, echo)
             if runs is not None:
                 arm_runs[path.stem] = runs
+                arm_sensors[path.stem] = run_arm(path, said, labels=ARM_SENSOR_RUNS, overrides=WITH_SENSORS)
     return {"two_link": two, "arms": arm_runs, "targets": targets(two, arm_runs),
-            "wall_time": time.perf_counter() - t0}
+            "with_sensors": {"two_link": sensors, "arms": arm_sensors}, "wall_time": time.perf_counter() - t0}
 
 
 def beyond_the_paper(od, echo=print, arms: bool = False) -> dict:
@@ -423,6 +445,11 @@ def beyond_the_paper(od, echo=print, arms: bool = False) -> dict:
     report = {
         "two_link": {f"{round(100 * p)}": {k: r.numbers for k, r in runs.items()} for p, runs in m["two_link"].items()},
         "arms": {name: {k: r.numbers for k, r in runs.items()} for name, runs in m["arms"].items()},
+        "with_sensors": {"settings": dict(WITH_SENSORS),
+                         "two_link": {f"{round(100 * p)}": {k: r.numbers for k, r in runs.items()}
+                                      for p, runs in m["with_sensors"]["two_link"].items()},
+                         "arms": {name: {k: r.numbers for k, r in runs.items()}
+                                  for name, runs in m["with_sensors"]["arms"].items()}},
         "targets": m["targets"],
         "tuning_2link_50": r50["tuned AFC"].numbers["tuning"],
         "wall_time": wall,
@@ -489,6 +516,7 @@ def markdown(m: dict, explain: str, wall: float) -> str:
                              f"{g(tu['chattering_vs_ct'][j], '.2f')} | {g(tu['steady_tv_vs_ct'][j], '.2f')} | "
                              f"{g(sl['chattering_vs_ct'][j], '.2f')} | {status} |")
         lines.append("")
+    lines += sensors_markdown(m.get("with_sensors"))
     lines += ["#### Targets", "", "| target | measured | verdict |", "|:---|:---|:---|"]
     for tg in m["targets"]:
         lines.append(f"| {tg['target']} | {tg['measured']} | {'pass' if tg['passed'] else '**FAIL**'} |")
@@ -496,6 +524,49 @@ def markdown(m: dict, explain: str, wall: float) -> str:
               f"Figures: `beyond_estimate.png` (f̂ against f), `beyond_error.png` (|e| at 50 %). "
               f"Wall time of this part: {wall:.1f} s."]
     return "\n".join(lines)
+
+
+def sensors_markdown(sensors: dict | None) -> list[str]:
+    """The "with sensors" row group: the 2-link tables and the larger arms' (lines; none without runs)."""
+    if not sensors or not sensors.get("two_link"):
+        return []
+    bits = WITH_SENSORS["sensing.encoder_bits"]
+    step = 2 * math.pi / 2 ** bits
+
+    def f(a, spec=".2e"):
+        return ", ".join("–" if x is None else format(x, spec) for x in a)
+
+    lines = [f"#### With sensors: {bits}-bit encoders, velocity by difference filtered at "
+             f"{WITH_SENSORS['sensing.velocity_cutoff']:g} Hz, {WITH_SENSORS['sensing.delay']} period of delay", "",
+             f"The same cases, the controller seeing only the encoder reading (step 2π/2^{bits} = {step:.2e} rad), "
+             "the filtered difference velocity and measurements one control period old "
+             "(`afcontrol.simulation.sensing`); errors of the TRUE state.", ""]
+    for p, runs in sensors["two_link"].items():
+        lines += [f"| 2-link {100 * p:g} % | RMS e {list(LATE)} s (rad) | chattering (N·m/step) | × computed torque | "
+                  "RMS measured − true q (rad) | status |", "|:---|---:|---:|---:|---:|:---|"]
+        for label, r in runs.items():
+            nb = r.numbers
+            lines.append(f"| {label} | {f(nb['rms_late'])} | {f(nb['chattering'], '.4g')} | "
+                         f"{f(nb.get('chattering_vs_ct', [None] * len(nb['rms_late'])), '.2f')} | "
+                         f"{f(nb.get('measurement_error_q', [None] * len(nb['rms_late'])))} | {nb['status']} |")
+        tu = runs["tuned AFC"].numbers["rms_late"]
+        if None not in tu:
+            words = ", ".join(f"joint {j + 1} {x / step:.2g}×" for j, x in enumerate(tu))
+            lines += ["", f"At {100 * p:g} % the tuned RMS error is {words} the encoder step {step:.2e} rad "
+                          f"(a ratio below 1: finer than one encoder step)."]
+        lines.append("")
+    if sensors.get("arms"):
+        lines += ["| scenario, with sensors | joint | tuned AFC (rad) | computed torque (rad) | robust (rad) | status "
+                  "(tuned, CT, robust) |", "|:---|:---|---:|---:|---:|:---|"]
+        for name, runs in sensors["arms"].items():
+            tu, ct, rb = (runs[k].numbers for k in ARM_SENSOR_RUNS)
+            for j, jn in enumerate(runs["tuned AFC"].result.joint_names):
+                cells = ["–" if x["rms_second_half"][j] is None else f"{x['rms_second_half'][j]:.2e}"
+                         for x in (tu, ct, rb)]
+                lines.append(f"| {name} | {jn} | {' | '.join(cells)} | {tu['status']}; {ct['status']}; "
+                             f"{rb['status']} |")
+        lines.append("")
+    return lines
 
 
 def plot_estimate_comparison(runs: dict, path, title: str = "") -> Path:

@@ -23,7 +23,9 @@ unchanged. With one, each control step k (t_k = k T, T = dt_control) runs
    so its step response is 1 − exp(−2π f_c t_k) exactly at the samples;
    v_k = z_k + σ_v w'_k. z starts at the run's initial velocity q̇(0)
    (z_0 = q̇_0, as an estimator that has been running at rest gives 0).
-   ``velocity_cutoff`` must lie below the Nyquist frequency 1 / (2T).
+   ``velocity_cutoff`` must lie below the Nyquist frequency 1 / (2T). A
+   continuous joint's reading is its angle in (−π, π], its difference wrapped
+   to (−π, π].
 3. The **controller** gets (t_k, y_k, v_k, reference at t_k) and returns τ_c,k.
 4. **Command**: quantized to the actuator's resolution Δ_τ,
    τ_q = Δ_τ · round(τ_c / Δ_τ), then delayed by d whole periods: the
@@ -71,11 +73,12 @@ MAX_BITS = 62
 
 #: Rows of a member's sensor state X (n columns): per joint, the position resolution Δ_q, the position and
 #: velocity noise std, the torque resolution Δ_τ, the previous reading y_{k−1}, the filter state z, the held
-#: command u at the actuator, the actuator torque τ_a at the period's start; then scalars (in column 0): T,
+#: command u at the actuator, the actuator torque τ_a at the period's start, 1.0 for a continuous joint (its
+#: difference is wrapped to (−π, π]); then scalars (in column 0): T,
 #: the integration step h, the filter factor a, 1.0 for "difference" velocity, ω_b = 2π f_b (rad/s), the
 #: delay d, the FIFO's next slot; then the delay FIFO, d rows of quantized commands.
-(RES, QSTD, VSTD, TRES, YPREV, Z, HELD, TA0, DT, H, A, DIFF, OMEGA, DELAY, HEAD) = range(15)
-N_FIXED = 15
+(RES, QSTD, VSTD, TRES, YPREV, Z, HELD, TA0, WRAP, DT, H, A, DIFF, OMEGA, DELAY, HEAD) = range(16)
+N_FIXED = 16
 
 
 def _real(x) -> bool:
@@ -162,14 +165,19 @@ class Sensing:
             raise ConfigError(f"sensing.velocity_cutoff = {self.velocity_cutoff:g} Hz must be below the Nyquist "
                               f"frequency {nyquist:g} Hz of the control rate (dt_control = {dt_control:g} s)")
 
-    def state(self, dt_control: float, dt_sim: float, v0, rows: int | None = None) -> np.ndarray:
-        """A fresh sensor state X (rows >= N_FIXED + delay, n), the filter at v0 (n,), actuator and FIFO at 0."""
+    def state(self, dt_control: float, dt_sim: float, v0, rows: int | None = None, continuous=None) -> np.ndarray:
+        """A fresh sensor state X (rows >= N_FIXED + delay, n), the filter at v0 (n,), actuator and FIFO at 0.
+
+        ``continuous``: (n,) booleans, the joints whose coordinate is an angle in (−π, π] (unbounded joints).
+        """
         self.check(dt_control)
         rows = N_FIXED + self.delay if rows is None else rows
         X = np.zeros((rows, self.n))
         X[RES], X[QSTD], X[VSTD], X[TRES] = (self.position_resolution, self.position_noise, self.velocity_noise,
                                              self.torque_resolution)
         X[Z] = np.asarray(v0, dtype=float)
+        if continuous is not None:
+            X[WRAP] = np.asarray(continuous, dtype=bool)
         X[DT], X[H] = dt_control, dt_sim
         X[A] = math.exp(-2.0 * math.pi * self.velocity_cutoff * dt_control) if self.velocity_cutoff > 0 else 0.0
         X[DIFF] = 1.0 if self.velocity == "difference" else 0.0
@@ -225,7 +233,10 @@ def measure_into(k, kk, q, v, W, X, qm, vm):  # pragma: no cover - compiled
         qm[i] = y
         if diff:
             if k > 0:
-                X[Z, i] = a * X[Z, i] + (1.0 - a) * ((y - X[YPREV, i]) / dt)
+                dy = y - X[YPREV, i]
+                if X[WRAP, i] != 0.0:  # a continuous joint's reading jumps by 2π across ±π
+                    dy -= 2.0 * np.pi * np.rint(dy / (2.0 * np.pi))
+                X[Z, i] = a * X[Z, i] + (1.0 - a) * (dy / dt)
             X[YPREV, i] = y
             vm[i] = X[Z, i] + X[VSTD, i] * W[kk, 1, i]
         else:

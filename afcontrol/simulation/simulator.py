@@ -228,7 +228,7 @@ def check_sensing(sensing, robot, timing):
     """The run's measurement model, or None for the ideal one (None, or every option at its default).
 
     Raises:
-        SimulationError: Not a Sensing, another joint count, a robot with continuous joints.
+        SimulationError: Not a Sensing, or another joint count.
         ConfigError: A velocity cutoff at or above the control rate's Nyquist frequency.
     """
     if sensing is None:
@@ -239,12 +239,7 @@ def check_sensing(sensing, robot, timing):
     if sensing.n != robot.nv:
         raise SimulationError(f"sensing is for {sensing.n} joints, the robot has {robot.nv}")
     sensing.check(timing.dt_control)
-    if sensing.is_ideal:
-        return None
-    if not robot.is_vector_space:
-        raise SimulationError(f"sensing supports vector-space joints only (revolute/prismatic); {robot.name} has "
-                              f"nq = {robot.nq}, nv = {robot.nv}")
-    return sensing
+    return None if sensing.is_ideal else sensing
 
 
 def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
@@ -298,7 +293,8 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
     next_event = plant.next_event_time
     sense = run.sensing  # None: the ideal path, the controller sees (q, v) and τ is applied as computed
     if sense is not None:
-        X = sense.state(dtc, h, run.v)
+        X = sense.state(dtc, h, run.v, continuous=[j.continuous for j in robot.joints])
+        qin = None
         noise, W = sense.noise(), None
         M = np.zeros((4, n))
         qm, vm, tc, ta = M  # the reading, the velocity estimate, the command, the actuator's torque at t_k
@@ -321,8 +317,13 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
         if sense is None:
             bad = begin_period(compute(t, q, v, qd, vd, ad), S, table, r)
         else:  # the controller sees the measurement; the plant gets the actuator's torque
-            measure(k, kk, q, v, W, X, qm, vm)
-            bad = actuate(compute(t, qm, vm, qd, vd, ad), X, n_sub, tc, ta)
+            if vs:
+                measure(k, kk, q, v, W, X, qm, vm)
+                qin = qm
+            else:  # read the joint coordinates (a continuous joint's angle in (−π, π]); hand over a configuration
+                measure(k, kk, robot.coordinates(q), v, W, X, qm, vm)
+                qin = robot.configuration(qm)
+            bad = actuate(compute(t, qin, vm, qd, vd, ad), X, n_sub, tc, ta)
             if bad < 0:
                 bad = begin_period(ta, S, table, r)
         if bad >= 0:
@@ -340,8 +341,8 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
                     # coordinates q_d + (q ⊖ q_d): q stays next to q_d across the ±π wrap of continuous joints
                     log_step(LOG, row, t, qd_c + pin.difference(nominal, qd, q), acc, S, table, r, cdiag)
                     QCFG[row] = q
-                if sense is not None:
-                    log_sensing(SLOG, row, qm, vm, tc)
+                if sense is not None:  # the reading in the coordinates of q (next to q_d on continuous joints)
+                    log_sensing(SLOG, row, qm if vs else qd_c + pin.difference(nominal, qd, qin), vm, tc)
                 row += 1
             if rk4:
                 if lag:  # the actuator's torque at the next stage time (t_k + (s + 1/2) h)

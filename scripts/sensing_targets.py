@@ -1,0 +1,129 @@
+"""The targets of issue 12 (what the controller sees), measured: pass/fail for each.
+
+1. 2-link, 50 % error, 16-bit encoders, velocity by difference filtered at 100 Hz, one period of delay:
+   tuned AFC >= 100x better than the better of robust and computed torque on both joints (RMS e over
+   [25, 30] s), chattering <= 1.5x computed torque's under the same sensing.
+2. Every shipped larger arm (panda, ur5, kinova, z1, talos_arm), 18-bit encoders, difference velocity at
+   200 Hz, one period of delay: tuned >= 10x better than the better baseline on every joint, nothing diverges.
+3. The per-step cost of the measurement model with every option on is <= 10 % of a control step (the
+   2-link tuned preset, single run and a batch of 16; best of 3).
+
+Usage: ``python scripts/sensing_targets.py [--quick]`` (``--quick``: the cost only).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from afcontrol.batch import run_batch
+from afcontrol.reproduce.beyond import run_arm, run_two_link
+from afcontrol.scenario import build, load_scenario, run_setup
+
+HERE = Path(__file__).resolve().parent
+TWO_LINK = {"sensing.encoder_bits": 16, "sensing.velocity": "difference", "sensing.velocity_cutoff": 100.0,
+            "sensing.delay": 1}
+ARMS = {"sensing.encoder_bits": 18, "sensing.velocity": "difference", "sensing.velocity_cutoff": 200.0,
+        "sensing.delay": 1}
+ARM_FILES = ("panda", "ur5", "kinova", "z1", "talos_arm")
+EVERYTHING = {"sensing.encoder_bits": 16, "sensing.position_noise": 1e-5, "sensing.velocity": "difference",
+              "sensing.velocity_cutoff": 100.0, "sensing.velocity_noise": 1e-3, "sensing.delay": 1,
+              "actuation.bandwidth": 100.0, "actuation.torque_resolution": 0.01}
+
+
+def verdict(ok: bool) -> str:
+    return "PASS" if ok else "FAIL"
+
+
+def fmt(xs) -> str:
+    return "[" + ", ".join("–" if x is None else f"{x:.3g}" for x in xs) + "]"
+
+
+def two_link_target() -> bool:
+    runs = run_two_link(0.5, echo=None, labels=("tuned AFC", "robust", "computed torque"), overrides=TWO_LINK)
+    tu, rb, ct = (runs[k].numbers for k in ("tuned AFC", "robust", "computed torque"))
+    ok_all = True
+    for name, nb in (("tuned AFC", tu), ("robust", rb), ("computed torque", ct)):
+        print(f"  {name:16s} RMS e [25, 30] s {fmt(nb['rms_late'])} rad, chattering {fmt(nb['chattering'])} N·m/step, "
+              f"RMS (measured − true) q {fmt(nb['measurement_error_q'])} rad, {nb['status']}")
+    if any(x is None for x in tu["rms_late"] + rb["rms_late"] + ct["rms_late"]):
+        print(f"  {verdict(False)}: a run diverged")
+        return False
+    ratio = [min(b, c) / a for a, b, c in zip(tu["rms_late"], rb["rms_late"], ct["rms_late"])]
+    ok = all(r >= 100 for r in ratio)
+    ok_all &= ok
+    print(f"  {verdict(ok)}: tuned >= 100x better than the better baseline: {fmt(ratio)} x")
+    chat = [a / c for a, c in zip(tu["chattering"], ct["chattering"])]
+    ok = all(r <= 1.5 for r in chat)
+    ok_all &= ok
+    print(f"  {verdict(ok)}: chattering <= 1.5x computed torque's: {fmt(chat)} x")
+    return ok_all
+
+
+def arm_targets() -> bool:
+    ok_all = True
+    for name in ARM_FILES:
+        runs = run_arm(HERE / "scenarios" / f"{name}.toml", echo=None, labels=("tuned AFC", "computed torque", "robust"),
+                       overrides=ARMS)
+        tu, ct, rb = (runs[k].numbers for k in ("tuned AFC", "computed torque", "robust"))
+        diverged = [k for k, r in runs.items() if not r.numbers["success"]]
+        if diverged or None in tu["rms_second_half"]:
+            print(f"  {verdict(False)}: {name}: diverged: {', '.join(diverged) or 'tuned AFC'}")
+            ok_all = False
+            continue
+        ratio = [min(b, c) / a for a, b, c in zip(tu["rms_second_half"], ct["rms_second_half"], rb["rms_second_half"])]
+        ok = all(r >= 10 for r in ratio)
+        ok_all &= ok
+        print(f"  {verdict(ok)}: {name}: tuned / better baseline RMS e [T/2, T] per joint {fmt(ratio)} x "
+              f"(min {min(ratio):.3g}); tuned max {max(tu['rms_second_half']):.2e} rad; {tu['status']}")
+    return ok_all
+
+
+def _wall(fn, repeats=3) -> float:
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def cost_target() -> bool:
+    path = HERE / "scenarios" / "tuned_two_link_50.toml"
+    ideal = load_scenario(path, overrides={"timing.duration": 3.0})
+    full = ideal.with_overrides(EVERYTHING)
+    s_ideal, s_full = build(ideal), build(full)
+    run_setup(s_full, progress=False)  # compile / load caches
+    single = [_wall(lambda: run_setup(s, progress=False)) for s in (s_ideal, s_full)]
+    members = [[sc.with_overrides({"seed": k}) for k in range(16)] for sc in (ideal, full)]
+    run_batch(members[1][:1], progress=False)
+    batch = [_wall(lambda: run_batch(m, progress=False)) for m in members]
+    ok_all = True
+    for what, (a, b) in (("single run", single), ("batch of 16", batch)):
+        extra = (b - a) / a
+        ok = extra <= 0.10
+        ok_all &= ok
+        print(f"  {verdict(ok)}: {what}: {1e6 * a / 3000:.1f} µs per control step ideal, {1e6 * b / 3000:.1f} µs with "
+              f"every option on: +{100 * extra:.1f} % (<= 10 %)")
+    return ok_all
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    results = []
+    if "--quick" not in argv:
+        print("2-link, 50 %, 16-bit, difference at 100 Hz, 1 period of delay:")
+        results.append(two_link_target())
+        print("larger arms, 18-bit, difference at 200 Hz, 1 period of delay:")
+        results.append(arm_targets())
+    print("cost of the measurement model (tuned 2-link, 3 s):")
+    results.append(cost_target())
+    print(f"{sum(results)} of {len(results)} target groups pass")
+    return 0 if all(results) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
