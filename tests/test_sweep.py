@@ -252,7 +252,8 @@ def test_diverging_and_bad_members_are_failed_rows(tmp_path):
     ('[grid]\n"plant.eror.p" = [0.1, 0.2]\n', "{f}: [grid] 'plant.eror.p' is not a scenario key; allowed in [plant]: "
                                              "error, friction, disturbance, disturbance_scale, torque_limit, payload, source"),
     ('[grid]\nspeed = [1, 2]\n', "{f}: [grid] 'speed' is not a scenario key; allowed at the top level: robot, name, "
-                                 "description, seed, plant, controller, trajectory, initial, timing, outputs"),
+                                 "description, seed, plant, controller, trajectory, initial, timing, outputs, sensing, "
+                                 "actuation"),
     ("[random]\ndraws = 0\n", "{f}: random.draws must be an integer >= 1, got 0 (a number)"),
     ("[random]\ndraws = 2.5\n", "{f}: random.draws must be an integer >= 1, got 2.5 (a number)"),
     ('[random]\n"initial.q" = { uniform = [-0.1, 0.1] }\n', "{f}: [random] needs draws (the number of random "

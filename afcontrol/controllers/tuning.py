@@ -31,7 +31,15 @@ Plant gain. With M = (1 + p) M0 the acceleration responds to u with the gain
    (42)–(45) with θ = 0. Inside it, u_sl = −(k c/μ)(ė + λ e); μ = c k/g puts
    the extra damping g = K − (α − λ) there, K = ``loop_rate``/dt (0.4/dt:
    K·dt·γ stays below 1 for γ up to 2), which sets μ at the scale δ has once
-   the error is small.
+   the error is small. With a measurement lag τ_m (the controller sees the
+   state late: d periods of delay, half a period of a difference velocity,
+   a filter's and an actuator's time constants; ``measurement_lag``), the
+   δ loop's lag is dt/2 (the hold) + τ_m, and K keeps K · lag = loop_rate/2:
+   K = ``loop_rate``/(dt + 2 τ_m) — the same K at τ_m = 0. (Measured on the
+   2-link 50 % case with 16-bit encoders, a 100 Hz difference velocity and
+   one period of delay: K = 400/s amplifies the velocity estimate's
+   quantization noise to 4.6× computed torque's chattering; K = 56/s gives
+   about 1.1× at RMS errors still 170–340× below the baselines'.)
 3. Adaptation (eq. 37). Between samples f̂ = θᵀ F moves at η c Φ (ė + λ e),
    Φ = ‖F1‖² + ‖F2‖² (its mean along the reference): an integral action of
    gain ω² = η c Φ. With it the linearized loop inside the layer is
@@ -285,10 +293,10 @@ def uncertainty_bounds(robot, ref: _Reference, p: float, disturbance=None, distu
     return f_max, d_max, fd_max
 
 
-def switching_gains(fd_max, alpha, lam, dt: float, margin: float, loop_rate: float):
-    """Step 2b: k_sl = margin · max |f + d| (rad/s²), K = loop_rate/dt and g = K − (α − λ) (1/s)."""
+def switching_gains(fd_max, alpha, lam, dt: float, margin: float, loop_rate: float, lag: float = 0.0):
+    """Step 2b: k_sl = margin · max |f + d| (rad/s²), K = loop_rate/(dt + 2 lag) and g = K − (α − λ) (1/s)."""
     k_sl = margin * np.maximum(fd_max, 1e-3)
-    K = loop_rate / dt
+    K = loop_rate / dt if lag == 0.0 else loop_rate / (dt + 2.0 * lag)
     g = np.maximum(K - (alpha - lam), 0.1 * K)
     return k_sl, K, g
 
@@ -345,7 +353,8 @@ def loop_check(alpha, beta, lam, g, eta_phi, p: float, dt: float):
 
 def tuned_params(robot, trajectory, timing, *, alpha=100.0, beta=100.0, error_bound: float = DEFAULT_ERROR_BOUND,
                  error_source: str = "", disturbance=None, disturbance_bound=None, friction=None,
-                 friction_bound=None, max_rules: int = DEFAULT_MAX_RULES, **options) -> Tuning:
+                 friction_bound=None, max_rules: int = DEFAULT_MAX_RULES, measurement_lag: float = 0.0,
+                 **options) -> Tuning:
     """Derive the tuned preset of the adaptive fuzzy controller from plain values.
 
     Only the nominal model, the reference and BOUNDS of the uncertainty are
@@ -364,6 +373,8 @@ def tuned_params(robot, trajectory, timing, *, alpha=100.0, beta=100.0, error_bo
         friction: τ_f(q̇) as an object with ``torque(v) -> (n,)`` N·m, or None.
         friction_bound: Instead, |τ_f| per joint, N·m (scalar or (n,)).
         max_rules: Largest rule base accepted (:class:`~afcontrol.fuzzy.RuleBase`).
+        measurement_lag: τ_m >= 0, s: how late the controller sees the state and acts (sensing delay,
+            difference velocity, filter, actuator lag; step 2); 0: the exact state, applied at once.
         **options: Overrides of :data:`DEFAULTS` (levels, margin, range_margin, adapt_ratio,
             loop_rate, surface_rate, lambda_ratio, samples) and ``layout`` ("full" or "per_joint";
             default full for n <= 2): the settings are derived for that layout.
@@ -389,7 +400,9 @@ def tuned_params(robot, trajectory, timing, *, alpha=100.0, beta=100.0, error_bo
     lam = surface_rate(alpha, beta, p, dt, o["surface_rate"], o["lambda_ratio"])
     ref = _Reference(trajectory, float(timing.duration), int(o["samples"]))
     f_max, d_max, fd_max = uncertainty_bounds(robot, ref, p, disturbance, disturbance_bound, friction, friction_bound)
-    k_sl, K, g = switching_gains(fd_max, alpha, lam, dt, o["margin"], o["loop_rate"])
+    if not (isinstance(measurement_lag, (int, float)) and math.isfinite(measurement_lag) and measurement_lag >= 0):
+        raise ConfigError(f"tuned_params: measurement_lag must be a time >= 0 s, got {measurement_lag!r}")
+    k_sl, K, g = switching_gains(fd_max, alpha, lam, dt, o["margin"], o["loop_rate"], float(measurement_lag))
     q_sets, wrapped, qd_sets, qdd_sets = universes(robot, ref, o["range_margin"], levels)
     phi, rules1, rules2 = basis_power(n, layout, q_sets, qd_sets, qdd_sets, ref, max_rules)
     phi_mean = phi.mean(axis=0)
@@ -424,7 +437,13 @@ def tuned_params(robot, trajectory, timing, *, alpha=100.0, beta=100.0, error_bo
         "eta_phi_lambda": (eta_phi * lam).tolist(),
         "loop_poles": poles, "discrete_spectral_radius": radius,
     }
-    return Tuning(params=params, numbers=numbers, reasons=_reasons(o, error_source or f"error_bound = {p:g}"))
+    reasons = _reasons(o, error_source or f"error_bound = {p:g}")
+    if measurement_lag > 0:
+        numbers["measurement_lag"] = float(measurement_lag)
+        reasons["measurement_lag"] = "sensing delay + half a period (difference) + filter and actuator time constants, s"
+        reasons["delta_damping_K"] = (f"{o['loop_rate']:g}/(dt + 2 measurement_lag): damping of the delta loop inside "
+                                      f"the boundary layer, its lag dt/2 + measurement_lag, 1/s")
+    return Tuning(params=params, numbers=numbers, reasons=reasons)
 
 
 def _reasons(o: dict, p_source: str) -> dict:

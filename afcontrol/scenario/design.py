@@ -17,6 +17,7 @@ from afcontrol.model import RobotModel
 from afcontrol.plant import Friction
 from afcontrol.scenario.parts import build_disturbance, build_error, build_friction
 from afcontrol.scenario.schema import Scenario
+from afcontrol.scenario.sensing import measurement_lag
 
 #: Controller parameters that are options of the derivation too (it derives the settings for them).
 TUNING_PARAMS = ("layout", "max_rules")
@@ -76,6 +77,9 @@ def tuning_inputs(sc: Scenario, robot: RobotModel, design: dict | None = None, p
         out["disturbance_bound"] = design["disturbance_bound"]
     else:
         out["disturbance"] = build_disturbance(sc, robot)  # the stated τ_d(t)
+    lag = measurement_lag(sc)
+    if lag > 0:
+        out["measurement_lag"] = lag
     if "friction_bound" in design:
         out["friction_bound"] = design["friction_bound"]
     else:

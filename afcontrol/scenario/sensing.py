@@ -61,3 +61,24 @@ def build_sensing(sc: Scenario, robot: RobotModel, dt_control: float) -> Sensing
     except ConfigError as exc:
         raise ConfigError(f"{o}: {exc}") from None
     return None if sensing.is_ideal else sensing
+
+
+def measurement_lag(sc: Scenario) -> float:
+    """How late the controller sees the state and its torque acts, s, as [sensing] and [actuation] state it.
+
+    τ_m = d T + T/2 (difference velocity: the mean velocity of the last period) + 1/(2π f_c) (its filter)
+    + 1/(2π f_b) (the actuator's lag), T = dt_control; 0 with the defaults. Plain values for the tuned
+    preset (:func:`~afcontrol.controllers.tuning.tuned_params`); the values are checked when the run is built.
+    """
+    s, a, tm = sc.sensing, sc.actuation, sc.timing
+    T = float(tm.dt_control if tm.dt_control is not None else tm.dt_sim)
+    lag = 0.0
+    if isinstance(s.delay, int) and s.delay > 0:
+        lag += s.delay * T
+    if s.velocity == "difference":
+        lag += 0.5 * T
+        if s.velocity_cutoff > 0:
+            lag += 1.0 / (2.0 * math.pi * s.velocity_cutoff)
+    if a.bandwidth > 0:
+        lag += 1.0 / (2.0 * math.pi * a.bandwidth)
+    return lag
