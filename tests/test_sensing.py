@@ -295,3 +295,44 @@ def test_continuous_joints_are_read_as_angles_and_their_difference_wrapped(pendu
     assert np.ptp(angles[:, 0]) > 6.0  # it did cross ±π
     # one encoder step per period (0.38 rad/s) plus the mean-vs-end lag; without the wrap: 2π / T = 6283 rad/s
     assert np.max(np.abs(r.v_measured[1:] - r.v[1:])) < 2.0
+
+
+def test_the_tuned_preset_derives_its_loop_damping_from_the_measurement_lag():
+    from afcontrol.scenario.sensing import measurement_lag
+
+    ideal = build(_scenario({}))
+    assert ideal.tuning.numbers["delta_damping_K"] == 0.4 / 0.001 and "measurement_lag" not in ideal.tuning.numbers
+    sensed = _scenario({"sensing.velocity": "difference", "sensing.velocity_cutoff": 100.0, "sensing.delay": 1,
+                        "actuation.bandwidth": 200.0})
+    lag = 0.001 + 0.0005 + 1 / (2 * math.pi * 100.0) + 1 / (2 * math.pi * 200.0)
+    assert measurement_lag(sensed) == pytest.approx(lag, rel=1e-15)
+    tuning = build(sensed).tuning
+    assert tuning.numbers["measurement_lag"] == pytest.approx(lag, rel=1e-15)
+    assert tuning.numbers["delta_damping_K"] == pytest.approx(0.4 / (0.001 + 2 * lag), rel=1e-15)
+
+
+def test_the_sensing_sweep_varies_bits_delay_and_bandwidth():
+    from afcontrol.sweep.schema import load_sweep
+
+    sweep = load_sweep(Path(__file__).resolve().parents[1] / "scripts" / "sweeps" / "sensing.toml")
+    assert len(sweep.members) == 5 * 4 * 4 * 3
+    grid = {k: sorted({m.params[k] for m in sweep.members}) for k in ("sensing.encoder_bits", "sensing.delay",
+                                                                     "actuation.bandwidth")}
+    assert grid == {"sensing.encoder_bits": [12, 14, 16, 18, 20], "sensing.delay": [0, 1, 2, 3],
+                    "actuation.bandwidth": [0.0, 50.0, 100.0, 200.0]}
+
+
+def test_beyond_the_paper_shows_the_with_sensors_rows():
+    from types import SimpleNamespace
+
+    from afcontrol.reproduce.beyond import SENSOR_RUNS, sensors_markdown
+
+    def run(rms):
+        return SimpleNamespace(numbers={"rms_late": rms, "chattering": [1.0, 2.0], "chattering_vs_ct": [1.0, 1.0],
+                                        "measurement_error_q": [7e-6, 7e-6], "status": "completed"})
+
+    runs = {label: run([1.2e-5, 4.8e-5] if label == "tuned AFC" else [1e-2, 2e-2]) for label in SENSOR_RUNS}
+    text = "\n".join(sensors_markdown({"two_link": {0.5: runs}, "arms": {}}))
+    assert "| tuned AFC | 1.20e-05, 4.80e-05 | 1, 2 | 1.00, 1.00 | 7.00e-06, 7.00e-06 | completed |" in text
+    assert "the tuned RMS error is joint 1 0.5×, joint 2 2× the encoder step 2.40e-05 rad" in text
+    assert sensors_markdown(None) == []
