@@ -82,32 +82,62 @@ def arm_targets() -> bool:
     return ok_all
 
 
-def _wall(fn, repeats=3) -> float:
-    best = np.inf
+def _walls(fns, repeats=5) -> list[float]:
+    """Best wall time of each function, the functions interleaved (a loaded machine slows them alike)."""
+    best = [np.inf] * len(fns)
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            fn()
+            best[i] = min(best[i], time.perf_counter() - t0)
     return best
 
 
+def kernel_cost(sensing, steps=20000) -> float:
+    """Seconds per control step of the measurement model's own calls (as the single loop makes them)."""
+    from afcontrol.simulation import sensing as se
+    from afcontrol.simulation.kernels import N_ROWS
+
+    n = sensing.n
+    X, W = sensing.state(0.001, 0.001, np.zeros(n)), sensing.noise().block(2048)
+    S, M = np.zeros((N_ROWS, n)), np.zeros((4, n))
+    qm, vm, tc, ta = M
+    LOG, q, v, tau = np.zeros((2048, 3 * n)), np.zeros(n), np.zeros(n), np.ones(n)
+    t0 = time.perf_counter()
+    for k in range(steps):
+        kk = k % 2048
+        se.measure(k, kk, q, v, W, X, qm, vm)
+        se.actuate(tau, X, 1, tc, ta)
+        se.lag_stage(S, X, 1)
+        se.lag_stage(S, X, 2)
+        se.log_sensing(LOG, kk, qm, vm, tc)
+    return (time.perf_counter() - t0) / steps
+
+
 def cost_target() -> bool:
+    from afcontrol.batch import run_setups_batched
+
     path = HERE / "scenarios" / "tuned_two_link_50.toml"
-    ideal = load_scenario(path, overrides={"timing.duration": 3.0})
+    steps = 3000
+    ideal = load_scenario(path, overrides={"timing.duration": steps * 0.001})
     full = ideal.with_overrides(EVERYTHING)
     s_ideal, s_full = build(ideal), build(full)
     run_setup(s_full, progress=False)  # compile / load caches
-    single = [_wall(lambda: run_setup(s, progress=False)) for s in (s_ideal, s_full)]
-    members = [[sc.with_overrides({"seed": k}) for k in range(16)] for sc in (ideal, full)]
-    run_batch(members[1][:1], progress=False)
-    batch = [_wall(lambda: run_batch(m, progress=False)) for m in members]
+    single = _walls([lambda: run_setup(s_ideal, progress=False), lambda: run_setup(s_full, progress=False)])
+    batches = [[build(sc.with_overrides({"seed": k})) for k in range(16)] for sc in (ideal, full)]
+    run_setups_batched(batches[1][:1], progress=False)
+    batch = _walls([lambda: run_setups_batched(batches[0], progress=False),
+                    lambda: run_setups_batched(batches[1], progress=False)])
     ok_all = True
-    for what, (a, b) in (("single run", single), ("batch of 16", batch)):
+    for what, (a, b), per in (("single run", single, steps), ("batch of 16", batch, steps * 16)):
         extra = (b - a) / a
         ok = extra <= 0.10
         ok_all &= ok
-        print(f"  {verdict(ok)}: {what}: {1e6 * a / 3000:.1f} µs per control step ideal, {1e6 * b / 3000:.1f} µs with "
-              f"every option on: +{100 * extra:.1f} % (<= 10 %)")
+        print(f"  {verdict(ok)}: {what}: {1e6 * a / per:.2f} µs per control step (per member) ideal, "
+              f"{1e6 * b / per:.2f} µs with every option on: {100 * extra:+.1f} % (<= 10 %)")
+    own = kernel_cost(s_full.sensing)
+    print(f"  (the single loop's sensing calls alone: {1e6 * own:.2f} µs per step = {100 * own / (single[0] / steps):.1f} % "
+          f"of an ideal step)")
     return ok_all
 
 
