@@ -102,12 +102,12 @@ def kernel_cost(sensing, steps=20000) -> float:
     X, W = sensing.state(0.001, 0.001, np.zeros(n)), sensing.noise().block(2048)
     S, M = np.zeros((N_ROWS, n)), np.zeros((4, n))
     qm, vm, tc, ta = M
-    LOG, q, v, tau = np.zeros((2048, 3 * n)), np.zeros(n), np.zeros(n), np.ones(n)
+    LOG, q, v, tau, TD = np.zeros((2048, 3 * n)), np.zeros(n), np.zeros(n), np.ones(n), np.zeros((1, n))
     t0 = time.perf_counter()
     for k in range(steps):
         kk = k % 2048
         se.measure(k, kk, q, v, W, X, qm, vm)
-        se.actuate(tau, X, 1, tc, ta)
+        se.actuate(tau, X, 1, tc, ta, S, TD, 0)
         se.lag_stage(S, X, 1)
         se.lag_stage(S, X, 2)
         se.log_sensing(LOG, kk, qm, vm, tc)

@@ -26,6 +26,7 @@ from afcontrol.scenario import build, load_scenario, run_setup
 from afcontrol.simulation import JOINT_FIELDS, Result, Timing, simulate
 from afcontrol.simulation import sensing as se
 from afcontrol.simulation.result import SENSING_FIELDS
+from afcontrol.simulation.kernels import N_ROWS
 from afcontrol.simulation.sensing import Sensing
 from afcontrol.trajectories import PaperTrajectory
 from conftest import raises_exactly
@@ -127,7 +128,7 @@ def test_actuator_lag_is_the_first_order_closed_form(two_link):
     assert np.max(np.abs(r.tau_applied - expected)) < 1e-12
     X = Sensing(2, bandwidth=fb).state(0.001, 0.00025, np.zeros(2))
     tc, ta = np.zeros(2), np.zeros(2)
-    se.actuate(u, X, 4, tc, ta)  # the stage times t_0 + j h / 2 of 4 substeps of h = 0.25 ms
+    se.actuate(u, X, 4, tc, ta, np.zeros((N_ROWS, 2)), np.zeros((1, 2)), 0)  # the stage times t_0 + j h / 2 of 4 substeps of h = 0.25 ms
     for j in range(9):
         se.lag_into(X, j, ta)
         assert np.max(np.abs(ta - u * (1 - np.exp(-2 * np.pi * fb * j * 0.000125)))) < 1e-15

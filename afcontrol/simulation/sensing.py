@@ -62,7 +62,7 @@ import numba
 import numpy as np
 
 from afcontrol.errors import ConfigError
-from afcontrol.simulation.kernels import TAU
+from afcontrol.simulation.kernels import TAU, begin_period
 
 #: Velocity sources.
 VELOCITIES = ("true", "difference")
@@ -299,13 +299,18 @@ def measure(k, kk, q, v, W, X, qm, vm):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def actuate(tau, X, n_sub, tc, ta):  # pragma: no cover - compiled
-    """The index of the first non-finite entry of τ (nothing else done), or -1 after :func:`actuate_into`."""
+def actuate(tau, X, n_sub, tc, ta, S, td, trow):  # pragma: no cover - compiled
+    """:func:`actuate_into`, then the simulator's :func:`~afcontrol.simulation.kernels.begin_period` on the
+    actuator's torque ``ta`` (one call: a numba call costs about as much as the work).
+
+    Returns:
+        The index of the first non-finite entry of τ (then nothing else is done), or -1.
+    """
     for i in range(tau.shape[0]):
         if not np.isfinite(tau[i]):
             return i
     actuate_into(tau, X, n_sub, tc, ta)
-    return -1
+    return begin_period(ta, S, td, trow)
 
 
 @numba.njit(cache=True)

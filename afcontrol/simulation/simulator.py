@@ -323,9 +323,7 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
             else:  # read the joint coordinates (a continuous joint's angle in (−π, π]); hand over a configuration
                 measure(k, kk, robot.coordinates(q), v, W, X, qm, vm)
                 qin = robot.configuration(qm)
-            bad = actuate(compute(t, qin, vm, qd, vd, ad), X, n_sub, tc, ta)
-            if bad < 0:
-                bad = begin_period(ta, S, table, r)
+            bad = actuate(compute(t, qin, vm, qd, vd, ad), X, n_sub, tc, ta, S, table, r)
         if bad >= 0:
             message = torque_message(t, names[bad])
             success = False
