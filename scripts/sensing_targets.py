@@ -103,8 +103,10 @@ def kernel_cost(sensing, steps=20000) -> float:
     S, M = np.zeros((N_ROWS, n)), np.zeros((4, n))
     qm, vm, tc, ta = M
     LOG, q, v, tau, TD = np.zeros((2048, 3 * n)), np.zeros(n), np.zeros(n), np.ones(n), np.zeros((1, n))
-    t0 = time.perf_counter()
-    for k in range(steps):
+    t0 = 0.0
+    for k in range(steps + 100):  # the first 100 steps load the kernels (numba cache): not timed
+        if k == 100:
+            t0 = time.perf_counter()
         kk = k % 2048
         se.measure(k, kk, q, v, W, X, qm, vm)
         se.actuate(tau, X, 1, tc, ta, S, TD, 0)
