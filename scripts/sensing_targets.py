@@ -6,7 +6,7 @@
 2. Every shipped larger arm (panda, ur5, kinova, z1, talos_arm), 18-bit encoders, difference velocity at
    200 Hz, one period of delay: tuned >= 10x better than the better baseline on every joint, nothing diverges.
 3. The per-step cost of the measurement model with every option on is <= 10 % of a control step (the
-   2-link tuned preset, single run and a batch of 16; best of 3).
+   2-link tuned preset, single run and a batch of 64; best of 5).
 
 Usage: ``python scripts/sensing_targets.py [--quick]`` (``--quick``: the cost only).
 """
@@ -126,12 +126,12 @@ def cost_target() -> bool:
     s_ideal, s_full = build(ideal), build(full)
     run_setup(s_full, progress=False)  # compile / load caches
     single = _walls([lambda: run_setup(s_ideal, progress=False), lambda: run_setup(s_full, progress=False)])
-    batches = [[build(sc.with_overrides({"seed": k})) for k in range(16)] for sc in (ideal, full)]
+    batches = [[build(sc.with_overrides({"seed": k})) for k in range(64)] for sc in (ideal, full)]
     run_setups_batched(batches[1][:1], progress=False)
     batch = _walls([lambda: run_setups_batched(batches[0], progress=False),
                     lambda: run_setups_batched(batches[1], progress=False)])
     ok_all = True
-    for what, (a, b), per in (("single run", single, steps), ("batch of 16", batch, steps * 16)):
+    for what, (a, b), per in (("single run", single, steps), ("batch of 64", batch, steps * 64)):
         extra = (b - a) / a
         ok = extra <= 0.10
         ok_all &= ok
