@@ -109,10 +109,9 @@ def kernel_cost(sensing, steps=20000) -> float:
             t0 = time.perf_counter()
         kk = k % 2048
         se.measure(k, kk, q, v, W, X, qm, vm)
-        se.actuate(tau, X, 1, tc, ta, S, TD, 0)
+        se.actuate(tau, X, 1, tc, ta, S, TD, 0, LOG, kk, qm, vm)
         se.lag_stage(S, X, 1)
         se.lag_stage(S, X, 2)
-        se.log_sensing(LOG, kk, qm, vm, tc)
     return (time.perf_counter() - t0) / steps
 
 

@@ -128,7 +128,7 @@ def test_actuator_lag_is_the_first_order_closed_form(two_link):
     assert np.max(np.abs(r.tau_applied - expected)) < 1e-12
     X = Sensing(2, bandwidth=fb).state(0.001, 0.00025, np.zeros(2))
     tc, ta = np.zeros(2), np.zeros(2)
-    se.actuate(u, X, 4, tc, ta, np.zeros((N_ROWS, 2)), np.zeros((1, 2)), 0)  # the stage times t_0 + j h / 2 of 4 substeps of h = 0.25 ms
+    se.actuate(u, X, 4, tc, ta, np.zeros((N_ROWS, 2)), np.zeros((1, 2)), 0, np.zeros((1, 6)), -1, tc, tc)  # stage times t_0 + j h / 2 of 4 substeps of h = 0.25 ms
     for j in range(9):
         se.lag_into(X, j, ta)
         assert np.max(np.abs(ta - u * (1 - np.exp(-2 * np.pi * fb * j * 0.000125)))) < 1e-15

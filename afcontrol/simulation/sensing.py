@@ -299,9 +299,20 @@ def measure(k, kk, q, v, W, X, qm, vm):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def actuate(tau, X, n_sub, tc, ta, S, td, trow):  # pragma: no cover - compiled
-    """:func:`actuate_into`, then the simulator's :func:`~afcontrol.simulation.kernels.begin_period` on the
-    actuator's torque ``ta`` (one call: a numba call costs about as much as the work).
+def log_sensing(log, row, qm, vm, tc):  # pragma: no cover - compiled
+    """log[row] = [q measured, v measured, τ commanded]."""
+    n = qm.shape[0]
+    for i in range(n):
+        log[row, i] = qm[i]
+        log[row, n + i] = vm[i]
+        log[row, 2 * n + i] = tc[i]
+
+
+@numba.njit(cache=True)
+def actuate(tau, X, n_sub, tc, ta, S, td, trow, log, row, qm, vm):  # pragma: no cover - compiled
+    """:func:`actuate_into`, the simulator's :func:`~afcontrol.simulation.kernels.begin_period` on the
+    actuator's torque ``ta`` and, if row >= 0, :func:`log_sensing` of (qm, vm, τ) into ``log[row]`` (one
+    call: a numba call costs about as much as the work).
 
     Returns:
         The index of the first non-finite entry of τ (then nothing else is done), or -1.
@@ -310,6 +321,8 @@ def actuate(tau, X, n_sub, tc, ta, S, td, trow):  # pragma: no cover - compiled
         if not np.isfinite(tau[i]):
             return i
     actuate_into(tau, X, n_sub, tc, ta)
+    if row >= 0:
+        log_sensing(log, row, qm, vm, tc)
     return begin_period(ta, S, td, trow)
 
 
@@ -317,16 +330,6 @@ def actuate(tau, X, n_sub, tc, ta, S, td, trow):  # pragma: no cover - compiled
 def lag_stage(S, X, half_steps):  # pragma: no cover - compiled
     """The simulator's held torque S[TAU] = τ_a at t_k + (half_steps / 2) h (:func:`lag_into`)."""
     lag_into(X, half_steps, S[TAU])
-
-
-@numba.njit(cache=True)
-def log_sensing(log, row, qm, vm, tc):  # pragma: no cover - compiled
-    """log[row] = [q measured, v measured, τ commanded]."""
-    n = qm.shape[0]
-    for i in range(n):
-        log[row, i] = qm[i]
-        log[row, n + i] = vm[i]
-        log[row, 2 * n + i] = tc[i]
 
 
 # ------------------------------------------------------------------------------------ the batch's members

@@ -299,7 +299,7 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
         M = np.zeros((4, n))
         qm, vm, tc, ta = M  # the reading, the velocity estimate, the command, the actuator's torque at t_k
         SLOG = np.zeros((K, 3 * n))
-        measure, actuate, lag_stage, log_sensing = se.measure, se.actuate, se.lag_stage, se.log_sensing
+        measure, actuate, lag_stage = se.measure, se.actuate, se.lag_stage
     lag = sense is not None and sense.bandwidth > 0
     for k in range(N):
         t = k * dtc
@@ -323,7 +323,10 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
             else:  # read the joint coordinates (a continuous joint's angle in (−π, π]); hand over a configuration
                 measure(k, kk, robot.coordinates(q), v, W, X, qm, vm)
                 qin = robot.configuration(qm)
-            bad = actuate(compute(t, qin, vm, qd, vd, ad), X, n_sub, tc, ta, S, table, r)
+            # ... and the reading is logged (in the coordinates of q: next to q_d on continuous joints)
+            lrow = -1 if k % log_every else row
+            qlog = qm if vs or lrow < 0 else qd_c + pin.difference(nominal, qd, qin)
+            bad = actuate(compute(t, qin, vm, qd, vd, ad), X, n_sub, tc, ta, S, table, r, SLOG, lrow, qlog, vm)
         if bad >= 0:
             message = torque_message(t, names[bad])
             success = False
@@ -339,8 +342,6 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
                     # coordinates q_d + (q ⊖ q_d): q stays next to q_d across the ±π wrap of continuous joints
                     log_step(LOG, row, t, qd_c + pin.difference(nominal, qd, q), acc, S, table, r, cdiag)
                     QCFG[row] = q
-                if sense is not None:  # the reading in the coordinates of q (next to q_d on continuous joints)
-                    log_sensing(SLOG, row, qm if vs else qd_c + pin.difference(nominal, qd, qin), vm, tc)
                 row += 1
             if rk4:
                 if lag:  # the actuator's torque at the next stage time (t_k + (s + 1/2) h)
