@@ -5,7 +5,10 @@ semi-implicit Euler with the joint damping implicit, chosen by "auto" when the
 damping is stiff: :mod:`afcontrol.simulation.damping`); the controller runs
 every ``dt_control`` (an integer multiple of ``dt_sim``) and its torque is
 held in between. The disturbance is evaluated at the
-integrator's stage times. The run returns a :class:`Result`; a non-finite or
+integrator's stage times. An optional measurement and actuation model
+(:mod:`afcontrol.simulation.sensing`) sits between the plant and the
+controller: encoder readings, a velocity estimate, delay and an actuator lag.
+The run returns a :class:`Result`; a non-finite or
 runaway state stops it with a message, keeping what was computed.
 
 Each plant evaluation is one ``pin.aba`` call on the plant's own model and
@@ -28,6 +31,7 @@ import pinocchio as pin
 from afcontrol.errors import SimulationError
 from afcontrol.model.mimic import forward_dynamics, has_mimic, mimic_aba
 from afcontrol.simulation import kernels as sk
+from afcontrol.simulation import sensing as se
 from afcontrol.simulation.damping import (INTEGRATORS, check_integrator, damped_model, resolve_integrator,
                                           stiff_joints_note, stiffness, time_constants, with_cause)
 from afcontrol.simulation.kernels import begin_period, euler_stage, log_step, rk4_stage, state_bad
@@ -129,7 +133,7 @@ class Timing:
 
 def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v0=None, integrator: str = "auto",
              runaway_velocity: float = 1e4, progress="auto", callback=None, callback_every: int = 0,
-             metadata: dict | None = None, log_budget: int = LOG_BUDGET) -> Result:
+             metadata: dict | None = None, log_budget: int = LOG_BUDGET, sensing=None) -> Result:
     """Run one tracking simulation.
 
     Three stages: :func:`_prepare` (checks, initial state), the step loop
@@ -158,6 +162,9 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
             change the arrays).
         metadata: Extra JSON-able metadata stored in the result.
         log_budget: Bytes the log may take (:meth:`Timing.check_log`); a larger run is refused before it starts.
+        sensing: Optional :class:`~afcontrol.simulation.sensing.Sensing`: the controller sees the
+            measured state and the plant gets the actuator's torque. None, or every option at its
+            default: the ideal run (exact state, exact torque).
 
     Returns:
         A :class:`Result`; ``success`` is False if the run diverged.
@@ -165,7 +172,8 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
     Raises:
         SimulationError: Inconsistent inputs, or a log beyond ``log_budget``.
     """
-    run = _prepare(robot, plant, controller, trajectory, timing, q0, v0, integrator, runaway_velocity, log_budget)
+    run = _prepare(robot, plant, controller, trajectory, timing, q0, v0, integrator, runaway_velocity, log_budget,
+                   sensing)
     return _finish(run, _python_loop(run, progress, callback, callback_every), metadata)
 
 
@@ -184,6 +192,7 @@ class _Run:
     v: np.ndarray
     stiffness: float = 0.0
     note: str = ""
+    sensing: se.Sensing | None = None
 
 
 @dataclass
@@ -200,7 +209,7 @@ class _Loop:
 
 
 def _prepare(robot, plant, controller, trajectory, timing, q0, v0, integrator, runaway_velocity,
-             log_budget: int = LOG_BUDGET) -> _Run:
+             log_budget: int = LOG_BUDGET, sensing=None) -> _Run:
     """Check the run's pieces, form the initial configuration and velocity, resolve the integrator."""
     check_integrator(integrator)
     n = robot.nv
@@ -209,7 +218,8 @@ def _prepare(robot, plant, controller, trajectory, timing, q0, v0, integrator, r
     if controller.n != n or plant.nv != n:
         raise SimulationError(f"controller ({controller.n}) and plant ({plant.nv}) joint counts must equal the "
                               f"robot's ({n})")
-    timing.check_log(log_row_size(n, robot.nq, controller.diag.size), log_budget)
+    sensing = check_sensing(sensing, robot, timing)
+    timing.check_log(log_row_size(n, robot.nq, controller.diag.size) + (3 * n if sensing else 0), log_budget)
     qd_c, vd, ad = np.zeros(n), np.zeros(n), np.zeros(n)
     trajectory.evaluate_into(0.0, qd_c, vd, ad)
     q_coords0 = qd_c.copy() if q0 is None else np.asarray(q0, dtype=float)
@@ -224,7 +234,25 @@ def _prepare(robot, plant, controller, trajectory, timing, q0, v0, integrator, r
     used = resolve_integrator(integrator, [stiff])
     note = stiff_joints_note(robot.joint_names, time_constants(plant.model, q, plant.friction.viscous),
                              timing.dt_sim, used)
-    return _Run(robot, plant, controller, trajectory, timing, used, runaway_velocity, q, v, stiff, note)
+    return _Run(robot, plant, controller, trajectory, timing, used, runaway_velocity, q, v, stiff, note, sensing)
+
+
+def check_sensing(sensing, robot, timing):
+    """The run's measurement model, or None for the ideal one (None, or every option at its default).
+
+    Raises:
+        SimulationError: Not a Sensing, or another joint count.
+        ConfigError: A velocity cutoff at or above the control rate's Nyquist frequency.
+    """
+    if sensing is None:
+        return None
+    if not isinstance(sensing, se.Sensing):
+        raise SimulationError(f"sensing must be an afcontrol.simulation.sensing.Sensing or None, got "
+                              f"{type(sensing).__name__}")
+    if sensing.n != robot.nv:
+        raise SimulationError(f"sensing is for {sensing.n} joints, the robot has {robot.nv}")
+    sensing.check(timing.dt_control)
+    return None if sensing.is_ideal else sensing
 
 
 def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
@@ -281,11 +309,23 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
     row = 0
     table = None
     next_event = plant.next_event_time
+    sense = run.sensing  # None: the ideal path, the controller sees (q, v) and τ is applied as computed
+    if sense is not None:
+        X = sense.state(dtc, h, run.v, continuous=[j.continuous for j in robot.joints])
+        qin = None
+        noise, W = sense.noise(), None
+        M = np.zeros((4, n))
+        qm, vm, tc, ta = M  # the reading, the velocity estimate, the command, the actuator's torque at t_k
+        SLOG = np.zeros((K, 3 * n))
+        measure, actuate, lag_stage = se.measure, se.actuate, se.lag_stage
+    lag = sense is not None and sense.bandwidth > 0
     for k in range(N):
         t = k * dtc
         kk = k % TABLE_STEPS
         if kk == 0:  # τ_d at the stage times, row 3 (kk n_sub + s) + c for times t + (s + c/2) h
             table = disturbance_table(plant, t, min(TABLE_STEPS, N - k), n_sub, h).reshape(-1, n)
+            if sense is not None:
+                W = noise.block(min(TABLE_STEPS, N - k))
         if next_event <= t + 1e-12:
             events.extend(plant.apply_events(t + 1e-12))
             next_event = plant.next_event_time
@@ -295,7 +335,19 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
         evaluate(t, qd_c, vd, ad)
         qd = qd_c if vs else robot.configuration(qd_c)
         r = 3 * n_sub * kk
-        bad = begin_period(compute(t, q, v, qd, vd, ad), S, table, r)
+        if sense is None:
+            bad = begin_period(compute(t, q, v, qd, vd, ad), S, table, r)
+        else:  # the controller sees the measurement; the plant gets the actuator's torque
+            if vs:
+                measure(k, kk, q, v, W, X, qm, vm)
+                qin = qm
+            else:  # read the joint coordinates (a continuous joint's angle in (−π, π]); hand over a configuration
+                measure(k, kk, robot.coordinates(q), v, W, X, qm, vm)
+                qin = robot.configuration(qm)
+            # ... and the reading is logged (in the coordinates of q: next to q_d on continuous joints)
+            lrow = -1 if k % log_every else row
+            qlog = qm if vs or lrow < 0 else qd_c + pin.difference(nominal, qd, qin)
+            bad = actuate(compute(t, qin, vm, qd, vd, ad), X, n_sub, tc, ta, S, table, r, SLOG, lrow, qlog, vm)
         if bad >= 0:
             message = torque_message(t, names[bad])
             success = False
@@ -313,12 +365,16 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
                     QCFG[row] = q
                 row += 1
             if rk4:
+                if lag:  # the actuator's torque at the next stage time (t_k + (s + 1/2) h)
+                    lag_stage(S, X, 2 * s + 1)
                 rk4_stage(1, acc, S, table, r + 1)
                 if not vs:
                     qs[:] = integrate(nominal, q, dq)
                 rk4_stage(2, aba(pmodel, pdata, qs, v2, tot), S, table, r + 1)
                 if not vs:
                     qs[:] = integrate(nominal, q, dq)
+                if lag:  # ... at t_k + (s + 1) h
+                    lag_stage(S, X, 2 * s + 2)
                 rk4_stage(3, aba(pmodel, pdata, qs, v3, tot), S, table, r + 2)
                 if not vs:
                     qs[:] = integrate(nominal, q, dq)
@@ -326,6 +382,8 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
                 if not vs:
                     q[:] = integrate(nominal, q, dq)
             else:
+                if lag:
+                    lag_stage(S, X, 2 * s + 2)
                 bad = euler_stage(acc, S, table, r_next)
                 if bad >= 0:
                     break
@@ -363,6 +421,10 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
     wall = time.perf_counter() - start
     fields = {name: np.ascontiguousarray(LOG[:, i * n:(i + 1) * n]) for i, name in enumerate(JOINT_FIELDS)}
     fields["t"] = LOG[:, 9 * n + D].copy()
+    if sense is not None:  # LOG's τ is the torque the plant got: the actuator's; the command is the controller's
+        SLOG = SLOG[:row]
+        fields["tau_applied"] = fields["tau"]
+        fields.update(q_measured=SLOG[:, :n].copy(), v_measured=SLOG[:, n:2 * n].copy(), tau=SLOG[:, 2 * n:].copy())
     diag = LOG[:, 9 * n:9 * n + D].copy()  # row blocks: one pass; the diagnostics are views of it
     return _Loop(fields, diag, success, message, k_done, events, wall)
 
@@ -385,6 +447,8 @@ def _finish(run: _Run, out: _Loop, metadata) -> Result:
         "versions": software_versions(),
         "diag_layout": {key: [off, list(shape)] for key, (off, shape) in controller.diag_layout.items()},
     }
+    if run.sensing is not None:
+        meta["sensing"] = run.sensing.to_dict()
     meta.update(metadata or {})
     diagnostics = {}
     for key, (off, shape) in controller.diag_layout.items():
