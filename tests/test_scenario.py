@@ -291,3 +291,18 @@ def test_a_50_mb_description_through_the_api_is_refused():
     with raises_exactly(ConfigError, "<scenario>: description is 50000000 characters long; text values are "
                                      "limited to 10000 characters"):
         scenario_from_dict(short(description="x" * 50_000_000))
+
+
+def test_a_metrics_window_outside_the_run_is_refused_before_any_work():
+    """outputs.window must lie in [0, duration]: refused by build (before tuning or simulating), one line."""
+    data = {"robot": {"source": str(REPO / "urdf" / "two_link.urdf")}, "outputs": {"window": [25.0, 30.0]},
+            "trajectory": {"kind": "sinusoid", "amplitude": 0.5, "frequency": 0.2}, "timing": {"duration": 6.0}}
+    with raises_exactly(ConfigError, "<scenario>: outputs.window [25, 30] s must satisfy 0 <= t0 < t1 <= "
+                                     "timing.duration = 6 s"):
+        build(scenario_from_dict(data))
+    data["outputs"]["window"] = [4.0, 2.0]
+    with raises_exactly(ConfigError, "<scenario>: outputs.window [4, 2] s must satisfy 0 <= t0 < t1 <= "
+                                     "timing.duration = 6 s"):
+        build(scenario_from_dict(data))
+    data["outputs"]["window"] = [4.0, 6.0]
+    assert build(scenario_from_dict(data)).timing.duration == 6.0

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from pathlib import Path
 from dataclasses import dataclass
 
@@ -188,6 +190,19 @@ def controller_and_tuning(sc: Scenario, robot: RobotModel, trajectory: Trajector
         raise ConfigError(f"{o}: controller.params: {exc}") from None
 
 
+def check_window(window, duration: float, origin: str) -> None:
+    """Refuse, before any work, an ``outputs.window`` [t0, t1] (s) that is not inside [0, duration]."""
+    if window is None:
+        return
+    try:
+        t0, t1 = (float(x) for x in window)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{origin}: outputs.window must be a pair [t0, t1] of times in s, got {window!r}") from None
+    if not (math.isfinite(t0) and math.isfinite(t1) and 0.0 <= t0 < t1 <= duration * (1 + 1e-12)):
+        raise ConfigError(f"{origin}: outputs.window [{t0:g}, {t1:g}] s must satisfy 0 <= t0 < t1 <= "
+                          f"timing.duration = {duration:g} s")
+
+
 def build(sc: Scenario, controller: str | None = None, params: dict | None = None) -> Setup:
     """Build robot, plant, controller, trajectory and timing; checks the reference against the limits."""
     o = sc.origin
@@ -199,6 +214,7 @@ def build(sc: Scenario, controller: str | None = None, params: dict | None = Non
         timing.check_log(log_row_size(robot.nv, robot.nq, 0))  # before any work; the diagnostics are added below
     except AfcontrolError as exc:
         raise ConfigError(f"{o}: timing: {exc}") from None
+    check_window(sc.outputs.window, timing.duration, o)
     trajectory = build_trajectory(sc, robot)
     if trajectory.n != robot.nv:
         raise ConfigError(f"{o}: the trajectory has {trajectory.n} joints, the robot has {robot.nv}")
