@@ -325,11 +325,11 @@ def compute_metrics(result, window: tuple[float, float] | None = None) -> Metric
             r2 = r2_score(f[mask], fhat[mask])
 
     limit = torque_limits(result, n)
-    saturated = np.abs(tau) > np.where(limit > 0, limit, np.inf)
+    bound = np.where(limit > 0, limit, np.inf)
+    saturated = np.abs(tau) > bound
     saturated_fraction = saturated.sum(axis=0) / K
-    from afcontrol.plant.plant import saturate_rows
-
-    peak_applied = np.abs(saturate_rows(np.ascontiguousarray(tau), limit)).max(axis=0)
+    # sat(τ) in numpy (a numba kernel here cost every fresh numba cache about a second of compiling)
+    peak_applied = np.abs(np.clip(tau, -bound, bound)).max(axis=0)
     reference_rms = _rms(q_d - q_d.mean(axis=0))
     edge = max(1, math.ceil(EDGE_SHARE * K))
     rms_start, rms_end = _rms(e[:edge]), _rms(e[K - edge:])

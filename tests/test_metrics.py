@@ -5,11 +5,13 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+from conftest import margin
 
 from afcontrol.errors import ConfigError, DimensionError
 from afcontrol.metrics import (
@@ -410,6 +412,26 @@ def test_importing_metrics_does_not_import_matplotlib():
             "print(sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib'))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_metrics_compile_no_numba_kernel_on_a_fresh_cache(tmp_path):
+    # a fresh numba cache is a user's first run: every kernel compiled there costs seconds (the applied-torque
+    # peak was a numba kernel); the saturated result checks that the torque limits path runs too
+    code = ("import numpy as np; from numba.core import event; from afcontrol.metrics import compute_metrics; "
+            "from afcontrol.simulation import Result; seen = []\n"
+            "class L(event.Listener):\n"
+            "    def on_start(self, ev): seen.append(ev.data['dispatcher'].py_func.__qualname__)\n"
+            "    def on_end(self, ev): pass\n"
+            "event.register('numba:compile', L())\n"
+            "t = np.arange(100) * 1e-3; z = np.zeros((100, 2)); tau = np.column_stack([np.arange(100.0), -t])\n"
+            "r = Result(t=t, q=z, v=z, a=z, q_d=z, v_d=z, a_d=z, tau=tau, tau_d=z, f=z, diagnostics={}, "
+            "joint_names=('j1', 'j2'), metadata={'timing': {'dt_control': 1e-3, 'log_every': 1}, "
+            "'plant': {'torque_limit': [50.0, 0.0]}})\n"
+            "m = compute_metrics(r); print(m.peak_applied_torque.tolist(), m.flags, seen)")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env,
+                         timeout=margin(120))
+    assert out.stdout.strip() == "[50.0, 0.099] ('saturated',) []"
 
 
 def test_metrics_class_is_exported():

@@ -35,16 +35,6 @@ def saturate(tau, limit):
     return tau
 
 
-@numba.njit(cache=True)
-def saturate_rows(tau, limit):
-    """sat(τ) of every row: τ (K, n) N·m, limit (n,) (entries <= 0: no limit); returns a new (K, n) array."""
-    out = np.empty_like(tau)
-    for k in range(tau.shape[0]):
-        for i in range(tau.shape[1]):
-            out[k, i] = saturate(tau[k, i], limit[i])
-    return out
-
-
 @numba.njit(cache=True, inline="always")
 def joint_torque(tau, tau_d, v, limit, viscous, coulomb, smoothing):
     """sat(τ) + τ_d − b q̇ − c s(q̇) for one joint (N·m); ``limit <= 0`` means no limit."""
