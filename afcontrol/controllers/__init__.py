@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import inspect
 
+import afcontrol.numba_cache  # noqa: F401 - before any kernel: their cache stamps cover every kernel file
 from afcontrol.controllers.adaptive_fuzzy import AdaptiveFuzzyController
 from afcontrol.controllers.base import Controller
 from afcontrol.controllers.computed_torque import ComputedTorque

@@ -11,6 +11,7 @@
   θ̇ = η F δᵀ (eq. 37), callable from other njit code.
 """
 
+import afcontrol.numba_cache  # noqa: F401 - before any kernel: their cache stamps cover every kernel file
 from afcontrol.fuzzy import kernels
 from afcontrol.fuzzy.membership import (
     MAX_CENTRE,

@@ -3,6 +3,7 @@
 Scenario kinds are registered here, one line each (:mod:`afcontrol.kinds`).
 """
 
+import afcontrol.numba_cache  # noqa: F401 - before any kernel: their cache stamps cover every kernel file
 from afcontrol.plant.disturbance import (DISTURBANCES, BandLimitedNoise, Constant, Disturbance, PaperDisturbance,
                                          Scaled, Sinusoidal, Step, Sum, Zero)
 from afcontrol.plant.export import export_plant_urdf, plant_urdf

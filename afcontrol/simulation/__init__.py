@@ -1,5 +1,6 @@
 """Fixed-step simulation with zero-order hold, and its result object."""
 
+import afcontrol.numba_cache  # noqa: F401 - before any kernel: their cache stamps cover every kernel file
 from afcontrol.simulation.result import JOINT_FIELDS, Result
 from afcontrol.simulation.simulator import INTEGRATORS, Timing, simulate
 

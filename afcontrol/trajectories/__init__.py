@@ -19,6 +19,7 @@ Each kind declares its scenario ``kind`` and ``keys`` and is registered in
 :func:`check_limits` checks a reference against position and velocity limits.
 """
 
+import afcontrol.numba_cache  # noqa: F401 - before any kernel: their cache stamps cover every kernel file
 from afcontrol.trajectories.base import TRAJECTORIES, Trajectory, TrajectoryPoint, TrajectorySamples
 from afcontrol.trajectories.checks import check_limits
 from afcontrol.trajectories.csv_trajectory import CsvTrajectory
