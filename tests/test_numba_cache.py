@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import importlib
 import os
 import shutil
 import subprocess
 import sys
 
 from conftest import margin
+from numba.core.caching import NullCache
+from numba.core.registry import CPUDispatcher as Dispatcher
 from afcontrol import numba_cache
 from afcontrol.controllers.adaptive_fuzzy import afc_step
 from afcontrol.simulation.fused import advance
@@ -32,6 +35,20 @@ def test_the_locator_comes_first_and_serves_afcontrol_kernels():
     files = {p.relative_to(numba_cache.PACKAGE).as_posix() for p in numba_cache.kernel_files()}
     assert {"simulation/fused.py", "simulation/aba.py", "controllers/laws.py", "plant/plant.py",
             "fuzzy/kernels.py"} <= files and "metrics.py" not in files
+
+
+def test_every_cached_kernel_of_every_kernel_file_uses_it():
+    # a new package of kernels must import afcontrol.numba_cache first (as the five packages' __init__ do)
+    seen = 0
+    for path in numba_cache.kernel_files():
+        rel = path.relative_to(numba_cache.PACKAGE.parent).with_suffix("")
+        module = importlib.import_module(".".join(p for p in rel.parts if p != "__init__"))
+        for obj in vars(module).values():
+            if isinstance(obj, Dispatcher) and obj.py_func.__module__ == module.__name__ and \
+                    not isinstance(obj._cache, NullCache):
+                assert isinstance(obj._cache._impl.locator, numba_cache.KernelCacheLocator), obj
+                seen += 1
+    assert seen >= 60  # 65 when written
 
 
 def test_a_function_outside_afcontrol_keeps_numbas_own_locator(tmp_path):
