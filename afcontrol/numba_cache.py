@@ -33,8 +33,8 @@ PACKAGE = Path(__file__).resolve().parent
 
 
 def kernel_files() -> list[Path]:
-    """afcontrol's source files that define numba kernels (their text has ``njit``), sorted."""
-    return sorted(p for p in PACKAGE.rglob("*.py") if "njit" in p.read_text(encoding="utf-8"))
+    """afcontrol's source files that define numba kernels (they call numba's njit decorator), sorted."""
+    return sorted(p for p in PACKAGE.rglob("*.py") if "njit(" in p.read_text(encoding="utf-8"))
 
 
 @functools.cache
