@@ -12,6 +12,12 @@ numba's own locator (same folder and files) with :func:`kernel_stamp`, a hash
 of all of afcontrol's kernel files, added to the stamp. Editing any kernel file
 recompiles every afcontrol kernel once; the cache is hit otherwise.
 
+Not covered: a constant a kernel reads as a global is frozen into it too, so a
+change in a non-kernel module that alters such a value (e.g. the offsets
+``controllers/base.py``'s ``DiagLayout`` computes for a kernel file) needs a
+fresh cache (an empty ``NUMBA_CACHE_DIR``, or removing the ``__pycache__/*.nbi``
+index files).
+
 Uses numba's cache-locator classes (``numba.core.caching``, tested in
 ``tests/test_numba_cache.py`` on the pinned numba range).
 """
