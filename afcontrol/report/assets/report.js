@@ -1,6 +1,9 @@
 // afcontrol report page: one time cursor for the Meshcat scene and the uPlot plots.
 // Data: #af-scene (gzip+base64 Meshcat commands) and #af-data (gzip+base64 JSON, see afcontrol/report/data.py).
-// State for tests and users: window.afReport = {ready, time, frame, run, plots: [uPlot], data, errors}.
+// State for tests and users: window.afReport = {ready, time, frame, run, plots: [uPlot], data, errors, timings}.
+// timings (ms since navigation start): start (the page and Meshcat's viewer parsed, this script runs),
+// data (unpacked and parsed), interactive (controls and plots work), scene (meshes handed to Meshcat),
+// ready (the arm drawn at the cursor's time); setup = ready - start.
 (function () {
   "use strict";
   const R = window.afReport = {ready: false, time: 0, frame: 0, run: 0, plots: [], data: null, errors: []};
@@ -262,9 +265,10 @@
   async function main() {
     try {
       const t0 = performance.now();
-      R.timings = {};
+      R.timings = {start: t0};
       const raw = await gunzip(document.getElementById("af-data").textContent.trim());
       R.data = JSON.parse(new TextDecoder().decode(raw));
+      R.timings.data = performance.now();  // the page's data unpacked and parsed
       R.robot = [];
       R.ghost = [];
       R.extra = [];
@@ -276,6 +280,7 @@
       R.interactive = true;
       await new Promise((resolve) => setTimeout(resolve, 0));
       await loadScene();
+      R.timings.scene = performance.now();  // the meshes decoded and handed to Meshcat
       R.robot = nodeObjects("robot");
       R.ghost = R.data.ghost ? nodeObjects("ghost") : [];
       viewer.set_3d_pane_size();
