@@ -324,12 +324,9 @@ def compute_metrics(result, window: tuple[float, float] | None = None) -> Metric
             f = _joint_array(result, "f", result.f)
             r2 = r2_score(f[mask], fhat[mask])
 
-    limit = torque_limits(result, n)
-    saturated = np.abs(tau) > np.where(limit > 0, limit, np.inf)
+    applied, saturated = saturation(tau, torque_limits(result, n))
     saturated_fraction = saturated.sum(axis=0) / K
-    from afcontrol.plant.plant import saturate_rows
-
-    peak_applied = np.abs(saturate_rows(np.ascontiguousarray(tau), limit)).max(axis=0)
+    peak_applied = np.abs(applied).max(axis=0)
     reference_rms = _rms(q_d - q_d.mean(axis=0))
     edge = max(1, math.ceil(EDGE_SHARE * K))
     rms_start, rms_end = _rms(e[:edge]), _rms(e[K - edge:])
@@ -395,6 +392,24 @@ def torque_limits(result, n: int) -> np.ndarray:
     if limit.shape != (n,):
         raise DimensionError(f"metadata['plant']['torque_limit'] has {limit.size} entries, the result has {n} joints")
     return np.where(np.isfinite(limit) & (limit > 0), limit, 0.0)
+
+
+def saturation(tau, limit) -> tuple[np.ndarray, np.ndarray]:
+    """What the plant applied of the commanded torque, and where its limit cut it.
+
+    Args:
+        tau: Commanded torques τ (K, n), N·m.
+        limit: Torque limits L (n,), N·m (:func:`torque_limits`; 0 = no limit).
+
+    Returns:
+        ``(applied, cut)``: sat(τ) (K, n), N·m (the plant's own saturation), and
+        |τ| > L (K, n) bool.
+    """
+    from afcontrol.plant.plant import saturate_rows
+
+    tau = np.ascontiguousarray(tau, dtype=float)
+    limit = np.asarray(limit, dtype=float)
+    return saturate_rows(tau, limit), np.abs(tau) > np.where(limit > 0, limit, np.inf)
 
 
 def tracking_scale(reference_rms) -> np.ndarray:

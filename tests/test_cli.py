@@ -106,6 +106,20 @@ def test_view_of_a_missing_result_is_an_error(tmp_path, capsys):
     assert capsys.readouterr().err == f"afcontrol: error: result file not found: {str(tmp_path / 'nope.npz')!r}\n"
 
 
+def test_paper_checks_out_and_html_before_running_the_cases(tmp_path, monkeypatch, capsys):
+    from afcontrol.reproduce import paper
+
+    monkeypatch.setattr(paper, "run_cases", lambda echo=print: pytest.fail("the cases ran before the check"))
+    taken = tmp_path / "taken"
+    taken.write_text("a file")
+    assert main(["paper", "--out", str(taken)]) == 2
+    assert capsys.readouterr().err == f"afcontrol: error: output folder {str(taken)!r} exists and is not a folder\n"
+    missing = tmp_path / "no" / "run.html"
+    assert main(["paper", "--out", str(tmp_path / "p"), "--html", str(missing)]) == 2
+    assert capsys.readouterr().err == f"afcontrol: error: --html: folder {str(missing.parent)!r} does not exist\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["taken"]
+
+
 def test_paper_writes_figures_report_and_claims(tmp_path, capsys):
     out = tmp_path / "paper"
     assert main(["paper", "--out", str(out), "--no-beyond"]) == 0

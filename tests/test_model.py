@@ -518,3 +518,16 @@ def test_a_link_and_a_joint_may_share_a_name():
 
     jid, inertia = Payload("arm", 1.0).joint_and_inertia(load_robot(SHARED_NAMES_URDF).model)
     assert jid == 1 and inertia.mass == 1.0
+
+
+def test_one_rule_tells_a_robot_path_from_a_robot_name(tmp_path, monkeypatch):
+    from afcontrol.model import is_robot_path
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "panda").mkdir()  # a folder named like a robot is not a URDF file
+    (tmp_path / "myarm").write_text((REPO / "urdf" / "two_link.urdf").read_text())  # a file without suffix is one
+    sources = ("panda", "ur5", "arm.URDF", "arm.xml", "sub/arm", "myarm")
+    assert [is_robot_path(s) for s in sources] == [False, False, True, True, True, True]
+    assert is_robot_path("myarm", base_dir=tmp_path / "panda") is False  # relative to the given folder
+    assert load_robot("panda").nv == 7  # was taken for a path (the folder 'panda' exists here) and refused
+    assert load_robot("myarm").nv == 2

@@ -464,3 +464,68 @@ def test_a_report_that_cannot_be_built_keeps_the_run(tmp_path, monkeypatch, caps
     assert "afcontrol: warning: report.html not written: the Meshcat server at tcp://127.0.0.1:1 did not answer " \
            "'get_scene' within 5 s\n" in capsys.readouterr().err
     assert sorted(p.name for p in (tmp_path / "r").iterdir()) == ["metrics.json", "result.npz"]
+
+
+@pytest.fixture
+def short_paper(monkeypatch):
+    """``afcontrol paper`` on 0.4 s cases, claims over [0.2, 0.4] s (the page and its failure, not the paper)."""
+    from afcontrol.reproduce import paper
+    from afcontrol.reproduce.cases import paper_scenarios
+    from afcontrol.scenario import run_scenario
+
+    def run_cases(echo=print):
+        return {name: run_scenario(paper._scenario({**data, "timing": {**data["timing"], "duration": 0.4}}),
+                                   progress=False) for name, data in paper_scenarios().items()}
+
+    monkeypatch.setattr(paper, "run_cases", run_cases)
+    monkeypatch.setattr(paper, "WINDOW", (0.2, 0.4))
+
+
+def test_paper_and_sweep_keep_their_outputs_when_the_page_fails(tmp_path, monkeypatch, capsys, short_paper):
+    """One behaviour for every command (as test_a_report_that_cannot_be_built_keeps_the_run for run)."""
+    from afcontrol.cli.main import main
+    from afcontrol.report import page
+
+    def broken(result, robot):
+        raise VisualizationError("the scene could not be drawn")
+
+    monkeypatch.setattr(page, "scene_page", broken)
+    monkeypatch.setattr("afcontrol.report.reports.scene_page", broken)
+    warning = "afcontrol: warning: report.html not written: the scene could not be drawn\n"
+    assert main(["paper", "--no-beyond", "--out", str(tmp_path / "p")]) == 0
+    out = capsys.readouterr()
+    assert out.err == warning and "report.md) in " in out.out  # the page is not announced
+    assert sorted(p.name for p in (tmp_path / "p").iterdir()) == [
+        "figure4.png", "figure5.png", "metrics.json", "metrics.md", "report.json", "report.md", "results"]
+    sweep_file = tmp_path / "s.toml"
+    sweep_file.write_text(f'scenario = "{(REPO / "scripts" / "scenarios" / "paper_ct_20.toml").as_posix()}"\n'
+                          '[grid]\n"plant.error.p" = [0.2, 0.3]\n[overrides]\n"timing.duration" = 0.2\n'
+                          '[outputs]\nplots = false\n', encoding="utf-8")
+    assert main(["sweep", str(sweep_file), "--workers", "1", "--out", str(tmp_path / "s")]) == 0
+    assert capsys.readouterr().err.endswith(warning)  # after the progress bar
+    assert sorted(p.name for p in (tmp_path / "s").iterdir()) == [
+        "plan.json", "results.csv", "summary.json", "summary.md"]
+
+
+def test_the_page_uses_the_projects_toml_writer_and_says_when_it_cannot():
+    from afcontrol.reproduce.cases import paper_scenarios
+    from afcontrol.scenario.toml_text import dumps
+
+    data = paper_scenarios()["paper_afc_50_a500"]
+    assert toml_text(data) == dumps(data)
+    odd = {"name": "x", "plant": {"torque_limit": None}}  # a result's metadata is JSON: it can hold a null
+    assert toml_text(odd) == ("# not writable as TOML (cannot write a NoneType to a TOML scenario); the scenario as "
+                              'JSON:\n{\n  "name": "x",\n  "plant": {\n    "torque_limit": null\n  }\n}\n')
+
+
+def test_the_pages_saturation_is_the_metrics_one(afc_run, monkeypatch):
+    import afcontrol.metrics as metrics
+
+    limited = dataclasses.replace(afc_run, metadata={**afc_run.metadata,
+                                                     "plant": {**afc_run.metadata["plant"], "torque_limit": [50.0, 0]}})
+    applied, cut = metrics.saturation(limited.tau, np.array([50.0, 0.0]))
+    np.testing.assert_array_equal(applied_torque(limited), applied)
+    assert compute_metrics(limited).saturated_fraction[0] == cut[:, 0].mean() > 0
+    calls = []
+    monkeypatch.setattr(metrics, "saturation", lambda tau, limit: calls.append(limit) or (tau, tau != tau))
+    assert applied_torque(limited) is None and len(calls) == 1  # nothing cut, by the metrics' own function

@@ -117,3 +117,16 @@ def test_spline_end_condition():
     with raises_exactly(ConfigError, "<scenario>: trajectory: Spline: end = 'not-a-knot' is for the cubic spline "
                                      "(degree 3), got degree 5"):
         build(quintic)
+
+
+def test_robot_source_is_a_path_by_the_loaders_rule_relative_to_the_scenario(tmp_path, monkeypatch):
+    """``ARM.URDF`` (upper-case suffix) next to the scenario is that file, run from any folder."""
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models" / "ARM.URDF").write_text(TWO_LINK_URDF.read_text())
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    path = tmp_path / "models" / "s.toml"
+    path.write_text('[robot]\nsource = "ARM.URDF"\n[trajectory]\nkind = "paper"\n[timing]\nduration = 0.2\n')
+    robot = build_robot(load_scenario(path))  # was taken for a robot name: "unknown robot 'ARM.URDF'"
+    assert robot.nv == 2 and robot.name == "two_link"

@@ -196,15 +196,9 @@ def _check_report(args) -> None:
 
 def _report(write, *args):
     """Write report.html; when the page cannot be built, say why and keep the run's other outputs."""
-    import sys
+    from afcontrol.report import write_or_warn
 
-    from afcontrol.errors import VisualizationError
-
-    try:
-        return write(*args)
-    except VisualizationError as exc:
-        print(f"afcontrol: warning: report.html not written: {exc}", file=sys.stderr)
-        return None
+    return write_or_warn(write, *args)
 
 
 def _wait_for_ctrl_c(server) -> None:
@@ -273,6 +267,9 @@ def cmd_compare(args) -> int:
 def cmd_paper(args) -> int:
     from afcontrol.reproduce.paper import reproduce
 
+    check_out_dir(Path(args.out))  # every target checked before the cases run
+    if args.html:
+        check_file_target(args.html, "--html")
     _check_report(args)
     report = reproduce(Path(args.out), beyond=not args.no_beyond, arms=args.arms, html=args.html, echo=print,
                        page=not args.no_report)

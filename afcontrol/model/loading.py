@@ -64,7 +64,7 @@ def load_robot(source: str | os.PathLike, *, joints=None, locked=None, pose=None
         src = parse_urdf(text, origin="<string>", base_dir=base_dir, package_dirs=package_dirs,
                          missing_meshes=missing_meshes)
         name = src.name or "robot"
-    elif _looks_like_path(text):
+    elif is_robot_path(text):
         src = read_urdf_file(text, package_dirs=package_dirs, missing_meshes=missing_meshes)
         name = src.name or Path(text).stem
     else:
@@ -83,8 +83,21 @@ def load_robot(source: str | os.PathLike, *, joints=None, locked=None, pose=None
     return robot
 
 
-def _looks_like_path(text: str) -> bool:
-    return os.path.exists(text) or text.endswith((".urdf", ".xml")) or os.sep in text or "/" in text
+#: File suffixes of a URDF (compared in lower case).
+URDF_SUFFIXES = (".urdf", ".xml")
+
+
+def is_robot_path(source: str, base_dir=None) -> bool:
+    """Whether a robot source names a URDF file rather than an example-robot-data robot.
+
+    The one rule every command, scenario and loader uses: a path ends in
+    ``.urdf`` or ``.xml`` (any case), holds a path separator, or names an
+    existing file (relative to ``base_dir``, default the working folder; a
+    folder does not count). Anything else is a robot name.
+    """
+    if Path(source).suffix.lower() in URDF_SUFFIXES or "/" in source or os.sep in source:
+        return True
+    return (Path(base_dir) / source).is_file() if base_dir is not None else os.path.isfile(source)
 
 
 def build_robot(src: UrdfSource, *, name: str, joints=None, locked=None, pose=None, srdf: str = "",

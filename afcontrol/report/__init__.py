@@ -19,7 +19,10 @@ from afcontrol.report.reports import (DEFAULT_FPS, MAX_FRAMES, SWEEP_REPLAYS, wr
                                       write_paper_report, write_run_report, write_sweep_page, write_sweep_report)
 
 __all__ = ["DEFAULT_FPS", "MAX_FRAMES", "SWEEP_REPLAYS", "check_report_available", "write_compare_report",
-           "write_paper_report", "write_run_report", "write_sweep_page", "write_sweep_report"]
+           "write_or_warn", "write_paper_report", "write_run_report", "write_sweep_page", "write_sweep_report"]
+
+#: The line a command prints (on stderr) when its report.html could not be written; the run's other outputs stay.
+NOT_WRITTEN = "afcontrol: warning: report.html not written: {why}"
 
 
 def check_report_available() -> None:
@@ -31,3 +34,22 @@ def check_report_available() -> None:
         import umsgpack  # noqa: F401
     except ImportError:
         raise ConfigError("report.html needs meshcat: pip install 'afcontrol[viz]', or pass --no-report") from None
+
+
+def write_or_warn(write, *args, **kwargs):
+    """``write(*args, **kwargs)`` (one of the ``write_*`` functions); when the page cannot be built or written,
+    print :data:`NOT_WRITTEN` on stderr (one line) and return None.
+
+    Every command that writes a report (``run``, ``compare``, ``paper``, ``sweep``) goes through it: a failing
+    page never changes the command's exit code and never costs the run's other outputs.
+    """
+    import sys
+
+    from afcontrol.errors import VisualizationError
+
+    try:
+        return write(*args, **kwargs)
+    except (VisualizationError, OSError) as exc:
+        why = " ".join(str(exc).split()) or type(exc).__name__
+        print(NOT_WRITTEN.format(why=why), file=sys.stderr)
+        return None

@@ -65,20 +65,20 @@ def envelope_indices(columns, max_points: int = MAX_POINTS) -> np.ndarray:
 
 
 def applied_torque(result) -> np.ndarray | None:
-    """sat(τ) with the plant's torque limit (``metadata['plant']['torque_limit']``), or None when τ was never cut."""
-    limit = ((result.metadata or {}).get("plant") or {}).get("torque_limit")
-    if limit is None or isinstance(limit, str):
-        return None
-    lim = np.asarray(limit, dtype=float).ravel()
-    if lim.shape != (result.tau.shape[1],) or not np.any(lim > 0):
-        return None
-    lim = np.where(lim > 0, lim, np.inf)
+    """sat(τ) (K, n) with the plant's torque limit, or None when the limit never cut τ (or the run has none).
+
+    The saturation is :func:`afcontrol.metrics.saturation`, the one behind the metrics' "saturated" flag.
+    """
+    from afcontrol.errors import DimensionError
+    from afcontrol.metrics import saturation, torque_limits
+
     tau = np.asarray(result.tau, dtype=float)
-    applied = np.clip(tau, -lim, lim)
-    with np.errstate(invalid="ignore"):
-        if not np.any(np.abs(applied - tau) > 0):
-            return None
-    return applied
+    try:
+        limit = torque_limits(result, tau.shape[1])
+    except (DimensionError, ValueError, TypeError):  # limits that do not fit: the metrics say so, not the plot
+        return None
+    applied, cut = saturation(tau, limit)
+    return applied if cut.any() else None
 
 
 def plot_spec(pid: str, title: str, unit: str, t, lines) -> dict:
@@ -179,45 +179,16 @@ def frame_poses(result, robot, fps: float) -> dict:
 
 
 def toml_text(data: dict) -> str:
-    """A scenario mapping written back as TOML (tables, arrays of tables, strings, numbers, booleans, arrays)."""
-    lines: list[str] = []
-    _toml_table(data, [], lines)
-    return "\n".join(lines).strip() + "\n"
+    """A scenario mapping as TOML (:func:`afcontrol.scenario.toml_text.dumps`, the project's one TOML writer).
 
+    A mapping TOML cannot hold (a result's metadata is only JSON: a null, a NaN) is shown as JSON instead,
+    under a comment that says so.
+    """
+    import json
 
-def toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v) if not isinstance(v, float) or math.isfinite(v) else ("nan" if v != v else
-                                                                              ("inf" if v > 0 else "-inf"))
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{_toml_key(k)} = {toml_value(x)}" for k, x in v.items() if x is not None) + "}"
-    return toml_value(str(v))
+    from afcontrol.scenario.toml_text import dumps
 
-
-def _toml_key(k) -> str:
-    k = str(k)
-    return k if k and all(c.isalnum() or c in "_-" for c in k) else toml_value(k)
-
-
-def _toml_table(data: dict, path: list, lines: list) -> None:
-    def is_tables(v):
-        return isinstance(v, list) and v and all(isinstance(x, dict) for x in v)
-
-    for k, v in data.items():
-        if v is None or isinstance(v, dict) or is_tables(v):
-            continue
-        lines.append(f"{_toml_key(k)} = {toml_value(v)}")
-    for k, v in data.items():
-        if isinstance(v, dict):
-            lines += ["", "[" + ".".join(_toml_key(p) for p in [*path, k]) + "]"]
-            _toml_table(v, [*path, k], lines)
-        elif is_tables(v):
-            for item in v:
-                lines += ["", "[[" + ".".join(_toml_key(p) for p in [*path, k]) + "]]"]
-                _toml_table(item, [*path, k], lines)
+    try:
+        return dumps(data)
+    except ValueError as exc:
+        return f"# not writable as TOML ({exc}); the scenario as JSON:\n" + json.dumps(data, indent=2) + "\n"

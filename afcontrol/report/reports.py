@@ -247,7 +247,7 @@ def rerun_command(sweep, member) -> str:
     """``afcontrol run <base scenario> --set key=value ...`` for one member (values as TOML)."""
     import shlex
 
-    from afcontrol.report.data import toml_value
+    from afcontrol.scenario.toml_text import toml_value
 
     sets = " ".join(f"--set {shlex.quote(f'{k}={toml_value(v)}')}" for k, v in member.overrides.items())
     return f"afcontrol run {shlex.quote(str(sweep.scenario_path))} {sets}".strip()

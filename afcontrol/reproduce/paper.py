@@ -124,13 +124,14 @@ def reproduce(out: Path, *, beyond: bool = True, arms: bool = False, html: str |
         od.path("report.json").write_text(json.dumps(report, indent=2))
         od.path("report.md").write_text(report_markdown(report, table))
         if page:
-            from afcontrol.report import write_paper_report
+            from afcontrol.report import write_or_warn, write_paper_report
             from afcontrol.scenario.build import build_robot
 
             robot = build_robot(_scenario(paper_scenarios()["paper_afc_20"]))
             figures = [(od.path("figure4.png"), "Figure 4: adaptive fuzzy controller"),
                        (od.path("figure5.png"), "Figure 5: robust controller")]
-            write_paper_report(results, robot, od.path("report.html"), report, figures, metrics)
+            page = write_or_warn(write_paper_report, results, robot, od.path("report.html"), report, figures,
+                                 metrics) is not None
     if html:
         from afcontrol.scenario.build import build_robot
         from afcontrol.viz import export_html

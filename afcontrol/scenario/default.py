@@ -47,8 +47,10 @@ def names_a_robot(argument: str) -> bool:
     scenario; a missing ``.toml`` path is a (missing) scenario; anything else
     is a robot name.
     """
+    from afcontrol.model import URDF_SUFFIXES
+
     suffix = Path(argument).suffix.lower()
-    if suffix in (".urdf", ".xml"):
+    if suffix in URDF_SUFFIXES:
         return True
     return not os.path.isfile(argument) and suffix != ".toml"
 
@@ -167,9 +169,9 @@ def default_scenario(source: str, *, overrides: dict | None = None, robot=None, 
         missing_meshes: ``robot.missing_meshes`` to write (``--missing-meshes``);
             default the scenario key's default, ``"warn"``.
     """
-    from afcontrol.model import load_robot
+    from afcontrol.model import is_robot_path, load_robot
 
-    is_path = Path(source).suffix.lower() in (".urdf", ".xml") or os.sep in source or "/" in source
+    is_path = is_robot_path(source)
     src = str(Path(source).resolve()) if is_path else source
     dirs = [str(Path(d).resolve()) for d in package_dirs]
     if robot is None:

@@ -103,8 +103,11 @@ def build_disturbance(sc: Scenario, robot: RobotModel) -> Disturbance:
 
 
 def _source(sc: Scenario, src: str) -> str:
-    """A robot source of the scenario: a path (relative to the scenario file) or a robot name."""
-    return str(sc.resolve(src)) if src.endswith((".urdf", ".xml")) or "/" in src else src
+    """A robot source of the scenario: a path (relative to the scenario file) or a robot name
+    (:func:`afcontrol.model.is_robot_path`, from the scenario's folder)."""
+    from afcontrol.model import is_robot_path
+
+    return str(sc.resolve(src)) if is_robot_path(src, base_dir=sc.base_dir) else src
 
 
 def _gravity(sc: Scenario):

@@ -170,9 +170,9 @@ def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | N
     if sweep.table == "parquet" and table.path.exists():
         files.append(write_parquet(table.path, out / "results.parquet"))
     if page and rows:
-        from afcontrol.report import write_sweep_page
+        from afcontrol.report import write_or_warn, write_sweep_page
 
-        written = write_sweep_page(sweep, rows, out / "report.html")
+        written = write_or_warn(write_sweep_page, sweep, rows, out / "report.html")
         if written is not None:
             files.append(written[0])
     report = SweepReport(out=out, table=table.path, total=total, done_before=done_before, ran=ran, failed=failed,
