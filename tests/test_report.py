@@ -529,3 +529,52 @@ def test_the_pages_saturation_is_the_metrics_one(afc_run, monkeypatch):
     calls = []
     monkeypatch.setattr(metrics, "saturation", lambda tau, limit: calls.append(limit) or (tau, tau != tau))
     assert applied_torque(limited) is None and len(calls) == 1  # nothing cut, by the metrics' own function
+
+
+def test_a_sweep_members_rerun_command_is_that_member(tmp_path, capsys):
+    """Same overrides, drawn values, controller, its own parameters, --plugin and --package-dir/--missing-meshes:
+    the command's scenario is the member's (same run_id), and running it gives the member's numbers."""
+    import shlex
+
+    from afcontrol.cli.commands import _scenario_of
+    from afcontrol.cli.main import _parser, main
+    from afcontrol.controllers import load_plugin
+    from afcontrol.report.reports import rerun_command
+    from afcontrol.sweep.runner import run_sweep
+    from afcontrol.sweep.schema import _run_id, load_sweep
+    from afcontrol.sweep.table import read_rows
+
+    plugin = REPO / "examples" / "pid_gravity.py"
+    load_plugin(str(plugin))
+    (tmp_path / "pkg").mkdir()
+    sweep_file = tmp_path / "members.toml"
+    sweep_file.write_text(
+        f'scenario = "{(REPO / "scripts" / "scenarios" / "paper_afc_20.toml").as_posix()}"\n'
+        '[overrides]\n"timing.duration" = 0.3\n'
+        '[grid]\n"controller.name" = ["adaptive_fuzzy", "robust", "pid_gravity"]\n'
+        '[random]\ndraws = 2\n"plant.error" = { kind = "random", mass = 0.3, inertia = 0.3 }\n'
+        '"initial.q" = { uniform = [[-0.1, -0.1], [0.1, 0.1]] }\n'
+        '[outputs]\nwindow = [0.1, 0.3]\nplots = false\n', encoding="utf-8")
+    options = {"package_dirs": [str(tmp_path / "pkg")], "missing_meshes": "skip"}
+    sweep = load_sweep(sweep_file, robot_options=options)
+    assert [m.scenario["controller"]["name"] for m in sweep.members] == \
+        ["adaptive_fuzzy"] * 2 + ["robust"] * 2 + ["pid_gravity"] * 2
+    commands = {m.index: rerun_command(sweep, m, [str(plugin)]) for m in sweep.members}
+    for m in sweep.members:
+        words = shlex.split(commands[m.index])
+        assert words[:2] == ["afcontrol", "run"] and words[3:5] == ["--plugin", str(plugin)]
+        sc, _ = _scenario_of(_parser().parse_args(words[1:]))
+        assert tuple(sc.outputs.window) == sweep.window == (0.1, 0.3)  # the table's window
+        scenario = {k: v for k, v in sc.raw.items() if k != "outputs"}
+        assert scenario == m.scenario and _run_id(scenario, sweep.window) == m.run_id, m.index
+    assert "--set 'controller.params={  }'" in commands[4]  # pid_gravity: none of the base's fuzzy parameters
+    assert "--set 'robot.missing_meshes=\"skip\"'" in commands[0]
+    report = run_sweep(sweep, tmp_path / "out", workers=1, progress=False, echo=lambda *a: None,
+                       plugins=[str(plugin)])
+    row = next(r for r in read_rows(report.table) if r["member"] == 3)  # robust, second draw
+    words = shlex.split(commands[3])
+    assert main(words[1:] + ["--out", str(tmp_path / "again"), "--no-plots", "--no-report"]) == 0
+    import json
+
+    rms = json.loads((tmp_path / "again" / "metrics.json").read_text())["rms_error_window"]
+    assert rms == pytest.approx([row["rms_error_window_1"], row["rms_error_window_2"]], rel=1e-12)

@@ -243,19 +243,83 @@ def replay_members(rows, budget: int = SWEEP_REPLAYS) -> list[int]:
     return chosen[:budget]
 
 
-def rerun_command(sweep, member) -> str:
-    """``afcontrol run <base scenario> --set key=value ...`` for one member (values as TOML)."""
+def rerun_command(sweep, member, plugins=()) -> str:
+    """The ``afcontrol run`` command line that reruns one member exactly.
+
+    ``afcontrol run <base scenario> [--plugin P ...] --set key=value ...`` (values as TOML): the ``--set``
+    keys are :func:`overrides_between` the base scenario file and the member's checked scenario, so they hold
+    everything the sweep changed: its overrides, grid and drawn values, the parameters a member running
+    another controller gets (:func:`afcontrol.sweep.schema.own_controller_params`), and the sweep command's
+    ``--package-dir`` / ``--missing-meshes`` (as ``robot.package_dirs`` / ``robot.missing_meshes``), and the
+    sweep's metrics window (as ``outputs.window``: the run's metrics.json then holds the table's numbers).
+
+    Args:
+        sweep: The :class:`~afcontrol.sweep.schema.Sweep`.
+        member: One of its members.
+        plugins: The sweep command's ``--plugin`` specs (a member's controller may come from one).
+
+    Raises:
+        VisualizationError: The member's scenario cannot be written as ``--set`` values (never for a checked one).
+    """
     import shlex
 
+    from afcontrol.scenario import load_scenario
+    from afcontrol.scenario.schema import apply_overrides
     from afcontrol.scenario.toml_text import toml_value
 
-    sets = " ".join(f"--set {shlex.quote(f'{k}={toml_value(v)}')}" for k, v in member.overrides.items())
-    return f"afcontrol run {shlex.quote(str(sweep.scenario_path))} {sets}".strip()
+    base = load_scenario(sweep.scenario_path).raw  # what `afcontrol run` reads before its --set
+    target = member.scenario
+    if sweep.window is not None:  # the table's windowed metrics: the run's metrics.json gets the same
+        target = {**target, "outputs": {**(target.get("outputs") or {}), "window": list(sweep.window)}}
+    sets = overrides_between(base, target)
+
+    if _canonical(apply_overrides(base, sets, sweep.scenario_path)) != _canonical(target):
+        raise VisualizationError(f"member {member.index}: its scenario cannot be written as --set values")
+    words = ["afcontrol", "run", str(sweep.scenario_path)]
+    for spec in plugins:
+        words += ["--plugin", str(spec)]
+    for key, value in sets.items():
+        words += ["--set", f"{key}={toml_value(value)}"]
+    return " ".join(shlex.quote(w) for w in words)
 
 
-def write_sweep_page(sweep, rows, path, *, budget: int = SWEEP_REPLAYS, fps: float = DEFAULT_FPS):
+def overrides_between(data: dict, target: dict, prefix: str = "") -> dict:
+    """Dotted-key overrides that turn the scenario mapping ``data`` into ``target`` (``apply_overrides`` of them).
+
+    A value that differs (or is new) is set by its dotted key; a table that lost a key, or one with a key
+    that holds a ``.``, is set whole, and so is every list (arrays of tables included).
+
+    Raises:
+        VisualizationError: A top-level key of ``data`` is not in ``target`` (an override cannot remove one).
+    """
+    out: dict = {}
+    if not prefix:
+        gone = [k for k in data if k not in target]
+        if gone:
+            raise VisualizationError(f"the scenario drops the key {gone[0]!r}: no --set can do that")
+    for key, value in target.items():
+        old = data.get(key)
+        if key in data and _canonical(old) == _canonical(value):
+            continue
+        if isinstance(value, dict) and isinstance(old, dict) and set(old) <= set(value) \
+                and all(k and "." not in k for k in value):
+            out.update(overrides_between(old, value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def _canonical(value) -> str:
+    """JSON of ``value`` with sorted keys: equal exactly when the values are (1, 1.0 and true differ)."""
+    import json
+
+    return json.dumps(value, sort_keys=True, allow_nan=True)
+
+
+def write_sweep_page(sweep, rows, path, *, budget: int = SWEEP_REPLAYS, fps: float = DEFAULT_FPS, plugins=()):
     """The sweep's ``report.html``: reruns up to ``budget`` members (:func:`replay_members`, the robot of the
-    first one) to embed their replays, and writes :func:`write_sweep_report`.
+    first one) to embed their replays, and writes :func:`write_sweep_report`; every member gets its
+    :func:`rerun_command` (``plugins``: the sweep command's ``--plugin`` specs).
 
     Returns:
         ``(path, size in bytes)``, or None when no member could be replayed (every member failed to build).
@@ -285,7 +349,7 @@ def write_sweep_page(sweep, rows, path, *, budget: int = SWEEP_REPLAYS, fps: flo
                 metrics[idx] = compute_metrics(replays[idx])
     if not replays:
         return None
-    commands = {m.index: rerun_command(sweep, m) for m in sweep.members}
+    commands = {m.index: rerun_command(sweep, m, plugins) for m in sweep.members}
     return write_sweep_report(rows, sweep.param_columns, path, title=f"afcontrol sweep {sweep.name}",
                               summary=summarize(rows), replays=replays, robot=robot, commands=commands,
                               metrics=metrics, fps=fps)

@@ -172,7 +172,7 @@ def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | N
     if page and rows:
         from afcontrol.report import write_or_warn, write_sweep_page
 
-        written = write_or_warn(write_sweep_page, sweep, rows, out / "report.html")
+        written = write_or_warn(write_sweep_page, sweep, rows, out / "report.html", plugins=plugins)
         if written is not None:
             files.append(written[0])
     report = SweepReport(out=out, table=table.path, total=total, done_before=done_before, ran=ran, failed=failed,
