@@ -303,6 +303,50 @@ def test_compare_page_switches_arms_and_marks_the_failed_run(browser, pages, two
         page.close()
 
 
+SIDE_STATE = """() => afReport.side.arms.map((arm) => ({
+    offset: arm.group.position.toArray(), label: arm.label.userData.text, visible: afReport.side.group.visible,
+    robot: arm.robot.map((o) => { o.updateMatrix(); return Array.from(o.matrix.elements); }),
+    ghost: arm.ghost.map((o) => { o.updateMatrix(); return Array.from(o.matrix.elements); })}))"""
+SHARED_MESHES = """() => { const ids = (objects) => { const out = new Set();
+    for (const o of objects) o.traverse((c) => { if (c.geometry) out.add(c.geometry.uuid); }); return out; };
+    const mine = ids(afReport.robot.concat(afReport.ghost));
+    return afReport.side.arms.map((a) => { const theirs = ids(a.robot.concat(a.ghost));
+        return [theirs.size, [...theirs].every((id) => mine.has(id))]; }); }"""
+
+
+def test_compare_page_puts_the_arms_side_by_side(browser, pages, two_link, afc_run, failed_run):
+    page, _ = open_report(browser, pages["compare"][0])
+    try:
+        assert page.evaluate("() => [afReport.layout, afReport.side]") == ["one", None]  # built on first use
+        camera = page.evaluate("() => viewer.camera.position.toArray()")
+        page.select_option("#af-layout", "side")
+        scrub(page, 2.5)  # past the failed run's end: its arm keeps its last pose
+        arms = page.evaluate(SIDE_STATE)
+        assert [a["label"] for a in arms] == ["adaptive_fuzzy", "diverged copy"] and arms[0]["visible"]
+        assert page.evaluate("() => viewer.scene_tree.find(['afcontrol']).object.visible") is False
+        frames = [63, len(frame_indices(failed_run.t, FPS)) - 1]  # 2.5 s at 25 fps: JavaScript rounds 62.5 up
+        for arm, result, frame in zip(arms, (afc_run, failed_run), frames):
+            for which, key in (("robot", "q"), ("ghost", "q_d")):
+                names, expected = expected_pose(two_link, result, FPS, frame, which=key)
+                for shown, T in zip(arm[which], expected):
+                    np.testing.assert_allclose(np.array(shown).reshape(4, 4).T, T, atol=1e-5)
+        offsets = np.array([a["offset"] for a in arms])
+        spacing = np.linalg.norm(offsets[1] - offsets[0])
+        reach = max(np.linalg.norm(T[:3, 3]) for r in (afc_run, failed_run)
+                    for frame in range(0, len(frame_indices(r.t, FPS)), 5) for T in expected_pose(two_link, r, FPS, frame)[1])
+        assert offsets[:, 2].tolist() == [0, 0] and spacing > reach  # apart: two arms never overlap
+        np.testing.assert_allclose(offsets.sum(axis=0), 0, atol=1e-12)  # centred on the scene's origin
+        for count, shared in page.evaluate(SHARED_MESHES):
+            assert count > 0 and shared  # the copies draw the scene's own meshes (nothing decoded twice)
+        pane = np.asarray(Image.open(io.BytesIO(page.locator("#meshcat-pane").screenshot())).convert("RGB"))
+        assert robot_pixels(pane) > 1000
+        page.select_option("#af-layout", "one")
+        assert page.evaluate("() => [afReport.side.group.visible, viewer.scene_tree.find(['afcontrol']).object.visible,"
+                             " viewer.camera.position.toArray()]") == [False, True, camera]
+    finally:
+        page.close()
+
+
 def test_panda_comparison_page_size_and_pose(browser, panda_compare, panda):
     """Also writes docs/report.png (the page at 1200 × 1000) when AFCONTROL_WRITE_SCREENSHOT=1."""
     path, size, results = panda_compare

@@ -118,7 +118,9 @@ def assemble(page: str, commands: list[bytes], data: dict, *, title: str, header
     selector = ""
     if len(runs) > 1:
         options = "".join(f'<option value="{i}">{html.escape(r)}</option>' for i, r in enumerate(runs))
-        selector = f'<label>arm: <select id="af-run">{options}</select></label>'
+        selector = (f'<label>arm: <select id="af-run">{options}</select></label>'
+                    f'<label>show <select id="af-layout" disabled><option value="one">one arm</option>'
+                    f'<option value="side">side by side</option></select></label>')
     top = (f'<div id="af-error"></div><div id="af-header"><h1>{html.escape(title)}</h1>{header}</div>'
            f'<div id="af-viewer">')
     controls = (f'</div><div id="af-controls"><button id="af-play" type="button">▶ play</button>'

@@ -1,14 +1,17 @@
 // afcontrol report page: one time cursor for the Meshcat scene and the uPlot plots.
 // Data: #af-scene (gzip+base64 Meshcat commands) and #af-data (gzip+base64 JSON, see afcontrol/report/data.py).
-// State for tests and users: window.afReport = {ready, time, frame, run, plots: [uPlot], data, errors, timings}.
+// State for tests and users: window.afReport = {ready, time, frame, run, plots: [uPlot], data, errors, timings,
+// layout ("one" arm, or "side" by side), side (the side-by-side copies), setLayout(which)}.
 // timings (ms since navigation start): start (the page and Meshcat's viewer parsed, this script runs),
 // data (unpacked and parsed), interactive (controls and plots work), scene (meshes handed to Meshcat),
 // ready (the arm drawn at the cursor's time); setup = ready - start.
 (function () {
   "use strict";
-  const R = window.afReport = {ready: false, time: 0, frame: 0, run: 0, plots: [], data: null, errors: []};
+  const R = window.afReport = {ready: false, time: 0, frame: 0, run: 0, plots: [], data: null, errors: [],
+                               layout: "one", side: null};
   const COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf",
                   "#bcbd22", "#7f7f7f"];
+  const SIDE_FOV = 35;  // degrees, vertical, of the camera while the arms stand side by side
   let playing = false, lastWall = null, syncing = false;
 
   function bytesOf(b64) {
@@ -40,6 +43,11 @@
     }
   }
 
+  function fitPane() {  // the 3D canvas as large as its pane (Meshcat's default: the window's height)
+    const pane = document.getElementById("meshcat-pane");
+    viewer.set_3d_pane_size(pane.clientWidth, pane.clientHeight);
+  }
+
   function nodeObjects(which) {
     return R.data.nodes.map((name) => viewer.scene_tree.find(["afcontrol", which, name]).object);
   }
@@ -55,6 +63,105 @@
 
   function fmt(t) { return t.toFixed(3); }
 
+  // Side by side: every run's arm (and ghost) in one scene, next to each other along the camera's horizontal
+  // screen axis, each labelled; the copies share the meshes and materials of the scene's one arm (three.js clone).
+  function sideExtent(right) {  // range of the geometry origins along `right` (all runs, frames), and their reach
+    let lo = Infinity, hi = -Infinity, reach = 0, top = 0;
+    for (const run of R.data.runs) {
+      for (const flat of [run.poses.robot, run.poses.ghost]) {
+        for (let k = 0; k < flat.length; k += 7) {
+          const x = flat[k], y = flat[k + 1], z = flat[k + 2];
+          const p = x * right.x + y * right.y;
+          lo = Math.min(lo, p); hi = Math.max(hi, p);
+          reach = Math.max(reach, Math.hypot(x, y, z)); top = Math.max(top, z);
+        }
+      }
+    }
+    return {lo: lo, hi: hi, reach: Math.max(reach, 0.1), top: top};
+  }
+
+  function labelSprite(THREE, text, kind, height) {
+    const canvas = document.createElement("canvas");
+    const ctx = canvas.getContext("2d");
+    const font = "bold 44px system-ui, sans-serif";
+    ctx.font = font;
+    canvas.width = Math.ceil(ctx.measureText(text).width) + 28;
+    canvas.height = 64;
+    ctx.font = font;
+    ctx.fillStyle = {ok: "#dff3e3", warn: "#fff1c2", failed: "#fbd5d5"}[kind] || "#ffffff";
+    ctx.fillRect(0, 0, canvas.width, canvas.height);
+    ctx.fillStyle = "#222222";
+    ctx.textBaseline = "middle";
+    ctx.fillText(text, 14, 34);
+    const sprite = new THREE.Sprite(new THREE.SpriteMaterial({map: new THREE.CanvasTexture(canvas), depthTest: false}));
+    sprite.scale.set(height * canvas.width / canvas.height, height, 1);
+    sprite.renderOrder = 10;
+    sprite.userData.text = text;
+    return sprite;
+  }
+
+  function buildSide() {
+    const THREE = MeshCat.THREE, D = R.data;
+    const root = viewer.scene_tree.find(["afcontrol"]).object;
+    const frame = root.parent;  // the scene's z-up frame, where "afcontrol" hangs
+    viewer.scene.updateMatrixWorld(true);  // the camera's pose as drawn now
+    const view = new THREE.Vector3();
+    viewer.camera.getWorldDirection(view);
+    const right = new THREE.Vector3().crossVectors(view, new THREE.Vector3(0, 1, 0));
+    right.applyQuaternion(frame.getWorldQuaternion(new THREE.Quaternion()).invert());
+    right.z = 0;
+    if (right.lengthSq() < 1e-12) right.set(0, 1, 0);
+    right.normalize();
+    const ext = sideExtent(right);
+    const spacing = (ext.hi - ext.lo) + 0.3 * ext.reach;
+    const group = new THREE.Group();
+    group.name = "af-side-by-side";
+    const n = D.runs.length, arms = [];
+    D.runs.forEach((run, i) => {
+      const arm = new THREE.Group();
+      const shift = (i - (n - 1) / 2) * spacing;
+      arm.position.set(right.x * shift, right.y * shift, 0);
+      arm.name = `af-arm-${i}`;
+      const copy = (objects) => objects.map((o) => { const c = o.clone(true); arm.add(c); return c; });
+      const label = labelSprite(THREE, run.label, run.status.kind, 0.07 * ext.reach);
+      label.position.set(0, 0, ext.top + 0.12 * ext.reach);
+      arm.add(label);
+      arms.push({group: arm, robot: copy(R.robot), ghost: copy(R.ghost), label: label, offset: [arm.position.x,
+                 arm.position.y, 0]});
+      group.add(arm);
+    });
+    group.visible = false;
+    frame.add(group);
+    R.side = {group: group, arms: arms, spacing: spacing, span: (n - 1) * spacing + (ext.hi - ext.lo) + 0.3 * ext.reach};
+  }
+
+  function setLayout(which) {
+    if (!R.ready || !document.getElementById("af-layout") || (which !== "side" && which !== "one")) return;
+    if (which === "side" && !R.side) buildSide();  // built on first use: the copies cost nothing before
+    if (!R.side) return;
+    const cam = viewer.camera, target = viewer.controls.target;
+    if (which === "side" && R.layout !== "side") {
+      R.side.camera = cam.position.clone();
+      R.side.fov = cam.fov;
+      const dist = cam.position.distanceTo(target) * Math.tan(cam.fov * Math.PI / 360) / Math.tan(SIDE_FOV * Math.PI / 360);
+      cam.fov = SIDE_FOV;  // a narrower lens from further away: the arms at the ends are seen as the middle one
+      cam.position.sub(target).multiplyScalar(dist / cam.position.distanceTo(target)).add(target);
+      const half = Math.atan(Math.tan(cam.fov * Math.PI / 360) * cam.aspect);  // horizontal half angle
+      const need = 0.6 * R.side.span / Math.tan(half);  // the row of arms fills about 5/6 of the width
+      if (need > dist) cam.position.sub(target).multiplyScalar(need / dist).add(target);
+    } else if (which === "one" && R.layout === "side" && R.side.camera) {
+      cam.position.copy(R.side.camera);
+      cam.fov = R.side.fov;
+    }
+    cam.updateProjectionMatrix();
+    R.layout = which;
+    R.side.group.visible = which === "side";
+    viewer.scene_tree.find(["afcontrol"]).object.visible = which !== "side";
+    const sel = document.getElementById("af-layout");
+    if (sel) sel.value = which;
+    setTime(R.time);
+  }
+
   function setTime(t, from) {
     const D = R.data, run = D.runs[R.run];
     t = Math.min(Math.max(Number(t), D.t0), D.t1);
@@ -64,6 +171,14 @@
     R.frame = frame;
     if (R.robot.length) applyPoses(R.robot, run.poses.robot, frame);
     if (R.ghost.length) applyPoses(R.ghost, run.poses.ghost, frame);
+    if (R.layout === "side") {
+      R.side.arms.forEach((arm, i) => {
+        const poses = D.runs[i].poses;
+        const f = Math.min(Math.max(Math.round((t - D.t0) * D.fps), 0), poses.frames - 1);
+        applyPoses(arm.robot, poses.robot, f);
+        if (arm.ghost.length) applyPoses(arm.ghost, poses.ghost, f);
+      });
+    }
     viewer.set_dirty();
     const bar = document.getElementById("af-scrub");
     if (from !== "scrub") bar.value = String(t);
@@ -283,7 +398,14 @@
       R.timings.scene = performance.now();  // the meshes decoded and handed to Meshcat
       R.robot = nodeObjects("robot");
       R.ghost = R.data.ghost ? nodeObjects("ghost") : [];
-      viewer.set_3d_pane_size();
+      const layout = document.getElementById("af-layout");
+      if (layout) {
+        layout.disabled = false;
+        layout.addEventListener("change", () => setLayout(layout.value));
+      }
+      R.setLayout = setLayout;
+      fitPane();
+      window.addEventListener("resize", fitPane);  // after Meshcat's own listener, which sizes to the window
       setTime(R.time);
       R.timings.ready = performance.now();
       R.timings.setup = R.timings.ready - t0;
