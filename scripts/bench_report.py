@@ -2,7 +2,7 @@
 
     python scripts/bench_report.py                 # writes the three pages below in a temporary folder, then times them
     python scripts/bench_report.py PAGE.html ...   # times these pages
-    python scripts/bench_report.py --repeat 5 --side-by-side
+    python scripts/bench_report.py --repeat 5 --side-by-side --long 60
 
 The pages: `afcontrol run scripts/scenarios/paper_afc_20.toml` (2-link, 10 s), `afcontrol paper --no-beyond`
 (8 cases of 10 s; budget 3 MB) and `afcontrol compare scripts/scenarios/panda.toml` with its 3 controllers
@@ -11,12 +11,15 @@ aborted), in /usr/bin/chromium (software WebGL). Printed per page: the size, the
 start (the page's own ``afReport.timings``): *parsed* (the HTML and Meshcat's viewer parsed, the report's script
 starts), *data* (the plots' and poses' data unpacked), *interactive* (time bar and plots work), *scene* (the
 meshes handed to Meshcat), *ready* (the arm drawn at the cursor's time); min–max over the loads, and the load
-average per core. With --side-by-side also the time to place every arm of a comparison next to each other.
+average per core. With --side-by-side also the time to place every arm of a comparison next to each other;
+with --long also a panda comparison of that length.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import os
 import sys
 import tempfile
@@ -34,18 +37,23 @@ STAGES = ("start", "data", "interactive", "scene", "ready")
 LABELS = {"start": "parsed"}
 
 
-def write_pages(folder: Path) -> list[Path]:
-    """The three pages of the README's table, written by the command line into ``folder``."""
-    runs = [(["run", str(SCENARIOS / "paper_afc_20.toml")], "run"),
-            (["paper", "--no-beyond"], "paper"),
-            (["compare", str(SCENARIOS / "panda.toml"), "--controllers", "adaptive_fuzzy", "robust",
-              "computed_torque"], "panda")]
+def write_pages(folder: Path, long: float = 0.0) -> list[Path]:
+    """The three pages of the README's table (and, with ``long`` > 0, the panda comparison of ``long`` seconds),
+    written by the command line into ``folder``; its own output is not shown."""
+    panda = ["compare", str(SCENARIOS / "panda.toml"), "--controllers", "adaptive_fuzzy", "robust", "computed_torque",
+             "--no-plots"]
+    runs = [(["run", str(SCENARIOS / "paper_afc_20.toml"), "--no-plots"], "run"), (["paper", "--no-beyond"], "paper"),
+            (panda, "panda")]
+    if long > 0:
+        runs.append(([*panda, "--set", f"timing.duration={long}"], f"panda_{long:g}s"))
     pages = []
     for args, name in runs:
         out = folder / name
-        if afcontrol([*args, "--no-plots", "--out", str(out)] if name != "paper" else [*args, "--out", str(out)]) \
-                not in (0, 1):
-            raise SystemExit(f"afcontrol {' '.join(args)} failed")
+        print(f"writing afcontrol {' '.join(args)} ...", file=sys.stderr)
+        with contextlib.redirect_stdout(io.StringIO()):
+            code = afcontrol([*args, "--out", str(out)])
+        if code not in (0, 1):
+            raise SystemExit(f"afcontrol {' '.join(args)} failed (exit code {code})")
         pages.append(out / "report.html")
     return pages
 
@@ -76,11 +84,13 @@ def main(argv=None) -> int:
     ap.add_argument("pages", nargs="*", type=Path, help="report.html files (default: write the three pages)")
     ap.add_argument("--repeat", type=int, default=3, help="loads per page (default 3)")
     ap.add_argument("--side-by-side", action="store_true", help="also time the side-by-side layout of comparisons")
+    ap.add_argument("--long", type=float, default=0.0, metavar="SECONDS",
+                    help="also a panda comparison of this many seconds (60: the 1500-frame cap of every run)")
     args = ap.parse_args(argv)
     from playwright.sync_api import sync_playwright
 
     with tempfile.TemporaryDirectory(prefix="bench-report-") as tmp:
-        pages = args.pages or write_pages(Path(tmp))
+        pages = args.pages or write_pages(Path(tmp), args.long)
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS, timeout=120_000)
             try:

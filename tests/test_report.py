@@ -622,3 +622,19 @@ def test_a_sweep_members_rerun_command_is_that_member(tmp_path, capsys):
 
     rms = json.loads((tmp_path / "again" / "metrics.json").read_text())["rms_error_window"]
     assert rms == pytest.approx([row["rms_error_window_1"], row["rms_error_window_2"]], rel=1e-12)
+
+
+def test_pose_blocks_store_a_shared_ghost_once(panda_compare):
+    from afcontrol.report.data import pose_blocks
+
+    a = {"frames": 2, "robot": np.arange(14, dtype="f4"), "ghost": np.ones(14, "f4")}
+    b = {"frames": 2, "robot": np.arange(14, dtype="f4") + 1, "ghost": np.ones(14, "f4")}
+    block, index = pose_blocks([a, b])
+    assert index == [{"frames": 2, "robot": [0, 14], "ghost": [14, 14]},
+                     {"frames": 2, "robot": [28, 14], "ghost": [14, 14]}]
+    assert len(block) == 42 * 4
+    np.testing.assert_array_equal(np.frombuffer(block, "<f4")[28:42], b["robot"])
+    # the panda comparison's three runs follow one reference: one ghost in the file
+    runs = page_data(panda_compare[0])["runs"]
+    assert len(runs) == 3 and len({tuple(r["poses"]["ghost"]) for r in runs}) == 1
+    assert len({tuple(r["poses"]["robot"]) for r in runs}) == 3

@@ -10,7 +10,8 @@ cases of the paper, some members of a sweep). For each run:
   cut it), and for the adaptive controllers f̂ vs f and ‖θ‖;
 * ``poses``: for every animation frame (t0 + j / fps), the world pose of each
   geometry of the arm (from q) and of its ghost (from q_d), 7 numbers each:
-  position (m) and quaternion (x, y, z, w);
+  position (m) and quaternion (x, y, z, w), as float32 in one binary block
+  beside the JSON (:func:`pose_blocks`; the JSON says where each run's are);
 * ``status``: how the run ended, marked on the page when it failed, saturated
   or did not track.
 
@@ -153,7 +154,7 @@ def frame_poses(result, robot, fps: float) -> dict:
     """Poses of the arm and the ghost at each animation frame.
 
     Returns:
-        ``{"frames": F, "robot": [...], "ghost": [...]}``: flat lists of
+        ``{"frames": F, "robot": array, "ghost": array}``: float32 arrays of
         F × G × 7 numbers (G geometries; position m, quaternion x, y, z, w).
     """
     import pinocchio as pin
@@ -173,9 +174,35 @@ def frame_poses(result, robot, fps: float) -> dict:
             for T in geometry_placements(model, data, gm, gd, q):
                 x, y, z, w = pin.Quaternion(T[:3, :3]).coeffs()  # pinocchio's coeffs are (x, y, z, w)
                 rows.append([T[0, 3], T[1, 3], T[2, 3], x, y, z, w])
-        out[which] = numbers(np.array(rows), 6)
+        out[which] = np.asarray(rows, dtype="<f4").reshape(-1)
     out["frames"] = len(qs)
     return out
+
+
+def pose_blocks(poses: list[dict]) -> tuple[bytes, list[dict]]:
+    """The runs' poses as one binary block, each distinct array once, and where each run's arrays are.
+
+    A comparison's runs follow one reference: their ghosts are the same array, stored once.
+
+    Args:
+        poses: :func:`frame_poses` of each run.
+
+    Returns:
+        ``(block, index)``: little-endian float32 numbers, and per run ``{"frames": F,
+        "robot": [start, count], "ghost": [start, count]}`` (in numbers, not bytes).
+    """
+    chunks, where, index, size = [], {}, [], 0
+    for p in poses:
+        entry = {"frames": int(p["frames"])}
+        for which in ("robot", "ghost"):
+            raw = np.ascontiguousarray(p[which], dtype="<f4").tobytes()
+            if raw not in where:
+                where[raw] = size
+                chunks.append(raw)
+                size += len(raw) // 4
+            entry[which] = [where[raw], len(raw) // 4]
+        index.append(entry)
+    return b"".join(chunks), index
 
 
 def toml_text(data: dict) -> str:

@@ -4,13 +4,13 @@ The scene comes from :func:`afcontrol.viz.export_html` (the viewer's own
 standalone page, robot and ghost drawn once). Its drawing commands are
 taken out of the page, the animation command dropped (the report's own time
 cursor moves the arm, from :func:`afcontrol.report.data.frame_poses`), and
-the rest packed into one gzip stream; the page's data (plots, poses) is one
-gzip-compressed JSON. Both are base64 in ``<script type="application/octet-stream">``
+the rest packed into one gzip stream; the page's data (plots, statuses) is one
+gzip-compressed JSON, the poses one gzip-compressed block of float32 numbers. Both are base64 in ``<script type="application/octet-stream">``
 elements and unpacked in the browser with ``DecompressionStream``: no
 request of any kind, no server.
 
 Size: 0.85 MB (Meshcat's viewer) + 0.05 MB (uPlot) + the gzip of the
-meshes × 4/3 + the gzip of the data × 4/3.
+meshes × 4/3 + the gzip of the data × 4/3 + the gzip of the poses × 4/3.
 """
 
 from __future__ import annotations
@@ -93,13 +93,18 @@ def packed(chunks: list[bytes]) -> str:
     return base64.b64encode(gzip.compress(body, compresslevel=6, mtime=0)).decode("ascii")
 
 
+def packed_bytes(raw: bytes) -> str:
+    """``raw`` gzip-compressed, base64."""
+    return base64.b64encode(gzip.compress(raw, compresslevel=9, mtime=0)).decode("ascii")
+
+
 def packed_json(data) -> str:
     """``data`` as compact JSON, gzip, base64 (NaN refused: the data must already be clean)."""
     text = json.dumps(data, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
     return base64.b64encode(gzip.compress(text.encode("utf-8"), compresslevel=9, mtime=0)).decode("ascii")
 
 
-def assemble(page: str, commands: list[bytes], data: dict, *, title: str, header: str, body: str,
+def assemble(page: str, commands: list[bytes], data: dict, poses: bytes, *, title: str, header: str, body: str,
              runs: list[str]) -> str:
     """The report page: Meshcat's page with the header, controls, plots, ``body`` and the scripts added.
 
@@ -107,6 +112,7 @@ def assemble(page: str, commands: list[bytes], data: dict, *, title: str, header
         page: From :func:`split_commands`.
         commands: The scene's drawing commands.
         data: The page's JSON data (see :mod:`afcontrol.report.data`).
+        poses: The animation's poses (float32, :func:`afcontrol.report.data.pose_blocks`).
         title: Page title (plain text).
         header: HTML under the title (already escaped).
         body: HTML sections under the plots (already escaped).
@@ -133,6 +139,7 @@ def assemble(page: str, commands: list[bytes], data: dict, *, title: str, header
     page = _PANE.sub(lambda m: top + m.group(0) + controls, page, count=1)
     scripts = (f'<script id="af-scene" type="application/octet-stream">{packed(commands)}</script>\n'
                f'<script id="af-data" type="application/octet-stream">{packed_json(data)}</script>\n'
+               f'<script id="af-poses" type="application/octet-stream">{packed_bytes(poses)}</script>\n'
                f'<script>/* uPlot {UPLOT_VERSION}, MIT licence (c) Leon Sorokin */\n{asset("vendor/uPlot.iife.min.js")}'
                f'</script>\n<script>{asset("assets/report.js")}</script>\n')
     return page.replace("</body>", scripts + "</body>", 1)

@@ -9,7 +9,7 @@ import numpy as np
 from afcontrol.errors import VisualizationError
 from afcontrol.report import sections
 from afcontrol.metrics import COMPLETED, DIVERGED
-from afcontrol.report.data import frame_poses, numbers, run_plots, run_status, toml_text
+from afcontrol.report.data import frame_poses, numbers, pose_blocks, run_plots, run_status, toml_text
 from afcontrol.report.page import assemble, scene_page, split_commands, write_atomic
 
 #: Animation frames per second of the arm (the plots keep every extreme of the signals).
@@ -63,10 +63,11 @@ def _page(path, robot, entries, *, title: str, kind: str, body: str = "", fps: f
     from afcontrol.viz import scene_geometry
 
     page, commands = split_commands(scene_page(shown[0]["result"], robot))
+    poses, where = pose_blocks([frame_poses(e["result"], robot, fps) for e in shown])
     data = {"kind": kind, "fps": fps, "t0": t0, "t1": t1, "ghost": True,
             "nodes": list(scene_geometry(robot).names),
-            "runs": [{"label": e["label"], "status": e["status"], "plots": run_plots(e["result"]),
-                      "poses": frame_poses(e["result"], robot, fps)} for e in shown],
+            "runs": [{"label": e["label"], "status": e["status"], "plots": run_plots(e["result"]), "poses": at}
+                     for e, at in zip(shown, where)],
             "overview": _overview(shown), "sweep": sweep}
     scenarios, seen = [], set()
     for e in shown:  # each distinct scenario once (a comparison shares one; the paper's cases differ)
@@ -76,7 +77,7 @@ def _page(path, robot, entries, *, title: str, kind: str, body: str = "", fps: f
             seen.add(toml)
             scenarios.append((e["label"], e["result"], toml))
     body = body + sections.metrics_html(entries) + sections.scenario_html(scenarios)
-    text = assemble(page, commands, data, title=title, header=sections.header_html(entries, robot.name) + header,
+    text = assemble(page, commands, data, poses, title=title, header=sections.header_html(entries, robot.name) + header,
                     body=body, runs=[e["label"] for e in shown])
     return write_atomic(path, text)
 

@@ -1,9 +1,10 @@
 // afcontrol report page: one time cursor for the Meshcat scene and the uPlot plots.
-// Data: #af-scene (gzip+base64 Meshcat commands) and #af-data (gzip+base64 JSON, see afcontrol/report/data.py).
+// Data: #af-scene (gzip+base64 Meshcat commands), #af-data (gzip+base64 JSON, see afcontrol/report/data.py) and
+// #af-poses (gzip+base64 float32 poses; each run's JSON says where its arm's and ghost's are).
 // State for tests and users: window.afReport = {ready, time, frame, run, plots: [uPlot], data, errors, timings,
 // layout ("one" arm, or "side" by side), side (the side-by-side copies), setLayout(which)}.
 // timings (ms since navigation start): start (the page and Meshcat's viewer parsed, this script runs),
-// data (unpacked and parsed), interactive (controls and plots work), scene (meshes handed to Meshcat),
+// data (the JSON and the poses unpacked), interactive (controls and plots work), scene (meshes handed to Meshcat),
 // ready (the arm drawn at the cursor's time); setup = ready - start.
 (function () {
   "use strict";
@@ -383,6 +384,14 @@
       R.timings = {start: t0};
       const raw = await gunzip(document.getElementById("af-data").textContent.trim());
       R.data = JSON.parse(new TextDecoder().decode(raw));
+      const block = await gunzip(document.getElementById("af-poses").textContent.trim());
+      const numbers = new Float32Array(block.buffer, block.byteOffset, block.byteLength / 4);
+      for (const run of R.data.runs) {  // [start, count] into the block -> the run's own views of it
+        for (const which of ["robot", "ghost"]) {
+          const [start, count] = run.poses[which];
+          run.poses[which] = numbers.subarray(start, start + count);
+        }
+      }
       R.timings.data = performance.now();  // the page's data unpacked and parsed
       R.robot = [];
       R.ghost = [];
