@@ -348,7 +348,8 @@ def test_compare_page_puts_the_arms_side_by_side(browser, pages, two_link, afc_r
 
 
 def test_panda_comparison_page_size_and_pose(browser, panda_compare, panda):
-    """Also writes docs/report.png (the page at 1200 × 1000) when AFCONTROL_WRITE_SCREENSHOT=1."""
+    """Also writes docs/report.png (the page at 1200 × 1000) and docs/report_side.png (the scene, side by side) when
+    AFCONTROL_WRITE_SCREENSHOT=1."""
     path, size, results = panda_compare
     assert size < 15_000_000
     page, requests = open_report(browser, path, viewport=(1200, 1000))
@@ -370,6 +371,15 @@ def test_panda_comparison_page_size_and_pose(browser, panda_compare, panda):
             out = REPO / "docs" / "report.png"
             tmp = out.with_name(".report.png.part")
             tmp.write_bytes(page.screenshot(timeout=30_000))
+            os.replace(tmp, out)
+        page.select_option("#af-layout", "side")  # the three controllers' arms side by side
+        page.wait_for_timeout(300)
+        side = page.locator("#meshcat-pane").screenshot(timeout=30_000)
+        assert robot_pixels(np.asarray(Image.open(io.BytesIO(side)).convert("RGB"))) > 1500
+        if os.environ.get("AFCONTROL_WRITE_SCREENSHOT") == "1":
+            out = REPO / "docs" / "report_side.png"
+            tmp = out.with_name(".report_side.png.part")
+            tmp.write_bytes(side)
             os.replace(tmp, out)
     finally:
         page.close()
