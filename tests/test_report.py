@@ -333,7 +333,8 @@ def test_compare_page_puts_the_arms_side_by_side(browser, pages, two_link, afc_r
         offsets = np.array([a["offset"] for a in arms])
         spacing = np.linalg.norm(offsets[1] - offsets[0])
         reach = max(np.linalg.norm(T[:3, 3]) for r in (afc_run, failed_run)
-                    for frame in range(0, len(frame_indices(r.t, FPS)), 5) for T in expected_pose(two_link, r, FPS, frame)[1])
+                    for frame in range(0, len(frame_indices(r.t, FPS)), 5)
+                    for T in expected_pose(two_link, r, FPS, frame)[1])
         assert offsets[:, 2].tolist() == [0, 0] and spacing > reach  # apart: two arms never overlap
         np.testing.assert_allclose(offsets.sum(axis=0), 0, atol=1e-12)  # centred on the scene's origin
         for count, shared in page.evaluate(SHARED_MESHES):

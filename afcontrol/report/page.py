@@ -5,9 +5,10 @@ standalone page, robot and ghost drawn once). Its drawing commands are
 taken out of the page, the animation command dropped (the report's own time
 cursor moves the arm, from :func:`afcontrol.report.data.frame_poses`), and
 the rest packed into one gzip stream; the page's data (plots, statuses) is one
-gzip-compressed JSON, the poses one gzip-compressed block of float32 numbers. Both are base64 in ``<script type="application/octet-stream">``
-elements and unpacked in the browser with ``DecompressionStream``: no
-request of any kind, no server.
+gzip-compressed JSON, the poses one gzip-compressed block of float32 numbers.
+All three are base64 in ``<script type="application/octet-stream">``
+elements, unpacked in the browser with ``DecompressionStream``: no request
+of any kind, no server.
 
 Size: 0.85 MB (Meshcat's viewer) + 0.05 MB (uPlot) + the gzip of the
 meshes × 4/3 + the gzip of the data × 4/3 + the gzip of the poses × 4/3.

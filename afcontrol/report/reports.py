@@ -77,8 +77,9 @@ def _page(path, robot, entries, *, title: str, kind: str, body: str = "", fps: f
             seen.add(toml)
             scenarios.append((e["label"], e["result"], toml))
     body = body + sections.metrics_html(entries) + sections.scenario_html(scenarios)
-    text = assemble(page, commands, data, poses, title=title, header=sections.header_html(entries, robot.name) + header,
-                    body=body, runs=[e["label"] for e in shown])
+    text = assemble(page, commands, data, poses, title=title,
+                    header=sections.header_html(entries, robot.name) + header, body=body,
+                    runs=[e["label"] for e in shown])
     return write_atomic(path, text)
 
 
@@ -244,7 +245,7 @@ def replay_members(rows, budget: int = SWEEP_REPLAYS) -> list[int]:
     return chosen[:budget]
 
 
-def rerun_command(sweep, member, plugins=()) -> str:
+def rerun_command(sweep, member, plugins=(), base: dict | None = None) -> str:
     """The ``afcontrol run`` command line that reruns one member exactly.
 
     ``afcontrol run <base scenario> [--plugin P ...] --set key=value ...`` (values as TOML): the ``--set``
@@ -258,6 +259,7 @@ def rerun_command(sweep, member, plugins=()) -> str:
         sweep: The :class:`~afcontrol.sweep.schema.Sweep`.
         member: One of its members.
         plugins: The sweep command's ``--plugin`` specs (a member's controller may come from one).
+        base: The base scenario file's mapping, as ``afcontrol run`` reads it (read here when not given).
 
     Raises:
         VisualizationError: The member's scenario cannot be written as ``--set`` values (never for a checked one).
@@ -268,7 +270,8 @@ def rerun_command(sweep, member, plugins=()) -> str:
     from afcontrol.scenario.schema import apply_overrides
     from afcontrol.scenario.toml_text import toml_value
 
-    base = load_scenario(sweep.scenario_path).raw  # what `afcontrol run` reads before its --set
+    if base is None:
+        base = load_scenario(sweep.scenario_path).raw  # what `afcontrol run` reads before its --set
     target = member.scenario
     if sweep.window is not None:  # the table's windowed metrics: the run's metrics.json gets the same
         target = {**target, "outputs": {**(target.get("outputs") or {}), "window": list(sweep.window)}}
@@ -325,7 +328,7 @@ def write_sweep_page(sweep, rows, path, *, budget: int = SWEEP_REPLAYS, fps: flo
     Returns:
         ``(path, size in bytes)``, or None when no member could be replayed (every member failed to build).
     """
-    from afcontrol.scenario import build, run_setup, scenario_from_dict
+    from afcontrol.scenario import build, load_scenario, run_setup, scenario_from_dict
     from afcontrol.sweep.summary import summarize
 
     from afcontrol.errors import ConfigError
@@ -350,7 +353,13 @@ def write_sweep_page(sweep, rows, path, *, budget: int = SWEEP_REPLAYS, fps: flo
                 metrics[idx] = compute_metrics(replays[idx])
     if not replays:
         return None
-    commands = {m.index: rerun_command(sweep, m, plugins) for m in sweep.members}
+    base = load_scenario(sweep.scenario_path).raw
+    commands = {}
+    for m in sweep.members:
+        try:
+            commands[m.index] = rerun_command(sweep, m, plugins, base)
+        except VisualizationError as exc:  # never for a checked member; the page says so rather than guess
+            commands[m.index] = f"(no exact command: {exc})"
     return write_sweep_report(rows, sweep.param_columns, path, title=f"afcontrol sweep {sweep.name}",
                               summary=summarize(rows), replays=replays, robot=robot, commands=commands,
                               metrics=metrics, fps=fps)

@@ -123,15 +123,16 @@ def reproduce(out: Path, *, beyond: bool = True, arms: bool = False, html: str |
                   "beyond": beyond_report}
         od.path("report.json").write_text(json.dumps(report, indent=2))
         od.path("report.md").write_text(report_markdown(report, table))
-        if page:
+        wrote_page = False
+        if page:  # a page that cannot be built costs only itself (a one-line warning)
             from afcontrol.report import write_or_warn, write_paper_report
             from afcontrol.scenario.build import build_robot
 
             robot = build_robot(_scenario(paper_scenarios()["paper_afc_20"]))
             figures = [(od.path("figure4.png"), "Figure 4: adaptive fuzzy controller"),
                        (od.path("figure5.png"), "Figure 5: robust controller")]
-            page = write_or_warn(write_paper_report, results, robot, od.path("report.html"), report, figures,
-                                 metrics) is not None
+            wrote_page = write_or_warn(write_paper_report, results, robot, od.path("report.html"), report,
+                                       figures, metrics) is not None
     if html:
         from afcontrol.scenario.build import build_robot
         from afcontrol.viz import export_html
@@ -142,7 +143,7 @@ def reproduce(out: Path, *, beyond: bool = True, arms: bool = False, html: str |
     echo("")
     for c in verdicts:
         echo(f"  [{'holds' if c['holds'] else 'DOES NOT HOLD'}] {c['claim']}: {c['evidence']}")
-    echo(f"\nwrote {out}/ (figure4.png, figure5.png, metrics.md, report.md{', report.html' if page else ''}) "
+    echo(f"\nwrote {out}/ (figure4.png, figure5.png, metrics.md, report.md{', report.html' if wrote_page else ''}) "
          f"in {wall:.1f} s")
     return report
 

@@ -133,7 +133,8 @@
     });
     group.visible = false;
     frame.add(group);
-    R.side = {group: group, arms: arms, spacing: spacing, span: (n - 1) * spacing + (ext.hi - ext.lo) + 0.3 * ext.reach};
+    const span = (n - 1) * spacing + (ext.hi - ext.lo) + 0.3 * ext.reach;  // the row of arms, with a margin
+    R.side = {group: group, arms: arms, spacing: spacing, span: span};
   }
 
   function setLayout(which) {
@@ -144,7 +145,8 @@
     if (which === "side" && R.layout !== "side") {
       R.side.camera = cam.position.clone();
       R.side.fov = cam.fov;
-      const dist = cam.position.distanceTo(target) * Math.tan(cam.fov * Math.PI / 360) / Math.tan(SIDE_FOV * Math.PI / 360);
+      const tan = (deg) => Math.tan(deg * Math.PI / 360);  // of half the angle
+      const dist = cam.position.distanceTo(target) * tan(cam.fov) / tan(SIDE_FOV);  // the same view, narrower
       cam.fov = SIDE_FOV;  // a narrower lens from further away: the arms at the ends are seen as the middle one
       cam.position.sub(target).multiplyScalar(dist / cam.position.distanceTo(target)).add(target);
       const half = Math.atan(Math.tan(cam.fov * Math.PI / 360) * cam.aspect);  // horizontal half angle
