@@ -586,7 +586,23 @@ def test_the_pages_saturation_is_the_metrics_one(afc_run, monkeypatch):
     assert applied_torque(limited) is None and len(calls) == 1  # nothing cut, by the metrics' own function
 
 
-def test_a_sweep_members_rerun_command_is_that_member(tmp_path, capsys):
+@pytest.fixture
+def own_registry():
+    """The controller registry as it was before the test (the test loads a plugin in this process)."""
+    from afcontrol.controllers import registry
+
+    saved = [(live, dict(live)) for live in (registry.REGISTRY, registry.ORIGINS, registry._LOADED)]
+    modules = set(sys.modules)
+    yield
+    for live, old in saved:
+        live.clear()
+        live.update(old)
+    for name in set(sys.modules) - modules:
+        if name.startswith("afcontrol_plugin_"):
+            del sys.modules[name]
+
+
+def test_a_sweep_members_rerun_command_is_that_member(tmp_path, capsys, own_registry):
     """Same overrides, drawn values, controller, its own parameters, --plugin and --package-dir/--missing-meshes:
     the command's scenario is the member's (same run_id), and running it gives the member's numbers."""
     import shlex
