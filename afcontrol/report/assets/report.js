@@ -72,6 +72,7 @@
       for (const flat of [run.poses.robot, run.poses.ghost]) {
         for (let k = 0; k < flat.length; k += 7) {
           const x = flat[k], y = flat[k + 1], z = flat[k + 2];
+          if (!Number.isFinite(x + y + z)) continue;  // a pose the run could not compute
           const p = x * right.x + y * right.y;
           lo = Math.min(lo, p); hi = Math.max(hi, p);
           reach = Math.max(reach, Math.hypot(x, y, z)); top = Math.max(top, z);
