@@ -341,14 +341,11 @@ def compute_metrics(result, window: tuple[float, float] | None = None) -> Metric
             f = _joint_array(result, "f", result.f)
             r2 = r2_score(f[mask], fhat[mask])
 
-    limit = torque_limits(result, n)
-    applied = tau if getattr(result, "tau_applied", None) is None else _joint_array(result, "tau_applied",
-                                                                                    result.tau_applied)
-    bound = np.where(limit > 0, limit, np.inf)
-    saturated = np.abs(applied) > bound
+    actuator = tau if getattr(result, "tau_applied", None) is None else _joint_array(result, "tau_applied",
+                                                                                     result.tau_applied)
+    applied, saturated = saturation(actuator, torque_limits(result, n))
     saturated_fraction = saturated.sum(axis=0) / K
-    # sat(τ) in numpy (a numba kernel here cost every fresh numba cache about a second of compiling)
-    peak_applied = np.abs(np.clip(applied, -bound, bound)).max(axis=0)
+    peak_applied = np.abs(applied).max(axis=0)
     reference_rms = _rms(q_d - q_d.mean(axis=0))
     edge = max(1, math.ceil(EDGE_SHARE * K))
     rms_start, rms_end = _rms(e[:edge]), _rms(e[K - edge:])
@@ -416,6 +413,23 @@ def torque_limits(result, n: int) -> np.ndarray:
     if limit.shape != (n,):
         raise DimensionError(f"metadata['plant']['torque_limit'] has {limit.size} entries, the result has {n} joints")
     return np.where(np.isfinite(limit) & (limit > 0), limit, 0.0)
+
+
+def saturation(tau, limit) -> tuple[np.ndarray, np.ndarray]:
+    """What the plant applied of the commanded torque, and where its limit cut it.
+
+    Args:
+        tau: Commanded torques τ (K, n), N·m (or the actuator's torque, with an actuation model).
+        limit: Torque limits L (n,), N·m (:func:`torque_limits`; 0 = no limit).
+
+    Returns:
+        ``(applied, cut)``: sat(τ) (K, n), N·m (the plant's own saturation), and
+        |τ| > L (K, n) bool.
+    """
+    tau = np.asarray(tau, dtype=float)
+    bound = np.where(np.asarray(limit, dtype=float) > 0, limit, np.inf)
+    # in numpy: a numba kernel here cost every fresh numba cache about a second of compiling
+    return np.clip(tau, -bound, bound), np.abs(tau) > bound
 
 
 def tracking_scale(reference_rms) -> np.ndarray:

@@ -303,8 +303,54 @@ def test_compare_page_switches_arms_and_marks_the_failed_run(browser, pages, two
         page.close()
 
 
+SIDE_STATE = """() => afReport.side.arms.map((arm) => ({
+    offset: arm.group.position.toArray(), label: arm.label.userData.text, visible: afReport.side.group.visible,
+    robot: arm.robot.map((o) => { o.updateMatrix(); return Array.from(o.matrix.elements); }),
+    ghost: arm.ghost.map((o) => { o.updateMatrix(); return Array.from(o.matrix.elements); })}))"""
+SHARED_MESHES = """() => { const ids = (objects) => { const out = new Set();
+    for (const o of objects) o.traverse((c) => { if (c.geometry) out.add(c.geometry.uuid); }); return out; };
+    const mine = ids(afReport.robot.concat(afReport.ghost));
+    return afReport.side.arms.map((a) => { const theirs = ids(a.robot.concat(a.ghost));
+        return [theirs.size, [...theirs].every((id) => mine.has(id))]; }); }"""
+
+
+def test_compare_page_puts_the_arms_side_by_side(browser, pages, two_link, afc_run, failed_run):
+    page, _ = open_report(browser, pages["compare"][0])
+    try:
+        assert page.evaluate("() => [afReport.layout, afReport.side]") == ["one", None]  # built on first use
+        camera = page.evaluate("() => viewer.camera.position.toArray()")
+        page.select_option("#af-layout", "side")
+        scrub(page, 2.5)  # past the failed run's end: its arm keeps its last pose
+        arms = page.evaluate(SIDE_STATE)
+        assert [a["label"] for a in arms] == ["adaptive_fuzzy", "diverged copy"] and arms[0]["visible"]
+        assert page.evaluate("() => viewer.scene_tree.find(['afcontrol']).object.visible") is False
+        frames = [63, len(frame_indices(failed_run.t, FPS)) - 1]  # 2.5 s at 25 fps: JavaScript rounds 62.5 up
+        for arm, result, frame in zip(arms, (afc_run, failed_run), frames):
+            for which, key in (("robot", "q"), ("ghost", "q_d")):
+                names, expected = expected_pose(two_link, result, FPS, frame, which=key)
+                for shown, T in zip(arm[which], expected):
+                    np.testing.assert_allclose(np.array(shown).reshape(4, 4).T, T, atol=1e-5)
+        offsets = np.array([a["offset"] for a in arms])
+        spacing = np.linalg.norm(offsets[1] - offsets[0])
+        reach = max(np.linalg.norm(T[:3, 3]) for r in (afc_run, failed_run)
+                    for frame in range(0, len(frame_indices(r.t, FPS)), 5)
+                    for T in expected_pose(two_link, r, FPS, frame)[1])
+        assert offsets[:, 2].tolist() == [0, 0] and spacing > reach  # apart: two arms never overlap
+        np.testing.assert_allclose(offsets.sum(axis=0), 0, atol=1e-12)  # centred on the scene's origin
+        for count, shared in page.evaluate(SHARED_MESHES):
+            assert count > 0 and shared  # the copies draw the scene's own meshes (nothing decoded twice)
+        pane = np.asarray(Image.open(io.BytesIO(page.locator("#meshcat-pane").screenshot())).convert("RGB"))
+        assert robot_pixels(pane) > 1000
+        page.select_option("#af-layout", "one")
+        assert page.evaluate("() => [afReport.side.group.visible, viewer.scene_tree.find(['afcontrol']).object.visible,"
+                             " viewer.camera.position.toArray()]") == [False, True, camera]
+    finally:
+        page.close()
+
+
 def test_panda_comparison_page_size_and_pose(browser, panda_compare, panda):
-    """Also writes docs/report.png (the page at 1200 × 1000) when AFCONTROL_WRITE_SCREENSHOT=1."""
+    """Also writes docs/report.png (the page at 1200 × 1000) and docs/report_side.png (the scene, side by side) when
+    AFCONTROL_WRITE_SCREENSHOT=1."""
     path, size, results = panda_compare
     assert size < 15_000_000
     page, requests = open_report(browser, path, viewport=(1200, 1000))
@@ -326,6 +372,15 @@ def test_panda_comparison_page_size_and_pose(browser, panda_compare, panda):
             out = REPO / "docs" / "report.png"
             tmp = out.with_name(".report.png.part")
             tmp.write_bytes(page.screenshot(timeout=30_000))
+            os.replace(tmp, out)
+        page.select_option("#af-layout", "side")  # the three controllers' arms side by side
+        page.wait_for_timeout(300)
+        side = page.locator("#meshcat-pane").screenshot(timeout=30_000)
+        assert robot_pixels(np.asarray(Image.open(io.BytesIO(side)).convert("RGB"))) > 1500
+        if os.environ.get("AFCONTROL_WRITE_SCREENSHOT") == "1":
+            out = REPO / "docs" / "report_side.png"
+            tmp = out.with_name(".report_side.png.part")
+            tmp.write_bytes(side)
             os.replace(tmp, out)
     finally:
         page.close()
@@ -464,3 +519,166 @@ def test_a_report_that_cannot_be_built_keeps_the_run(tmp_path, monkeypatch, caps
     assert "afcontrol: warning: report.html not written: the Meshcat server at tcp://127.0.0.1:1 did not answer " \
            "'get_scene' within 5 s\n" in capsys.readouterr().err
     assert sorted(p.name for p in (tmp_path / "r").iterdir()) == ["metrics.json", "result.npz"]
+
+
+@pytest.fixture
+def short_paper(monkeypatch):
+    """``afcontrol paper`` on 0.4 s cases, claims over [0.2, 0.4] s (the page and its failure, not the paper)."""
+    from afcontrol.reproduce import paper
+    from afcontrol.reproduce.cases import paper_scenarios
+    from afcontrol.scenario import run_scenario
+
+    def run_cases(echo=print):
+        return {name: run_scenario(paper._scenario({**data, "timing": {**data["timing"], "duration": 0.4}}),
+                                   progress=False) for name, data in paper_scenarios().items()}
+
+    monkeypatch.setattr(paper, "run_cases", run_cases)
+    monkeypatch.setattr(paper, "WINDOW", (0.2, 0.4))
+
+
+def test_paper_and_sweep_keep_their_outputs_when_the_page_fails(tmp_path, monkeypatch, capsys, short_paper):
+    """One behaviour for every command (as test_a_report_that_cannot_be_built_keeps_the_run for run)."""
+    from afcontrol.cli.main import main
+    from afcontrol.report import page
+
+    def broken(result, robot):
+        raise VisualizationError("the scene could not be drawn")
+
+    monkeypatch.setattr(page, "scene_page", broken)
+    monkeypatch.setattr("afcontrol.report.reports.scene_page", broken)
+    warning = "afcontrol: warning: report.html not written: the scene could not be drawn\n"
+    assert main(["paper", "--no-beyond", "--out", str(tmp_path / "p")]) == 0
+    out = capsys.readouterr()
+    assert out.err == warning and "report.md) in " in out.out  # the page is not announced
+    assert sorted(p.name for p in (tmp_path / "p").iterdir()) == [
+        "figure4.png", "figure5.png", "metrics.json", "metrics.md", "report.json", "report.md", "results"]
+    sweep_file = tmp_path / "s.toml"
+    sweep_file.write_text(f'scenario = "{(REPO / "scripts" / "scenarios" / "paper_ct_20.toml").as_posix()}"\n'
+                          '[grid]\n"plant.error.p" = [0.2, 0.3]\n[overrides]\n"timing.duration" = 0.2\n'
+                          '[outputs]\nplots = false\n', encoding="utf-8")
+    assert main(["sweep", str(sweep_file), "--workers", "1", "--out", str(tmp_path / "s")]) == 0
+    assert capsys.readouterr().err.endswith(warning)  # after the progress bar
+    assert sorted(p.name for p in (tmp_path / "s").iterdir()) == [
+        "plan.json", "results.csv", "summary.json", "summary.md"]
+
+
+def test_the_page_uses_the_projects_toml_writer_and_says_when_it_cannot():
+    from afcontrol.reproduce.cases import paper_scenarios
+    from afcontrol.scenario.toml_text import dumps
+
+    data = paper_scenarios()["paper_afc_50_a500"]
+    assert toml_text(data) == dumps(data)
+    odd = {"name": "x", "plant": {"torque_limit": None}}  # a result's metadata is JSON: it can hold a null
+    assert toml_text(odd) == ("# not writable as TOML (cannot write a NoneType to a TOML scenario); the scenario as "
+                              'JSON:\n{\n  "name": "x",\n  "plant": {\n    "torque_limit": null\n  }\n}\n')
+
+
+def test_the_pages_saturation_is_the_metrics_one(afc_run, monkeypatch):
+    import afcontrol.metrics as metrics
+
+    limited = dataclasses.replace(afc_run, metadata={**afc_run.metadata,
+                                                     "plant": {**afc_run.metadata["plant"], "torque_limit": [50.0, 0]}})
+    applied, cut = metrics.saturation(limited.tau, np.array([50.0, 0.0]))
+    np.testing.assert_array_equal(applied_torque(limited), applied)
+    assert compute_metrics(limited).saturated_fraction[0] == cut[:, 0].mean() > 0
+    calls = []
+    monkeypatch.setattr(metrics, "saturation", lambda tau, limit: calls.append(limit) or (tau, tau != tau))
+    assert applied_torque(limited) is None and len(calls) == 1  # nothing cut, by the metrics' own function
+
+
+@pytest.fixture
+def own_registry():
+    """The controller registry as it was before the test (the test loads a plugin in this process)."""
+    from afcontrol.controllers import registry
+
+    saved = [(live, dict(live)) for live in (registry.REGISTRY, registry.ORIGINS, registry._LOADED)]
+    modules = set(sys.modules)
+    yield
+    for live, old in saved:
+        live.clear()
+        live.update(old)
+    for name in set(sys.modules) - modules:
+        if name.startswith("afcontrol_plugin_"):
+            del sys.modules[name]
+
+
+def test_a_sweep_members_rerun_command_is_that_member(tmp_path, capsys, own_registry):
+    """Same overrides, drawn values, controller, its own parameters, --plugin and --package-dir/--missing-meshes:
+    the command's scenario is the member's (same run_id), and running it gives the member's numbers."""
+    import shlex
+
+    from afcontrol.cli.commands import _scenario_of
+    from afcontrol.cli.main import _parser, main
+    from afcontrol.controllers import load_plugin
+    from afcontrol.report.reports import rerun_command
+    from afcontrol.sweep.runner import run_sweep
+    from afcontrol.sweep.schema import _run_id, load_sweep
+    from afcontrol.sweep.table import read_rows
+
+    plugin = REPO / "examples" / "pid_gravity.py"
+    load_plugin(str(plugin))
+    (tmp_path / "pkg").mkdir()
+    sweep_file = tmp_path / "members.toml"
+    sweep_file.write_text(
+        f'scenario = "{(REPO / "scripts" / "scenarios" / "paper_afc_20.toml").as_posix()}"\n'
+        '[overrides]\n"timing.duration" = 0.3\n'
+        '[grid]\n"controller.name" = ["adaptive_fuzzy", "robust", "pid_gravity"]\n'
+        '[random]\ndraws = 2\n"plant.error" = { kind = "random", mass = 0.3, inertia = 0.3 }\n'
+        '"initial.q" = { uniform = [[-0.1, -0.1], [0.1, 0.1]] }\n'
+        '[outputs]\nwindow = [0.1, 0.3]\nplots = false\n', encoding="utf-8")
+    options = {"package_dirs": [str(tmp_path / "pkg")], "missing_meshes": "skip"}
+    sweep = load_sweep(sweep_file, robot_options=options)
+    assert [m.scenario["controller"]["name"] for m in sweep.members] == \
+        ["adaptive_fuzzy"] * 2 + ["robust"] * 2 + ["pid_gravity"] * 2
+    commands = {m.index: rerun_command(sweep, m, [str(plugin)]) for m in sweep.members}
+    for m in sweep.members:
+        words = shlex.split(commands[m.index])
+        assert words[:2] == ["afcontrol", "run"] and words[3:5] == ["--plugin", str(plugin)]
+        sc, _ = _scenario_of(_parser().parse_args(words[1:]))
+        assert tuple(sc.outputs.window) == sweep.window == (0.1, 0.3)  # the table's window
+        scenario = {k: v for k, v in sc.raw.items() if k != "outputs"}
+        assert scenario == m.scenario and _run_id(scenario, sweep.window) == m.run_id, m.index
+    assert "--set 'controller.params={  }'" in commands[4]  # pid_gravity: none of the base's fuzzy parameters
+    assert "--set 'robot.missing_meshes=\"skip\"'" in commands[0]
+    report = run_sweep(sweep, tmp_path / "out", workers=1, progress=False, echo=lambda *a: None,
+                       plugins=[str(plugin)])
+    row = next(r for r in read_rows(report.table) if r["member"] == 3)  # robust, second draw
+    words = shlex.split(commands[3])
+    assert main(words[1:] + ["--out", str(tmp_path / "again"), "--no-plots", "--no-report"]) == 0
+    import json
+
+    rms = json.loads((tmp_path / "again" / "metrics.json").read_text())["rms_error_window"]
+    assert rms == pytest.approx([row["rms_error_window_1"], row["rms_error_window_2"]], rel=1e-12)
+
+
+def test_pose_blocks_store_a_shared_ghost_once(panda_compare):
+    from afcontrol.report.data import pose_blocks
+
+    a = {"frames": 2, "robot": np.arange(14, dtype="f4"), "ghost": np.ones(14, "f4")}
+    b = {"frames": 2, "robot": np.arange(14, dtype="f4") + 1, "ghost": np.ones(14, "f4")}
+    block, index = pose_blocks([a, b])
+    assert index == [{"frames": 2, "robot": [0, 14], "ghost": [14, 14]},
+                     {"frames": 2, "robot": [28, 14], "ghost": [14, 14]}]
+    assert len(block) == 42 * 4
+    np.testing.assert_array_equal(np.frombuffer(block, "<f4")[28:42], b["robot"])
+    # the panda comparison's three runs follow one reference: one ghost in the file
+    runs = page_data(panda_compare[0])["runs"]
+    assert len(runs) == 3 and len({tuple(r["poses"]["ghost"]) for r in runs}) == 1
+    assert len({tuple(r["poses"]["robot"]) for r in runs}) == 3
+
+
+def test_the_page_plots_the_actuators_torque_of_a_run_with_an_actuation_model():
+    """A run with [actuation] (result.tau_applied): the torque plot shows commanded and applied, the applied
+    being the actuator's (lagged) torque, not sat(τ) of the command."""
+    from afcontrol.report.data import applied_torque, run_plots
+    from afcontrol.scenario import build, run_setup, scenario_from_dict
+
+    data = {"robot": {"source": str(REPO / "urdf" / "two_link.urdf")}, "actuation": {"bandwidth": 20.0},
+            "trajectory": {"kind": "sinusoid", "amplitude": 0.5, "frequency": 0.2}, "timing": {"duration": 0.5},
+            "controller": {"name": "computed_torque"}}
+    res = run_setup(build(scenario_from_dict(data)), progress=False)
+    assert res.tau_applied is not None
+    np.testing.assert_array_equal(applied_torque(res), res.tau_applied)
+    tau = next(p for p in run_plots(res) if p["id"] == "tau")
+    assert tau["title"] == "Torque: commanded τ (solid) and the actuator's applied torque (dashed)"
+    assert [s["label"] for s in tau["series"]][:2] == ["joint1 τ commanded", "joint1 actuator applied"]

@@ -10,7 +10,8 @@ cases of the paper, some members of a sweep). For each run:
   cut it), and for the adaptive controllers f̂ vs f and ‖θ‖;
 * ``poses``: for every animation frame (t0 + j / fps), the world pose of each
   geometry of the arm (from q) and of its ghost (from q_d), 7 numbers each:
-  position (m) and quaternion (x, y, z, w);
+  position (m) and quaternion (x, y, z, w), as float32 in one binary block
+  beside the JSON (:func:`pose_blocks`; the JSON says where each run's are);
 * ``status``: how the run ended, marked on the page when it failed, saturated
   or did not track.
 
@@ -65,20 +66,26 @@ def envelope_indices(columns, max_points: int = MAX_POINTS) -> np.ndarray:
 
 
 def applied_torque(result) -> np.ndarray | None:
-    """sat(τ) with the plant's torque limit (``metadata['plant']['torque_limit']``), or None when τ was never cut."""
-    limit = ((result.metadata or {}).get("plant") or {}).get("torque_limit")
-    if limit is None or isinstance(limit, str):
-        return None
-    lim = np.asarray(limit, dtype=float).ravel()
-    if lim.shape != (result.tau.shape[1],) or not np.any(lim > 0):
-        return None
-    lim = np.where(lim > 0, lim, np.inf)
+    """The torque the plant got (K, n), N·m, or None where it is the commanded τ.
+
+    With an actuation model (``result.tau_applied``: lag, quantization) that torque, limited; otherwise sat(τ)
+    with the plant's torque limit, None when the limit never cut τ (or the run has none). The saturation is
+    :func:`afcontrol.metrics.saturation`, the one behind the metrics' "saturated" flag.
+    """
+    from afcontrol.errors import DimensionError
+    from afcontrol.metrics import saturation, torque_limits
+
     tau = np.asarray(result.tau, dtype=float)
-    applied = np.clip(tau, -lim, lim)
-    with np.errstate(invalid="ignore"):
-        if not np.any(np.abs(applied - tau) > 0):
-            return None
-    return applied
+    actuator = getattr(result, "tau_applied", None)
+    source = tau if actuator is None else np.asarray(actuator, dtype=float)
+    try:
+        limit = torque_limits(result, tau.shape[1])
+    except (DimensionError, ValueError, TypeError):  # limits that do not fit: the metrics say so, not the plot
+        return None
+    applied, cut = saturation(source, limit)
+    if actuator is not None:
+        return None if np.array_equal(applied, tau) else applied
+    return applied if cut.any() else None
 
 
 def plot_spec(pid: str, title: str, unit: str, t, lines) -> dict:
@@ -107,10 +114,13 @@ def run_plots(result) -> list[dict]:
     tau_lines = [(f"{name} τ", result.tau[:, j], "solid", j) for j, name in enumerate(names)]
     title = "Commanded torque τ"
     if applied is not None:
+        actuator = getattr(result, "tau_applied", None) is not None
+        what = "actuator" if actuator else "sat(τ)"
         tau_lines = [line for j, name in enumerate(names)
                      for line in ((f"{name} τ commanded", result.tau[:, j], "solid", j),
-                                  (f"{name} sat(τ) applied", applied[:, j], "dash", j))]
-        title = "Torque: commanded τ (solid) and applied sat(τ) (dashed): the torque limit cut it"
+                                  (f"{name} {what} applied", applied[:, j], "dash", j))]
+        title = ("Torque: commanded τ (solid) and the actuator's applied torque (dashed)" if actuator else
+                 "Torque: commanded τ (solid) and applied sat(τ) (dashed): the torque limit cut it")
     plots.append(plot_spec("tau", title, "N·m", t, tau_lines))
     diag = result.diagnostics
     if "fhat" in diag:
@@ -153,7 +163,7 @@ def frame_poses(result, robot, fps: float) -> dict:
     """Poses of the arm and the ghost at each animation frame.
 
     Returns:
-        ``{"frames": F, "robot": [...], "ghost": [...]}``: flat lists of
+        ``{"frames": F, "robot": array, "ghost": array}``: float32 arrays of
         F × G × 7 numbers (G geometries; position m, quaternion x, y, z, w).
     """
     import pinocchio as pin
@@ -173,51 +183,48 @@ def frame_poses(result, robot, fps: float) -> dict:
             for T in geometry_placements(model, data, gm, gd, q):
                 x, y, z, w = pin.Quaternion(T[:3, :3]).coeffs()  # pinocchio's coeffs are (x, y, z, w)
                 rows.append([T[0, 3], T[1, 3], T[2, 3], x, y, z, w])
-        out[which] = numbers(np.array(rows), 6)
+        out[which] = np.asarray(rows, dtype="<f4").reshape(-1)
     out["frames"] = len(qs)
     return out
 
 
+def pose_blocks(poses: list[dict]) -> tuple[bytes, list[dict]]:
+    """The runs' poses as one binary block, each distinct array once, and where each run's arrays are.
+
+    A comparison's runs follow one reference: their ghosts are the same array, stored once.
+
+    Args:
+        poses: :func:`frame_poses` of each run.
+
+    Returns:
+        ``(block, index)``: little-endian float32 numbers, and per run ``{"frames": F,
+        "robot": [start, count], "ghost": [start, count]}`` (in numbers, not bytes).
+    """
+    chunks, where, index, size = [], {}, [], 0
+    for p in poses:
+        entry = {"frames": int(p["frames"])}
+        for which in ("robot", "ghost"):
+            raw = np.ascontiguousarray(p[which], dtype="<f4").tobytes()
+            if raw not in where:
+                where[raw] = size
+                chunks.append(raw)
+                size += len(raw) // 4
+            entry[which] = [where[raw], len(raw) // 4]
+        index.append(entry)
+    return b"".join(chunks), index
+
+
 def toml_text(data: dict) -> str:
-    """A scenario mapping written back as TOML (tables, arrays of tables, strings, numbers, booleans, arrays)."""
-    lines: list[str] = []
-    _toml_table(data, [], lines)
-    return "\n".join(lines).strip() + "\n"
+    """A scenario mapping as TOML (:func:`afcontrol.scenario.toml_text.dumps`, the project's one TOML writer).
 
+    A mapping TOML cannot hold (a result's metadata is only JSON: a null, a NaN) is shown as JSON instead,
+    under a comment that says so.
+    """
+    import json
 
-def toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v) if not isinstance(v, float) or math.isfinite(v) else ("nan" if v != v else
-                                                                              ("inf" if v > 0 else "-inf"))
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{_toml_key(k)} = {toml_value(x)}" for k, x in v.items() if x is not None) + "}"
-    return toml_value(str(v))
+    from afcontrol.scenario.toml_text import dumps
 
-
-def _toml_key(k) -> str:
-    k = str(k)
-    return k if k and all(c.isalnum() or c in "_-" for c in k) else toml_value(k)
-
-
-def _toml_table(data: dict, path: list, lines: list) -> None:
-    def is_tables(v):
-        return isinstance(v, list) and v and all(isinstance(x, dict) for x in v)
-
-    for k, v in data.items():
-        if v is None or isinstance(v, dict) or is_tables(v):
-            continue
-        lines.append(f"{_toml_key(k)} = {toml_value(v)}")
-    for k, v in data.items():
-        if isinstance(v, dict):
-            lines += ["", "[" + ".".join(_toml_key(p) for p in [*path, k]) + "]"]
-            _toml_table(v, [*path, k], lines)
-        elif is_tables(v):
-            for item in v:
-                lines += ["", "[[" + ".".join(_toml_key(p) for p in [*path, k]) + "]]"]
-                _toml_table(item, [*path, k], lines)
+    try:
+        return dumps(data)
+    except ValueError as exc:
+        return f"# not writable as TOML ({exc}); the scenario as JSON:\n" + json.dumps(data, indent=2) + "\n"
