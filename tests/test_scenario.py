@@ -293,16 +293,19 @@ def test_a_50_mb_description_through_the_api_is_refused():
         scenario_from_dict(short(description="x" * 50_000_000))
 
 
-def test_a_metrics_window_outside_the_run_is_refused_before_any_work():
-    """outputs.window must lie in [0, duration]: refused by build (before tuning or simulating), one line."""
-    data = {"robot": {"source": str(REPO / "urdf" / "two_link.urdf")}, "outputs": {"window": [25.0, 30.0]},
-            "trajectory": {"kind": "sinusoid", "amplitude": 0.5, "frequency": 0.2}, "timing": {"duration": 6.0}}
-    with raises_exactly(ConfigError, "<scenario>: outputs.window [25, 30] s must satisfy 0 <= t0 < t1 <= "
-                                     "timing.duration = 6 s"):
-        build(scenario_from_dict(data))
-    data["outputs"]["window"] = [4.0, 2.0]
-    with raises_exactly(ConfigError, "<scenario>: outputs.window [4, 2] s must satisfy 0 <= t0 < t1 <= "
-                                     "timing.duration = 6 s"):
-        build(scenario_from_dict(data))
-    data["outputs"]["window"] = [4.0, 6.0]
-    assert build(scenario_from_dict(data)).timing.duration == 6.0
+def test_a_metrics_window_outside_the_run_is_refused_before_any_work(tmp_path, capsys):
+    """run/compare refuse an outputs.window outside [0, duration] before building or simulating (exit 2, one line,
+    nothing written); the API's build() does not judge it (metrics do, with their own window)."""
+    path = tmp_path / "short.toml"
+    path.write_text(f'''[robot]\nsource = "{(REPO / "urdf" / "two_link.urdf").as_posix()}"\n[outputs]\nwindow = [25.0, 30.0]\n'''
+                    '''[trajectory]\nkind = "sinusoid"\namplitude = 0.5\nfrequency = 0.2\n[timing]\nduration = 6.0\n''',
+                    encoding="utf-8")
+    for command in ("run", "compare"):
+        out = tmp_path / command
+        assert main([command, str(path), "--out", str(out), "--no-report"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"afcontrol: error: {path}: outputs.window [25, 30] s must satisfy 0 <= t0 < t1 <= "
+                       f"timing.duration = 6 s"]
+        assert not out.exists()
+    assert main(["run", str(path), "--out", str(tmp_path / "ok"), "--no-report", "--no-plots",
+                 "--set", "outputs.window=[4.0, 6.0]", "--set", "timing.duration=6.0"]) == 0

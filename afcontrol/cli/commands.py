@@ -115,8 +115,10 @@ def _wrote_scenario(out_dir) -> None:
 def cmd_run(args) -> int:
     from afcontrol.metrics import failure_line
     from afcontrol.scenario import build, run_setup
+    from afcontrol.scenario.build import check_window
 
     sc, text = _scenario_of(args)
+    check_window(sc.outputs.window, sc.timing.duration, sc.origin)
     setup = build(sc, controller=args.controller)
     if not (args.fps > 0):
         raise ConfigError(f"--fps must be positive, got {args.fps:g}")
@@ -215,7 +217,7 @@ def cmd_compare(args) -> int:
     from afcontrol.controllers import controller_class
     from afcontrol.metrics import compute_metrics, failure_line, metrics_table
     from afcontrol.scenario import build, run_setup
-
+    from afcontrol.scenario.build import check_window
     from afcontrol.scenario.default import COMPARE_CONTROLLERS
 
     sc, text = _scenario_of(args)
@@ -224,6 +226,7 @@ def cmd_compare(args) -> int:
     args.controllers = args.controllers or list(COMPARE_CONTROLLERS)
     for name in args.controllers:
         controller_class(name)
+    check_window(sc.outputs.window, sc.timing.duration, sc.origin)
     setups = {name: build(sc, controller=name) for name in args.controllers}
     results, metrics = {}, {}
     for name, setup in setups.items():

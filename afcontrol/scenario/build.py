@@ -191,8 +191,13 @@ def controller_and_tuning(sc: Scenario, robot: RobotModel, trajectory: Trajector
 
 
 def check_window(window, duration: float, origin: str) -> None:
-    """Refuse, before any work, an ``outputs.window`` [t0, t1] (s) that is not inside [0, duration]."""
-    if window is None:
+    """Refuse an ``outputs.window`` [t0, t1] (s) that is not inside [0, duration] (the CLI calls it before any run:
+    a window that does not fit, e.g. after ``--set timing.duration``, was found only after the run)."""
+    try:
+        duration = float(duration)
+    except (TypeError, ValueError):
+        return  # build() refuses the timing itself
+    if window is None or not (math.isfinite(duration) and duration > 0):
         return
     try:
         t0, t1 = (float(x) for x in window)
@@ -214,7 +219,6 @@ def build(sc: Scenario, controller: str | None = None, params: dict | None = Non
         timing.check_log(log_row_size(robot.nv, robot.nq, 0))  # before any work; the diagnostics are added below
     except AfcontrolError as exc:
         raise ConfigError(f"{o}: timing: {exc}") from None
-    check_window(sc.outputs.window, timing.duration, o)
     trajectory = build_trajectory(sc, robot)
     if trajectory.n != robot.nv:
         raise ConfigError(f"{o}: the trajectory has {trajectory.n} joints, the robot has {robot.nv}")
