@@ -113,6 +113,20 @@ def _sym_apply(r, s, x0, x1, x2):  # pragma: no cover - compiled
             (xs if r == 2 else 0.0) + (xr if s == 2 and r != s else 0.0))
 
 
+@numba.njit(cache=True, inline="always")
+def friction_columns_into(Y, col, v, viscous, coulomb, eps):  # pragma: no cover - compiled
+    """The regressor's friction columns from column ``col`` of Y (n, P): diag(q̇) if viscous, then
+    diag(tanh(q̇/ε)) if coulomb (q̇ (n,) rad/s, ε rad/s)."""
+    n = v.shape[0]
+    if viscous:
+        for i in range(n):
+            Y[i, col + i] = v[i]
+        col += n
+    if coulomb:
+        for i in range(n):
+            Y[i, col + i] = math.tanh(v[i] / eps)
+
+
 @numba.njit(cache=True)
 def body_regressor_add(v, a, c, A):  # pragma: no cover - compiled
     """A (6, 10) += c A(v, a): I a + v ×* I v = A(v, a) π, π = [m, m c, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]
@@ -255,14 +269,7 @@ def regressor_into(qc, v, ref, parent, kind, axis, idx, Rp, pp, gravity, R, p, k
             g0[row] += ph[0] * m0 * ag[0] + ph[1] * m0 * ag[1] + ph[2] * m0 * ag[2] + ph[3] * gn0 + ph[4] * gn1 \
                 + ph[5] * gn2
             j = parent[j]
-    col = 10 * (J - 1)
-    if viscous:
-        for i in range(n):
-            Y[i, col + i] = v[i]
-        col += n
-    if coulomb:
-        for i in range(n):
-            Y[i, col + i] = math.tanh(v[i] / eps)
+    friction_columns_into(Y, 10 * (J - 1), v, viscous, coulomb, eps)
 
 
 @numba.njit(cache=True)

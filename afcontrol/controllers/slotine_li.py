@@ -53,7 +53,7 @@ import pinocchio as pin
 from afcontrol.controllers.base import Controller, DiagLayout
 from afcontrol.controllers.gains import as_matrix, check_positive_definite, positive_scalar
 from afcontrol.controllers.kernels import drive_rows, pack
-from afcontrol.controllers.slotine_kernels import (SL_FLOATS, SL_INTS, law_into, project_into,
+from afcontrol.controllers.slotine_kernels import (SL_FLOATS, SL_INTS, friction_columns_into, law_into, project_into,
                                                    slotine_li_step, tree_arrays)
 from afcontrol.errors import GainError
 from afcontrol.model.mimic import refuse_mimic
@@ -74,14 +74,7 @@ def assemble_into(r0, rp, rm, v, viscous, coulomb, eps, Y):
     for i in range(n):
         for j in range(m):
             Y[i, j] = r0[i, j] + 0.25 * (rp[i, j] - rm[i, j])
-    col = m
-    if viscous:
-        for i in range(n):
-            Y[i, col + i] = v[i]
-        col += n
-    if coulomb:
-        for i in range(n):
-            Y[i, col + i] = math.tanh(v[i] / eps)
+    friction_columns_into(Y, m, v, viscous, coulomb, eps)
 
 
 def slotine_li_law(Y, e, de, lam, kd, gamma, theta, dt):
