@@ -256,6 +256,23 @@ def test_a_run_removes_the_temporary_folder_a_killed_run_left_beside_its_output(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "s.toml"]
 
 
+def _saved_result(tmp_path, capsys):
+    """A short run's result.npz as (arrays by name, the decoded JSON header)."""
+    out = tmp_path / "out"
+    assert main(["run", str(scenario_file(tmp_path, duration=0.05)), "--out", str(out), "--no-plots"]) == 0
+    capsys.readouterr()
+    with np.load(out / "result.npz", allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    return arrays, json.loads(str(arrays["header"]))
+
+
+def _view_altered(tmp_path, arrays, header) -> int:
+    """Write the altered arrays and header as bad.npz and return the exit code of ``afcontrol view`` on it."""
+    arrays["header"] = np.array(json.dumps(header))
+    np.savez_compressed(tmp_path / "bad.npz", **arrays)
+    return main(["view", str(tmp_path / "bad.npz"), "--html", str(tmp_path / "bad.html")])
+
+
 @pytest.mark.parametrize("change, message", [
     ({"t": "reversed"}, "'t' must increase, but t[1] = 0.048 follows t[0] = 0.049"),
     ({"header_metadata": None}, "its header has no 'metadata'"),
@@ -264,12 +281,7 @@ def test_a_run_removes_the_temporary_folder_a_killed_run_left_beside_its_output(
     ({"q": "truncated"}, "'q' must have shape (50, 2) for 50 times and the header's 2 joint names, got (47, 2)"),
 ])
 def test_view_of_a_hostile_result_is_one_line(tmp_path, capsys, change, message):
-    out = tmp_path / "out"
-    assert main(["run", str(scenario_file(tmp_path, duration=0.05)), "--out", str(out), "--no-plots"]) == 0
-    capsys.readouterr()
-    with np.load(out / "result.npz", allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files}
-    header = json.loads(str(arrays["header"]))
+    arrays, header = _saved_result(tmp_path, capsys)
     for key, value in change.items():
         if key.startswith("header_"):
             header.pop(key[7:]) if value is None else header.__setitem__(key[7:], value)
@@ -279,9 +291,7 @@ def test_view_of_a_hostile_result_is_one_line(tmp_path, capsys, change, message)
             arrays[key] = np.full(arrays[key].shape, "a")
         else:
             arrays[key] = arrays[key][:-3]
-    arrays["header"] = np.array(json.dumps(header))
-    np.savez_compressed(tmp_path / "bad.npz", **arrays)
-    assert main(["view", str(tmp_path / "bad.npz"), "--html", str(tmp_path / "bad.html")]) == 2
+    assert _view_altered(tmp_path, arrays, header) == 2
     path = str(tmp_path / "bad.npz")
     assert capsys.readouterr().err == f"afcontrol: error: {path!r} is not an afcontrol result file: {message}\n"
     assert not (tmp_path / "bad.html").exists()
@@ -293,16 +303,9 @@ def test_view_of_a_hostile_result_is_one_line(tmp_path, capsys, change, message)
     ({"robot": {"origin": 3}}, "the result does not say which robot it was computed with"),
 ])
 def test_view_checks_the_metadata_it_reads(tmp_path, capsys, meta, message):
-    out = tmp_path / "out"
-    assert main(["run", str(scenario_file(tmp_path, duration=0.05)), "--out", str(out), "--no-plots"]) == 0
-    capsys.readouterr()
-    with np.load(out / "result.npz", allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files}
-    header = json.loads(str(arrays["header"]))
+    arrays, header = _saved_result(tmp_path, capsys)
     header["metadata"] = meta
-    arrays["header"] = np.array(json.dumps(header))
-    np.savez_compressed(tmp_path / "bad.npz", **arrays)
-    assert main(["view", str(tmp_path / "bad.npz"), "--html", str(tmp_path / "bad.html")]) == 2
+    assert _view_altered(tmp_path, arrays, header) == 2
     assert capsys.readouterr().err == f"afcontrol: error: {message}\n"
 
 
