@@ -572,7 +572,16 @@ def _check_rows(rows) -> dict:
 
 
 def _rms(x: np.ndarray) -> np.ndarray:
-    return np.sqrt(np.mean(x * x, axis=0))
+    """RMS over the rows, column by column. A finite column whose squares overflow (a measurement noise of
+    1e300 rad, say) is scaled by its largest |x| first, so that it gets its finite RMS, not inf."""
+    x = np.asarray(x, dtype=float)
+    with np.errstate(over="ignore"):
+        r = np.sqrt(np.mean(x * x, axis=0))
+    big = np.isinf(r) & np.isfinite(x).all(axis=0)
+    if big.any():
+        scale = np.abs(x[:, big]).max(axis=0)
+        r[big] = scale * np.sqrt(np.mean((x[:, big] / scale) ** 2, axis=0))
+    return r
 
 
 def _n_rows(result) -> tuple[int, int]:

@@ -8,6 +8,7 @@ import math
 import os
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -544,3 +545,17 @@ def test_the_p4_tiny_gain_case_does_not_track():
     m = compute_metrics(run_setup(build(sc), progress=False))
     assert m.status == "completed" and m.flags == ("not tracking",) and m.not_tracking == ("joint1", "joint2")
     assert m.rms_error_window[0] > 1.0  # rad, about 2.6 × the reference's RMS amplitude
+
+
+def test_rms_of_huge_finite_values_is_finite_and_exact_without_a_warning():
+    # a measurement noise of 1e300 rad: the squares overflow, the RMS must not (no inf, no RuntimeWarning)
+    t = np.arange(K) * H
+    q = np.zeros((K, 2))
+    res = make_result(t, q=q)
+    res = dataclasses.replace(res, q_measured=np.column_stack([np.where(np.arange(K) % 2, 3e300, -3e300),
+                                                               np.full(K, 2.0)]),
+                              v_measured=np.zeros((K, 2)), tau_applied=np.zeros((K, 2)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        m = compute_metrics(res)
+    np.testing.assert_allclose(m.measurement_error_q, [3e300, 2.0], rtol=1e-12)
