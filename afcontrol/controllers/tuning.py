@@ -32,14 +32,25 @@ Plant gain. With M = (1 + p) M0 the acceleration responds to u with the gain
    the extra damping g = K − (α − λ) there, K = ``loop_rate``/dt (0.4/dt:
    K·dt·γ stays below 1 for γ up to 2), which sets μ at the scale δ has once
    the error is small. With a measurement lag τ_m (the controller sees the
-   state late: d periods of delay, half a period of a difference velocity,
-   a filter's and an actuator's time constants; ``measurement_lag``), the
-   δ loop's lag is dt/2 (the hold) + τ_m, and K keeps K · lag = loop_rate/2:
-   K = ``loop_rate``/(dt + 2 τ_m) — the same K at τ_m = 0. (Measured on the
+   state late: d periods of delay, a difference velocity's lag through its
+   filter, an actuator's time constant; ``measurement_lag``), the δ loop's
+   lag is dt/2 (the hold) + τ_m, and K keeps the phase it loses at the
+   crossover, γ K (dt/2 + τ_m), within the ideal rule's budget
+   ``loop_rate`` (0.4 rad: K = 0.4/dt, lag dt/2, γ = 2) for every plant gain
+   the error bound admits, γ <= 1/(1 − p̄), p̄ = min(p, 1/2):
+   K = min(``loop_rate``/dt, 2 (1 − p̄) ``loop_rate``/(dt + 2 τ_m))
+   (:func:`delta_loop_rate`) — the same K at τ_m = 0. The ideal rule's
+   blanket γ <= 2 costs nothing at τ_m = 0 (K = 0.4/dt is also the discrete
+   bound), but with a lag it would cut K by 2(1 − p) more than the plant
+   needs: on kinova (p = 0.2, 18-bit encoders, 200 Hz difference velocity, one
+   period of delay) K = 71/s left the friction-dominated last wrist only
+   8.7× better than the better baseline; K = 133/s gives 12×. (Measured on the
    2-link 50 % case with 16-bit encoders, a 100 Hz difference velocity and
    one period of delay: K = 400/s amplifies the velocity estimate's
-   quantization noise to 4.6× computed torque's chattering; K = 56/s gives
-   about 1.1× at RMS errors still 170–340× below the baselines'.)
+   quantization noise to 4.6× computed torque's chattering; K = 56–64/s gives
+   about 1.1–1.3× at RMS errors still 170–340× below the baselines'. Under
+   noise-dominated sensing the chattering ratio to computed torque is about
+   (K + λ)/α, the ratio of the two loops' velocity gains.)
 3. Adaptation (eq. 37). Between samples f̂ = θᵀ F moves at η c Φ (ė + λ e),
    Φ = ‖F1‖² + ‖F2‖² (its mean along the reference): an integral action of
    gain ω² = η c Φ. With it the linearized loop inside the layer is
@@ -298,10 +309,24 @@ def uncertainty_bounds(robot, ref: _Reference, p: float, disturbance=None, distu
     return f_max, d_max, fd_max
 
 
-def switching_gains(fd_max, alpha, lam, dt: float, margin: float, loop_rate: float, lag: float = 0.0):
-    """Step 2b: k_sl = margin · max |f + d| (rad/s²), K = loop_rate/(dt + 2 lag) and g = K − (α − λ) (1/s)."""
+def delta_loop_rate(dt: float, loop_rate: float, lag: float = 0.0, p: float = 0.5) -> float:
+    """Step 2b's K, 1/s: the δ loop's phase budget γ K (dt/2 + τ_m) <= loop_rate for every plant gain γ <= 1/(1 − p̄).
+
+    K = loop_rate/dt without a lag (γ up to 2, the ideal rule); with a measurement lag τ_m > 0,
+    K = min(loop_rate/dt, 2 (1 − p̄) loop_rate/(dt + 2 τ_m)), p̄ = min(p, 1/2): the same phase lost at the
+    crossover as the ideal rule's, for the plant gains the error bound p admits (at p >= 1/2:
+    loop_rate/(dt + 2 τ_m)).
+    """
+    if lag == 0.0:
+        return loop_rate / dt
+    return min(loop_rate / dt, 2.0 * (1.0 - min(p, 0.5)) * loop_rate / (dt + 2.0 * lag))
+
+
+def switching_gains(fd_max, alpha, lam, dt: float, margin: float, loop_rate: float, lag: float = 0.0,
+                    p: float = 0.5):
+    """Step 2b: k_sl = margin · max |f + d| (rad/s²), K = :func:`delta_loop_rate` and g = K − (α − λ) (1/s)."""
     k_sl = margin * np.maximum(fd_max, 1e-3)
-    K = loop_rate / dt if lag == 0.0 else loop_rate / (dt + 2.0 * lag)
+    K = delta_loop_rate(dt, loop_rate, lag, p)
     g = np.maximum(K - (alpha - lam), 0.1 * K)
     return k_sl, K, g
 
@@ -416,7 +441,7 @@ def tuned_params(robot, trajectory, timing, *, alpha=100.0, beta=100.0, error_bo
     f_max, d_max, fd_max = uncertainty_bounds(robot, ref, p, disturbance, disturbance_bound, friction, friction_bound)
     if not (isinstance(measurement_lag, (int, float)) and math.isfinite(measurement_lag) and measurement_lag >= 0):
         raise ConfigError(f"tuned_params: measurement_lag must be a time >= 0 s, got {measurement_lag!r}")
-    k_sl, K, g = switching_gains(fd_max, alpha, lam, dt, o["margin"], o["loop_rate"], float(measurement_lag))
+    k_sl, K, g = switching_gains(fd_max, alpha, lam, dt, o["margin"], o["loop_rate"], float(measurement_lag), p)
     q_sets, wrapped, qd_sets, qdd_sets = universes(robot, ref, o["range_margin"], levels)
     phi, rules1, rules2 = basis_power(n, layout, q_sets, qd_sets, qdd_sets, ref, max_rules)
     phi_mean = phi.mean(axis=0)
@@ -455,8 +480,10 @@ def tuned_params(robot, trajectory, timing, *, alpha=100.0, beta=100.0, error_bo
     if measurement_lag > 0:
         numbers["measurement_lag"] = float(measurement_lag)
         reasons["measurement_lag"] = "sensing delay + half a period (difference) + filter and actuator time constants, s"
-        reasons["delta_damping_K"] = (f"{o['loop_rate']:g}/(dt + 2 measurement_lag): damping of the delta loop inside "
-                                      f"the boundary layer, its lag dt/2 + measurement_lag, 1/s")
+        reasons["delta_damping_K"] = (f"min({o['loop_rate']:g}/dt, 2 (1 - min(p, 1/2)) {o['loop_rate']:g}/(dt + 2 "
+                                      f"measurement_lag)): damping of the delta loop inside the boundary layer, its "
+                                      f"lag dt/2 + measurement_lag, phase gamma K lag <= {o['loop_rate']:g} for plant "
+                                      f"gains gamma <= 1/(1 - p), 1/s")
     return Tuning(params=params, numbers=numbers, reasons=reasons)
 
 

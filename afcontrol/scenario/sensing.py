@@ -63,12 +63,27 @@ def build_sensing(sc: Scenario, robot: RobotModel, dt_control: float) -> Sensing
     return None if sensing.is_ideal else sensing
 
 
+def difference_lag(T: float, cutoff: float) -> float:
+    """Lag of the backward-difference velocity through its low-pass, s: T/2 + a T/(1 − a), a = exp(−2π f_c T).
+
+    A ramp q = t²/2 (q̇ = t) reads z_k = t_k − this exactly in steady state; f_c = 0 (no filter): T/2.
+    """
+    if cutoff <= 0:
+        return 0.5 * T
+    a = math.exp(-2.0 * math.pi * cutoff * T)
+    return 0.5 * T + a * T / (1.0 - a)
+
+
 def measurement_lag(sc: Scenario) -> float:
     """How late the controller sees the state and its torque acts, s, as [sensing] and [actuation] state it.
 
-    τ_m = d T + T/2 (difference velocity: the mean velocity of the last period) + 1/(2π f_c) (its filter)
-    + 1/(2π f_b) (the actuator's lag), T = dt_control; 0 with the defaults. Plain values for the tuned
-    preset (:func:`~afcontrol.controllers.tuning.tuned_params`); the values are checked when the run is built.
+    τ_m = d T + τ_v + 1/(2π f_b) (the actuator's lag), T = dt_control; 0 with the defaults. τ_v, the lag of a
+    difference velocity: T/2 (the mean velocity of the last period) + a T/(1 − a), a = exp(−2π f_c T), the lag
+    of its low-pass (exact for the sampled filter driven by that mean; a = 0 without a filter). It is not
+    T/2 + 1/(2π f_c): the filter's time constant already spans the half period over which it integrates the
+    held difference (a T/(1 − a) = 1/(2π f_c) − T/2 + O(T²)); at f_c = 200 Hz, T = 1 ms, τ_v = 0.90 ms,
+    not 1.30 ms. Plain values for the tuned preset (:func:`~afcontrol.controllers.tuning.tuned_params`); the
+    values are checked when the run is built.
     """
     s, a, tm = sc.sensing, sc.actuation, sc.timing
     T = float(tm.dt_control if tm.dt_control is not None else tm.dt_sim)
@@ -76,9 +91,7 @@ def measurement_lag(sc: Scenario) -> float:
     if isinstance(s.delay, int) and s.delay > 0:
         lag += s.delay * T
     if s.velocity == "difference":
-        lag += 0.5 * T
-        if s.velocity_cutoff > 0:
-            lag += 1.0 / (2.0 * math.pi * s.velocity_cutoff)
+        lag += difference_lag(T, s.velocity_cutoff)
     if a.bandwidth > 0:
         lag += 1.0 / (2.0 * math.pi * a.bandwidth)
     return lag
