@@ -305,11 +305,28 @@ def test_the_tuned_preset_derives_its_loop_damping_from_the_measurement_lag():
     assert ideal.tuning.numbers["delta_damping_K"] == 0.4 / 0.001 and "measurement_lag" not in ideal.tuning.numbers
     sensed = _scenario({"sensing.velocity": "difference", "sensing.velocity_cutoff": 100.0, "sensing.delay": 1,
                         "actuation.bandwidth": 200.0})
-    lag = 0.001 + 0.0005 + 1 / (2 * math.pi * 100.0) + 1 / (2 * math.pi * 200.0)
+    a = math.exp(-2 * math.pi * 100.0 * 0.001)  # the filtered difference lags T/2 + aT/(1 - a), not T/2 + 1/(2π f_c)
+    lag = 0.001 + 0.0005 + a * 0.001 / (1 - a) + 1 / (2 * math.pi * 200.0)
     assert measurement_lag(sensed) == pytest.approx(lag, rel=1e-15)
     tuning = build(sensed).tuning
     assert tuning.numbers["measurement_lag"] == pytest.approx(lag, rel=1e-15)
     assert tuning.numbers["delta_damping_K"] == pytest.approx(0.4 / (0.001 + 2 * lag), rel=1e-15)
+
+
+@pytest.mark.parametrize("fc", [0.0, 100.0, 200.0])
+def test_the_difference_velocity_lags_a_ramp_by_exactly_the_lag_the_tuned_preset_uses(fc):
+    """q = t²/2 (q̇ = t): the measured velocity settles at t_k − (T/2 + aT/(1 − a)), the lag measurement_lag counts."""
+    from afcontrol.scenario.sensing import difference_lag
+
+    T = 0.001
+    X = Sensing(1, velocity="difference", velocity_cutoff=fc).state(T, T, [0.0])
+    W = np.zeros((1, 2, 1))
+    qm, vm = np.zeros(1), np.zeros(1)
+    for k in range(300):
+        se.measure(k, 0, np.array([0.5 * (k * T) ** 2]), np.array([k * T]), W, X, qm, vm)
+    assert 299 * T - vm[0] == pytest.approx(difference_lag(T, fc), rel=1e-9)
+    if fc:  # the old count, T/2 + 1/(2π f_c), was 0.40–0.45 ms too late at these cutoffs
+        assert 0.39e-3 < 0.5 * T + 1 / (2 * math.pi * fc) - difference_lag(T, fc) < 0.46e-3
 
 
 def test_the_sensing_sweep_varies_bits_delay_and_bandwidth():

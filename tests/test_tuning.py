@@ -351,3 +351,36 @@ def test_adapt_ratio_from_a_scenario_sets_the_adaptation_rate_of_the_tuned_prese
     with raises_exactly(ConfigError, "<scenario>: controller.params.adapt_ratio is read by preset = 'tuned' only "
                                      "(for adaptive_fuzzy)"):
         build(scenario_from_dict(data))
+
+
+def test_the_delta_loop_keeps_its_phase_budget_for_the_plant_gains_the_error_bound_admits():
+    """K = min(0.4/dt, 2(1 − p̄) 0.4/(dt + 2τ_m)): γ_max K (dt/2 + τ_m) = 0.4 rad at γ_max = 1/(1 − p̄)."""
+    from afcontrol.controllers.tuning import delta_loop_rate
+
+    dt, lag = 1e-3, 1.9e-3
+    assert delta_loop_rate(dt, 0.4) == 0.4 / dt  # no lag: the ideal rule, unchanged
+    assert delta_loop_rate(dt, 0.4, lag, 0.5) == pytest.approx(0.4 / (dt + 2 * lag), rel=1e-15)  # γ up to 2
+    assert delta_loop_rate(dt, 0.4, lag, 0.9) == delta_loop_rate(dt, 0.4, lag, 0.5)  # p̄ = min(p, 1/2)
+    for p in (0.0, 0.2, 0.5):
+        K = delta_loop_rate(dt, 0.4, lag, p)
+        assert K / (1 - p) * (dt / 2 + lag) == pytest.approx(0.4, rel=1e-12)
+    assert delta_loop_rate(dt, 0.4, 1e-5, 0.0) == 0.4 / dt  # a tiny lag: never above the ideal gain
+
+
+def test_the_tuned_preset_on_a_friction_dominated_arm_with_sensors_keeps_its_loop_gain():
+    """kinova (p = 0.2), 18-bit encoders, 200 Hz difference velocity, one period of delay: K = 133/s, not 71/s.
+
+    With K = 0.4/(dt + 2 τ_m) and τ_m = T + T/2 + 1/(2π f_c) (2.3 ms) the last wrist, whose Coulomb
+    friction the fuzzy basis cannot resolve, was only 8.7x better than the better baseline (12x now).
+    """
+    from afcontrol.scenario.sensing import difference_lag
+
+    sc = load_scenario(REPO / "scripts" / "scenarios" / "kinova.toml",
+                       overrides={"sensing.encoder_bits": 18, "sensing.velocity": "difference",
+                                  "sensing.velocity_cutoff": 200.0, "sensing.delay": 1, "timing.duration": 1.0})
+    _, tuning = tuned_setup(sc)
+    lag = 0.001 + difference_lag(0.001, 200.0)
+    assert tuning.numbers["measurement_lag"] == pytest.approx(lag, rel=1e-15)
+    assert tuning.numbers["delta_damping_K"] == pytest.approx(2 * 0.8 * 0.4 / (0.001 + 2 * lag), rel=1e-12)
+    assert 133 < tuning.numbers["delta_damping_K"] < 134
+    assert tuning.numbers["boundary_gain_g"] == pytest.approx([tuning.numbers["delta_damping_K"] - 25.0] * 6)
