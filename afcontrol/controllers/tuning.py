@@ -39,10 +39,10 @@ Plant gain. With M = (1 + p) M0 the acceleration responds to u with the gain
    ``loop_rate`` (0.4 rad: K = 0.4/dt, lag dt/2, γ = 2) for every plant gain
    the error bound admits, γ <= 1/(1 − p̄), p̄ = min(p, 1/2):
    K = min(``loop_rate``/dt, 2 (1 − p̄) ``loop_rate``/(dt + 2 τ_m))
-   (:func:`delta_loop_rate`) — the same K at τ_m = 0. The ideal rule's
-   blanket γ <= 2 costs nothing at τ_m = 0 (K = 0.4/dt is also the discrete
-   bound), but with a lag it would cut K by 2(1 − p) more than the plant
-   needs: on kinova (p = 0.2, 18-bit encoders, 200 Hz difference velocity, one
+   (:func:`delta_loop_rate`) — the same K at τ_m = 0, where the ideal rule's
+   blanket γ <= 2 is kept (every number without sensing unchanged); with a
+   lag, that blanket would cut K by 2(1 − p) more than the error bound
+   requires: on kinova (p = 0.2, 18-bit encoders, 200 Hz difference velocity, one
    period of delay) K = 71/s left the friction-dominated last wrist only
    8.7× better than the better baseline; K = 133/s gives 12×. (Measured on the
    2-link 50 % case with 16-bit encoders, a 100 Hz difference velocity and
@@ -479,11 +479,12 @@ def tuned_params(robot, trajectory, timing, *, alpha=100.0, beta=100.0, error_bo
     reasons = _reasons(o, error_source or f"error_bound = {p:g}")
     if measurement_lag > 0:
         numbers["measurement_lag"] = float(measurement_lag)
-        reasons["measurement_lag"] = "sensing delay + half a period (difference) + filter and actuator time constants, s"
+        reasons["measurement_lag"] = ("sensing delay + the difference velocity's lag T/2 + aT/(1 - a), "
+                                       "a = exp(-2 pi f_c T) + the actuator's time constant, s")
         reasons["delta_damping_K"] = (f"min({o['loop_rate']:g}/dt, 2 (1 - min(p, 1/2)) {o['loop_rate']:g}/(dt + 2 "
                                       f"measurement_lag)): damping of the delta loop inside the boundary layer, its "
                                       f"lag dt/2 + measurement_lag, phase gamma K lag <= {o['loop_rate']:g} for plant "
-                                      f"gains gamma <= 1/(1 - p), 1/s")
+                                      f"gains gamma <= 1/(1 - min(p, 1/2)), 1/s")
     return Tuning(params=params, numbers=numbers, reasons=reasons)
 
 
