@@ -6,7 +6,9 @@
 2. Every shipped larger arm (panda, ur5, kinova, z1, talos_arm), 18-bit encoders, difference velocity at
    200 Hz, one period of delay: tuned >= 10x better than the better baseline on every joint, nothing diverges.
 3. The per-step cost of the measurement model with every option on is <= 10 % of a control step (the
-   2-link tuned preset, single run and a batch of 64; best of 5).
+   2-link tuned preset, 3 s, single run and a batch of 64): the whole run's wall time per control step with every
+   option on against the ideal run's, the two run in turn, the extra taken pair by pair and its median quoted (a
+   shared machine's speed drifts: a pair runs at about one speed).
 
 Usage: ``python scripts/sensing_targets.py [--quick]`` (``--quick``: the cost only).
 """
@@ -19,7 +21,6 @@ from pathlib import Path
 
 import numpy as np
 
-from afcontrol.batch import run_batch
 from afcontrol.reproduce.beyond import run_arm, run_two_link
 from afcontrol.scenario import build, load_scenario, run_setup
 
@@ -82,63 +83,42 @@ def arm_targets() -> bool:
     return ok_all
 
 
-def _walls(fns, repeats=5) -> list[float]:
-    """Best wall time of each function, the functions interleaved (a loaded machine slows them alike)."""
-    best = [np.inf] * len(fns)
-    for _ in range(repeats):
-        for i, fn in enumerate(fns):
+def _paired(fa, fb, repeats):
+    """Wall times (s) of ``fa`` and ``fb``, run in turn ``repeats`` times each (a b, b a, a b, ...: a drift of the
+    machine's speed slows both alike); returns (times of a, times of b)."""
+    ta, tb = [], []
+    for i in range(repeats):
+        for fn, out in ((fa, ta), (fb, tb)) if i % 2 == 0 else ((fb, tb), (fa, ta)):
             t0 = time.perf_counter()
             fn()
-            best[i] = min(best[i], time.perf_counter() - t0)
-    return best
+            out.append(time.perf_counter() - t0)
+    return np.array(ta), np.array(tb)
 
 
-def kernel_cost(sensing, steps=20000) -> float:
-    """Seconds per control step of the measurement model's own calls (as the single loop makes them)."""
-    from afcontrol.simulation import sensing as se
-    from afcontrol.simulation.kernels import N_ROWS
-
-    n = sensing.n
-    X, W = sensing.state(0.001, 0.001, np.zeros(n)), sensing.noise().block(2048)
-    S, M = np.zeros((N_ROWS, n)), np.zeros((4, n))
-    qm, vm, tc, ta = M
-    LOG, q, v, tau, TD = np.zeros((2048, 3 * n)), np.zeros(n), np.zeros(n), np.ones(n), np.zeros((1, n))
-    t0 = 0.0
-    for k in range(steps + 100):  # the first 100 steps load the kernels (numba cache): not timed
-        if k == 100:
-            t0 = time.perf_counter()
-        kk = k % 2048
-        se.measure(k, kk, q, v, W, X, qm, vm)
-        se.actuate(tau, X, 1, tc, ta, S, TD, 0, LOG, kk, qm, vm)
-        se.lag_stage(S, X, 1)
-        se.lag_stage(S, X, 2)
-    return (time.perf_counter() - t0) / steps
-
-
-def cost_target() -> bool:
+def cost_target(repeats: int = 9) -> bool:
+    """The whole run's wall time per control step, ideal and with every option on, single and batched (64)."""
     from afcontrol.batch import run_setups_batched
 
     path = HERE / "scenarios" / "tuned_two_link_50.toml"
-    steps = 3000
-    ideal = load_scenario(path, overrides={"timing.duration": steps * 0.001})
+    ideal = load_scenario(path, overrides={"timing.duration": 3.0})
     full = ideal.with_overrides(EVERYTHING)
+    steps = round(3.0 / 0.001)
     s_ideal, s_full = build(ideal), build(full)
-    run_setup(s_full, progress=False)  # compile / load caches
-    single = _walls([lambda: run_setup(s_ideal, progress=False), lambda: run_setup(s_full, progress=False)])
     batches = [[build(sc.with_overrides({"seed": k})) for k in range(64)] for sc in (ideal, full)]
-    run_setups_batched(batches[1][:1], progress=False)
-    batch = _walls([lambda: run_setups_batched(batches[0], progress=False),
-                    lambda: run_setups_batched(batches[1], progress=False)])
+    runs = (("single run", steps, lambda: run_setup(s_ideal, progress=False), lambda: run_setup(s_full, progress=False)),
+            ("batch of 64", steps * 64, lambda: run_setups_batched(batches[0], progress=False),
+             lambda: run_setups_batched(batches[1], progress=False)))
     ok_all = True
-    for what, (a, b), per in (("single run", single, steps), ("batch of 64", batch, steps * 64)):
-        extra = (b - a) / a
+    for what, per, fa, fb in runs:
+        fa(), fb()  # compile / load the caches, first-call costs
+        ta, tb = _paired(fa, fb, repeats)
+        a, b = 1e6 * np.median(ta) / per, 1e6 * np.median(tb) / per
+        extra = np.median(tb / ta) - 1.0  # pair by pair: each pair ran at about the same machine speed
         ok = extra <= 0.10
         ok_all &= ok
-        print(f"  {verdict(ok)}: {what}: {1e6 * a / per:.2f} µs per control step (per member) ideal, "
-              f"{1e6 * b / per:.2f} µs with every option on: {100 * extra:+.1f} % (<= 10 %)")
-    own = kernel_cost(s_full.sensing)
-    print(f"  (the single loop's sensing calls alone: {1e6 * own:.2f} µs per step = {100 * own / (single[0] / steps):.1f} % "
-          f"of an ideal step)")
+        print(f"  {verdict(ok)}: {what}: {a:.2f} µs per control step (per member) ideal, {b:.2f} µs with every "
+              f"option on: {100 * extra:+.1f} % (<= 10 %; medians of {repeats} interleaved pairs, the pairs' extra "
+              f"{100 * (np.min(tb / ta) - 1):+.1f} to {100 * (np.max(tb / ta) - 1):+.1f} %)")
     return ok_all
 
 

@@ -26,7 +26,8 @@ from afcontrol.scenario import build, load_scenario, run_setup
 from afcontrol.simulation import JOINT_FIELDS, Result, Timing, simulate
 from afcontrol.simulation import sensing as se
 from afcontrol.simulation.result import SENSING_FIELDS
-from afcontrol.simulation.kernels import N_ROWS
+from afcontrol.simulation import kernels as sk
+from afcontrol.simulation import simulator
 from afcontrol.simulation.sensing import Sensing
 from afcontrol.trajectories import PaperTrajectory
 from conftest import raises_exactly
@@ -95,14 +96,14 @@ def test_filtered_difference_step_response_is_the_closed_form():
     qm, vm = np.zeros(1), np.zeros(1)
     out = []
     for k in range(200):
-        se.measure(k, 0, np.array([k * T]), np.array([123.0]), W, X, qm, vm)
+        se.measure_into(k, 0, np.array([k * T]), np.array([123.0]), W, X, qm, vm)
         out.append(vm[0])
     t = T * np.arange(200)
     assert np.max(np.abs(np.array(out) - (1 - np.exp(-2 * np.pi * fc * t)))) < 1e-12
     X = Sensing(1, velocity="difference").state(T, T, [0.5])  # no filter: the difference itself
-    se.measure(0, 0, np.array([0.0]), np.array([9.0]), W, X, qm, vm)
+    se.measure_into(0, 0, np.array([0.0]), np.array([9.0]), W, X, qm, vm)
     assert vm[0] == 0.5  # starts at the initial velocity
-    se.measure(1, 0, np.array([0.003]), np.array([9.0]), W, X, qm, vm)
+    se.measure_into(1, 0, np.array([0.003]), np.array([9.0]), W, X, qm, vm)
     assert vm[0] == 0.003 / T
 
 
@@ -128,13 +129,50 @@ def test_actuator_lag_is_the_first_order_closed_form(two_link):
     assert np.max(np.abs(r.tau_applied - expected)) < 1e-12
     X = Sensing(2, bandwidth=fb).state(0.001, 0.00025, np.zeros(2))
     tc, ta = np.zeros(2), np.zeros(2)
-    se.actuate(u, X, 4, tc, ta, np.zeros((N_ROWS, 2)), np.zeros((1, 2)), 0, np.zeros((1, 6)), -1, tc, tc)  # stage times t_0 + j h / 2 of 4 substeps of h = 0.25 ms
+    se.actuate_into(u, X, 4, tc, ta)  # stage times t_0 + j h / 2 of 4 substeps of h = 0.25 ms
     for j in range(9):
         se.lag_into(X, j, ta)
         assert np.max(np.abs(ta - u * (1 - np.exp(-2 * np.pi * fb * j * 0.000125)))) < 1e-15
     # the plant integrates the lag: slower response than the ideal actuator, same end
     ideal, _ = _run(two_link, None, lambda t: u)
     assert not np.array_equal(r.q, ideal.q)
+
+
+@pytest.mark.parametrize("integrator, per_period", [("rk4", 1 + 4 * 4 - 1), ("euler", 1 + 4 - 1)])
+def test_the_stage_kernels_give_the_plant_the_lagging_torque_at_every_stage_time(two_link, monkeypatch, integrator,
+                                                                                 per_period):
+    """The single simulator's stage kernels apply the actuator's lag themselves: the held torque behind every plant
+    evaluation is u (1 − exp(−2π f_b t)) at that evaluation's time t (a constant command from τ_a(0) = 0; t read
+    from the τ_d = [t, 2t] row the evaluation uses), 4 substeps per period."""
+    from test_simulation import TimeDisturbance
+
+    fb, u = 50.0, np.array([3.0, -2.0])
+    seen = []  # (t, τ held) of each plant evaluation, in order
+
+    def spy(module, name, at):  # at: positions of (S, td, trow) in the kernel's arguments
+        inner = getattr(module, name)
+
+        def wrapped(*args):
+            result = inner(*args)
+            S, td, trow = (args[i] for i in at)
+            if trow >= 0:
+                seen.append((td[trow, 0], S[sk.TAU].copy()))
+            return result
+
+        monkeypatch.setattr(module, name, wrapped)
+
+    spy(sk, "actuate", (1, 4, 5))  # (τ, S, M, n_sub, td, trow, log, row): the period's first evaluation
+    spy(simulator, "rk4_stage", (2, 3, 4))  # (stage, acc, S, td, trow)
+    spy(simulator, "euler_stage", (1, 2, 3))  # (acc, S, td, trow)
+    timing = Timing(0.02, 0.00025, 0.001)
+    r = simulate(two_link, Plant(two_link, disturbance=TimeDisturbance(2)), Spy(two_link, 0.001, lambda t: u),
+                 PaperTrajectory(), timing, integrator=integrator, sensing=Sensing(2, bandwidth=fb), progress=False)
+    assert r.success and len(seen) == 20 * per_period
+    t = np.array([x[0] for x in seen])
+    held = np.stack([x[1] for x in seen])
+    assert np.max(np.abs(held - u * (1 - np.exp(-2 * np.pi * fb * t))[:, None])) < 1e-12
+    # every stage time met: t_k + j h / 2 (RK4, to the run's end) or t_k + s h (Euler)
+    assert len(np.unique(np.round(t / 0.000125))) == (161 if integrator == "rk4" else 80)
 
 
 def test_torque_quantization_and_limits_apply_to_the_applied_torque(two_link):

@@ -14,6 +14,16 @@ period's first total torque uses the controller's new τ and is computed by
 For a vector-space robot the configuration rows Q (q) and QS (the stage's
 q) are used; otherwise q lives in nq-vectors outside S, the kernels write the
 increment to integrate in DQ, and the simulator calls ``pin.integrate``.
+
+With a measurement model (:mod:`afcontrol.simulation.sensing`) S has more
+rows: the stage clock (row :data:`CLOCK`) and the run's sensor state X (from
+row :data:`SENSOR` on, the sensing module's layout). Each control step then
+makes one call before the controller, :func:`measure`, and one after,
+:func:`actuate` (command, delay, actuator, hold, log); the stage kernels set
+the held torque to the actuator's lagging torque at the next stage time
+themselves (:func:`~afcontrol.simulation.sensing.lag_into`), so the sensing
+path makes no further call. The arithmetic is the sensing module's one-member
+functions, the ones the batch's compiled step calls for each member.
 """
 
 from __future__ import annotations
@@ -22,6 +32,7 @@ import numba
 import numpy as np
 
 from afcontrol.plant.plant import joint_torque
+from afcontrol.simulation import sensing as se
 
 #: Rows of the state table S: velocity v, the RK4 stage velocities v2..v4 and accelerations a1..a3,
 #: the held torque τ, the total torque of the next plant evaluation, the increment to integrate (manifolds),
@@ -32,6 +43,10 @@ from afcontrol.plant.plant import joint_torque
 (V, V2, V3, V4, A1, A2, A3, TAU, TOT, DQ, QD, VD, AD, LIMIT, VISCOUS, COULOMB, Q, QS,
  SMOOTHING, H, V_LIMIT, Q_LIMIT, VECTOR_SPACE) = range(23)
 N_ROWS = 23
+#: With a measurement model (S taller than N_ROWS): row CLOCK, a scalar, counts the half steps h/2 from the control
+#: instant t_k to the current substep's start; the rows from SENSOR on are the run's sensor state X
+#: (:data:`afcontrol.simulation.sensing.N_FIXED` + delay rows).
+CLOCK, SENSOR = N_ROWS, N_ROWS + 1
 
 
 @numba.njit(cache=True)
@@ -89,6 +104,21 @@ def _next_torque(S, vrow, td, trow):  # pragma: no cover - compiled
                                  smoothing)
 
 
+@numba.njit(cache=True, inline="always")
+def _actuator_torque(S, half):  # pragma: no cover - compiled
+    """With a lagging actuator (a sensor state in S, ω_b > 0): the held torque S[TAU] = τ_a at ``half`` half steps
+    past the current substep's start (:func:`~afcontrol.simulation.sensing.lag_into`); nothing otherwise."""
+    if S.shape[0] > N_ROWS and S[SENSOR + se.OMEGA, 0] != 0.0:
+        se.lag_into(S[SENSOR:], S[CLOCK, 0] + half, S[TAU])
+
+
+@numba.njit(cache=True, inline="always")
+def _clock_step(S):  # pragma: no cover - compiled
+    """With a sensor state in S: the stage clock on by one step h (two half steps)."""
+    if S.shape[0] > N_ROWS:
+        S[CLOCK, 0] += 2.0
+
+
 @numba.njit(cache=True)
 def begin_period(tau, S, td, trow):  # pragma: no cover - compiled
     """Hold the controller's torque, S[TAU] = τ, and compute the first evaluation's total torque (at v).
@@ -114,7 +144,11 @@ def rk4_stage(stage, acc, S, td, trow):  # pragma: no cover - compiled
     (the stage's q in QS, or its increment in DQ); stage 4: q += h/6 (v + 2 v2 +
     2 v3 + v4) (or that increment in DQ), v += h/6 (a1 + 2 a2 + 2 a3 + a4).
     Then, if trow >= 0, the total torque of the next evaluation at the new
-    stage velocity (stage 4: the new v).
+    stage velocity (stage 4: the new v). With a lagging actuator (a sensor
+    state in S) the held torque is first moved to the actuator's at the next
+    stage time: t_s + h/2 after stage 1, t_s + h after stage 3 (t_s the
+    substep's start; stages 2 and 4 are followed by an evaluation at the
+    same time as the stage before them).
 
     Args:
         stage: 1, 2, 3 or 4.
@@ -139,6 +173,7 @@ def rk4_stage(stage, acc, S, td, trow):  # pragma: no cover - compiled
             else:
                 S[DQ, i] = dq
             S[V, i] += c * (S[A1, i] + 2.0 * S[A2, i] + 2.0 * S[A3, i] + acc[i])
+        _clock_step(S)  # S[TAU] is already the actuator's torque at the new substep's start (stage 3)
         if trow >= 0:
             _next_torque(S, V, td, trow)
         return state_bad(S[Q], S[V], S[V_LIMIT, 0], S[Q_LIMIT, 0]) if vs else -1
@@ -151,6 +186,8 @@ def rk4_stage(stage, acc, S, td, trow):  # pragma: no cover - compiled
             S[QS, i] = S[Q, i] + c * S[v_in, i]
         else:
             S[DQ, i] = c * S[v_in, i]
+    if stage != 2:  # (stage 2's next evaluation is at stage 1's time)
+        _actuator_torque(S, 2.0 if stage == 3 else 1.0)
     _next_torque(S, v_out, td, trow)
     return -1
 
@@ -159,7 +196,8 @@ def rk4_stage(stage, acc, S, td, trow):  # pragma: no cover - compiled
 def euler_stage(acc, S, td, trow):  # pragma: no cover - compiled
     """Semi-implicit Euler after the plant's acceleration ``acc``: v += h a, then q += h v (or DQ = h v).
 
-    Then, if trow >= 0, the total torque of the next evaluation at the new v.
+    Then, if trow >= 0, the total torque of the next evaluation at the new v
+    (with a lagging actuator, on the actuator's torque at the new time).
 
     Returns:
         On a vector space, :func:`state_bad` of the new (q, v) with the limits
@@ -179,7 +217,9 @@ def euler_stage(acc, S, td, trow):  # pragma: no cover - compiled
     else:
         for i in range(n):
             S[DQ, i] = h * S[V, i]
+    _clock_step(S)
     if trow >= 0:
+        _actuator_torque(S, 0.0)
         _next_torque(S, V, td, trow)
     return -1
 
@@ -205,3 +245,47 @@ def log_step(log, row, t, q, acc, S, td, trow, diag):  # pragma: no cover - comp
     for j in range(diag.shape[0]):
         log[row, off + j] = diag[j]
     log[row, off + diag.shape[0]] = t
+
+
+# ------------------------------------------------------------------------------------ with a measurement model
+# M (4, n): the reading, the velocity estimate, the command and the actuator's torque at t_k of the current step.
+
+
+@numba.njit(cache=True)
+def measure(k, kk, q, W, S, M):  # pragma: no cover - compiled
+    """The reading M[0] and velocity estimate M[1] at control step k from the true (q, S[V]) and the noise W[kk]
+    (:func:`~afcontrol.simulation.sensing.measure_into` on the sensor state in S).
+
+    ``q``: the joint coordinates (n,) (a continuous joint's angle in (−π, π]).
+    """
+    se.measure_into(k, kk, q, S[V], W, S[SENSOR:], M[0], M[1])
+
+
+@numba.njit(cache=True)
+def log_sensing(log, row, M):  # pragma: no cover - compiled
+    """log[row] = [q measured, v measured, τ commanded] (M[0], M[1], M[2])."""
+    n = M.shape[1]
+    for i in range(n):
+        log[row, i] = M[0, i]
+        log[row, n + i] = M[1, i]
+        log[row, 2 * n + i] = M[2, i]
+
+
+@numba.njit(cache=True)
+def actuate(tau, S, M, n_sub, td, trow, log, row):  # pragma: no cover - compiled
+    """The controller's τ (n,) of this step to the plant: command M[2] = τ, quantized and delayed, the actuator's
+    torque at t_k in M[3] (:func:`~afcontrol.simulation.sensing.actuate_into` over periods of ``n_sub`` steps),
+    the stage clock at t_k, :func:`begin_period` on that torque, and, if row >= 0, :func:`log_sensing` into
+    ``log[row]`` (one call: a numba call costs about as much as this work).
+
+    Returns:
+        The index of the first non-finite entry of τ (then nothing else is done), or -1.
+    """
+    for i in range(tau.shape[0]):
+        if not np.isfinite(tau[i]):
+            return i
+    se.actuate_into(tau, S[SENSOR:], n_sub, M[2], M[3])
+    S[CLOCK, 0] = 0.0
+    if row >= 0:
+        log_sensing(log, row, M)
+    return begin_period(M[3], S, td, trow)

@@ -48,7 +48,9 @@ sequentially: the single and the batched simulators draw the same numbers
 
 The arithmetic of each step is written once, as a numba function of one
 member (:func:`measure_into`, :func:`actuate_into`, :func:`lag_into`); the
-single simulator calls it for its run and the batch's compiled step for each
+single simulator's kernels (:func:`afcontrol.simulation.kernels.measure`,
+:func:`~afcontrol.simulation.kernels.actuate` and its stage kernels, which
+apply the lag) call it for its run, and the batch's compiled step for each
 member. A member's sensor state is one float array X (:data:`N_FIXED` + d rows,
 n columns; row names below).
 """
@@ -62,7 +64,6 @@ import numba
 import numpy as np
 
 from afcontrol.errors import ConfigError
-from afcontrol.simulation.kernels import TAU, begin_period
 
 #: Velocity sources.
 VELOCITIES = ("true", "difference")
@@ -245,7 +246,10 @@ def measure_into(k, kk, q, v, W, X, qm, vm):  # pragma: no cover - compiled
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def lag_into(X, half_steps, out):  # pragma: no cover - compiled
-    """out = τ_a at t_k + (half_steps / 2) h: u + (τ_a(t_k) − u) exp(−ω_b t) (out = u without a lag)."""
+    """out = τ_a at t_k + (half_steps / 2) h: u + (τ_a(t_k) − u) exp(−ω_b t) (out = u without a lag).
+
+    ``half_steps``: a whole number (an int, or a float of one: the single simulator's stage clock).
+    """
     w = X[OMEGA, 0]
     if w == 0.0:
         for i in range(out.shape[0]):
@@ -287,49 +291,6 @@ def actuate_into(tau, X, n_sub, tc, ta):  # pragma: no cover - compiled
     else:
         for i in range(n):
             ta[i] = X[HELD, i]
-
-
-# ------------------------------------------------------------------------------------ the single run
-
-
-@numba.njit(cache=True)
-def measure(k, kk, q, v, W, X, qm, vm):  # pragma: no cover - compiled
-    """:func:`measure_into` for the single simulator."""
-    measure_into(k, kk, q, v, W, X, qm, vm)
-
-
-@numba.njit(cache=True)
-def log_sensing(log, row, qm, vm, tc):  # pragma: no cover - compiled
-    """log[row] = [q measured, v measured, τ commanded]."""
-    n = qm.shape[0]
-    for i in range(n):
-        log[row, i] = qm[i]
-        log[row, n + i] = vm[i]
-        log[row, 2 * n + i] = tc[i]
-
-
-@numba.njit(cache=True)
-def actuate(tau, X, n_sub, tc, ta, S, td, trow, log, row, qm, vm):  # pragma: no cover - compiled
-    """:func:`actuate_into`, the simulator's :func:`~afcontrol.simulation.kernels.begin_period` on the
-    actuator's torque ``ta`` and, if row >= 0, :func:`log_sensing` of (qm, vm, τ) into ``log[row]`` (one
-    call: a numba call costs about as much as the work).
-
-    Returns:
-        The index of the first non-finite entry of τ (then nothing else is done), or -1.
-    """
-    for i in range(tau.shape[0]):
-        if not np.isfinite(tau[i]):
-            return i
-    actuate_into(tau, X, n_sub, tc, ta)
-    if row >= 0:
-        log_sensing(log, row, qm, vm, tc)
-    return begin_period(ta, S, td, trow)
-
-
-@numba.njit(cache=True)
-def lag_stage(S, X, half_steps):  # pragma: no cover - compiled
-    """The simulator's held torque S[TAU] = τ_a at t_k + (half_steps / 2) h (:func:`lag_into`)."""
-    lag_into(X, half_steps, S[TAU])
 
 
 # ------------------------------------------------------------------------------------ the batch's members

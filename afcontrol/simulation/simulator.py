@@ -269,8 +269,10 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
     names = robot.joint_names
     q = run.q.copy()
 
-    # state: the velocity-sized rows of S (see afcontrol.simulation.kernels), q in S on a vector space
-    S = np.zeros((sk.N_ROWS, n))
+    sense = run.sensing  # None: the ideal path, the controller sees (q, v) and τ is applied as computed
+    # state: the velocity-sized rows of S (see afcontrol.simulation.kernels), q in S on a vector space; with a
+    # measurement model also the stage clock and the sensor state
+    S = np.zeros((sk.N_ROWS if sense is None else sk.SENSOR + se.N_FIXED + sense.delay, n))
     qd_c, vd, ad = S[sk.QD], S[sk.VD], S[sk.AD]
     S[sk.V] = run.v
     v, v2, v3, v4, tot, dq = S[sk.V], S[sk.V2], S[sk.V3], S[sk.V4], S[sk.TOT], S[sk.DQ]
@@ -309,16 +311,13 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
     row = 0
     table = None
     next_event = plant.next_event_time
-    sense = run.sensing  # None: the ideal path, the controller sees (q, v) and τ is applied as computed
-    if sense is not None:
-        X = sense.state(dtc, h, run.v, continuous=[j.continuous for j in robot.joints])
-        qin = None
+    if sense is not None:  # the actuator's lag is applied by the stage kernels (the sensor state is in S)
+        S[sk.SENSOR:] = sense.state(dtc, h, run.v, continuous=[j.continuous for j in robot.joints])
         noise, W = sense.noise(), None
         M = np.zeros((4, n))
-        qm, vm, tc, ta = M  # the reading, the velocity estimate, the command, the actuator's torque at t_k
+        qm, vm = M[0], M[1]  # the reading and the velocity estimate (then the command, the actuator's torque)
         SLOG = np.zeros((K, 3 * n))
-        measure, actuate, lag_stage = se.measure, se.actuate, se.lag_stage
-    lag = sense is not None and sense.bandwidth > 0
+        measure, actuate = sk.measure, sk.actuate
     for k in range(N):
         t = k * dtc
         kk = k % TABLE_STEPS
@@ -338,16 +337,16 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
         if sense is None:
             bad = begin_period(compute(t, q, v, qd, vd, ad), S, table, r)
         else:  # the controller sees the measurement; the plant gets the actuator's torque
+            lrow = -1 if k % log_every else row
             if vs:
-                measure(k, kk, q, v, W, X, qm, vm)
+                measure(k, kk, q, W, S, M)
                 qin = qm
             else:  # read the joint coordinates (a continuous joint's angle in (−π, π]); hand over a configuration
-                measure(k, kk, robot.coordinates(q), v, W, X, qm, vm)
+                measure(k, kk, robot.coordinates(q), W, S, M)
                 qin = robot.configuration(qm)
-            # ... and the reading is logged (in the coordinates of q: next to q_d on continuous joints)
-            lrow = -1 if k % log_every else row
-            qlog = qm if vs or lrow < 0 else qd_c + pin.difference(nominal, qd, qin)
-            bad = actuate(compute(t, qin, vm, qd, vd, ad), X, n_sub, tc, ta, S, table, r, SLOG, lrow, qlog, vm)
+                if lrow >= 0:  # the reading is logged in the coordinates of q (next to q_d on continuous joints)
+                    qm[:] = qd_c + pin.difference(nominal, qd, qin)
+            bad = actuate(compute(t, qin, vm, qd, vd, ad), S, M, n_sub, table, r, SLOG, lrow)
         if bad >= 0:
             message = torque_message(t, names[bad])
             success = False
@@ -365,16 +364,12 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
                     QCFG[row] = q
                 row += 1
             if rk4:
-                if lag:  # the actuator's torque at the next stage time (t_k + (s + 1/2) h)
-                    lag_stage(S, X, 2 * s + 1)
                 rk4_stage(1, acc, S, table, r + 1)
                 if not vs:
                     qs[:] = integrate(nominal, q, dq)
                 rk4_stage(2, aba(pmodel, pdata, qs, v2, tot), S, table, r + 1)
                 if not vs:
                     qs[:] = integrate(nominal, q, dq)
-                if lag:  # ... at t_k + (s + 1) h
-                    lag_stage(S, X, 2 * s + 2)
                 rk4_stage(3, aba(pmodel, pdata, qs, v3, tot), S, table, r + 2)
                 if not vs:
                     qs[:] = integrate(nominal, q, dq)
@@ -382,8 +377,6 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
                 if not vs:
                     q[:] = integrate(nominal, q, dq)
             else:
-                if lag:
-                    lag_stage(S, X, 2 * s + 2)
                 bad = euler_stage(acc, S, table, r_next)
                 if bad >= 0:
                     break
