@@ -6,7 +6,7 @@
 2. Every shipped larger arm (panda, ur5, kinova, z1, talos_arm), 18-bit encoders, difference velocity at
    200 Hz, one period of delay: tuned >= 10x better than the better baseline on every joint, nothing diverges.
 3. The per-step cost of the measurement model with every option on is <= 10 % of a control step (the
-   2-link tuned preset, 3 s, single run and a batch of 64): the whole run's wall time per control step with every
+   2-link tuned preset, 3 s, single run and a batch of 64): the whole run's CPU time per control step with every
    option on against the ideal run's, the two run in turn, the extra taken pair by pair and its median quoted (a
    shared machine's speed drifts: a pair runs at about one speed).
 
@@ -84,19 +84,23 @@ def arm_targets() -> bool:
 
 
 def _paired(fa, fb, repeats):
-    """Wall times (s) of ``fa`` and ``fb``, run in turn ``repeats`` times each (a b, b a, a b, ...: a drift of the
-    machine's speed slows both alike); returns (times of a, times of b)."""
+    """CPU times (s) of ``fa`` and ``fb``, run in turn ``repeats`` times each (a b, b a, a b, ...: a drift of the
+    machine's speed slows both alike); returns (times of a, times of b).
+
+    The process's CPU time, not the wall clock: on a shared machine a run's wall time also counts the time other
+    processes held its core.
+    """
     ta, tb = [], []
     for i in range(repeats):
         for fn, out in ((fa, ta), (fb, tb)) if i % 2 == 0 else ((fb, tb), (fa, ta)):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             fn()
-            out.append(time.perf_counter() - t0)
+            out.append(time.process_time() - t0)
     return np.array(ta), np.array(tb)
 
 
-def cost_target(repeats: int = 9) -> bool:
-    """The whole run's wall time per control step, ideal and with every option on, single and batched (64)."""
+def cost_target(repeats: int = 31) -> bool:
+    """CPU time per control step of the whole run, ideal and with every option on, single and batched (64)."""
     from afcontrol.batch import run_setups_batched
 
     path = HERE / "scenarios" / "tuned_two_link_50.toml"
@@ -111,14 +115,14 @@ def cost_target(repeats: int = 9) -> bool:
     ok_all = True
     for what, per, fa, fb in runs:
         fa(), fb()  # compile / load the caches, first-call costs
-        ta, tb = _paired(fa, fb, repeats)
+        ta, tb = _paired(fa, fb, repeats if what == "single run" else 9)
         a, b = 1e6 * np.median(ta) / per, 1e6 * np.median(tb) / per
         extra = np.median(tb / ta) - 1.0  # pair by pair: each pair ran at about the same machine speed
         ok = extra <= 0.10
         ok_all &= ok
-        print(f"  {verdict(ok)}: {what}: {a:.2f} µs per control step (per member) ideal, {b:.2f} µs with every "
-              f"option on: {100 * extra:+.1f} % (<= 10 %; medians of {repeats} interleaved pairs, the pairs' extra "
-              f"{100 * (np.min(tb / ta) - 1):+.1f} to {100 * (np.max(tb / ta) - 1):+.1f} %)")
+        print(f"  {verdict(ok)}: {what}: {a:.2f} µs (CPU) per control step (per member) ideal, {b:.2f} µs with "
+              f"every option on: {100 * extra:+.1f} % (<= 10 %; medians of {ta.size} interleaved pairs, the pairs' "
+              f"extra {100 * (np.min(tb / ta) - 1):+.1f} to {100 * (np.max(tb / ta) - 1):+.1f} %)")
     return ok_all
 
 
