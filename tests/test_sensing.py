@@ -361,7 +361,7 @@ def test_the_difference_velocity_lags_a_ramp_by_exactly_the_lag_the_tuned_preset
     W = np.zeros((1, 2, 1))
     qm, vm = np.zeros(1), np.zeros(1)
     for k in range(300):
-        se.measure(k, 0, np.array([0.5 * (k * T) ** 2]), np.array([k * T]), W, X, qm, vm)
+        se.measure_into(k, 0, np.array([0.5 * (k * T) ** 2]), np.array([k * T]), W, X, qm, vm)
     assert 299 * T - vm[0] == pytest.approx(difference_lag(T, fc), rel=1e-9)
     if fc:  # the old count, T/2 + 1/(2π f_c), was 0.40–0.45 ms too late at these cutoffs
         assert 0.39e-3 < 0.5 * T + 1 / (2 * math.pi * fc) - difference_lag(T, fc) < 0.46e-3
