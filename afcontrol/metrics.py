@@ -20,6 +20,29 @@ a measurement model, whose controller saw the measured state, always q − q_d),
     measurement = RMS_window(q_measured − q), RMS_window(v_measured − v)   rad, rad/s
                   (runs with a measurement model only; else None)
 
+Start-up. The start-up window is the rows with t_k ≤ t_0 + S, S = ``startup``
+(s; scenario key ``outputs.startup_window``, default :data:`STARTUP_WINDOW` =
+1 s, or the whole run when it is shorter). With τ_a the torque reaching the
+plant before its limit (``tau_applied`` with an actuation model, else the
+command τ):
+
+    startup_peak_torque  = max_{start-up} |τ_a|                  N·m
+    steady_peak_torque   = max_{window} |τ_a|                    N·m
+    startup_torque_ratio = startup_peak_torque / steady_peak_torque
+    startup_overshoots   = #{lobes of e after the first whose peak |e| > b}
+
+A lobe is a maximal run of start-up rows where e_i keeps one sign (rows with
+e_i = 0 exactly are skipped); the first lobe is the initial error itself, every
+later one is the error crossing zero and swinging back beyond the band
+b_i = max(RINGING_BAND · max_{start-up} |e_i|, max_{window} |e_i|): 5 % of the
+start-up's peak error (the classical settling band), and never below the
+run's own steady-state error (the tracking error of the window, which crosses
+zero with the reference, is not ringing). 0: the error returns without
+crossing beyond the band; 1: one overshoot, then it settles; RINGING_OVERSHOOTS
+(2) or more on a joint: it rings, and :meth:`Metrics.summary_line` says so.
+The steady-state fields, the ratio and the count need the window (None for a
+diverged run); the start-up peak is computed for every run.
+
 Units are those of revolute joints; prismatic joints use m and N instead of
 rad and N·m.
 
@@ -66,9 +89,13 @@ from afcontrol.errors import ConfigError, DimensionError
 ARRAY_FIELDS = ("rms_error", "max_error", "rms_error_window", "max_error_window", "iae", "rms_torque",
                 "peak_torque", "chattering", "total_variation", "r2_window", "saturated_fraction",
                 "peak_applied_torque", "reference_rms", "rms_error_start", "rms_error_end",
-                "measurement_error_q", "measurement_error_v")
+                "measurement_error_q", "measurement_error_v", "startup_peak_torque", "steady_peak_torque",
+                "startup_torque_ratio", "startup_overshoots", "ringing_band")
 #: Fields that describe the window; None for a diverged run.
-WINDOW_FIELDS = ("rms_error_window", "max_error_window", "r2_window", "measurement_error_q", "measurement_error_v")
+WINDOW_FIELDS = ("rms_error_window", "max_error_window", "r2_window", "measurement_error_q", "measurement_error_v",
+                 "steady_peak_torque", "startup_torque_ratio", "startup_overshoots", "ringing_band")
+#: The start-up fields, in display order (``afcontrol compare``'s start-up table).
+STARTUP_FIELDS = ("startup_peak_torque", "steady_peak_torque", "startup_torque_ratio", "startup_overshoots")
 
 #: Run outcomes (:attr:`Metrics.status`).
 COMPLETED, DIVERGED = "completed", "diverged"
@@ -84,6 +111,12 @@ GROWTH_RATIO = 10.0
 GROWTH_FLOOR = 0.1
 #: Share of the logged rows in RMS_start and RMS_end.
 EDGE_SHARE = 0.1
+#: Default start-up window S, s: the rows with t <= t_0 + S (the whole run when it is shorter).
+STARTUP_WINDOW = 1.0
+#: Ringing band: an overshoot counts beyond this fraction of the start-up's peak |e| (and the window's max |e|).
+RINGING_BAND = 0.05
+#: A joint with at least this many start-up overshoots rings (named in the summary line).
+RINGING_OVERSHOOTS = 2
 
 #: Column header and number format of each field in :func:`metrics_table`.
 TABLE_COLUMNS = {
@@ -104,6 +137,11 @@ TABLE_COLUMNS = {
     "rms_error_end": ("RMS e, last tenth (rad)", ".3e"),
     "measurement_error_q": ("RMS q meas − q, window (rad)", ".3e"),
     "measurement_error_v": ("RMS v meas − v, window (rad/s)", ".3e"),
+    "startup_peak_torque": ("peak abs τ, start-up (N·m)", ".4g"),
+    "steady_peak_torque": ("peak abs τ, window (N·m)", ".4g"),
+    "startup_torque_ratio": ("start-up / window peak τ", ".3g"),
+    "startup_overshoots": ("start-up overshoots", ".0f"),
+    "ringing_band": ("ringing band (rad)", ".3g"),
 }
 
 #: Fields shown by default in :func:`metrics_table`.
@@ -147,6 +185,14 @@ class Metrics:
         measurement_error_q: RMS of (measured − true) position over the
             window, rad; None without a measurement model (or diverged).
         measurement_error_v: RMS of (velocity estimate − true velocity) over the window, rad/s; None likewise.
+        startup_peak_torque: max |τ_a| over the start-up window (τ_a: ``tau_applied``, else τ; before
+            the plant's limit), N·m.
+        steady_peak_torque: max |τ_a| over the window, N·m.
+        startup_torque_ratio: startup_peak_torque / steady_peak_torque (NaN if both are 0, inf if only the window's).
+        startup_overshoots: Overshoots of e beyond the ringing band in the start-up window (a count,
+            as floats; see the module docstring).
+        ringing_band: The band b of that count, rad.
+        startup: (t0, t1) in s, the start-up window actually used.
         wall_time: Wall-clock time of the run, s (NaN if not recorded).
         real_time_factor: Simulated time / wall time (NaN if not recorded).
         success: False if the run diverged.
@@ -181,6 +227,12 @@ class Metrics:
     rms_error_end: np.ndarray
     measurement_error_q: np.ndarray | None
     measurement_error_v: np.ndarray | None
+    startup_peak_torque: np.ndarray
+    steady_peak_torque: np.ndarray | None
+    startup_torque_ratio: np.ndarray | None
+    startup_overshoots: np.ndarray | None
+    ringing_band: np.ndarray | None
+    startup: tuple
     wall_time: float
     real_time_factor: float
     success: bool
@@ -224,7 +276,7 @@ class Metrics:
         out = {"status": self.status, "flags": list(self.flags), "label": self.label,
                "summary": self.summary_line(), "not_tracking": list(self.not_tracking), "controller": self.controller,
                "joint_names": list(self.joint_names), "window": [_clean(x) for x in self.window],
-               "dt_log": _clean(self.dt_log), "rows": int(self.rows)}
+               "dt_log": _clean(self.dt_log), "rows": int(self.rows), "startup": [_clean(x) for x in self.startup]}
         for name in ARRAY_FIELDS:
             value = getattr(self, name)
             out[name] = None if value is None else [_clean(x) for x in value]
@@ -259,9 +311,38 @@ class Metrics:
                     why.append(f"{name} RMS e grew from {self.rms_error_start[j]:.3g} to {self.rms_error_end[j]:.3g} "
                                f"rad (first to last tenth of the run)")
             parts.append("NOT TRACKING: " + ", ".join(why))
+        rings = self.ringing_joints()
+        if rings:
+            t0, t1 = self.startup
+            parts.append(f"RINGING at start-up ([{t0:g}, {t1:g}] s): " + ", ".join(
+                f"{self.joint_names[j]} {self.startup_overshoots[j]:.0f} overshoots beyond {self.ringing_band[j]:.3g} "
+                f"rad (peak τ {self.startup_peak_torque[j]:.4g} N·m, {self.startup_torque_ratio[j]:.3g}× the "
+                f"window's)" for j in rings))
         if self.events:
             parts.append("events: " + ", ".join(self.events))
         return "; ".join(parts)
+
+    def ringing_joints(self) -> list[int]:
+        """Indices of the joints with at least :data:`RINGING_OVERSHOOTS` start-up overshoots (none for a diverged run)."""
+        if self.startup_overshoots is None:
+            return []
+        return [j for j, k in enumerate(self.startup_overshoots) if k >= RINGING_OVERSHOOTS]
+
+    def startup_line(self) -> str:
+        """The start-up in one line: per joint peak |τ| start-up vs window, their ratio and the overshoots.
+
+        E.g. ``start-up [0, 1] s: peak τ 594, 252 N·m vs 48.6, 14.8 N·m in the window (12.2×, 17×);
+        overshoots beyond the band 0, 0``; a diverged run gives the start-up peaks only.
+        """
+        t0, t1 = self.startup
+        peaks = ", ".join(f"{x:.4g}" for x in self.startup_peak_torque)
+        if self.steady_peak_torque is None:
+            return f"start-up [{t0:g}, {t1:g}] s: peak τ {peaks} N·m"
+        steady = ", ".join(f"{x:.4g}" for x in self.steady_peak_torque)
+        ratio = ", ".join(_fmt(x, ".3g") + "×" for x in self.startup_torque_ratio)
+        count = ", ".join(f"{x:.0f}" for x in self.startup_overshoots)
+        return (f"start-up [{t0:g}, {t1:g}] s: peak τ {peaks} N·m vs {steady} N·m in the window ({ratio}); "
+                f"overshoots beyond the band {count}")
 
     def __repr__(self) -> str:
         rms = "None" if self.rms_error_window is None else \
@@ -295,20 +376,23 @@ def tracking_error(result) -> np.ndarray:
     return q - _joint_array(result, "q_d", result.q_d)
 
 
-def compute_metrics(result, window: tuple[float, float] | None = None) -> Metrics:
+def compute_metrics(result, window: tuple[float, float] | None = None, startup: float | None = None) -> Metrics:
     """Compute the metrics of a run.
 
     Args:
         result: A :class:`~afcontrol.simulation.Result` with K >= 1 rows.
         window: (t0, t1) in s for the window metrics; default the second half
             of the run, [T/2, T] with T the last logged time.
+        startup: Length S of the start-up window [t_0, t_0 + S], s; default
+            :data:`STARTUP_WINDOW` (or the whole run when it is shorter).
 
     Returns:
         A :class:`Metrics`.
 
     Raises:
         ConfigError: Empty result, or a window that is not a pair of finite
-            times, has t0 >= t1, lies outside the run or holds no logged row.
+            times, has t0 >= t1, lies outside the run or holds no logged row;
+            a start-up length that is not a positive time or exceeds the run.
         DimensionError: Arrays of the result with inconsistent shapes.
     """
     e = tracking_error(result)
@@ -343,6 +427,15 @@ def compute_metrics(result, window: tuple[float, float] | None = None) -> Metric
 
     actuator = tau if getattr(result, "tau_applied", None) is None else _joint_array(result, "tau_applied",
                                                                                      result.tau_applied)
+    early, startup_span = _startup_mask(result, startup, within=completed)
+    startup_peak = np.abs(actuator[early]).max(axis=0)
+    steady_peak = ratio = overshoots = band = None
+    if completed:
+        steady_peak = np.abs(actuator[mask]).max(axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = startup_peak / steady_peak
+        band = np.maximum(RINGING_BAND * np.abs(e[early]).max(axis=0), max_window)
+        overshoots = startup_overshoots(e[early], band)
     applied, saturated = saturation(actuator, torque_limits(result, n))
     saturated_fraction = saturated.sum(axis=0) / K
     peak_applied = np.abs(applied).max(axis=0)
@@ -383,6 +476,12 @@ def compute_metrics(result, window: tuple[float, float] | None = None) -> Metric
         rms_error_end=rms_end,
         measurement_error_q=meas_q,
         measurement_error_v=meas_v,
+        startup_peak_torque=startup_peak,
+        steady_peak_torque=steady_peak,
+        startup_torque_ratio=ratio,
+        startup_overshoots=overshoots,
+        ringing_band=band,
+        startup=startup_span,
         wall_time=_float(meta.get("wall_time")),
         real_time_factor=_float(meta.get("real_time_factor")),
         success=completed,
@@ -393,6 +492,29 @@ def compute_metrics(result, window: tuple[float, float] | None = None) -> Metric
         rows=int(K),
         events=tuple(str(x) for x in meta.get("events") or ()),
     )
+
+
+def startup_overshoots(e, band) -> np.ndarray:
+    """Overshoots of the error beyond a band: per joint, the lobes after the first whose peak |e| exceeds it.
+
+    Args:
+        e: Tracking error over the start-up window (K, n), rad.
+        band: b (n,), rad.
+
+    Returns:
+        (n,) counts (floats). A lobe is a maximal run of rows where e_j keeps one
+        sign; rows with e_j = 0 exactly belong to no lobe.
+    """
+    e = np.asarray(e, dtype=float)
+    out = np.zeros(e.shape[1])
+    for j in range(e.shape[1]):
+        x = e[:, j][e[:, j] != 0.0]
+        if x.size == 0:
+            continue
+        starts = np.flatnonzero(np.diff(np.signbit(x))) + 1  # first row of each lobe after the first
+        peaks = np.maximum.reduceat(np.abs(x), np.concatenate([[0], starts]))
+        out[j] = np.count_nonzero(peaks[1:] > band[j])
+    return out
 
 
 def failure_line(message: str, rows: int) -> str:
@@ -639,6 +761,25 @@ def _window_mask(result, window, within: bool = True) -> tuple[np.ndarray, tuple
     return mask, (t0, t1)
 
 
+def _startup_mask(result, startup, within: bool = True) -> tuple[np.ndarray, tuple[float, float]]:
+    """Rows of the start-up window [t_0, t_0 + S] and that window (S = ``startup`` or :data:`STARTUP_WINDOW`)."""
+    t = np.asarray(result.t, dtype=float)
+    start, end = float(t[0]), float(t[-1])
+    if startup is None:
+        span = min(STARTUP_WINDOW, end - start) if end > start else STARTUP_WINDOW
+    else:
+        try:
+            span = float(startup)
+        except (TypeError, ValueError):
+            raise ConfigError(f"startup must be a time in s, got {startup!r}") from None
+        if not (math.isfinite(span) and span > 0):
+            raise ConfigError(f"startup must be a positive finite time in s, got {startup!r}")
+        if within and start + span > end + 1e-9 * max(1.0, abs(end)):
+            raise ConfigError(f"startup window [{start:g}, {start + span:g}] s is not within the run, which covers "
+                              f"[{start:g}, {end:g}] s")
+    return t <= start + span + _TIME_TOL, (start, start + span)
+
+
 def _float(x) -> float:
     try:
         return float(x)
@@ -662,6 +803,7 @@ def _md(text: str) -> str:
 
 
 __all__ = ["ARRAY_FIELDS", "COMPLETED", "DEFAULT_TABLE_FIELDS", "DIVERGED", "GROWTH_FLOOR", "GROWTH_RATIO",
-           "NOT_TRACKING", "SATURATED", "TABLE_COLUMNS", "TRACKING_FLOOR", "TRACKING_RATIO", "WINDOW_FIELDS", "Metrics",
+           "NOT_TRACKING", "RINGING_BAND", "RINGING_OVERSHOOTS", "SATURATED", "STARTUP_FIELDS", "STARTUP_WINDOW",
+           "TABLE_COLUMNS", "TRACKING_FLOOR", "TRACKING_RATIO", "WINDOW_FIELDS", "Metrics",
            "compute_metrics", "failure_line", "metrics_json", "metrics_table", "not_tracking_joints", "r2_score",
-           "torque_limits", "tracking_error", "tracking_scale", "window_rms"]
+           "startup_overshoots", "torque_limits", "tracking_error", "tracking_scale", "window_rms"]

@@ -49,7 +49,7 @@ def cmd_inspect(args) -> int:
     return 0
 
 
-def run_metrics(result, window=None):
+def run_metrics(result, window=None, startup=None):
     """Metrics of a run as a dict (:meth:`afcontrol.metrics.Metrics.to_dict`; its ``summary`` is the status line).
 
     A diverged run has no window metrics (None). Returns ``(metrics dict, note)``; ``note`` is "" or says
@@ -59,13 +59,13 @@ def run_metrics(result, window=None):
 
     if result.t.size == 0:
         return {"success": result.success, "message": result.message, "rows": 0}, "no row was logged"
-    return compute_metrics(result, window=window).to_dict(), ""
+    return compute_metrics(result, window=window, startup=startup).to_dict(), ""
 
 
-def write_run(result, out: OutputDir, *, plots=True, csv=False, window=None) -> dict:
+def write_run(result, out: OutputDir, *, plots=True, csv=False, window=None, startup=None) -> dict:
     """result.npz, metrics.json, optional CSV and plots; returns the metrics dict."""
     result.save(out.path("result.npz"))
-    metrics, note = run_metrics(result, window)
+    metrics, note = run_metrics(result, window, startup)
     if note:
         metrics["note"] = note
         print(f"note: {note}")
@@ -83,9 +83,15 @@ def _print_metrics(md: dict, result) -> None:
     if md.get("rms_error_window") is None:  # no rows, or a diverged run
         return
     names = result.joint_names
-    print(f"{'joint':24s} {'RMS e (window)':>17s} {'max |e|':>10s} {'RMS tau':>10s}")
+    t0, t1 = md["startup"]
+    print(f"{'joint':24s} {'RMS e (window)':>17s} {'max |e|':>10s} {'RMS tau':>10s} {'peak tau start-up':>18s} "
+          f"{'peak tau window':>16s} {'overshoots':>10s}")
     for i, j in enumerate(names):
-        print(f"{j:24s} {md['rms_error_window'][i]:17.3e} {md['max_error'][i]:10.3e} {md['rms_torque'][i]:10.3f}")
+        print(f"{j:24s} {md['rms_error_window'][i]:17.3e} {md['max_error'][i]:10.3e} {md['rms_torque'][i]:10.3f} "
+              f"{md['startup_peak_torque'][i]:18.4g} {md['steady_peak_torque'][i]:16.4g} "
+              f"{md['startup_overshoots'][i]:10.0f}")
+    print(f"(start-up: [{t0:g}, {t1:g}] s; peak tau: of the torque reaching the plant, before its limit, N·m; "
+          f"overshoots: start-up lobes of e beyond the ringing band)")
 
 
 def _scenario_of(args):
@@ -115,10 +121,11 @@ def _wrote_scenario(out_dir) -> None:
 def cmd_run(args) -> int:
     from afcontrol.metrics import failure_line
     from afcontrol.scenario import build, run_setup
-    from afcontrol.scenario.build import check_window
+    from afcontrol.scenario.build import check_startup, check_window
 
     sc, text = _scenario_of(args)
     check_window(sc.outputs.window, sc.timing.duration, sc.origin)
+    check_startup(sc.outputs.startup_window, sc.timing.duration, sc.origin)
     setup = build(sc, controller=args.controller)
     if not (args.fps > 0):
         raise ConfigError(f"--fps must be positive, got {args.fps:g}")
@@ -151,7 +158,7 @@ def cmd_run(args) -> int:
         result = run_setup(setup, callback=callback, callback_every=every)
         with OutputDir(out_dir) as out:
             md = write_run(result, out, plots=not args.no_plots and sc.outputs.plots, csv=args.csv or sc.outputs.csv,
-                           window=sc.outputs.window)
+                           window=sc.outputs.window, startup=sc.outputs.startup_window)
             if text is not None:
                 out.path("scenario.toml").write_text(text, encoding="utf-8")
             page = None
@@ -215,9 +222,9 @@ def _wait_for_ctrl_c(server) -> None:
 
 def cmd_compare(args) -> int:
     from afcontrol.controllers import controller_class
-    from afcontrol.metrics import compute_metrics, failure_line, metrics_table
+    from afcontrol.metrics import STARTUP_FIELDS, compute_metrics, failure_line, metrics_table
     from afcontrol.scenario import build, run_setup
-    from afcontrol.scenario.build import check_window
+    from afcontrol.scenario.build import check_startup, check_window
     from afcontrol.scenario.default import COMPARE_CONTROLLERS
 
     sc, text = _scenario_of(args)
@@ -227,6 +234,7 @@ def cmd_compare(args) -> int:
     for name in args.controllers:
         controller_class(name)
     check_window(sc.outputs.window, sc.timing.duration, sc.origin)
+    check_startup(sc.outputs.startup_window, sc.timing.duration, sc.origin)
     setups = {name: build(sc, controller=name) for name in args.controllers}
     results, metrics = {}, {}
     for name, setup in setups.items():
@@ -234,13 +242,16 @@ def cmd_compare(args) -> int:
         results[name] = run_setup(setup)
         res = results[name]
         if res.t.size:
-            metrics[name] = compute_metrics(res, window=sc.outputs.window)
+            metrics[name] = compute_metrics(res, window=sc.outputs.window, startup=sc.outputs.startup_window)
             print(f"  {name}: {metrics[name].summary_line()}")
+            print(f"  {name}: {metrics[name].startup_line()}")
         else:
             print(f"  {name}: {failure_line(res.message, 0)}")
     out_dir = default_out(sc.name, args.out)
     with OutputDir(out_dir) as out:
         table = metrics_table(metrics) if metrics else "no run logged a row\n"
+        if metrics:  # the start-up, one table below (rows "<run>, start-up")
+            table += "\n" + metrics_table({f"{k}, start-up": m for k, m in metrics.items()}, fields=STARTUP_FIELDS)
         out.path("metrics.md").write_text(table + "\n")
         js = {k: m.to_dict() for k, m in metrics.items()}
         js.update({k: {"success": False, "message": r.message, "rows": 0} for k, r in results.items() if k not in js})

@@ -45,17 +45,18 @@ from afcontrol.fuzzy.kernels import estimate_adapt_t_into, normalized_into, oute
 SWITCHING = {"sign": 0, "sat": 1, "tanh": 2}
 QDD_SOURCES = {"reference": 0, "backward_difference": 1}
 QD_SOURCES = {"measured": 0, "reference": 1}
+ADAPT_ZONES = {"all": 0, "layer": 1}
 
 #: The diagnostics, declared once: their offsets in diag (and in the kernel) derive from this.
 AFC_DIAG = DiagLayout(("e", "de", "delta", "fhat1", "fhat2", "fhat", "u_al", "u_sl", "u"),
                       ("theta1_norm", "theta2_norm"))
 #: The workspace's pieces, in order (float, then int); the kernel's slots derive from them.
 AFC_FLOATS = COMMON + ("alpha", "beta", "P21", "P22", "k_sl", "mu", "v_prev", "scal", "c1", "iw1", "c2", "iw2",
-                       "x1", "x2", "mu1", "mu2", "F1", "F2", "theta1", "theta2", "work")
+                       "x1", "x2", "mu1", "mu2", "F1", "F2", "theta1", "theta2", "work", "delta_a")
 AFC_INTS = ("nl1", "gi1", "go1", "nl2", "gi2", "go2", "flags", "share_q")
 _S = slots(AFC_FLOATS + AFC_INTS)
 (_ALPHA, _BETA, _P21, _P22, _KSL, _MU, _VPREV, _SCAL, _C1, _IW1, _C2, _IW2, _X1, _X2, _MU1, _MU2, _F1, _F2, _TH1,
- _TH2, _WORK) = (_S[k] for k in AFC_FLOATS[len(COMMON):])
+ _TH2, _WORK, _DELTA_A) = (_S[k] for k in AFC_FLOATS[len(COMMON):])
 _NL1, _GI1, _GO1, _NL2, _GI2, _GO2, _FLAGS, _SHARE_Q = (_S[k] for k in AFC_INTS)
 _E, _DE, _DELTA, _FH1, _FH2, _FH, _UAL, _USL, _U = (AFC_DIAG.offset(k)[0] for k in AFC_DIAG.vectors)
 _TH1N, _TH2N = (AFC_DIAG.offset(k) for k in AFC_DIAG.scalars)
@@ -87,7 +88,7 @@ def afc_step(qc, qdc, v, vd, ad, ws):
     mu = f1(ws, iws, _MU)
     vprev = f1(ws, iws, _VPREV)
     scal = f1(ws, iws, _SCAL)  # [gain1, gain2, dt]
-    flags = i1(iws, _FLAGS)  # [switching, qdd source, adapt, first step, qd source]
+    flags = i1(iws, _FLAGS)  # [switching, qdd source, adapt, first step, qd source, adapt zone]
     x1 = f1(ws, iws, _X1)
     x2 = f1(ws, iws, _X2)
     F1 = f2(ws, iws, _F1)
@@ -128,9 +129,14 @@ def afc_step(qc, qdc, v, vd, ad, ws):
     outer_basis_into(mu2, i2(iws, _GI2), work, F2)
     g1 = scal[0] if flags[2] == 1 else 0.0
     g2 = scal[1] if flags[2] == 1 else 0.0
+    da = delta
+    if flags[5] == 1:  # adapt_zone "layer": θ̇ = η F δ_aᵀ, δ_a,i = δ_i inside the boundary layer |δ_i| <= μ_i, else 0
+        da = f1(ws, iws, _DELTA_A)
+        for i in range(n):
+            da[i] = delta[i] if -mu[i] <= delta[i] <= mu[i] else 0.0
     # f̂ with θ(t_k), then θ(t_{k+1}) = θ(t_k) + η Δt F δᵀ (eq. 37, explicit Euler), in one pass
-    diag[_TH1N[0] * n + _TH1N[1]] = estimate_adapt_t_into(th1, F1, go1, delta, g1, fh1)
-    diag[_TH2N[0] * n + _TH2N[1]] = estimate_adapt_t_into(th2, F2, go2, delta, g2, fh2)
+    diag[_TH1N[0] * n + _TH1N[1]] = estimate_adapt_t_into(th1, F1, go1, da, g1, fh1)
+    diag[_TH2N[0] * n + _TH2N[1]] = estimate_adapt_t_into(th2, F2, go2, da, g2, fh2)
     sw = flags[0]
     for i in range(n):
         fh[i] = fh1[i] + fh2[i]
@@ -187,6 +193,11 @@ class AdaptiveFuzzyController(Controller):
         qd_source: F1's velocity input: "measured" (q̇, the paper's F1(q, q̇), default)
             or "reference" (q̇_d: no fast loop through f̂ when the learned f is steep in q̇).
         adapt: False freezes θ (then the controller is computed torque plus the switching term).
+        adapt_zone: Where θ adapts: "all" (eq. 37 everywhere, the paper) or "layer": joint i's
+            outputs adapt only while |δ_i| <= μ_i (inside the boundary layer), else θ̇ = 0 there —
+            a conditional-integration anti-windup: outside the layer (a start-up error, a torque
+            at its limit) the switching term alone drives δ into the layer, and the integral
+            action learns nothing from a transient (see :mod:`afcontrol.controllers.tuning`).
         max_rules: Largest full grid accepted.
 
     Attributes:
@@ -202,12 +213,13 @@ class AdaptiveFuzzyController(Controller):
     DIAG = AFC_DIAG
     law = staticmethod(afc_step)
     tune = staticmethod(tuned_params)  # the tuned preset
-    tuning_keys = ("adapt_ratio",)  # read by the tuned preset only (the adaptation's rate ω = adapt_ratio · α)
+    # read by the tuned preset only: the adaptation's rate ω = adapt_ratio · α; adapt only inside the layer
+    tuning_keys = ("adapt_ratio", "anti_windup")
 
     def __init__(self, robot, dt: float, alpha=100.0, beta=100.0, Q=1.0, sigma1=1.0, sigma2=1.0, d0=0.5,
                  k_sl=None, eta1=0.1, eta2=0.1, layout="auto", q_sets=None, qd_sets=None, qdd_sets=None,
                  switching="sign", mu=None, qdd_source="reference", adapt=True, max_rules=20_000,
-                 qd_source="measured"):
+                 qd_source="measured", adapt_zone="all"):
         super().__init__(robot, dt)
         who = type(self).__name__
         n = self.n
@@ -248,6 +260,13 @@ class AdaptiveFuzzyController(Controller):
             raise GainError(f"{who}: qd_source must be one of {', '.join(map(repr, QD_SOURCES))}, "
                             f"got {qd_source!r}")
         self.qd_source = qd_source
+        if adapt_zone not in ADAPT_ZONES:
+            raise GainError(f"{who}: adapt_zone must be one of {', '.join(map(repr, ADAPT_ZONES))}, "
+                            f"got {adapt_zone!r}")
+        if adapt_zone == "layer" and switching == "sign":
+            raise GainError(f"{who}: adapt_zone='layer' adapts inside the boundary layer mu of 'sat' or 'tanh'; "
+                            f"switching='sign' has none")
+        self.adapt_zone = adapt_zone
         self.adapt = bool(adapt)
         if layout == "auto":
             layout = "full" if n <= 2 else "per_joint"
@@ -271,11 +290,11 @@ class AdaptiveFuzzyController(Controller):
                   "theta1": self.rules1.zeros_theta().transpose(0, 2, 1),
                   "theta2": self.rules2.zeros_theta().transpose(0, 2, 1),
                   "work": np.zeros(max(outer_work_size(r.max_levels, r.inputs_per_group)
-                                       for r in (self.rules1, self.rules2)))}
+                                       for r in (self.rules1, self.rules2))), "delta_a": np.zeros(n)}
         ints = {"nl1": self.rules1.nlev, "gi1": self.rules1.group_inputs, "go1": self.rules1.group_outputs,
                 "nl2": self.rules2.nlev, "gi2": self.rules2.group_inputs, "go2": self.rules2.group_outputs,
                 "flags": [SWITCHING[switching], QDD_SOURCES[qdd_source], int(self.adapt), 1,
-                          QD_SOURCES[qd_source]],
+                          QD_SOURCES[qd_source], ADAPT_ZONES[adapt_zone]],
                 "share_q": [int(self._same_q_sets())]}
         self._w = w = pack(AFC_FLOATS, floats, AFC_INTS, ints)
         self._ws = w.ws  # the kernel's only buffer argument
@@ -334,7 +353,7 @@ class AdaptiveFuzzyController(Controller):
                 "sigma1": self.sigma1, "sigma2": self.sigma2, "d0": self.d0, "k_sl": self.k_sl.tolist(),
                 "eta1": self.eta1, "eta2": self.eta2, "layout": self.layout, "switching": self.switching,
                 "mu": None if self.mu is None else self.mu.tolist(), "qdd_source": self.qdd_source,
-                "qd_source": self.qd_source, "adapt": self.adapt}
+                "qd_source": self.qd_source, "adapt": self.adapt, "adapt_zone": self.adapt_zone}
 
     def __repr__(self) -> str:
         return (f"AdaptiveFuzzyController(n={self.n}, layout={self.layout!r}, rules={self.rules1.n_active_rules}"

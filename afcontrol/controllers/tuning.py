@@ -69,6 +69,22 @@ Plant gain. With M = (1 + p) M0 the acceleration responds to u with the gain
    f̂ (measured on kinova: torque bursts at 25 Hz, 7× computed torque's
    chattering; with q̇_d, 1×). Once the error is small, q̇ ≈ q̇_d.
 
+6. Anti-windup (with a torque limit). Outside the boundary layer the
+   adaptation is an integral action damped by the PD part alone: the loop
+   s³ + γ α s² + γ(β + ω²) s + γ ω² λ of step 3 has a lightly damped pair
+   near sqrt(β + ω²) (32 rad/s, 5 Hz, damping ratio 0.11 at γ = 1 for
+   α = β = 100, ω = 40, λ = 60), and a torque at its limit lowers the
+   effective γ further (the plant no longer follows u), so θ winds up
+   while δ is far from the surface. With ``anti_windup`` (on by default when
+   the scenario states torque limits: :func:`afcontrol.scenario.design.tuning_inputs`)
+   joint i's outputs adapt only while |δ_i| <= μ_i (``adapt_zone = "layer"``,
+   conditional integration): outside the layer the switching term k_sl
+   (> max |f + d|, step 2) alone drives δ into it, and inside it the loop
+   is the one of step 3 unchanged. Measured on the 2-link 50 % case from
+   q̇(0) = [2, 2.5] rad/s with limits of 100 / 40 N·m and a 100 Hz actuator:
+   without it θ winds up and the arm is lost (window error 2.5 rad, commanded
+   torque 1e6 N·m); with it the error returns without ringing.
+
 Check: the continuous poles (γ = 1) and the spectral radius of the sampled
 loop (zero-order hold at dt, explicit Euler on θ as in the kernel) for
 γ = 1/(1 + p), 1, 1/(1 − p) are reported.
@@ -367,7 +383,7 @@ def loop_check(alpha, beta, lam, g, eta_phi, p: float, dt: float):
 def tuned_params(robot, trajectory, timing, *, alpha=100.0, beta=100.0, error_bound: float = DEFAULT_ERROR_BOUND,
                  error_source: str = "", disturbance=None, disturbance_bound=None, friction=None,
                  friction_bound=None, max_rules: int = DEFAULT_MAX_RULES, measurement_lag: float = 0.0,
-                 **options) -> Tuning:
+                 anti_windup: bool = False, anti_windup_source: str = "", **options) -> Tuning:
     """Derive the tuned preset of the adaptive fuzzy controller from plain values.
 
     Only the nominal model, the reference and BOUNDS of the uncertainty are
@@ -392,6 +408,8 @@ def tuned_params(robot, trajectory, timing, *, alpha=100.0, beta=100.0, error_bo
             loop_rate, surface_rate, lambda_ratio, samples) and ``layout`` ("full", "per_joint" or
             "coupled"; default full for n <= 2): the settings are derived for that layout (Φ_i sums
             ‖F_g‖² over the groups feeding output i).
+        anti_windup: True: adapt only inside the boundary layer (step 6, ``adapt_zone = "layer"``);
+            ``anti_windup_source`` says why it is on or off.
 
     Returns:
         A :class:`Tuning`.
@@ -414,6 +432,8 @@ def tuned_params(robot, trajectory, timing, *, alpha=100.0, beta=100.0, error_bo
     lam = surface_rate(alpha, beta, p, dt, o["surface_rate"], o["lambda_ratio"])
     ref = _Reference(trajectory, float(timing.duration), int(o["samples"]))
     f_max, d_max, fd_max = uncertainty_bounds(robot, ref, p, disturbance, disturbance_bound, friction, friction_bound)
+    if not isinstance(anti_windup, bool):
+        raise ConfigError(f"tuned preset: anti_windup must be true or false, got {anti_windup!r}")
     if not (isinstance(measurement_lag, (int, float)) and math.isfinite(measurement_lag) and measurement_lag >= 0):
         raise ConfigError(f"tuned_params: measurement_lag must be a time >= 0 s, got {measurement_lag!r}")
     k_sl, K, g = switching_gains(fd_max, alpha, lam, dt, o["margin"], o["loop_rate"], float(measurement_lag))
@@ -431,6 +451,8 @@ def tuned_params(robot, trajectory, timing, *, alpha=100.0, beta=100.0, error_bo
               "d0": float(d_max.max()), "k_sl": k_sl, "eta1": eta, "eta2": eta, "layout": layout,
               "q_sets": q_sets, "qd_sets": qd_sets, "qdd_sets": qdd_sets, "switching": "sat", "mu": mu,
               "qdd_source": "reference", "qd_source": "reference"}
+    if anti_windup:
+        params["adapt_zone"] = "layer"
     if max_rules != DEFAULT_MAX_RULES:
         params["max_rules"] = max_rules
 
@@ -452,6 +474,10 @@ def tuned_params(robot, trajectory, timing, *, alpha=100.0, beta=100.0, error_bo
         "loop_poles": poles, "discrete_spectral_radius": radius,
     }
     reasons = _reasons(o, error_source or f"error_bound = {p:g}")
+    if anti_windup:  # (off: eq. 37 everywhere, as without it; nothing to list)
+        numbers["anti_windup"] = True
+        reasons["anti_windup"] = ((anti_windup_source + ": " if anti_windup_source else "")
+                                  + "theta adapts only inside the boundary layer |delta_i| <= mu_i (step 6)")
     if measurement_lag > 0:
         numbers["measurement_lag"] = float(measurement_lag)
         reasons["measurement_lag"] = "sensing delay + half a period (difference) + filter and actuator time constants, s"

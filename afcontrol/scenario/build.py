@@ -208,6 +208,24 @@ def check_window(window, duration: float, origin: str) -> None:
                           f"timing.duration = {duration:g} s")
 
 
+def check_startup(startup, duration: float, origin: str) -> None:
+    """Refuse an ``outputs.startup_window`` S (s) that is not a time in (0, duration] (the CLI calls it before any
+    run, as :func:`check_window`); None is the default of :func:`afcontrol.metrics.compute_metrics` (1 s)."""
+    if startup is None:
+        return
+    if isinstance(startup, bool) or not isinstance(startup, (int, float)) or not (
+            math.isfinite(startup) and startup > 0):
+        raise ConfigError(f"{origin}: outputs.startup_window must be a time > 0 s (the start-up window [0, S] of "
+                          f"the start-up metrics), got {startup!r}")
+    try:
+        duration = float(duration)
+    except (TypeError, ValueError):
+        return  # build() refuses the timing itself
+    if math.isfinite(duration) and duration > 0 and startup > duration * (1 + 1e-12):
+        raise ConfigError(f"{origin}: outputs.startup_window = {startup:g} s must be at most "
+                          f"timing.duration = {duration:g} s")
+
+
 def build(sc: Scenario, controller: str | None = None, params: dict | None = None) -> Setup:
     """Build robot, plant, controller, trajectory and timing; checks the reference against the limits."""
     o = sc.origin

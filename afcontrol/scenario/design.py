@@ -4,7 +4,9 @@ The controllers' floor never sees a :class:`Scenario`: here its
 ``controller.params`` (α, β and the designer's bounds ``error_bound``,
 ``disturbance_bound``, ``friction_bound``) or, without them, the scenario's
 statement of the uncertainty ([plant.error]'s bound, the [plant.friction]
-coefficients, the [[plant.disturbance]] signal) become numbers and objects.
+coefficients, the [[plant.disturbance]] signal) become numbers and objects; a
+stated ``plant.torque_limit`` turns the anti-windup on (``controller.params.anti_windup``
+sets it either way).
 """
 
 from __future__ import annotations
@@ -80,6 +82,10 @@ def tuning_inputs(sc: Scenario, robot: RobotModel, design: dict | None = None, p
     lag = measurement_lag(sc)
     if lag > 0:
         out["measurement_lag"] = lag
+    if "anti_windup" in params:
+        out["anti_windup"], out["anti_windup_source"] = params["anti_windup"], "controller.params.anti_windup"
+    elif sc.plant.torque_limit is not None:
+        out["anti_windup"], out["anti_windup_source"] = True, "plant.torque_limit is stated"
     if "friction_bound" in design:
         out["friction_bound"] = design["friction_bound"]
     else:

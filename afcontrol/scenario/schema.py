@@ -155,6 +155,7 @@ class OutputsSection:
     plots: bool = True
     csv: bool = False
     window: Optional[list] = None  # [t0, t1] for the windowed metrics; default: second half
+    startup_window: Optional[Number] = None  # S, s: the start-up metrics' window [0, S]; default 1 s
 
 
 @dataclass(frozen=True)
