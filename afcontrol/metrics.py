@@ -774,9 +774,11 @@ def _startup_mask(result, startup, within: bool = True) -> tuple[np.ndarray, tup
             raise ConfigError(f"startup must be a time in s, got {startup!r}") from None
         if not (math.isfinite(span) and span > 0):
             raise ConfigError(f"startup must be a positive finite time in s, got {startup!r}")
-        if within and start + span > end + 1e-9 * max(1.0, abs(end)):
+        dt = _dt_log(result)
+        stop = end + (dt if math.isfinite(dt) else 0.0)  # the last row holds until t_K−1 + dt_log, as for the window
+        if within and start + span > stop + 1e-9 * max(1.0, abs(stop)):
             raise ConfigError(f"startup window [{start:g}, {start + span:g}] s is not within the run, which covers "
-                              f"[{start:g}, {end:g}] s")
+                              f"[{start:g}, {stop:g}] s")
     return t <= start + span + _TIME_TOL, (start, start + span)
 
 

@@ -318,6 +318,33 @@ def test_switching_functions(two_link):
     assert c.diagnostics["u_sl"][1] == -k_sl[1]
 
 
+def test_adapt_zone_layer_adapts_only_inside_the_boundary_layer(two_link):
+    """adapt_zone = "layer": θ̇ = η F δᵀ on the outputs whose |δ_i| <= μ_i, zero on the others (conditional integration)."""
+    mu = np.array([0.001, 0.002])
+    q, v = np.array([0.3, -0.4]), np.array([0.1, 0.2])
+    # e = [0.002, 0.5]: δ ≈ [1e-5, 2.5e-3]: joint 1 inside the layer, joint 2 outside (as in test_switching_functions)
+    qd, vd, ad = q - np.array([0.002, 0.5]), v.copy(), np.zeros(2)
+    runs = {}
+    for zone in ("all", "layer"):
+        c = AdaptiveFuzzyController(two_link, DT, eta1=0.5, eta2=0.5, switching="sat", mu=mu, adapt_zone=zone)
+        c.reset()
+        c.compute(0.0, q, v, qd, vd, ad)
+        assert abs(c.diagnostics["delta"][0]) < mu[0] and abs(c.diagnostics["delta"][1]) > mu[1]
+        runs[zone] = (c.theta1[0].copy(), c.theta2[0].copy(), c.diagnostics["u"].copy(), c.params()["adapt_zone"])
+    (a1, a2, ua, za), (l1, l2, ul, zl) = runs["all"], runs["layer"]
+    assert (za, zl) == ("all", "layer")
+    np.testing.assert_array_equal(ua, ul)  # the torque at t_k uses θ(t_k) = 0 either way
+    np.testing.assert_array_equal(l1[:, 0], a1[:, 0])  # joint 1's outputs: the same update
+    np.testing.assert_array_equal(l2[:, 0], a2[:, 0])
+    assert np.abs(a1[:, 0]).max() > 0 and np.abs(a1[:, 1]).max() > 0  # "all" adapts both outputs
+    assert np.all(l1[:, 1] == 0.0) and np.all(l2[:, 1] == 0.0)  # "layer" froze joint 2's outputs
+    with raises_exactly(GainError, "AdaptiveFuzzyController: adapt_zone must be one of 'all', 'layer', got 'inside'"):
+        AdaptiveFuzzyController(two_link, DT, switching="sat", mu=mu, adapt_zone="inside")
+    with raises_exactly(GainError, "AdaptiveFuzzyController: adapt_zone='layer' adapts inside the boundary layer mu "
+                                   "of 'sat' or 'tanh'; switching='sign' has none"):
+        AdaptiveFuzzyController(two_link, DT, adapt_zone="layer")
+
+
 def test_qdd_source_backward_difference(two_link):
     dt = 0.004
     c = AdaptiveFuzzyController(two_link, dt, qdd_source="backward_difference")

@@ -544,3 +544,95 @@ def test_the_p4_tiny_gain_case_does_not_track():
     m = compute_metrics(run_setup(build(sc), progress=False))
     assert m.status == "completed" and m.flags == ("not tracking",) and m.not_tracking == ("joint1", "joint2")
     assert m.rms_error_window[0] > 1.0  # rad, about 2.6 × the reference's RMS amplitude
+
+
+# ---------------------------------------------------------------- start-up: peak torques and ringing
+
+
+def startup_result(tau_applied=None) -> Result:
+    """Closed-form start-up on K rows spaced H (t = 0 .. 1.999 s; start-up [0, 1] s, default window [~1, 2] s).
+
+    e1 = a_m sin(ωt) on half period m (M rows each): a = 0.1, 0.06, 0.004, 0.02 in the start-up, then 0.001,
+    so its lobes after the first peak at 0.06, 0.004, 0.02 against the band max(0.05 · 0.1, 0.001) = 0.005.
+    e2 = 0.2 exp(−5t): one lobe, no crossing. τ1 = 40 N·m with −500 at row 10; τ2 = 10 N·m with 30 at row 20.
+    """
+    t = np.arange(K) * H
+    amp = np.array([0.1, 0.06, 0.004, 0.02] + [0.001] * 4)[np.arange(K) // M]
+    e = np.column_stack([amp * np.sin(OMEGA * t), 0.2 * np.exp(-5.0 * t)])
+    tau = np.column_stack([np.full(K, 40.0), np.full(K, 10.0)])
+    tau[10, 0], tau[20, 1] = -500.0, 30.0
+    res = make_result(t, e=e, tau=tau)
+    return res if tau_applied is None else dataclasses.replace(res, tau_applied=tau_applied)
+
+
+def test_startup_peaks_ratio_and_overshoots_match_the_closed_form():
+    m = compute_metrics(startup_result())
+    assert m.startup == (0.0, 1.0)
+    assert m.startup_peak_torque.tolist() == [500.0, 30.0]
+    assert m.steady_peak_torque.tolist() == [40.0, 10.0]
+    assert m.startup_torque_ratio.tolist() == [12.5, 3.0]
+    np.testing.assert_allclose(m.ringing_band, [0.005, 0.01], rtol=1e-12)  # 5 % of 0.1 and of 0.2
+    assert m.startup_overshoots.tolist() == [2.0, 0.0]  # 0.06 and 0.02 beyond 0.005; 0.004 within it
+    assert m.ringing_joints() == [0] and m.flags == () and m.label == "completed"  # a note, not a flag
+    assert m.summary_line() == ("completed; RINGING at start-up ([0, 1] s): j1 2 overshoots beyond 0.005 rad "
+                                "(peak τ 500 N·m, 12.5× the window's)")
+    assert m.startup_line() == ("start-up [0, 1] s: peak τ 500, 30 N·m vs 40, 10 N·m in the window (12.5×, 3×); "
+                                "overshoots beyond the band 2, 0")
+    d = m.to_dict()
+    assert d["startup"] == [0.0, 1.0] and d["startup_overshoots"] == [2.0, 0.0]
+    assert d["startup_torque_ratio"] == [12.5, 3.0]
+    # a shorter start-up window holds the first lobe and one overshoot: no ringing
+    short = compute_metrics(startup_result(), startup=0.5)
+    assert short.startup == (0.0, 0.5) and short.startup_overshoots.tolist() == [1.0, 0.0]
+    assert short.ringing_joints() == [] and short.summary_line() == "completed"
+
+
+def test_startup_torque_is_the_actuators_when_there_is_one():
+    applied = np.full((K, 2), 5.0)
+    applied[3] = [-70.0, 9.0]
+    m = compute_metrics(startup_result(tau_applied=applied))
+    assert m.startup_peak_torque.tolist() == [70.0, 9.0] and m.steady_peak_torque.tolist() == [5.0, 5.0]
+    assert m.peak_torque.tolist() == [500.0, 30.0]  # the command, as before
+
+
+def test_startup_overshoots_function_and_the_steady_error_floor():
+    from afcontrol.metrics import startup_overshoots
+
+    e = np.array([[0.0], [1.0], [2.0], [-0.5], [0.0], [-0.7], [0.3], [-0.05]])  # lobes 2, -0.7, 0.3, -0.05
+    assert startup_overshoots(e, [0.1]).tolist() == [2.0]
+    assert startup_overshoots(e, [0.6]).tolist() == [1.0]
+    assert startup_overshoots(np.zeros((4, 1)), [0.0]).tolist() == [0.0]
+    # a sine tracking error of constant amplitude crosses zero but never beyond its own window level: no ringing
+    m = compute_metrics(sine_result())
+    assert m.startup_overshoots.tolist() == [0.0, 0.0]
+    np.testing.assert_allclose(m.ringing_band, m.max_error_window, rtol=1e-12)
+
+
+def test_startup_of_a_diverged_run_has_peaks_only():
+    failed = dataclasses.replace(startup_result(), success=False, message="simulation diverged at t = 1.9990 s")
+    m = compute_metrics(failed)
+    assert m.startup_peak_torque.tolist() == [500.0, 30.0]
+    assert m.steady_peak_torque is None and m.startup_overshoots is None and m.startup_torque_ratio is None
+    assert m.startup_line() == "start-up [0, 1] s: peak τ 500, 30 N·m"
+
+
+@pytest.mark.parametrize(("startup", "message"), [
+    (0.0, "startup must be a positive finite time in s, got 0.0"),
+    (math.nan, "startup must be a positive finite time in s, got nan"),
+    ("x", "startup must be a time in s, got 'x'"),
+    (2.5, "startup window [0, 2.5] s is not within the run, which covers [0, 2] s"),
+])
+def test_bad_startup_windows_raise_exact_messages(startup, message):
+    with pytest.raises(ConfigError) as err:
+        compute_metrics(startup_result(), startup=startup)
+    assert str(err.value) == message
+
+
+def test_startup_fields_in_the_table():
+    from afcontrol.metrics import STARTUP_FIELDS
+
+    lines = metrics_table({"run, start-up": compute_metrics(startup_result())}, fields=STARTUP_FIELDS).splitlines()
+    assert lines[0] == ("| run | joint | peak abs τ, start-up (N·m) | peak abs τ, window (N·m) | start-up / window peak τ "
+                        "| start-up overshoots | status |")
+    assert lines[2] == "| run, start-up | j1 | 500 | 40 | 12.5 | 2 | completed |"
+    assert lines[3] == "| run, start-up | j2 | 30 | 10 | 3 | 0 | completed |"

@@ -309,3 +309,29 @@ def test_a_metrics_window_outside_the_run_is_refused_before_any_work(tmp_path, c
         assert not out.exists()
     assert main(["run", str(path), "--out", str(tmp_path / "ok"), "--no-report", "--no-plots",
                  "--set", "outputs.window=[4.0, 6.0]", "--set", "timing.duration=6.0"]) == 0
+
+
+@pytest.mark.parametrize(("value", "message"), [
+    ("0.0", "outputs.startup_window must be a time > 0 s (the start-up window [0, S] of the start-up metrics), got 0.0"),
+    ("-1", "outputs.startup_window must be a time > 0 s (the start-up window [0, S] of the start-up metrics), got -1"),
+    ("8.0", "outputs.startup_window = 8 s must be at most timing.duration = 6 s"),
+])
+def test_a_startup_window_that_is_not_a_time_in_the_run_is_refused_before_any_work(tmp_path, capsys, value, message):
+    """outputs.startup_window S: run/compare refuse S <= 0 or S > duration (exit 2, one line, nothing written)."""
+    from afcontrol.scenario.build import check_startup
+
+    path = tmp_path / "s.toml"
+    path.write_text(f'''[robot]\nsource = "{(REPO / "urdf" / "two_link.urdf").as_posix()}"\n'''
+                    '''[trajectory]\nkind = "sinusoid"\namplitude = 0.5\nfrequency = 0.2\n[timing]\nduration = 6.0\n''',
+                    encoding="utf-8")
+    for command in ("run", "compare"):
+        out = tmp_path / command
+        assert main([command, str(path), "--out", str(out), "--no-report", "--set",
+                     f"outputs.startup_window={value}"]) == 2
+        assert capsys.readouterr().err.strip().splitlines() == [f"afcontrol: error: {path}: {message}"]
+        assert not out.exists()
+    check_startup(None, 6.0, "x")  # the default (1 s in the metrics) and the whole run are accepted
+    check_startup(6.0, 6.0, "x")
+    with raises_exactly(ConfigError, "x: outputs.startup_window must be a time > 0 s (the start-up window [0, S] of "
+                                     "the start-up metrics), got True"):
+        check_startup(True, 6.0, "x")

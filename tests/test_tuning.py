@@ -351,3 +351,69 @@ def test_adapt_ratio_from_a_scenario_sets_the_adaptation_rate_of_the_tuned_prese
     with raises_exactly(ConfigError, "<scenario>: controller.params.adapt_ratio is read by preset = 'tuned' only "
                                      "(for adaptive_fuzzy)"):
         build(scenario_from_dict(data))
+
+
+# ------------------------------------------------------------------------------------ start-up: the anti-windup
+
+
+def _startup_data(**params) -> dict:
+    return {"robot": {"source": str(REPO / "urdf" / "two_link.urdf")},
+            "controller": {"params": {"preset": "tuned", **params}},
+            "trajectory": {"kind": "sinusoid", "amplitude": 0.5, "frequency": 0.2}, "timing": {"duration": 2.0}}
+
+
+def test_a_stated_torque_limit_turns_the_anti_windup_on_and_the_key_sets_it():
+    from afcontrol.scenario import build, scenario_from_dict
+
+    free = build(scenario_from_dict(_startup_data()))
+    assert "adapt_zone" not in free.tuning.params and "anti_windup" not in free.tuning.numbers
+    assert free.controller.adapt_zone == "all"
+    data = _startup_data()
+    data["plant"] = {"torque_limit": [100.0, 40.0]}
+    limited = build(scenario_from_dict(data))
+    assert limited.tuning.params["adapt_zone"] == "layer" and limited.controller.adapt_zone == "layer"
+    assert ("  anti_windup = True\n      plant.torque_limit is stated: theta adapts only inside the boundary layer "
+            "|delta_i| <= mu_i (step 6)") in limited.tuning.explain()
+    # the same derivation otherwise
+    assert {k: v for k, v in limited.tuning.numbers.items() if k != "anti_windup"} == free.tuning.numbers
+    data["controller"]["params"]["anti_windup"] = False
+    assert build(scenario_from_dict(data)).controller.adapt_zone == "all"
+    on = build(scenario_from_dict(_startup_data(anti_windup=True)))
+    assert on.controller.adapt_zone == "layer"
+    assert "controller.params.anti_windup: theta adapts only inside" in on.tuning.explain()
+    with raises_exactly(ConfigError, "<scenario>: controller.params: tuned preset: anti_windup must be true or false, "
+                                     "got 'yes'"):
+        build(scenario_from_dict(_startup_data(anti_windup="yes")))
+    with raises_exactly(ConfigError, "<scenario>: controller.params.anti_windup is read by preset = 'tuned' only "
+                                     "(for adaptive_fuzzy)"):
+        build(scenario_from_dict({**_startup_data(anti_windup=True),
+                                  "controller": {"params": {"preset": "paper", "anti_windup": True}}}))
+
+
+def test_the_startup_scenario_converges_without_ringing():
+    """scripts/scenarios/two_link_startup.toml, 3 s: q̇(0) = [2, 2.5] rad/s, limits 100 / 40 N·m, 100 Hz actuator.
+
+    With the anti-windup (on: the scenario states its torque limits) the error returns with at most one
+    overshoot per joint and tracks; without it θ winds up while the torque is at its limit and the arm is lost.
+    """
+    from afcontrol.metrics import compute_metrics
+
+    sc = load_scenario(REPO / "scripts" / "scenarios" / "two_link_startup.toml",
+                       overrides={"timing.duration": 3.0, "outputs.window": [2.0, 3.0]})
+    setup = _build(sc)
+    assert setup.controller.adapt_zone == "layer"
+    m = compute_metrics(run_setup(setup, progress=False), window=(2.0, 3.0), startup=sc.outputs.startup_window)
+    assert m.flags == ("saturated",)  # at start-up only, and it says so
+    assert m.saturated_fraction.max() < 0.05
+    assert m.startup_overshoots.max() <= 1 and m.ringing_joints() == []
+    assert m.rms_error_window.max() < 3e-4  # measured 7.0e-5, 1.3e-4 rad
+    assert np.all(m.startup_torque_ratio > 5)  # the start-up peak is the start-up's, not the steady state's
+    lost = compute_metrics(run_setup(_build(sc.with_overrides({"controller.params.anti_windup": False})),
+                                     progress=False), window=(2.0, 3.0))
+    assert lost.flags == ("saturated", "not tracking") and lost.rms_error_window.min() > 0.1
+
+
+def _build(sc):
+    from afcontrol.scenario import build
+
+    return build(sc)
