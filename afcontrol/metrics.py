@@ -323,7 +323,7 @@ class Metrics:
         return "; ".join(parts)
 
     def ringing_joints(self) -> list[int]:
-        """Indices of the joints with at least :data:`RINGING_OVERSHOOTS` start-up overshoots (none for a diverged run)."""
+        """Indices of the joints with at least :data:`RINGING_OVERSHOOTS` start-up overshoots (none if diverged)."""
         if self.startup_overshoots is None:
             return []
         return [j for j, k in enumerate(self.startup_overshoots) if k >= RINGING_OVERSHOOTS]

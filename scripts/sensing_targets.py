@@ -7,6 +7,11 @@
    200 Hz, one period of delay: tuned >= 10x better than the better baseline on every joint, nothing diverges.
 3. The per-step cost of the measurement model with every option on is <= 10 % of a control step (the
    2-link tuned preset, single run and a batch of 64; best of 5).
+4. Start-up (scripts/scenarios/two_link_startup.toml: tuned, 50 %, q̇(0) = [2, 2.5] rad/s, torque limits
+   100 / 40 N·m, 100 Hz actuator, 30 s): it converges without ringing (at most one start-up overshoot per
+   joint, afcontrol.metrics) and tracks (RMS e over [25, 30] s within 2x the tuned preset's own under the same
+   actuator from its usual start); the start-up peak torque against the window's is printed, and the same run
+   without the anti-windup for contrast.
 
 Usage: ``python scripts/sensing_targets.py [--quick]`` (``--quick``: the cost only).
 """
@@ -20,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from afcontrol.batch import run_batch
+from afcontrol.metrics import compute_metrics
 from afcontrol.reproduce.beyond import run_arm, run_two_link
 from afcontrol.scenario import build, load_scenario, run_setup
 
@@ -142,6 +148,33 @@ def cost_target() -> bool:
     return ok_all
 
 
+def startup_target() -> bool:
+    sc = load_scenario(HERE / "scenarios" / "two_link_startup.toml")
+    usual = load_scenario(HERE / "scenarios" / "tuned_two_link_50.toml", overrides={"actuation.bandwidth": 100.0})
+    runs = {"start-up scenario": sc,
+            "without the anti-windup": sc.with_overrides({"controller.params.anti_windup": False}),
+            "usual start, same actuator": usual}
+    m = {k: compute_metrics(run_setup(build(s), progress=False), window=(25.0, 30.0),
+                            startup=s.outputs.startup_window) for k, s in runs.items()}
+    for name, mk in m.items():
+        print(f"  {name:27s} {mk.startup_line() if mk.success else 'diverged'}; RMS e [25, 30] s "
+              f"{fmt(mk.rms_error_window if mk.success else [None])} rad; {mk.summary_line()}")
+    su, ref = m["start-up scenario"], m["usual start, same actuator"]
+    if not (su.success and ref.success):
+        print(f"  {verdict(False)}: a run diverged")
+        return False
+    ok_ring = bool(su.startup_overshoots.max() <= 1)
+    print(f"  {verdict(ok_ring)}: at most one start-up overshoot per joint: {fmt(su.startup_overshoots)} "
+          f"(band {fmt(su.ringing_band)} rad)")
+    ratio = su.rms_error_window / ref.rms_error_window
+    ok_track = bool(ratio.max() <= 2.0) and su.not_tracking == ()
+    print(f"  {verdict(ok_track)}: RMS e [25, 30] s {fmt(su.rms_error_window)} rad, {fmt(ratio)}x the usual "
+          f"start's (<= 2x)")
+    print(f"  start-up peak τ {fmt(su.startup_peak_torque)} N·m (before the limits 100, 40 N·m) against "
+          f"{fmt(su.steady_peak_torque)} N·m over [25, 30] s: {fmt(su.startup_torque_ratio)}x")
+    return ok_ring and ok_track
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     results = []
@@ -150,6 +183,8 @@ def main(argv=None) -> int:
         results.append(two_link_target())
         print("larger arms, 18-bit, difference at 200 Hz, 1 period of delay:")
         results.append(arm_targets())
+        print("start-up from q̇(0) = [2, 2.5] rad/s, torque limits 100 / 40 N·m, 100 Hz actuator:")
+        results.append(startup_target())
     print("cost of the measurement model (tuned 2-link, 3 s):")
     results.append(cost_target())
     print(f"{sum(results)} of {len(results)} target groups pass")

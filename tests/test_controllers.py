@@ -319,10 +319,10 @@ def test_switching_functions(two_link):
 
 
 def test_adapt_zone_layer_adapts_only_inside_the_boundary_layer(two_link):
-    """adapt_zone = "layer": θ̇ = η F δᵀ on the outputs whose |δ_i| <= μ_i, zero on the others (conditional integration)."""
+    """adapt_zone = "layer": θ̇ = η F δᵀ on the outputs whose |δ_i| <= μ_i, zero on the others (anti-windup)."""
     mu = np.array([0.001, 0.002])
     q, v = np.array([0.3, -0.4]), np.array([0.1, 0.2])
-    # e = [0.002, 0.5]: δ ≈ [1e-5, 2.5e-3]: joint 1 inside the layer, joint 2 outside (as in test_switching_functions)
+    # e = [0.002, 0.5]: δ ≈ [1e-5, 2.5e-3]: joint 1 inside the layer, joint 2 outside (see test_switching_functions)
     qd, vd, ad = q - np.array([0.002, 0.5]), v.copy(), np.zeros(2)
     runs = {}
     for zone in ("all", "layer"):

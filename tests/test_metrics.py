@@ -632,7 +632,7 @@ def test_startup_fields_in_the_table():
     from afcontrol.metrics import STARTUP_FIELDS
 
     lines = metrics_table({"run, start-up": compute_metrics(startup_result())}, fields=STARTUP_FIELDS).splitlines()
-    assert lines[0] == ("| run | joint | peak abs τ, start-up (N·m) | peak abs τ, window (N·m) | start-up / window peak τ "
-                        "| start-up overshoots | status |")
+    assert lines[0] == ("| run | joint | peak abs τ, start-up (N·m) | peak abs τ, window (N·m) "
+                        "| start-up / window peak τ | start-up overshoots | status |")
     assert lines[2] == "| run, start-up | j1 | 500 | 40 | 12.5 | 2 | completed |"
     assert lines[3] == "| run, start-up | j2 | 30 | 10 | 3 | 0 | completed |"

@@ -130,7 +130,7 @@ def afc_step(qc, qdc, v, vd, ad, ws):
     g1 = scal[0] if flags[2] == 1 else 0.0
     g2 = scal[1] if flags[2] == 1 else 0.0
     da = delta
-    if flags[5] == 1:  # adapt_zone "layer": θ̇ = η F δ_aᵀ, δ_a,i = δ_i inside the boundary layer |δ_i| <= μ_i, else 0
+    if flags[5] == 1:  # adapt_zone "layer": θ̇ = η F δ_aᵀ, δ_a,i = δ_i inside the layer |δ_i| <= μ_i, else 0
         da = f1(ws, iws, _DELTA_A)
         for i in range(n):
             da[i] = delta[i] if -mu[i] <= delta[i] <= mu[i] else 0.0
