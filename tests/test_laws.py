@@ -42,6 +42,8 @@ NON_DEFAULT = {
         "switching": {"switching": "sat", "mu": 0.05}, "mu": {"switching": "tanh", "mu": [0.02, 0.1]},
         "qdd_source": {"qdd_source": "backward_difference"}, "adapt": {"adapt": False},
         "max_rules": {"max_rules": 1000}, "qd_source": {"qd_source": "reference"},
+        # a layer thin enough that δ leaves it at start-up (q0s have an error): both zones of the test run
+        "adapt_zone": {"adapt_zone": "layer", "switching": "sat", "mu": 0.002},
     },
     "robust": {"alpha": {"alpha": 70.0}, "beta": {"beta": [80.0, 150.0]}, "Q": {"Q": 0.5}, "rho": {"rho": 4.0},
                "gamma": {"gamma": 0.05}},

@@ -226,7 +226,10 @@ def run_two_link(p: float, echo=print, duration: float = TWO_LINK_DURATION, labe
         nb = {"rms_late": _lst(m.rms_error_window) if done else none,
               "rms_early": _lst(window_rms(result, *EARLY)) if done else none,
               "chattering": _lst(m.chattering) if done else none, "success": bool(result.success),
-              "status": m.label, "wall_time": float(result.metadata.get("wall_time", float("nan")))}
+              "status": m.label, "wall_time": float(result.metadata.get("wall_time", float("nan"))),
+              "startup_peak_torque": _lst(m.startup_peak_torque),
+              "steady_peak_torque": _lst(m.steady_peak_torque) if done else none,
+              "startup_overshoots": _lst(m.startup_overshoots) if done else none}
         if not done and "fhat" in result.diagnostics:
             nb.update({k: none for k in ("r2", "frozen_r2", "r2_f_plus_d", "frozen_r2_f_plus_d", "theta_norm_end",
                                          "max_abs_fhat_late", "max_abs_f_late")})
@@ -255,6 +258,15 @@ def run_two_link(p: float, echo=print, duration: float = TWO_LINK_DURATION, labe
         for r in runs.values():
             r.numbers["chattering_vs_ct"] = _lst(_ratio(r.numbers["chattering"], ct))
     return runs
+
+
+def _peaks(nb: dict) -> str:
+    """"start-up / window" peak |τ| per joint (N·m), "–" where a number is missing (a diverged run's window)."""
+    start, steady = nb.get("startup_peak_torque"), nb.get("steady_peak_torque")
+    if start is None or steady is None:
+        return "–"
+    return ", ".join(f"{'–' if a is None else format(a, '.4g')} / {'–' if b is None else format(b, '.4g')}"
+                     for a, b in zip(start, steady))
 
 
 def _ratio(a, b) -> np.ndarray:
@@ -483,15 +495,15 @@ def markdown(m: dict, explain: str, wall: float) -> str:
         lines += [f"#### 2-link, {100 * p:g} % error", "",
                   f"| controller | RMS e {list(LATE)} s (rad) | RMS e {list(EARLY)} s (rad) | chattering "
                   "(N·m/step) | × computed torque | R² of f̂ vs f | frozen-θ R² vs f | R² vs f + d | "
-                  "frozen-θ R² vs f + d | status |",
-                  "|:---|---:|---:|---:|---:|---:|---:|---:|---:|:---|"]
+                  "frozen-θ R² vs f + d | peak τ start-up / window (N·m) | start-up overshoots | status |",
+                  "|:---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---|"]
         for label, r in runs.items():
             nb = r.numbers
             lines.append(f"| {label} | {f(nb['rms_late'])} | {f(nb['rms_early'])} | {f(nb['chattering'], '.4g')} | "
                          f"{f(nb['chattering_vs_ct'], '.2f')} | "
                          + " | ".join(f(nb[k], ".3f") if k in nb else "–"
                                       for k in ("r2", "frozen_r2", "r2_f_plus_d", "frozen_r2_f_plus_d"))
-                         + f" | {nb['status']} |")
+                         + f" | {_peaks(nb)} | {f(nb.get('startup_overshoots', [None]), '.0f')} | {nb['status']} |")
         tu, pa = runs["tuned AFC"].numbers, runs["paper AFC"].numbers
         lines += ["", f"‖θ1‖, ‖θ2‖ at {TWO_LINK_DURATION:g} s: paper {f(pa['theta_norm_end'], '.3g')}, tuned "
                       f"{f(tu['theta_norm_end'], '.3g')}; max |f̂| over {list(LATE)} s: paper "
