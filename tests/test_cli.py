@@ -474,3 +474,22 @@ def test_run_prints_the_tuned_settings_that_ran(tmp_path, capsys):
     assert setup.tuning.explain() in text
     assert setup.controller.eta1 == setup.tuning.numbers["eta"]
     assert f"  eta = {setup.tuning.numbers['eta']:.4g}\n" in text
+
+
+def test_run_and_compare_show_the_startup_peaks_and_overshoots(tmp_path, capsys):
+    sc = scenario_file(tmp_path, controller="computed_torque", duration=0.3)
+    assert main(["run", str(sc), "--out", str(tmp_path / "r"), "--no-plots", "--no-report",
+                 "--set", "outputs.startup_window=0.1"]) == 0
+    text = capsys.readouterr().out
+    assert " peak tau start-up  peak tau window overshoots" in text
+    assert "(start-up: [0, 0.1] s; peak tau: of the torque reaching the plant, before its limit, N·m; " in text
+    m = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert m["startup"] == [0.0, 0.1] and len(m["startup_peak_torque"]) == 2 and len(m["startup_overshoots"]) == 2
+    assert main(["compare", str(sc), "--controllers", "computed_torque", "--out", str(tmp_path / "c"), "--no-plots",
+                 "--no-report"]) == 0
+    text = capsys.readouterr().out
+    assert "  computed_torque: start-up [0, 0.299] s: peak τ " in text  # shorter than 1 s: all its rows
+    table = (tmp_path / "c" / "metrics.md").read_text()
+    assert ("| run | joint | peak abs τ, start-up (N·m) | peak abs τ, window (N·m) | start-up / window peak τ "
+            "| start-up overshoots | status |") in table
+    assert table.count("| computed_torque, start-up | joint") == 2
