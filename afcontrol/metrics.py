@@ -290,7 +290,9 @@ class Metrics:
         E.g. ``completed``, ``FAILED: <message> (kept 2 rows)``, or
         ``completed; SATURATED: joint1 62.1 % of steps (peak applied 5 N·m,
         commanded 3208 N·m); NOT TRACKING: joint1 window RMS e 1.74 rad >
-        0.5 × reference RMS 0.666 rad; events: payload of ...``.
+        0.5 × reference RMS 0.666 rad; RINGING at start-up ([0, 1] s): joint1
+        2 overshoots beyond 0.000435 rad (peak τ 642.4 N·m, 13.7× the
+        window's); events: payload of ...``.
         """
         parts = [COMPLETED if self.status == COMPLETED else failure_line(self.message, self.rows)]
         if SATURATED in self.flags:
@@ -331,7 +333,7 @@ class Metrics:
     def startup_line(self) -> str:
         """The start-up in one line: per joint peak |τ| start-up vs window, their ratio and the overshoots.
 
-        E.g. ``start-up [0, 1] s: peak τ 594, 252 N·m vs 48.6, 14.8 N·m in the window (12.2×, 17×);
+        E.g. ``start-up [0, 1] s: peak τ 593.7, 252.3 N·m vs 48.57, 18.94 N·m in the window (12.2×, 13.3×);
         overshoots beyond the band 0, 0``; a diverged run gives the start-up peaks only.
         """
         t0, t1 = self.startup

@@ -82,8 +82,9 @@ Plant gain. With M = (1 + p) M0 the acceleration responds to u with the gain
    (> max |f + d|, step 2) alone drives δ into it, and inside it the loop
    is the one of step 3 unchanged. Measured on the 2-link 50 % case from
    q̇(0) = [2, 2.5] rad/s with limits of 100 / 40 N·m and a 100 Hz actuator:
-   without it θ winds up and the arm is lost (window error 2.5 rad, commanded
-   torque 1e6 N·m); with it the error returns without ringing.
+   without it θ winds up and the arm is lost (errors of 2.5–9 rad, commanded
+   torques of 1e6–3e7 N·m); with it the error returns without an overshoot
+   beyond the ringing band of :mod:`afcontrol.metrics`.
 
 Check: the continuous poles (γ = 1) and the spectral radius of the sampled
 loop (zero-order hold at dt, explicit Euler on θ as in the kernel) for
