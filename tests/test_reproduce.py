@@ -60,3 +60,20 @@ def test_a_diverged_paper_case_makes_its_claims_fail_not_crash():
     assert after["afc_500_removes"] is False and after["afc_500_inputs_worse"] is False
     assert {k: v for k, v in after.items() if k not in ("afc_500_removes", "afc_500_inputs_worse")} == \
         {k: v for k, v in base.items() if k not in ("afc_500_removes", "afc_500_inputs_worse")}
+
+
+def test_the_startup_table_of_beyond_md_and_a_diverged_run_in_it():
+    def run(status="completed"):
+        nb = _numbers([1e-3, 2e-3] if status == "completed" else [None, None], status, adaptive=True)
+        done = status == "completed"
+        nb.update(startup_peak_torque=[900.0, 400.0], steady_peak_torque=[48.0, 19.5] if done else [None, None],
+                  startup_overshoots=[2.0, 0.0] if done else [None, None])
+        return SimpleNamespace(numbers=nb)
+
+    runs = {label: run() for label in TWO_LINK_RUNS}
+    runs["tuned AFC"] = run("FAILED (diverged)")
+    m = {"two_link": {0.5: runs}, "arms": {}}
+    text = markdown({**m, "targets": targets(m["two_link"], {})}, "explain", 1.0)
+    assert "| controller | peak τ start-up / window (N·m) | start-up overshoots | status |" in text
+    assert "| paper AFC | 900 / 48, 400 / 19.5 | 2, 0 | completed |" in text
+    assert "| tuned AFC | 900 / –, 400 / – | –, – | FAILED (diverged) |" in text

@@ -264,7 +264,8 @@ def test_diverging_and_bad_members_are_failed_rows(tmp_path):
                                                "remove the repeated value"),
     ('[grid]\n"controller.params.alfa" = [1.0]\n', "{f}: member 0 (controller.params.alfa=1): controller.params: "
      "unknown parameter 'alfa' for adaptive_fuzzy; allowed: preset, alpha, beta, Q, sigma1, sigma2, d0, k_sl, eta1, "
-     "eta2, layout, q_sets, qd_sets, qdd_sets, switching, mu, qdd_source, adapt, max_rules, qd_source"),
+     "eta2, layout, q_sets, qd_sets, qdd_sets, switching, mu, qdd_source, adapt, max_rules, qd_source, "
+     "adapt_zone"),
     ("[overrides]\n\"timing.duration\" = 1.0\n", "{f}: nothing to sweep: add a [grid] table and/or [random] with "
                                                 "draws"),
 ])

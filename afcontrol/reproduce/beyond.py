@@ -495,15 +495,23 @@ def markdown(m: dict, explain: str, wall: float) -> str:
         lines += [f"#### 2-link, {100 * p:g} % error", "",
                   f"| controller | RMS e {list(LATE)} s (rad) | RMS e {list(EARLY)} s (rad) | chattering "
                   "(N·m/step) | × computed torque | R² of f̂ vs f | frozen-θ R² vs f | R² vs f + d | "
-                  "frozen-θ R² vs f + d | peak τ start-up / window (N·m) | start-up overshoots | status |",
-                  "|:---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---|"]
+                  "frozen-θ R² vs f + d | status |",
+                  "|:---|---:|---:|---:|---:|---:|---:|---:|---:|:---|"]
         for label, r in runs.items():
             nb = r.numbers
             lines.append(f"| {label} | {f(nb['rms_late'])} | {f(nb['rms_early'])} | {f(nb['chattering'], '.4g')} | "
                          f"{f(nb['chattering_vs_ct'], '.2f')} | "
                          + " | ".join(f(nb[k], ".3f") if k in nb else "–"
                                       for k in ("r2", "frozen_r2", "r2_f_plus_d", "frozen_r2_f_plus_d"))
-                         + f" | {_peaks(nb)} | {f(nb.get('startup_overshoots', [None]), '.0f')} | {nb['status']} |")
+                         + f" | {nb['status']} |")
+        lines += ["", f"Start-up [0, 1] s against the window {list(LATE)} s (peak |τ| per joint; overshoots of e beyond the "
+                      "ringing band, `afcontrol.metrics`):", "",
+                  "| controller | peak τ start-up / window (N·m) | start-up overshoots | status |",
+                  "|:---|---:|---:|:---|"]
+        for label, r in runs.items():
+            nb = r.numbers
+            lines.append(f"| {label} | {_peaks(nb)} | {f(nb.get('startup_overshoots', [None]), '.0f')} | "
+                         f"{nb['status']} |")
         tu, pa = runs["tuned AFC"].numbers, runs["paper AFC"].numbers
         lines += ["", f"‖θ1‖, ‖θ2‖ at {TWO_LINK_DURATION:g} s: paper {f(pa['theta_norm_end'], '.3g')}, tuned "
                       f"{f(tu['theta_norm_end'], '.3g')}; max |f̂| over {list(LATE)} s: paper "
