@@ -543,6 +543,48 @@ def test_export_writes_self_contained_html_atomically(pages, tmp_path, two_link,
     assert list(tmp_path.iterdir()) == []  # neither the file nor its temporary
 
 
+def test_offline_window_builds_the_page_the_server_builds(two_link, two_link_run):
+    """The same commands through meshcat's server and through OfflineWindow give the same page, byte for byte."""
+    import meshcat
+
+    from afcontrol.viz.offline import OfflineWindow, offline_visualizer
+    from afcontrol.viz.replay import show_result
+
+    recorded = []
+
+    class Recorder:  # a window that only keeps the commands (objects with their UUIDs), to send them twice
+        web_url = None
+
+        def send(self, command):
+            recorded.append(command)
+
+    show_result(two_link_run, two_link, meshcat.Visualizer(window=Recorder()), fps=5)
+    assert [c.lower()["type"] for c in recorded[-1:]] == ["set_animation"]
+    offline = offline_visualizer()
+    assert isinstance(offline.window, OfflineWindow) and offline.window.web_url is None
+    with LoopbackServer() as server:
+        served = server.visualizer()
+        served["/"].delete()
+        for command in recorded:
+            served.window.send(command)
+            offline.window.send(command)
+        page = served.static_html()
+    assert offline.static_html() == page and page.count("handle_command_bytearray") > 20  # robot, ghost, animation
+    with raises_exactly(VisualizationError, "meshcat's scene handler refused 'bogus': b'error: unrecognized comand'"):
+        offline.window._request([b"bogus"])
+    with raises_exactly(VisualizationError, "an offline Meshcat window has no browser to take an image from"):
+        offline.get_image()
+
+
+def test_export_starts_no_server(two_link, two_link_run, tmp_path, monkeypatch):
+    def no_server(*args, **kwargs):
+        raise AssertionError("export_html started a process")
+
+    monkeypatch.setattr(subprocess, "Popen", no_server)
+    path, size = export_html(two_link_run, two_link, tmp_path / "x.html", fps=5)
+    assert path.stat().st_size == size and "handle_command_bytearray" in path.read_text(encoding="utf-8")
+
+
 @pytest.mark.parametrize("name", ["two_link", "panda"])
 def test_exported_page_draws_the_robot(name, pages, blank_page, browser, request):
     robot = request.getfixturevalue(name)

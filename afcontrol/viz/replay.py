@@ -160,10 +160,11 @@ def export_html(result, robot, path, fps: float = 30, *, ghost: bool = True, pla
                 max_faces: int | None = EXPORT_MAX_FACES) -> tuple[Path, int]:
     """Write a self-contained HTML replay of the run (viewer, meshes and animation inlined).
 
-    A temporary :class:`~afcontrol.viz.server.LoopbackServer` builds the page
-    (Meshcat's ``static_html`` asks the server for the scene); it is stopped
-    before returning. The file is written atomically: a temporary file in the
-    same folder, then renamed, so a failure never leaves a half-written file.
+    Meshcat's own scene handler builds the page in this process
+    (:class:`~afcontrol.viz.offline.OfflineWindow`: the page a Meshcat server
+    would build, without starting one). The file is written atomically: a
+    temporary file in the same folder, then renamed, so a failure never leaves
+    a half-written file.
 
     Args:
         result, robot, fps, ghost, play, repetitions: As in :func:`show_result`.
@@ -175,18 +176,16 @@ def export_html(result, robot, path, fps: float = 30, *, ghost: bool = True, pla
     Returns:
         ``(path, size in bytes)``.
     """
-    from afcontrol.viz.server import LoopbackServer
+    from afcontrol.viz.offline import offline_visualizer
 
     path = Path(path)
     if not path.parent.is_dir():
         raise VisualizationError(f"cannot write {str(path)!r}: folder {str(path.parent)!r} does not exist")
-    result_configurations(result, robot, fps)  # fail before starting a server
-    with LoopbackServer() as server:
-        vis = server.visualizer()
-        vis["/"].delete()  # a clean tree: no old objects or animations in the page
-        scene = show_result(result, robot, vis, fps, ghost=ghost, play=play, repetitions=repetitions,
-                            aim_at_centre=True, max_faces=max_faces)
-        page = vis.static_html()
+    result_configurations(result, robot, fps)  # fail before drawing anything
+    vis = offline_visualizer()
+    scene = show_result(result, robot, vis, fps, ghost=ghost, play=play, repetitions=repetitions,
+                        aim_at_centre=True, max_faces=max_faces)
+    page = vis.static_html()
     if title is None:
         controller = (result.metadata or {}).get("controller", {}).get("name")
         title = f"afcontrol: {robot.name}" + (f", {controller}" if controller else "")
