@@ -60,3 +60,21 @@ def test_a_diverged_paper_case_makes_its_claims_fail_not_crash():
     assert after["afc_500_removes"] is False and after["afc_500_inputs_worse"] is False
     assert {k: v for k, v in after.items() if k not in ("afc_500_removes", "afc_500_inputs_worse")} == \
         {k: v for k, v in base.items() if k not in ("afc_500_removes", "afc_500_inputs_worse")}
+
+
+def test_paper_figure_draws_once_without_pyplot(tmp_path):
+    """plot_paper_figure draws on an Agg canvas (pyplot never imported) and savefig draws the figure once."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = ("import sys, tempfile, pathlib; sys.path.insert(0, 'tests'); "
+            "from test_plots import synthetic; from matplotlib.figure import Figure; "
+            "from afcontrol.reproduce.figures import plot_paper_figure; "
+            "draws = []; plain = Figure.draw; Figure.draw = lambda self, r: (draws.append(1), plain(self, r))[1]; "
+            "d = pathlib.Path(tempfile.mkdtemp()); "
+            "plot_paper_figure([('a', synthetic()), ('b', synthetic())], d / 'f.png', 'Figure 4'); "
+            "print('matplotlib.pyplot' in sys.modules, len(draws), (d / 'f.png').stat().st_size > 10000)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=Path(__file__).resolve().parents[1])
+    assert out.stdout.split() == ["False", "1", "True"]

@@ -535,6 +535,17 @@ def test_result_save_load_round_trip(adaptive_result, tmp_path):
     assert res.diagnostics["theta1_norm"].shape == (100,)
 
 
+def test_result_files_are_stored_uncompressed(adaptive_result, tmp_path):
+    """Deflate saves about 20 % of a run's floats at ten times the write time: members are stored as they are."""
+    import zipfile
+
+    path = adaptive_result.save(tmp_path / "run.npz")
+    with zipfile.ZipFile(path) as z:
+        infos = z.infolist()
+    assert infos and {i.compress_type for i in infos} == {zipfile.ZIP_STORED}
+    assert path.stat().st_size >= sum(i.file_size for i in infos)
+
+
 def test_result_file_errors(adaptive_result, tmp_path):
     with raises_exactly(ConfigError, f"result files end in .npz, got {str(tmp_path / 'run.csv')!r}"):
         adaptive_result.save(tmp_path / "run.csv")

@@ -1,4 +1,4 @@
-"""Figures laid out like the paper's Figures 4 and 5 (matplotlib, Agg)."""
+"""Figures laid out like the paper's Figures 4 and 5 (matplotlib, drawn on an Agg canvas without pyplot)."""
 
 from __future__ import annotations
 
@@ -13,13 +13,14 @@ def plot_paper_figure(cases, path, title: str) -> Path:
         path: PNG file to write.
         title: Figure title.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import numpy as np
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     rows = len(cases)
-    fig, axes = plt.subplots(rows, 2, figsize=(10, 2.6 * rows), squeeze=False)
+    fig = Figure(figsize=(10, 2.6 * rows))  # no pyplot: no global state, no backend switch, no pyplot import
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(rows, 2, squeeze=False)
     letters = "abcdefghijkl"
     for r, (label, res) in enumerate(cases):
         ax_q, ax_u = axes[r]
@@ -28,8 +29,6 @@ def plot_paper_figure(cases, path, title: str) -> Path:
             ax_q.plot(res.t, res.q_d[:, j], color=c, lw=1.0, ls="--", label=f"q_d{j + 1}")
             ax_q.plot(res.t, res.q[:, j], color=c, lw=1.6, alpha=0.8, label=f"q{j + 1}")
             ax_u.plot(res.t, res.tau[:, j], color=c, lw=0.8, label=f"tau{j + 1}")
-        import numpy as np
-
         late = res.t >= 0.2
         peak = float(np.abs(res.tau).max()) if res.tau.size else 0.0
         extra = ""
@@ -51,7 +50,9 @@ def plot_paper_figure(cases, path, title: str) -> Path:
             ax_u.set_xlabel("t (s)")
     fig.suptitle(title, fontsize=11)
     fig.tight_layout()
+    # tight_layout leaves a placeholder layout engine, for which savefig draws the whole figure once more (without
+    # rendering) before drawing it: None drops it (with the default rcParams), the saved picture is the same
+    fig.set_layout_engine(None)
     path = Path(path)
     fig.savefig(path, dpi=90)
-    plt.close(fig)
     return path

@@ -95,7 +95,12 @@ class Result:
 
     # -- persistence ----------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> Path:
-        """Write a ``.npz`` file (arrays + JSON metadata; no pickle). Written atomically."""
+        """Write a ``.npz`` file (arrays + JSON metadata; no pickle). Written atomically.
+
+        Not compressed (``np.savez``): a run's float arrays deflate by about 20 %
+        only (2.5 instead of 3.1 MB for 10 s at 1 kHz on 2 joints) at ten times the
+        write time.
+        """
         path = Path(path)
         if path.suffix != ".npz":
             raise ConfigError(f"result files end in .npz, got {str(path)!r}")
@@ -107,7 +112,7 @@ class Result:
                   "message": self.message, "metadata": self.metadata}
         arrays["header"] = np.array(json.dumps(header))
         tmp = path.with_name(path.name + ".part.npz")
-        np.savez_compressed(tmp, **arrays)
+        np.savez(tmp, **arrays)
         os.replace(tmp, path)
         return path
 
