@@ -639,3 +639,16 @@ def test_check_limits_finds_a_violation_in_a_later_chunk_at_the_same_instant():
     with pytest.raises(TrajectoryError, match=re.escape(f"at t = {times[first]:.3f} s, limits [-1.000, 1.000]")):
         check_limits(ref, 1200.0, [-1.0], [1.0], [np.inf], ["j"])
     check_limits(ref, 1200.0, [-1.0], [2.0], [np.inf], ["j"])  # the goal itself, at the last sample, is inside
+
+
+def test_scipy_interpolate_loads_only_for_a_spline():
+    """Importing the trajectories (and the scenario layer) does not load scipy.interpolate; building a spline does."""
+    import subprocess
+    import sys
+
+    code = ("import sys; import afcontrol.scenario, afcontrol.trajectories as tr; "
+            "before = 'scipy.interpolate' in sys.modules; "
+            "tr.Spline([0.0, 1.0, 2.0], [[0.0], [1.0], [0.5]]); "
+            "print(before, 'scipy.interpolate' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "True"]

@@ -7,7 +7,6 @@ from typing import Any
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
-from scipy.interpolate import CubicHermiteSpline, CubicSpline, make_interp_spline
 
 from afcontrol.errors import ConfigError, DimensionError
 from afcontrol.kinds import Key
@@ -73,6 +72,9 @@ END_CONDITIONS = ("clamped", "not-a-knot")
 def _clamped_coefficients(times: FloatArray, waypoints: FloatArray, degree: int, end: str = "clamped",
                           velocities: FloatArray | None = None) -> FloatArray:
     """PPoly coefficients, shape (degree+1, K−1, n), of the interpolant (rest-to-rest unless told otherwise)."""
+    # imported here: scipy.interpolate (with scipy.optimize) costs about 0.4 s, and only splines need it
+    from scipy.interpolate import CubicHermiteSpline, CubicSpline, make_interp_spline
+
     if velocities is not None:
         return np.ascontiguousarray(CubicHermiteSpline(times, waypoints, velocities, axis=0).c)
     if degree == 3:
