@@ -90,6 +90,24 @@ class KernelCacheLocator(caching._CacheLocator):
         return None
 
 
+def is_cached(dispatcher) -> bool:
+    """Whether numba's on-disk cache holds a compiled version of ``dispatcher`` (a ``cache=True`` njit function)
+    that this process would load: for this machine, this code and the current :func:`kernel_stamp`.
+
+    True for anything that is not a caching dispatcher (``NUMBA_DISABLE_JIT``, a plain function): there is
+    nothing to compile. The signature is not checked: any cached one counts.
+    """
+    cache = getattr(dispatcher, "_cache", None)
+    if not isinstance(cache, caching.Cache):
+        return True
+    codegen = dispatcher.targetctx.codegen()
+    try:
+        index = cache._cache_file._load_index()
+        return any(key == cache._index_key(key[0], codegen) for key in index)
+    except Exception:  # noqa: BLE001 - an unreadable index means numba will compile
+        return False
+
+
 def install() -> None:
     """Put :class:`KernelCacheLocator` first in numba's locator list (once)."""
     classes = CACHE_IMPL._locator_classes

@@ -78,3 +78,20 @@ def test_an_edit_in_a_callees_file_recompiles_its_callers_and_an_unchanged_tree_
     plant.write_text(text.replace("return t + tau_d", "return 1.0 + t + tau_d"), encoding="utf-8")
     # numba alone keys begin_period on simulation/kernels.py only and would print the stale [0.0, 0.0]
     assert run() == "[1.0, 1.0] ['begin_period']"
+
+
+def test_is_cached_says_whether_a_kernel_would_load_from_the_cache(tmp_path):
+    code = ("import numpy as np\n"
+            "from afcontrol.numba_cache import is_cached\n"
+            "from afcontrol.simulation.kernels import state_bad, rk4_stage\n"
+            "before = is_cached(state_bad)\n"
+            "state_bad(np.zeros(2), np.zeros(2), 1.0, 1.0)\n"
+            "print(before, is_cached(state_bad), is_cached(rk4_stage), is_cached(len))")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+
+    def run():
+        return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True,
+                              timeout=margin(180)).stdout.split()
+
+    assert run() == ["False", "True", "False", "True"]  # cold; compiled (and saved); never compiled; not a kernel
+    assert run() == ["True", "True", "False", "True"]  # another process finds it

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import os
+import subprocess
 import sys
 import time
 
@@ -179,6 +180,14 @@ def test_unknown_page_layout_is_refused():
     with raises_exactly(VisualizationError, "unexpected Meshcat page layout (no drawing commands or no "
                                             "#meshcat-pane): cannot build the report's scene"):
         split_commands("<html><body><p>not a meshcat page</p></body></html>")
+
+
+def test_report_check_imports_no_viewer():
+    """The check before a run only looks meshcat up: importing it costs most of a second, the page does it."""
+    code = "import sys; from afcontrol.report import check_report_available; check_report_available(); " \
+           "print('meshcat' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
 
 
 def test_missing_meshcat_is_one_line(monkeypatch):

@@ -78,3 +78,36 @@ def test_paper_figure_draws_once_without_pyplot(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          cwd=Path(__file__).resolve().parents[1])
     assert out.stdout.split() == ["False", "1", "True"]
+
+
+def test_a_cold_cache_compiles_the_paper_on_two_cores(tmp_path):
+    """From an empty numba cache, compile_kernels fills it (a helper process compiles part of it) so that every
+    paper case then runs without compiling anything; with the cache warm it starts nothing."""
+    import os
+    import subprocess
+    import sys
+
+    from conftest import margin
+
+    code = ("import numpy as np\n"
+            "from numba.core import event\n"
+            "from afcontrol.reproduce import warmup\n"
+            "from afcontrol.reproduce.paper import _scenario\n"
+            "from afcontrol.reproduce.cases import paper_scenarios\n"
+            "from afcontrol.scenario import run_scenario\n"
+            "cases = paper_scenarios()\n"
+            "first = warmup.compile_kernels({k: _scenario(v) for k, v in cases.items()})\n"
+            "seen = []\n"
+            "class L(event.Listener):\n"
+            "    def on_start(self, ev): seen.append(ev.data['dispatcher'].py_func.__name__)\n"
+            "    def on_end(self, ev): pass\n"
+            "event.register('numba:compile', L())\n"
+            "for name, data in cases.items():\n"
+            "    data['timing']['duration'] = 0.003\n"
+            "    assert run_scenario(_scenario(data), progress=False).success\n"
+            "again = warmup.compile_kernels({k: _scenario(v) for k, v in cases.items()})\n"
+            "print(first, again, sorted(set(seen)))")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True,
+                         timeout=margin(600))
+    assert out.stdout.split() == ["True", "False", "[]"], out.stderr[-2000:]

@@ -26,14 +26,23 @@ NOT_WRITTEN = "afcontrol: warning: report.html not written: {why}"
 
 
 def check_report_available() -> None:
-    """Raise a one-line ConfigError when the report cannot be written (meshcat missing)."""
+    """Raise a one-line ConfigError when the report cannot be written (meshcat missing).
+
+    Looks the packages up without importing them (importing meshcat takes most of a second; the page imports it
+    when it is built).
+    """
+    from importlib.util import find_spec
+
     from afcontrol.errors import ConfigError
 
-    try:
-        import meshcat  # noqa: F401
-        import umsgpack  # noqa: F401
-    except ImportError:
-        raise ConfigError("report.html needs meshcat: pip install 'afcontrol[viz]', or pass --no-report") from None
+    def installed(name: str) -> bool:
+        try:
+            return find_spec(name) is not None
+        except (ImportError, ValueError):  # ValueError: a module set to None in sys.modules (blocked)
+            return False
+
+    if not (installed("meshcat") and installed("umsgpack")):
+        raise ConfigError("report.html needs meshcat: pip install 'afcontrol[viz]', or pass --no-report")
 
 
 def write_or_warn(write, *args, **kwargs):

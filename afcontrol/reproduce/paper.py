@@ -33,12 +33,16 @@ def _scenario(data: dict):
 
 
 def run_cases(echo=print) -> dict:
-    """Run every case; returns {name: Result}."""
+    """Run every case; returns {name: Result}. From a cold numba cache, the kernels compile on two cores first
+    (:func:`afcontrol.reproduce.warmup.compile_kernels`)."""
+    from afcontrol.reproduce.warmup import compile_kernels
     from afcontrol.scenario import run_scenario
 
+    scenarios = {name: _scenario(data) for name, data in paper_scenarios().items()}
+    compile_kernels(scenarios)
     results = {}
-    for name, data in paper_scenarios().items():
-        results[name] = run_scenario(_scenario(data), progress=False)
+    for name, sc in scenarios.items():
+        results[name] = run_scenario(sc, progress=False)
         if echo:
             r = results[name]
             echo(f"  {name:22s} {'ok' if r.success else 'FAILED'}  {r.metadata['wall_time']:.2f} s")
