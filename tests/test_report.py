@@ -691,3 +691,16 @@ def test_the_page_plots_the_actuators_torque_of_a_run_with_an_actuation_model():
     tau = next(p for p in run_plots(res) if p["id"] == "tau")
     assert tau["title"] == "Torque: commanded τ (solid) and the actuator's applied torque (dashed)"
     assert [s["label"] for s in tau["series"]][:2] == ["joint1 τ commanded", "joint1 actuator applied"]
+
+
+def test_page_blocks_are_gzip_level_6():
+    """Level 9 took three times as long for 0.1 % fewer bytes: the blocks are gzip level 6 (header byte XFL = 0)."""
+    import base64
+    import gzip
+
+    from afcontrol.report.page import GZIP_LEVEL, packed_bytes, packed_json
+
+    assert GZIP_LEVEL == 6
+    for blob in (packed_bytes(bytes(range(256)) * 64), packed_json({"a": list(range(1000))})):
+        raw = base64.b64decode(blob)
+        assert raw[8] == 0 and gzip.decompress(raw)  # XFL: 2 for level 9, 4 for level 1, 0 otherwise

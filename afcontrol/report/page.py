@@ -88,21 +88,26 @@ def split_commands(page: str) -> tuple[str, list[bytes]]:
     return _COMMAND.sub("", page), commands
 
 
+#: gzip level of the page's blocks: 9 takes 3x the time of 6 (0.26 s against 0.08 s for the paper's page) for
+#: 0.1 % fewer bytes.
+GZIP_LEVEL = 6
+
+
 def packed(chunks: list[bytes]) -> str:
     """``chunks`` as one gzip stream of (uint32 little-endian length, bytes) records, base64."""
     body = b"".join(struct.pack("<I", len(c)) + c for c in chunks)
-    return base64.b64encode(gzip.compress(body, compresslevel=6, mtime=0)).decode("ascii")
+    return base64.b64encode(gzip.compress(body, compresslevel=GZIP_LEVEL, mtime=0)).decode("ascii")
 
 
 def packed_bytes(raw: bytes) -> str:
     """``raw`` gzip-compressed, base64."""
-    return base64.b64encode(gzip.compress(raw, compresslevel=9, mtime=0)).decode("ascii")
+    return base64.b64encode(gzip.compress(raw, compresslevel=GZIP_LEVEL, mtime=0)).decode("ascii")
 
 
 def packed_json(data) -> str:
     """``data`` as compact JSON, gzip, base64 (NaN refused: the data must already be clean)."""
     text = json.dumps(data, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
-    return base64.b64encode(gzip.compress(text.encode("utf-8"), compresslevel=9, mtime=0)).decode("ascii")
+    return base64.b64encode(gzip.compress(text.encode("utf-8"), compresslevel=GZIP_LEVEL, mtime=0)).decode("ascii")
 
 
 def assemble(page: str, commands: list[bytes], data: dict, poses: bytes, *, title: str, header: str, body: str,
