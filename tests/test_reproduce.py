@@ -92,11 +92,10 @@ def test_a_cold_cache_compiles_the_paper_on_two_cores(tmp_path):
     code = ("import numpy as np\n"
             "from numba.core import event\n"
             "from afcontrol.reproduce import warmup\n"
-            "from afcontrol.reproduce.paper import _scenario\n"
-            "from afcontrol.reproduce.cases import paper_scenarios\n"
+            "from afcontrol.reproduce.cases import case_scenario as _scenario, paper_scenarios\n"
             "from afcontrol.scenario import run_scenario\n"
             "cases = paper_scenarios()\n"
-            "first = warmup.compile_kernels({k: _scenario(v) for k, v in cases.items()})\n"
+            "first = warmup.compile_kernels(paper_scenarios())\n"
             "seen = []\n"
             "class L(event.Listener):\n"
             "    def on_start(self, ev): seen.append(ev.data['dispatcher'].py_func.__name__)\n"
@@ -105,7 +104,7 @@ def test_a_cold_cache_compiles_the_paper_on_two_cores(tmp_path):
             "for name, data in cases.items():\n"
             "    data['timing']['duration'] = 0.003\n"
             "    assert run_scenario(_scenario(data), progress=False).success\n"
-            "again = warmup.compile_kernels({k: _scenario(v) for k, v in cases.items()})\n"
+            "again = warmup.compile_kernels(paper_scenarios())\n"
             "print(first, again, sorted(set(seen)))")
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 #: Where the repository's two-link URDF is (the scenario files use a relative path).
@@ -39,3 +40,14 @@ PAPER_CASES = {
 def paper_scenarios() -> dict[str, dict]:
     """All cases as scenario mappings (paths relative to scripts/scenarios/)."""
     return {name: paper_scenario(name, c, p, g, d) for name, (c, p, g, _, d) in PAPER_CASES.items()}
+
+
+def case_scenario(data: dict):
+    """The :class:`~afcontrol.scenario.Scenario` of one case's data, on the repository's two-link URDF."""
+    from afcontrol.scenario import scenario_from_dict
+
+    data = json.loads(json.dumps(data))
+    if REPO_URDF.is_file():
+        data["robot"]["source"] = str(REPO_URDF)
+        return scenario_from_dict(data, path=None)
+    raise FileNotFoundError(f"the two-link URDF is missing: {REPO_URDF}")

@@ -15,21 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from afcontrol.reproduce.cases import PAPER_CASES, REPO_URDF, paper_scenarios
+from afcontrol.reproduce.cases import PAPER_CASES, case_scenario, paper_scenarios
 
 #: Tracking counts as "complete" (claim 1) when the RMS error over [5, 10] s is below this on every joint (rad).
 TRACKS_TOL = 1e-2
 WINDOW = (5.0, 10.0)
-
-
-def _scenario(data: dict):
-    from afcontrol.scenario import scenario_from_dict
-
-    data = json.loads(json.dumps(data))
-    if REPO_URDF.is_file():
-        data["robot"]["source"] = str(REPO_URDF)
-        return scenario_from_dict(data, path=None)
-    raise FileNotFoundError(f"the two-link URDF is missing: {REPO_URDF}")
 
 
 def run_cases(echo=print) -> dict:
@@ -38,11 +28,11 @@ def run_cases(echo=print) -> dict:
     from afcontrol.reproduce.warmup import compile_kernels
     from afcontrol.scenario import run_scenario
 
-    scenarios = {name: _scenario(data) for name, data in paper_scenarios().items()}
-    compile_kernels(scenarios)
+    cases = paper_scenarios()
+    compile_kernels(cases)
     results = {}
-    for name, sc in scenarios.items():
-        results[name] = run_scenario(sc, progress=False)
+    for name, data in cases.items():
+        results[name] = run_scenario(case_scenario(data), progress=False)
         if echo:
             r = results[name]
             echo(f"  {name:22s} {'ok' if r.success else 'FAILED'}  {r.metadata['wall_time']:.2f} s")
@@ -132,7 +122,7 @@ def reproduce(out: Path, *, beyond: bool = True, arms: bool = False, html: str |
             from afcontrol.report import write_or_warn, write_paper_report
             from afcontrol.scenario.build import build_robot
 
-            robot = build_robot(_scenario(paper_scenarios()["paper_afc_20"]))
+            robot = build_robot(case_scenario(paper_scenarios()["paper_afc_20"]))
             figures = [(od.path("figure4.png"), "Figure 4: adaptive fuzzy controller"),
                        (od.path("figure5.png"), "Figure 5: robust controller")]
             wrote_page = write_or_warn(write_paper_report, results, robot, od.path("report.html"), report,
@@ -141,7 +131,7 @@ def reproduce(out: Path, *, beyond: bool = True, arms: bool = False, html: str |
         from afcontrol.scenario.build import build_robot
         from afcontrol.viz import export_html
 
-        sc = _scenario(paper_scenarios()["paper_afc_20"])
+        sc = case_scenario(paper_scenarios()["paper_afc_20"])
         path, size = export_html(results["paper_afc_20"], build_robot(sc), html)
         echo(f"wrote {path} ({size / 1e6:.2f} MB)")
     echo("")

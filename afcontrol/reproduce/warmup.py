@@ -1,9 +1,9 @@
 """Compile the paper's kernels on two cores when numba's cache is cold.
 
 From an empty cache, compiling the kernels of ``afcontrol paper`` takes longer
-than running the cases. The adaptive fuzzy step is the largest of them (with
-the computed-torque law, :data:`LOCAL_CASES`); the robust law, the integrator
-and the trajectory kernels together take about as long. So, cold,
+than running the cases. The adaptive fuzzy step is the largest of them
+(:data:`LOCAL_CASES`); the robust and computed-torque laws, the integrator and
+the trajectory kernels together take about as long. So, cold,
 :func:`compile_kernels` starts a helper process (``python -m
 afcontrol.reproduce.warmup CASE...``) that runs each of :data:`HELPER_CASES`
 for two control periods, which compiles their kernels into numba's on-disk
@@ -22,10 +22,10 @@ import subprocess
 import sys
 from contextlib import contextmanager
 
-#: Cases whose kernels the helper process compiles (their law, the plant's integrator, the trajectory).
-HELPER_CASES = ("paper_robust_20",)
-#: Cases whose control law this process compiles meanwhile (the adaptive step takes most of the time).
-LOCAL_CASES = ("paper_afc_20", "paper_ct_20")
+#: Cases whose kernels the helper process compiles (their laws, the plant's integrator, the trajectory).
+HELPER_CASES = ("paper_robust_20", "paper_ct_20")
+#: Cases whose control law this process compiles meanwhile (the adaptive step: as long as the rest together).
+LOCAL_CASES = ("paper_afc_20",)
 #: Control periods each helper run takes (enough to call every kernel of the step once).
 HELPER_STEPS = 2
 
@@ -47,23 +47,25 @@ def compiling_alongside(cases=HELPER_CASES):
         helper.wait()
 
 
-def compile_kernels(scenarios: dict) -> bool:
+def compile_kernels(cases: dict) -> bool:
     """With a cold numba cache, compile the paper's kernels on two cores (see the module); returns whether it did.
 
     Args:
-        scenarios: The paper's cases, {name: Scenario} (:func:`afcontrol.reproduce.paper.run_cases`).
+        cases: The paper's cases as scenario data, {name: mapping} (:func:`~afcontrol.reproduce.cases.paper_scenarios`).
     """
-    import numpy as np
-
     from afcontrol.controllers.adaptive_fuzzy import afc_step
     from afcontrol.numba_cache import is_cached
-    from afcontrol.scenario import build
 
     if is_cached(afc_step):
         return False
     with compiling_alongside(HELPER_CASES):
+        import numpy as np
+
+        from afcontrol.reproduce.cases import case_scenario
+        from afcontrol.scenario import build
+
         for name in LOCAL_CASES:  # a throwaway controller: one step compiles its law
-            setup = build(scenarios[name])
+            setup = build(case_scenario(cases[name]))
             zero = np.zeros(setup.robot.nv)
             setup.controller.compute(0.0, setup.q0.copy(), zero.copy(), setup.q0.copy(), zero.copy(), zero.copy())
     return True
@@ -71,15 +73,14 @@ def compile_kernels(scenarios: dict) -> bool:
 
 def main(argv=None) -> int:
     """Run each named paper case for :data:`HELPER_STEPS` control periods (the helper process)."""
-    from afcontrol.reproduce.paper import _scenario
-    from afcontrol.reproduce.cases import paper_scenarios
+    from afcontrol.reproduce.cases import case_scenario, paper_scenarios
     from afcontrol.scenario import run_scenario
 
     cases = paper_scenarios()
     for name in sys.argv[1:] if argv is None else argv:
         data = cases[name]
         data["timing"]["duration"] = HELPER_STEPS * data["timing"]["dt_control"]
-        run_scenario(_scenario(data), progress=False)
+        run_scenario(case_scenario(data), progress=False)
     return 0
 
 
