@@ -110,3 +110,18 @@ def test_a_cold_cache_compiles_the_paper_on_two_cores(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True,
                          timeout=margin(600))
     assert out.stdout.split() == ["True", "False", "[]"], out.stderr[-2000:]
+
+
+def test_a_helper_that_cannot_start_costs_only_time(monkeypatch):
+    import subprocess
+
+    from afcontrol.reproduce import warmup
+
+    def cannot(*args, **kwargs):
+        raise OSError("no such interpreter")
+
+    monkeypatch.setattr(subprocess, "Popen", cannot)
+    ran = []
+    with warmup.compiling_alongside(("paper_robust_20",)) as helper:
+        ran.append(helper)
+    assert ran == [None]

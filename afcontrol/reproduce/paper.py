@@ -20,6 +20,8 @@ from afcontrol.reproduce.cases import PAPER_CASES, case_scenario, paper_scenario
 #: Tracking counts as "complete" (claim 1) when the RMS error over [5, 10] s is below this on every joint (rad).
 TRACKS_TOL = 1e-2
 WINDOW = (5.0, 10.0)
+#: A case's Scenario from its data (built in :mod:`afcontrol.reproduce.cases`, which the warm-up shares).
+_scenario = case_scenario
 
 
 def run_cases(echo=print) -> dict:

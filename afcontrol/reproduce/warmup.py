@@ -33,10 +33,15 @@ HELPER_STEPS = 2
 @contextmanager
 def compiling_alongside(cases=HELPER_CASES):
     """While the body runs, a helper process runs each paper case of ``cases`` for :data:`HELPER_STEPS`
-    control periods (compiling their kernels into numba's cache); on exit, wait for it (kill it on an error)."""
-    helper = subprocess.Popen([sys.executable, "-m", "afcontrol.reproduce.warmup", *cases],
-                              stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                              close_fds=True)
+    control periods (compiling their kernels into numba's cache); on exit, wait for it (kill it on an error).
+    Yields the helper's ``Popen``, or None when it cannot be started (then the body's caller compiles it all)."""
+    try:
+        helper = subprocess.Popen([sys.executable, "-m", "afcontrol.reproduce.warmup", *cases],
+                                  stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                  close_fds=True)
+    except OSError:
+        yield None
+        return
     done = False
     try:
         yield helper
