@@ -704,3 +704,14 @@ def test_page_blocks_are_gzip_level_6():
     for blob in (packed_bytes(bytes(range(256)) * 64), packed_json({"a": list(range(1000))})):
         raw = base64.b64decode(blob)
         assert raw[8] == 0 and gzip.decompress(raw)  # XFL: 2 for level 9, 4 for level 1, 0 otherwise
+
+
+def test_a_viewer_that_fails_to_import_costs_only_the_page(capsys):
+    from afcontrol.report import write_or_warn
+
+    def write(*args):
+        raise ImportError("cannot import name 'Visualizer' from 'meshcat'")
+
+    assert write_or_warn(write, 1) is None
+    assert capsys.readouterr().err == ("afcontrol: warning: report.html not written: cannot import name "
+                                       "'Visualizer' from 'meshcat'\n")

@@ -47,7 +47,8 @@ def check_report_available() -> None:
 
 def write_or_warn(write, *args, **kwargs):
     """``write(*args, **kwargs)`` (one of the ``write_*`` functions); when the page cannot be built or written,
-    print :data:`NOT_WRITTEN` on stderr (one line) and return None.
+    print :data:`NOT_WRITTEN` on stderr (one line) and return None. (:func:`check_report_available` only looks
+    meshcat up: an installation that fails to import is found here.)
 
     Every command that writes a report (``run``, ``compare``, ``paper``, ``sweep``) goes through it: a failing
     page never changes the command's exit code and never costs the run's other outputs.
@@ -58,7 +59,7 @@ def write_or_warn(write, *args, **kwargs):
 
     try:
         return write(*args, **kwargs)
-    except (VisualizationError, OSError) as exc:
+    except (VisualizationError, OSError, ImportError) as exc:  # ImportError: meshcat found but broken
         why = " ".join(str(exc).split()) or type(exc).__name__
         print(NOT_WRITTEN.format(why=why), file=sys.stderr)
         return None
