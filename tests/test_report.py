@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import os
+import subprocess
 import sys
 import time
 
@@ -179,6 +180,14 @@ def test_unknown_page_layout_is_refused():
     with raises_exactly(VisualizationError, "unexpected Meshcat page layout (no drawing commands or no "
                                             "#meshcat-pane): cannot build the report's scene"):
         split_commands("<html><body><p>not a meshcat page</p></body></html>")
+
+
+def test_report_check_imports_no_viewer():
+    """The check before a run only looks meshcat up: importing it costs most of a second, the page does it."""
+    code = "import sys; from afcontrol.report import check_report_available; check_report_available(); " \
+           "print('meshcat' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
 
 
 def test_missing_meshcat_is_one_line(monkeypatch):
@@ -682,3 +691,27 @@ def test_the_page_plots_the_actuators_torque_of_a_run_with_an_actuation_model():
     tau = next(p for p in run_plots(res) if p["id"] == "tau")
     assert tau["title"] == "Torque: commanded τ (solid) and the actuator's applied torque (dashed)"
     assert [s["label"] for s in tau["series"]][:2] == ["joint1 τ commanded", "joint1 actuator applied"]
+
+
+def test_page_blocks_are_gzip_level_6():
+    """Level 9 took three times as long for 0.1 % fewer bytes: the blocks are gzip level 6 (header byte XFL = 0)."""
+    import base64
+    import gzip
+
+    from afcontrol.report.page import GZIP_LEVEL, packed_bytes, packed_json
+
+    assert GZIP_LEVEL == 6
+    for blob in (packed_bytes(bytes(range(256)) * 64), packed_json({"a": list(range(1000))})):
+        raw = base64.b64decode(blob)
+        assert raw[8] == 0 and gzip.decompress(raw)  # XFL: 2 for level 9, 4 for level 1, 0 otherwise
+
+
+def test_a_viewer_that_fails_to_import_costs_only_the_page(capsys):
+    from afcontrol.report import write_or_warn
+
+    def write(*args):
+        raise ImportError("cannot import name 'Visualizer' from 'meshcat'")
+
+    assert write_or_warn(write, 1) is None
+    assert capsys.readouterr().err == ("afcontrol: warning: report.html not written: cannot import name "
+                                       "'Visualizer' from 'meshcat'\n")

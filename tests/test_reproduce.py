@@ -77,3 +77,68 @@ def test_the_startup_table_of_beyond_md_and_a_diverged_run_in_it():
     assert "| controller | peak τ start-up / window (N·m) | start-up overshoots | status |" in text
     assert "| paper AFC | 900 / 48, 400 / 19.5 | 2, 0 | completed |" in text
     assert "| tuned AFC | 900 / –, 400 / – | –, – | FAILED (diverged) |" in text
+
+
+def test_paper_figure_draws_once_without_pyplot(tmp_path):
+    """plot_paper_figure draws on an Agg canvas (pyplot never imported) and savefig draws the figure once."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = ("import sys, tempfile, pathlib; sys.path.insert(0, 'tests'); "
+            "from test_plots import synthetic; from matplotlib.figure import Figure; "
+            "from afcontrol.reproduce.figures import plot_paper_figure; "
+            "draws = []; plain = Figure.draw; Figure.draw = lambda self, r: (draws.append(1), plain(self, r))[1]; "
+            "d = pathlib.Path(tempfile.mkdtemp()); "
+            "plot_paper_figure([('a', synthetic()), ('b', synthetic())], d / 'f.png', 'Figure 4'); "
+            "print('matplotlib.pyplot' in sys.modules, len(draws), (d / 'f.png').stat().st_size > 10000)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=Path(__file__).resolve().parents[1])
+    assert out.stdout.split() == ["False", "1", "True"]
+
+
+def test_a_cold_cache_compiles_the_paper_on_two_cores(tmp_path):
+    """From an empty numba cache, compile_kernels fills it (a helper process compiles part of it) so that every
+    paper case then runs without compiling anything; with the cache warm it starts nothing."""
+    import os
+    import subprocess
+    import sys
+
+    from conftest import margin
+
+    code = ("import numpy as np\n"
+            "from numba.core import event\n"
+            "from afcontrol.reproduce import warmup\n"
+            "from afcontrol.reproduce.cases import case_scenario as _scenario, paper_scenarios\n"
+            "from afcontrol.scenario import run_scenario\n"
+            "cases = paper_scenarios()\n"
+            "first = warmup.compile_kernels(paper_scenarios())\n"
+            "seen = []\n"
+            "class L(event.Listener):\n"
+            "    def on_start(self, ev): seen.append(ev.data['dispatcher'].py_func.__name__)\n"
+            "    def on_end(self, ev): pass\n"
+            "event.register('numba:compile', L())\n"
+            "for name, data in cases.items():\n"
+            "    data['timing']['duration'] = 0.003\n"
+            "    assert run_scenario(_scenario(data), progress=False).success\n"
+            "again = warmup.compile_kernels(paper_scenarios())\n"
+            "print(first, again, sorted(set(seen)))")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True,
+                         timeout=margin(600))
+    assert out.stdout.split() == ["True", "False", "[]"], out.stderr[-2000:]
+
+
+def test_a_helper_that_cannot_start_costs_only_time(monkeypatch):
+    import subprocess
+
+    from afcontrol.reproduce import warmup
+
+    def cannot(*args, **kwargs):
+        raise OSError("no such interpreter")
+
+    monkeypatch.setattr(subprocess, "Popen", cannot)
+    ran = []
+    with warmup.compiling_alongside(("paper_robust_20",)) as helper:
+        ran.append(helper)
+    assert ran == [None]

@@ -26,19 +26,29 @@ NOT_WRITTEN = "afcontrol: warning: report.html not written: {why}"
 
 
 def check_report_available() -> None:
-    """Raise a one-line ConfigError when the report cannot be written (meshcat missing)."""
+    """Raise a one-line ConfigError when the report cannot be written (meshcat missing).
+
+    Looks the packages up without importing them (importing meshcat takes most of a second; the page imports it
+    when it is built).
+    """
+    from importlib.util import find_spec
+
     from afcontrol.errors import ConfigError
 
-    try:
-        import meshcat  # noqa: F401
-        import umsgpack  # noqa: F401
-    except ImportError:
-        raise ConfigError("report.html needs meshcat: pip install 'afcontrol[viz]', or pass --no-report") from None
+    def installed(name: str) -> bool:
+        try:
+            return find_spec(name) is not None
+        except (ImportError, ValueError):  # ValueError: a module set to None in sys.modules (blocked)
+            return False
+
+    if not (installed("meshcat") and installed("umsgpack")):
+        raise ConfigError("report.html needs meshcat: pip install 'afcontrol[viz]', or pass --no-report")
 
 
 def write_or_warn(write, *args, **kwargs):
     """``write(*args, **kwargs)`` (one of the ``write_*`` functions); when the page cannot be built or written,
-    print :data:`NOT_WRITTEN` on stderr (one line) and return None.
+    print :data:`NOT_WRITTEN` on stderr (one line) and return None. (:func:`check_report_available` only looks
+    meshcat up: an installation that fails to import is found here.)
 
     Every command that writes a report (``run``, ``compare``, ``paper``, ``sweep``) goes through it: a failing
     page never changes the command's exit code and never costs the run's other outputs.
@@ -49,7 +59,7 @@ def write_or_warn(write, *args, **kwargs):
 
     try:
         return write(*args, **kwargs)
-    except (VisualizationError, OSError) as exc:
+    except (VisualizationError, OSError, ImportError) as exc:  # ImportError: meshcat found but broken
         why = " ".join(str(exc).split()) or type(exc).__name__
         print(NOT_WRITTEN.format(why=why), file=sys.stderr)
         return None

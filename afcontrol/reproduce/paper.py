@@ -15,30 +15,26 @@ from pathlib import Path
 
 import numpy as np
 
-from afcontrol.reproduce.cases import PAPER_CASES, REPO_URDF, paper_scenarios
+from afcontrol.reproduce.cases import PAPER_CASES, case_scenario, paper_scenarios
 
 #: Tracking counts as "complete" (claim 1) when the RMS error over [5, 10] s is below this on every joint (rad).
 TRACKS_TOL = 1e-2
 WINDOW = (5.0, 10.0)
-
-
-def _scenario(data: dict):
-    from afcontrol.scenario import scenario_from_dict
-
-    data = json.loads(json.dumps(data))
-    if REPO_URDF.is_file():
-        data["robot"]["source"] = str(REPO_URDF)
-        return scenario_from_dict(data, path=None)
-    raise FileNotFoundError(f"the two-link URDF is missing: {REPO_URDF}")
+#: A case's Scenario from its data (built in :mod:`afcontrol.reproduce.cases`, which the warm-up shares).
+_scenario = case_scenario
 
 
 def run_cases(echo=print) -> dict:
-    """Run every case; returns {name: Result}."""
+    """Run every case; returns {name: Result}. From a cold numba cache, the kernels compile on two cores first
+    (:func:`afcontrol.reproduce.warmup.compile_kernels`)."""
+    from afcontrol.reproduce.warmup import compile_kernels
     from afcontrol.scenario import run_scenario
 
+    cases = paper_scenarios()
+    compile_kernels(cases)
     results = {}
-    for name, data in paper_scenarios().items():
-        results[name] = run_scenario(_scenario(data), progress=False)
+    for name, data in cases.items():
+        results[name] = run_scenario(case_scenario(data), progress=False)
         if echo:
             r = results[name]
             echo(f"  {name:22s} {'ok' if r.success else 'FAILED'}  {r.metadata['wall_time']:.2f} s")
@@ -128,7 +124,7 @@ def reproduce(out: Path, *, beyond: bool = True, arms: bool = False, html: str |
             from afcontrol.report import write_or_warn, write_paper_report
             from afcontrol.scenario.build import build_robot
 
-            robot = build_robot(_scenario(paper_scenarios()["paper_afc_20"]))
+            robot = build_robot(case_scenario(paper_scenarios()["paper_afc_20"]))
             figures = [(od.path("figure4.png"), "Figure 4: adaptive fuzzy controller"),
                        (od.path("figure5.png"), "Figure 5: robust controller")]
             wrote_page = write_or_warn(write_paper_report, results, robot, od.path("report.html"), report,
@@ -137,7 +133,7 @@ def reproduce(out: Path, *, beyond: bool = True, arms: bool = False, html: str |
         from afcontrol.scenario.build import build_robot
         from afcontrol.viz import export_html
 
-        sc = _scenario(paper_scenarios()["paper_afc_20"])
+        sc = case_scenario(paper_scenarios()["paper_afc_20"])
         path, size = export_html(results["paper_afc_20"], build_robot(sc), html)
         echo(f"wrote {path} ({size / 1e6:.2f} MB)")
     echo("")
