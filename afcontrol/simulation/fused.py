@@ -1,13 +1,16 @@
 """The compiled step: one numba call advances a tile of members over a block of control steps.
 
 Every per-step operation is numba: the controller's own law on each member's
-workspace (:func:`afcontrol.controllers.laws.apply_law`), τ = h0 + M0 u (eq. 4) by
+workspace (the law of :data:`afcontrol.controllers.laws.LAWS`), τ = h0 + M0 u (eq. 4) by
 :func:`~afcontrol.simulation.aba.rnea_lanes` on the nominal tree, the plant torque
 and :func:`~afcontrol.simulation.aba.aba_lanes` on the plants' trees, the
-integrator, the checks and the logs. So one call of :func:`advance` (the same
-compiled function whatever the controller: the law is chosen by its code, so it
-is compiled and cached once) runs a whole block of control steps without
-returning to Python. :func:`run_members` runs B members on it
+integrator, the checks and the logs. So one call of :func:`advance` runs a
+whole block of control steps without returning to Python. It is the same
+compiled function whatever the controller: the law, the ABA and the RNEA are
+passed to it as function values (:class:`~afcontrol.function_value.FunctionValue`),
+each compiled and cached on its own, once, and only when a run uses it (numba
+would otherwise compile every callee a second time inside the step, and every
+law into every batch). :func:`run_members` runs B members on it
 (:func:`afcontrol.batch.simulate_batch`).
 
 The members are split into tiles of at most :data:`TILE` (at least one tile
@@ -42,7 +45,8 @@ from concurrent.futures import ThreadPoolExecutor
 import numba
 import numpy as np
 
-from afcontrol.controllers.laws import apply_law
+from afcontrol.controllers.laws import law_rows
+from afcontrol.function_value import FunctionValue
 from afcontrol.simulation import lane_kernels as bk
 from afcontrol.simulation import sensing as se
 from afcontrol.simulation.aba import TreeModel, aba_lanes, rnea_lanes
@@ -74,28 +78,11 @@ def _stop(b, row, k, code, joint, value, ST):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _law_step(code, Q, V, ref, WS, layout, active, DIAG, U, W, C):  # pragma: no cover - compiled
-    """The controller's law on every active member's workspace row, then its diagnostics and drive copied out."""
-    d0, D, o = layout[0], layout[1], layout[2]
-    B, n = Q.shape
-    for b in range(B):
-        if not active[b]:
-            continue
-        ws = WS[b]
-        apply_law(code, Q[b], ref[0], V[b], ref[1], ref[2], ws)
-        for j in range(D):
-            DIAG[b, j] = ws[d0 + j]
-        for i in range(n):
-            U[b, i] = ws[o + i]
-            W[b, i] = ws[o + n + i]
-            C[b, i] = ws[o + 2 * n + i]
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI):  # pragma: no cover - compiled
+def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI, aba, rnea):  # pragma: no cover - compiled
     """Everything of control step k after the law: τ, the hold, the plant over n_sub steps, logs, checks.
 
-    QI, VI: the state the controller saw (the measured one with sensing, else Q, V).
+    QI, VI: the state the controller saw (the measured one with sensing, else Q, V); aba, rnea: function values
+    of :func:`~afcontrol.simulation.aba.aba_lanes` and :func:`~afcontrol.simulation.aba.rnea_lanes`.
     Returns (row, active members). See :func:`advance` for the arguments.
     """
     n_sub, log_every, rk4 = int(cfg[0]), int(cfg[1]), cfg[2] == 1.0
@@ -112,7 +99,7 @@ def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI):  # pragm
     for b in range(B):
         for i in range(n):
             VR[b, i] = C[b, i] * VI[b, i]
-    rnea_lanes(QI, VR, U, TAU, *N)
+    rnea(QI, VR, U, TAU, *N)
     for b in range(B):
         for i in range(n):
             TAU[b, i] = TAU[b, i] + W[b, i] if active[b] else TAUH[b, i]
@@ -132,14 +119,14 @@ def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI):  # pragm
         if lag and s > 0 and not rk4:  # RK4 set it at its last stage
             se.lag_rows(XB, 2 * s, TA)
         bk.plant_torque(TP, ts[0], didx, V, PP, SM, TT)
-        aba_lanes(Q, V, TT, A1, *T)
+        aba(Q, V, TT, A1, *T)
         if s == 0 and k % log_every == 0:
             bk.log_rows(row, Q, V, A1, TP, ts[0], didx, DIAG, LQ, LV, LA, LTAU, LTD, LDIAG)
             if sensing:
                 se.log_sensing_rows(row, QI, VI, TC, LQM, LVM, LTC)
             # f = q̈ − ABA0(q, q̇, sat(τ) + τ_d)   (eq. 6)
             bk.applied_torque(TP, ts[0], didx, PP, APP)
-            aba_lanes(Q, V, APP, FA, *N)
+            aba(Q, V, APP, FA, *N)
             for b in range(B):
                 for i in range(n):
                     LF[b, row, i] = A1[b, i] - FA[b, i]
@@ -148,13 +135,13 @@ def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI):  # pragm
             if lag:  # the actuator's torque at t_k + (s + 1/2) h
                 se.lag_rows(XB, 2 * s + 1, TA)
             bk.rk4_stage(Q, V, A1, V, hh, hh, QS, V2, TP, ts[1], didx, PP, SM, TT)
-            aba_lanes(QS, V2, TT, A2, *T)
+            aba(QS, V2, TT, A2, *T)
             bk.rk4_stage(Q, V, A2, V2, hh, hh, QS, V3, TP, ts[1], didx, PP, SM, TT)
-            aba_lanes(QS, V3, TT, A3, *T)
+            aba(QS, V3, TT, A3, *T)
             if lag:  # ... at t_k + (s + 1) h
                 se.lag_rows(XB, 2 * s + 2, TA)
             bk.rk4_stage(Q, V, A3, V3, h, h, QS, V4, TP, ts[2], didx, PP, SM, TT)
-            aba_lanes(QS, V4, TT, A4, *T)
+            aba(QS, V4, TT, A4, *T)
             count = bk.rk4_update(Q, V, V2, V3, V4, A1, A2, A3, A4, h, v_limit, q_limit, active, bad)
             check = s == n_sub - 1
         else:
@@ -170,7 +157,7 @@ def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI):  # pragm
 
 
 @numba.njit(cache=True, nogil=True)
-def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law, SE):  # pragma: no cover - compiled
+def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law, SE, F):  # pragma: no cover - compiled
     """Control steps k0 .. k1 − 1 of a tile, whatever its controllers' law; returns (row, next step).
 
     REF (k1 − k0, 3, n): q_d, q̇_d, q̈_d at each step; table: the disturbance
@@ -183,18 +170,21 @@ def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law, SE):  # pragma
     the plants' and the nominal tree arrays (:attr:`TreeModel.arrays`); L:
     the tile's logs (q, q̇, q̈, τ, τ_d, diagnostics, f); ST: stop records,
     (B, 4) [row, steps done, code, joint] (code −1: running) and (B,) the
-    faulty value; law: (code, stacked workspaces, layout) of
+    faulty value; law: (stacked workspaces, layout) of
     :attr:`BatchController.law`; SE: the sensing arrays (sensor states X (B, rows, n),
     noise W (B, k1 − k0, 2, n), measured q and q̇, command, actuator torque (B, n),
-    their logs (B, K, n); placeholders without sensing). Stops early when no member is active.
+    their logs (B, K, n); placeholders without sensing); F: function values (the controllers' law,
+    :func:`~afcontrol.simulation.aba.aba_lanes`, :func:`~afcontrol.simulation.aba.rnea_lanes`) of
+    :meth:`Tile.functions`. Stops early when no member is active.
 
-    One kernel for every registered law: the law is chosen by its code
-    (:func:`afcontrol.controllers.laws.apply_law`), so it is compiled and
-    cached once. :func:`_law_step` and :func:`_plant_step` are inlined into it
-    (numba links each callee's code into its caller and optimizes it again
-    there, so a separate level costs a second optimization of the whole step).
+    One kernel for every registered law: the law comes in F, compiled on its
+    own, so this step is compiled and cached once. :func:`~afcontrol.controllers.laws.law_rows` and
+    :func:`_plant_step` are inlined into it (numba links each callee's code into
+    its caller and optimizes it again there, so a separate level costs a second
+    optimization of the whole step).
     """
-    code, WS, layout = law
+    WS, layout = law
+    law_fn, aba, rnea = F
     Q, V, DIAG, U = S[0], S[1], S[2], S[3]
     W, C = S[_W], S[_C]
     sensing = cfg[6] == 1.0
@@ -204,8 +194,8 @@ def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law, SE):  # pragma
         ref = REF[k - k0]
         if sensing:
             se.measure_rows(k, k - k0, Q, V, WB, XB, QM, VM, S[_ACTIVE])
-        _law_step(code, QI, VI, ref, WS, layout, S[_ACTIVE], DIAG, U, W, C)
-        row, alive = _plant_step(k, k - k0, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI)
+        law_rows(law_fn, QI, VI, ref, WS, layout, S[_ACTIVE], DIAG, U, W, C)
+        row, alive = _plant_step(k, k - k0, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI, aba, rnea)
         if alive == 0:
             return row, k + 1
     return row, k1
@@ -229,6 +219,7 @@ class Tile:
         self.L = (*(logs[k][sl] for k in ("q", "v", "a", "tau", "tau_d")), LDIAG[sl], logs["f"][sl])
         self.ST = (np.full((B, 4), RUNNING, dtype=np.int64), np.zeros(B))
         self.law = ctrl.law
+        self.F = self.functions(ctrl.function, Q[sl], self.tree.arrays)
         self.row, self.done = 0, False
         self.sensors = sensors
         if sensors is None:  # placeholders of the compiled step's types
@@ -241,6 +232,14 @@ class Tile:
             self.SE = (X[sl], np.zeros((B, BLOCK, 2, n)), *(np.zeros((B, n)) for _ in range(4)),
                        *(logs[k][sl] for k in ("q_measured", "v_measured", "tau_cmd")))
 
+    @staticmethod
+    def functions(law, Q, tree) -> tuple:
+        """F of :func:`advance`: the law (a numba function ``law(qc, qdc, v, vd, ad, ws)``), ABA and RNEA in lanes,
+        as function values for a tile's arrays (Q (B, n), ``tree``: :attr:`TreeModel.arrays`)."""
+        row = Q[0]
+        return (FunctionValue(law, row, row, row, row, row, row), FunctionValue(aba_lanes, Q, Q, Q, Q, *tree),
+                FunctionValue(rnea_lanes, Q, Q, Q, Q, *tree))
+
     def run(self, k0, k1, REF, table, cfg) -> None:
         if self.done:
             return
@@ -248,7 +247,7 @@ class Tile:
         for j, noise in enumerate(self.noises):  # each member's draws, in the single run's order
             noise.block(k1 - k0, WB[j])
         self.row, k_next = advance(k0, k1, self.row, REF, table, cfg, self.S, self.P, self.tree.arrays,
-                                   self.nominal.arrays, self.L, self.ST, self.law, self.SE)
+                                   self.nominal.arrays, self.L, self.ST, self.law, self.SE, self.F)
         self.done = k_next < k1 or not self.active.any()
 
 

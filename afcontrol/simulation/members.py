@@ -5,7 +5,7 @@ scratch, diagnostics, drive) in one packed workspace
 (:mod:`afcontrol.controllers.kernels`). A :class:`BatchController` resets B
 such controllers and stacks their workspaces into one (B, W) array, WS[b] =
 member b's workspace, so the compiled step (:mod:`afcontrol.simulation.fused`)
-calls the controller's own law (:func:`afcontrol.controllers.laws.apply_law`)
+calls the controller's own law (:attr:`BatchController.function`)
 on each row: nothing of a law is written twice, and every constructor
 parameter a member was given is in its row. :meth:`write_back` copies each
 row back into its controller, so the controllers end in the state the single
@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from afcontrol.controllers import REGISTRY
-from afcontrol.controllers.laws import law_code
+from afcontrol.controllers.laws import LAWS, law_code
 from afcontrol.errors import SimulationError
 
 
@@ -31,7 +31,8 @@ class BatchController:
     Attributes:
         controllers: The members, in order.
         B, n: Batch size and joint count.
-        code: The law's code in :func:`~afcontrol.controllers.laws.apply_law`.
+        code: The law's code (its index in :data:`~afcontrol.controllers.laws.LAWS`).
+        function: The law, a numba function ``law(qc, qdc, v, vd, ad, ws)``.
         WS: The stacked workspaces (B, W).
         layout: int64 [offset of diag, D, offset of drive] in a workspace row.
         DIAG: Latest diagnostics, (B, D), each row laid out as the members' ``diag``.
@@ -47,6 +48,7 @@ class BatchController:
         self.name = c0.name
         self.diag_layout = dict(c0.diag_layout)
         self.code = law_code(c0)
+        self.function = LAWS[self.code]
         for c in self.controllers:
             c.reset()
         self.WS = np.ascontiguousarray(np.stack([c._ws for c in self.controllers]))
@@ -57,8 +59,8 @@ class BatchController:
 
     @property
     def law(self) -> tuple:
-        """(code, WS, layout): the law's arguments of the compiled step."""
-        return self.code, self.WS, self.layout
+        """(WS, layout): the law's arguments of the compiled step (the law itself is :attr:`function`)."""
+        return self.WS, self.layout
 
     def write_back(self) -> None:
         """Store each member's final workspace (θ, diagnostics, step state) and τ into its controller."""
