@@ -1,23 +1,23 @@
 """Cold start of the first batched sweep: 64 members of the 2-link adaptive fuzzy case from an empty numba cache.
 
-Runs ``afcontrol sweep`` on a sweep file of ``--members`` members (p varied, ``batch = --members``, one
+Runs ``afcontrol sweep --no-report`` (the report's replays are single runs) on a sweep file of ``--members`` members (p varied, ``batch = --members``, one
 local worker, ``--duration`` simulated seconds each) in a fresh process with ``NUMBA_CACHE_DIR`` set to
 an empty folder (cold), then again in another fresh process on the cache the first filled (warm).
-Prints each run's wall time and CPU time (the process and its children: the sweep's worker) and
-PASS/FAIL of the cold wall time against the target (20 s, issue 11). ``--compile`` also prints
-numba's compile time per dispatcher in one cold in-process batch (inclusive: a callee compiled from
-inside its caller is counted in both).
+Prints each run's wall time and PASS/FAIL of the cold wall time against the target (20 s, issue 11).
+Then the same batch in one fresh process on another empty cache, its wall and CPU time (the process's
+own: the sweep's worker is a process of its own, whose CPU the parent cannot count) and numba's compile
+CPU time per dispatcher (inclusive: a callee compiled from inside its caller is counted in both).
 
-    python scripts/bench_cold_sweep.py [--members 64] [--duration 2] [--target 20] [--compile]
+    python scripts/bench_cold_sweep.py [--members 64] [--duration 2] [--target 20]
 
-The machine may be shared: CPU seconds do not count the time other processes took the cores.
+The machine may be shared: CPU seconds do not count the time other processes took the cores; wall
+seconds do.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -40,19 +40,16 @@ def sweep_file(folder: Path, members: int, duration: float) -> Path:
     return path
 
 
-def timed_sweep(path: Path, out: Path, cache: Path) -> tuple[float, float]:
-    """(wall s, CPU s of the process and its children) of ``afcontrol sweep path`` in a fresh process."""
+def timed_sweep(path: Path, out: Path, cache: Path) -> float:
+    """Wall seconds of ``afcontrol sweep path`` in a fresh process."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
-    cmd = [sys.executable, "-m", "afcontrol", "sweep", str(path), "--out", str(out), "--workers", "1"]
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cmd = [sys.executable, "-m", "afcontrol", "sweep", str(path), "--out", str(out), "--workers", "1", "--no-report"]
     t0 = time.perf_counter()
     done = subprocess.run(cmd, env=env, cwd=REPO, capture_output=True, text=True)
     wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if done.returncode != 0:
         raise SystemExit(f"afcontrol sweep failed ({done.returncode}): {done.stderr.strip()[-2000:]}")
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return wall, cpu
+    return wall
 
 
 def compile_times(members: int, duration: float) -> None:
@@ -80,8 +77,8 @@ def compile_times(members: int, duration: float) -> None:
     t0, c0 = time.perf_counter(), time.process_time()
     run_setups_batched(setups, progress=False)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    print(f"in-process batch of {members}: {wall:.1f} s wall, {cpu:.1f} s CPU; compile time per dispatcher "
-          f"(inclusive, s):")
+    print(f"the same batch in one process, cold: {wall:.1f} s wall, {cpu:.1f} s CPU; compile CPU time per "
+          f"dispatcher (inclusive, s):")
     for name, t in sorted(totals.items(), key=lambda kv: -kv[1]):
         if t >= 0.05:
             print(f"  {t:7.2f}  {name}")
@@ -92,7 +89,6 @@ def main(argv=None) -> int:
     ap.add_argument("--members", type=int, default=64, help="sweep members, all in one batch (default 64)")
     ap.add_argument("--duration", type=float, default=2.0, help="simulated seconds per member (default 2)")
     ap.add_argument("--target", type=float, default=20.0, help="cold wall-time target, s (default 20)")
-    ap.add_argument("--compile", action="store_true", help="also print the compile time per dispatcher")
     ap.add_argument("--child-compile", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child_compile:
@@ -105,16 +101,14 @@ def main(argv=None) -> int:
         cache.mkdir()
         cold = timed_sweep(path, tmp / "out_cold", cache)
         warm = timed_sweep(path, tmp / "out_warm", cache)
-        verdict = "PASS" if cold[0] <= args.target else "FAIL"
+        verdict = "PASS" if cold <= args.target else "FAIL"
         print(f"first batched sweep, {args.members} members x {args.duration:g} s of the 2-link adaptive fuzzy case "
-              f"(afcontrol sweep, 1 worker):")
-        print(f"  cold (empty numba cache): {cold[0]:.1f} s wall, {cold[1]:.1f} s CPU; target <= {args.target:g} s "
-              f"wall: {verdict}")
-        print(f"  warm (the same cache, a new process): {warm[0]:.1f} s wall, {warm[1]:.1f} s CPU")
-        if args.compile:
-            env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp / "numba_cache_2"))
-            subprocess.run([sys.executable, __file__, "--child-compile", "--members", str(args.members),
-                            "--duration", str(args.duration)], env=env, cwd=REPO, check=True)
+              f"(afcontrol sweep --no-report, 1 worker):")
+        print(f"  cold (empty numba cache): {cold:.1f} s wall; target <= {args.target:g} s wall: {verdict}")
+        print(f"  warm (the same cache, a new process): {warm:.1f} s wall")
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp / "numba_cache_2"))
+        subprocess.run([sys.executable, __file__, "--child-compile", "--members", str(args.members),
+                        "--duration", str(args.duration)], env=env, cwd=REPO, check=True)
     return 0
 
 
