@@ -6,6 +6,7 @@ not mutate them (the plant tests check that nothing does).
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import re
 import time
@@ -91,6 +92,14 @@ def pendulum_continuous():
 def robot(request):
     """Each of the two arms in turn."""
     return request.getfixturevalue(request.param)
+
+
+def load_script(name: str):
+    """The module of ``scripts/<name>.py`` (scripts are not a package), executed once per call."""
+    spec = importlib.util.spec_from_file_location(name, REPO / "scripts" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def raises_exactly(exc_type, message: str):

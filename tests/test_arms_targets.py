@@ -2,22 +2,16 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
-
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "arms_targets.py"
+from conftest import load_script
 
 
 @pytest.fixture(scope="module")
 def at():
-    spec = importlib.util.spec_from_file_location("arms_targets", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("arms_targets")
 
 
 def _m(rms, chattering, names=("a", "b")):

@@ -536,9 +536,9 @@ def test_the_paper_cases_complete_without_flags_and_keep_their_numbers():
 
 
 def test_the_p4_tiny_gain_case_does_not_track():
-    from afcontrol.scenario import build, load_scenario, run_setup
-
     from conftest import REPO
+
+    from afcontrol.scenario import build, load_scenario, run_setup
 
     sc = load_scenario(REPO / "scripts" / "scenarios" / "paper_afc_20.toml",
                        overrides={"plant.error.p": 4.0, "controller.params.alpha": 1.0, "controller.params.beta": 1.0})

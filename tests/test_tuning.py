@@ -15,20 +15,25 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import raises_exactly
 
 from afcontrol.controllers import AdaptiveFuzzyController
 from afcontrol.controllers.presets import PAPER, preset_params
-from afcontrol.controllers.tuning import DEFAULTS, ThetaSnapshot, frozen_estimate, frozen_theta_r2, tuned_params
+from afcontrol.controllers.tuning import (
+    DEFAULTS,
+    ThetaSnapshot,
+    frozen_estimate,
+    frozen_theta_r2,
+    tuned_params,
+)
 from afcontrol.errors import ConfigError
 from afcontrol.fuzzy import GaussianSets, kron_basis
 from afcontrol.metrics import window_rms
-from afcontrol.reproduce.beyond import _base_setup, two_link_scenario, tuned_setup
+from afcontrol.reproduce.beyond import _base_setup, tuned_setup, two_link_scenario
 from afcontrol.scenario import load_scenario, run_scenario
 from afcontrol.scenario.build import run_setup
 from afcontrol.scenario.design import scenario_tuning, tuning_inputs
 from afcontrol.simulation import Result
-
-from conftest import raises_exactly
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = sorted((REPO / "scripts" / "scenarios").glob("*.toml"))
