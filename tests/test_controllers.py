@@ -12,6 +12,7 @@ eqs. (13), (15), (20), (31), (33), (37) with an explicit-Euler weight update
 from __future__ import annotations
 
 import json
+import warnings
 
 import numpy as np
 import pinocchio as pin
@@ -21,7 +22,7 @@ from hypothesis import strategies as st
 
 from afcontrol.controllers import (REGISTRY, AdaptiveFuzzyController, ComputedTorque, Controller, PDGravity,
                                    RobustController, make_controller)
-from afcontrol.controllers.gains import error_gains
+from afcontrol.controllers.gains import check_positive_definite, error_gains
 from afcontrol.errors import ConfigError, GainError
 from afcontrol.fuzzy import GaussianSets, kron_basis, literal_basis
 from conftest import raises_exactly, random_state
@@ -525,3 +526,12 @@ def test_one_parameter_check_for_constructors_and_scenarios():
     assert unknown_parameters("adaptive_fuzzy", given, scenario=True)[0] == ["alfa"]
     with raises_exactly(TypeError, "adaptive_fuzzy: unknown parameter(s) preset; allowed: " + ", ".join(allowed)):
         make_controller("adaptive_fuzzy", None, DT, preset="tuned")
+
+
+def test_positive_definite_check_of_a_gain_near_the_float_limit_does_not_overflow():
+    # 1e308 + 1e308 overflows: the symmetric part is taken as m/2 + mᵀ/2 (exact for every other gain)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_positive_definite(np.diag([1e308, 1.0]), "Q", who="robust")
+        with raises_exactly(GainError, "robust: Q must be positive definite, its smallest eigenvalue is -1e+308"):
+            check_positive_definite(np.diag([-1e308, 1.0]), "Q", who="robust")

@@ -33,7 +33,7 @@ def check_positive_definite(m: np.ndarray, what: str, *, who: str, symmetric: bo
     """Raise unless m is positive definite (its symmetric part, or m itself when ``symmetric``)."""
     if symmetric and not np.allclose(m, m.T, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(m).max())):
         raise GainError(f"{who}: {what} must be symmetric")
-    ev = np.linalg.eigvalsh(0.5 * (m + m.T))
+    ev = np.linalg.eigvalsh(0.5 * m + 0.5 * m.T)  # halves first: no overflow for a gain near the float limit
     if ev[0] <= 0:
         raise GainError(f"{who}: {what} must be positive definite, its smallest eigenvalue is {ev[0]:.6g}")
 
