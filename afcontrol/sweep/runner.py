@@ -16,14 +16,13 @@ runs only the members whose run_id is missing.
 from __future__ import annotations
 
 import json
-import os
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from afcontrol.errors import ConfigError, SimulationError
-from afcontrol.output import default_out
+from afcontrol.output import default_out, write_bytes_atomic
 from afcontrol.metrics import COMPLETED
 from afcontrol.sweep.table import ResultsTable, read_rows, row_cells, table_columns, write_parquet
 from afcontrol.sweep.worker import payload, run_members
@@ -221,9 +220,7 @@ def _write_plan(sweep, path: Path) -> None:
     plan = {"name": sweep.name, "sweep": str(Path(sweep.path).resolve()), "scenario": sweep.scenario_path,
             "seed": sweep.seed, "window": list(sweep.window) if sweep.window else None,
             "members": [{"member": m.index, "run_id": m.run_id, "params": m.params} for m in sweep.members]}
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(json.dumps(plan, indent=1) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+    write_bytes_atomic(path, (json.dumps(plan, indent=1) + "\n").encode("utf-8"))
 
 
 def _require_parquet() -> None:

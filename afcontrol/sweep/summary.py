@@ -15,14 +15,15 @@ no pyplot).
 
 from __future__ import annotations
 
+import io
 import json
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 
 from afcontrol.metrics import COMPLETED, DIVERGED, NOT_TRACKING, SATURATED
+from afcontrol.output import write_bytes_atomic
 
 #: Metrics summarized per controller: (column, unit).
 SUMMARY_METRICS = (("rms_error_window", "rad"), ("max_error_window", "rad"), ("chattering", "N·m/step"))
@@ -123,11 +124,7 @@ def plot_error_vs(rows, column: str, path, metric: str = "rms_error_window") -> 
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    path = Path(path)
-    tmp = path.with_name(path.name + ".part.png")
-    fig.savefig(tmp)
-    os.replace(tmp, path)
-    return path
+    return _save_png(fig, path)
 
 
 def plot_joint_metric(tables: dict, path, metric: str = "rms_error_window") -> Path:
@@ -174,11 +171,7 @@ def plot_joint_metric(tables: dict, path, metric: str = "rms_error_window") -> P
         ax.legend(fontsize=7)
     axes[0].set_ylabel(f"{metric} (rad)")
     fig.tight_layout()
-    path = Path(path)
-    tmp = path.with_name(path.name + ".part.png")
-    fig.savefig(tmp)
-    os.replace(tmp, path)
-    return path
+    return _save_png(fig, path)
 
 
 def write_summary(rows, param_columns, out_dir, title: str = "", plots: bool = True) -> list[Path]:
@@ -188,11 +181,7 @@ def write_summary(rows, param_columns, out_dir, title: str = "", plots: bool = T
     written = []
     for name, text in (("summary.md", summary_markdown(summary, title)),
                        ("summary.json", json.dumps(summary, indent=2) + "\n")):
-        path = out_dir / name
-        tmp = path.with_name(path.name + ".part")
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-        written.append(path)
+        written.append(write_bytes_atomic(out_dir / name, text.encode("utf-8"))[0])
     if plots and rows:
         try:
             import matplotlib  # noqa: F401
@@ -209,3 +198,10 @@ def write_summary(rows, param_columns, out_dir, title: str = "", plots: bool = T
 
 def _fmt(x) -> str:
     return "n/a" if x is None else f"{x:.3e}"
+
+
+def _save_png(fig, path) -> Path:
+    """The figure as PNG at ``path``, written atomically (:func:`afcontrol.output.write_bytes_atomic`)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    return write_bytes_atomic(Path(path), buf.getvalue())[0]
