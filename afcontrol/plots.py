@@ -18,14 +18,15 @@ use m, N and m/s².
 
 from __future__ import annotations
 
+import io
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 
 from afcontrol.errors import ConfigError, DimensionError
 from afcontrol.metrics import tracking_error
+from afcontrol.output import write_bytes_atomic
 
 #: Resolution of every figure, dots per inch.
 DPI = 100
@@ -348,12 +349,11 @@ def _png_path(path) -> Path:
 
 
 def _save(fig, path: Path) -> Path:
-    """Write atomically (temporary file, then rename)."""
+    """Write atomically (:func:`afcontrol.output.write_bytes_atomic`)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".part")
-    fig.savefig(tmp, format="png", dpi=DPI)
-    os.replace(tmp, path)
-    return path
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=DPI)
+    return write_bytes_atomic(path, buf.getvalue())[0]
 
 
 def _rows(result) -> tuple[int, int]:
