@@ -161,7 +161,7 @@ def _scratch(nj: int, B: int):
     return R, p, v, c, Y, pa, U, dinv, u, acc, m6, f6, S33
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 def _act_inv_motion(R, p, m, out, B):  # pragma: no cover - compiled
     """out = ⁱXₚ m: the motion m (parent frame) in the joint frame; (R, p) = liMi. out must not alias m."""
     # ω' = Rᵀ ω,  v' = Rᵀ (v − p × ω)
@@ -175,7 +175,7 @@ def _act_inv_motion(R, p, m, out, B):  # pragma: no cover - compiled
             out[3 + k, b] = R[0, k, b] * w0 + R[1, k, b] * w1 + R[2, k, b] * w2
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 def _act_force(R, p, f, out, B):  # pragma: no cover - compiled
     """out = ⁱXₚᵀ f: the force f (joint frame) in the parent frame. out must not alias f."""
     # f' = R f,  n' = R n + p × f'
@@ -193,7 +193,7 @@ def _act_force(R, p, f, out, B):  # pragma: no cover - compiled
         out[5, b] += p[0, b] * f1 - p[1, b] * f0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 def _rotate_block(R, Ia, r0, s0, T, out, B):  # pragma: no cover - compiled
     """out = R X Rᵀ for the 3x3 block X = Ia[r0:r0+3, s0:s0+3] (all (.., B)); T is scratch (3, 3, B)."""
     for i in range(T.shape[0]):
@@ -207,7 +207,7 @@ def _rotate_block(R, Ia, r0, s0, T, out, B):  # pragma: no cover - compiled
                 out[i, j, b] = T[i, 0, b] * R[j, 0, b] + T[i, 1, b] * R[j, 1, b] + T[i, 2, b] * R[j, 2, b]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 def _times_hat(X, p, out, B):  # pragma: no cover - compiled
     """out = X p̂ (3x3 X), p̂ = [[0, −p2, p1], [p2, 0, −p0], [−p1, p0, 0]]."""
     for i in range(X.shape[0]):
@@ -217,7 +217,7 @@ def _times_hat(X, p, out, B):  # pragma: no cover - compiled
             out[i, 2, b] = X[i, 0, b] * p[1, b] - X[i, 1, b] * p[0, b]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 def _hat_times(X, p, out, B):  # pragma: no cover - compiled
     """out = p̂ X (3x3 X)."""
     for j in range(X.shape[0]):
@@ -227,7 +227,7 @@ def _hat_times(X, p, out, B):  # pragma: no cover - compiled
             out[2, j, b] = p[0, b] * X[1, j, b] - p[1, b] * X[0, j, b]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 def _parent_acceleration(i, par, R, p, acc, gravity, m6, out, B):  # pragma: no cover - compiled
     """out = ⁱXₚ a_p, the parent's acceleration in joint i's frame; a_0 = −g for a joint on the base (m6: scratch)."""
     if par > 0:
@@ -243,7 +243,7 @@ def _parent_acceleration(i, par, R, p, acc, gravity, m6, out, B):  # pragma: no 
     _act_inv_motion(R[i], p[i], m6, out, B)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 def _transform_inertia(R, p, Ia, Yp, S, B):  # pragma: no cover - compiled
     """Yp += Xᵀ Ia X, X = ⁱXₚ = [[Rᵀ, −Rᵀ p̂], [0, Rᵀ]] for the joint's placement (R, p) in its parent.
 
@@ -275,7 +275,7 @@ def _transform_inertia(R, p, Ia, Yp, S, B):  # pragma: no cover - compiled
                 Yp[3 + i, 3 + j, b] += W[i, j, b] + pQ[i, j, b] - Qtp[i, j, b] - pPp[i, j, b]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 def _velocity_pass(Q, V, parent, kind, axis, idx, Rp, pp, Y0, R, p, v, c, pa, m6):  # pragma: no cover
     """Pass 1 of ABA and RNEA: placements (R, p), velocities v, c = v × S q̇ and bias forces pa = v ×* I v."""
     B = Q.shape[0]

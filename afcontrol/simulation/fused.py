@@ -39,6 +39,7 @@ its state and its actuator torque its command, bit for bit.
 from __future__ import annotations
 
 import mmap
+from collections import namedtuple
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -52,6 +53,10 @@ from afcontrol.simulation import sensing as se
 from afcontrol.simulation.aba import TreeModel, aba_lanes, rnea_lanes
 from afcontrol.simulation.members import BatchController
 from afcontrol.simulation.simulator import POSITION_LIMIT, TABLE_STEPS, divergence_message, torque_message
+
+#: The step's kernels, passed to :func:`_plant_step` as function values (each compiled on its own, once).
+Kernels = namedtuple("Kernels", ["hold", "plant_torque", "applied_torque", "rk4_stage", "rk4_update", "euler_update",
+                                 "log_rows", "measure", "actuate", "lag", "log_sensing"])
 
 #: Most members per tile.
 TILE = 64
@@ -77,8 +82,8 @@ def _stop(b, row, k, code, joint, value, ST):  # pragma: no cover - compiled
     STV[b] = value
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI, aba, rnea):  # pragma: no cover - compiled
+@numba.njit(cache=True, nogil=True, no_cpython_wrapper=True)
+def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI, aba, rnea, K):  # pragma: no cover - compiled
     """Everything of control step k after the law: τ, the hold, the plant over n_sub steps, logs, checks.
 
     QI, VI: the state the controller saw (the measured one with sensing, else Q, V); aba, rnea: function values
@@ -103,7 +108,7 @@ def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI, aba, rnea
     for b in range(B):
         for i in range(n):
             TAU[b, i] = TAU[b, i] + W[b, i] if active[b] else TAUH[b, i]
-    if bk.hold_torque(TAU, TAUH, active, bad):
+    if K.hold(TAU, TAUH, active, bad):
         for b in range(B):
             if bad[b] >= 0:
                 _stop(b, row, k, TORQUE_STOP, bad[b], TAU[b, bad[b]], ST)
@@ -112,20 +117,20 @@ def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI, aba, rnea
             return row, 0
     TP = TAUH  # the torque the plant gets (before its limit): the held command, or the actuator's
     if sensing:
-        se.actuate_rows(TAUH, XB, n_sub, TC, TA, active)
+        K.actuate(TAUH, XB, n_sub, TC, TA, active)
         TP = TA
     for s in range(n_sub):
         ts = table[kk, s]
         if lag and s > 0 and not rk4:  # RK4 set it at its last stage
-            se.lag_rows(XB, 2 * s, TA)
-        bk.plant_torque(TP, ts[0], didx, V, PP, SM, TT)
+            K.lag(XB, 2 * s, TA)
+        K.plant_torque(TP, ts[0], didx, V, PP, SM, TT)
         aba(Q, V, TT, A1, *T)
         if s == 0 and k % log_every == 0:
-            bk.log_rows(row, Q, V, A1, TP, ts[0], didx, DIAG, LQ, LV, LA, LTAU, LTD, LDIAG)
+            K.log_rows(row, Q, V, A1, TP, ts[0], didx, DIAG, LQ, LV, LA, LTAU, LTD, LDIAG)
             if sensing:
-                se.log_sensing_rows(row, QI, VI, TC, LQM, LVM, LTC)
+                K.log_sensing(row, QI, VI, TC, LQM, LVM, LTC)
             # f = q̈ − ABA0(q, q̇, sat(τ) + τ_d)   (eq. 6)
-            bk.applied_torque(TP, ts[0], didx, PP, APP)
+            K.applied_torque(TP, ts[0], didx, PP, APP)
             aba(Q, V, APP, FA, *N)
             for b in range(B):
                 for i in range(n):
@@ -133,19 +138,19 @@ def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI, aba, rnea
             row += 1
         if rk4:
             if lag:  # the actuator's torque at t_k + (s + 1/2) h
-                se.lag_rows(XB, 2 * s + 1, TA)
-            bk.rk4_stage(Q, V, A1, V, hh, hh, QS, V2, TP, ts[1], didx, PP, SM, TT)
+                K.lag(XB, 2 * s + 1, TA)
+            K.rk4_stage(Q, V, A1, V, hh, hh, QS, V2, TP, ts[1], didx, PP, SM, TT)
             aba(QS, V2, TT, A2, *T)
-            bk.rk4_stage(Q, V, A2, V2, hh, hh, QS, V3, TP, ts[1], didx, PP, SM, TT)
+            K.rk4_stage(Q, V, A2, V2, hh, hh, QS, V3, TP, ts[1], didx, PP, SM, TT)
             aba(QS, V3, TT, A3, *T)
             if lag:  # ... at t_k + (s + 1) h
-                se.lag_rows(XB, 2 * s + 2, TA)
-            bk.rk4_stage(Q, V, A3, V3, h, h, QS, V4, TP, ts[2], didx, PP, SM, TT)
+                K.lag(XB, 2 * s + 2, TA)
+            K.rk4_stage(Q, V, A3, V3, h, h, QS, V4, TP, ts[2], didx, PP, SM, TT)
             aba(QS, V4, TT, A4, *T)
-            count = bk.rk4_update(Q, V, V2, V3, V4, A1, A2, A3, A4, h, v_limit, q_limit, active, bad)
+            count = K.rk4_update(Q, V, V2, V3, V4, A1, A2, A3, A4, h, v_limit, q_limit, active, bad)
             check = s == n_sub - 1
         else:
-            count = bk.euler_update_rows(Q, V, A1, h, v_limit, q_limit, active, bad)
+            count = K.euler_update(Q, V, A1, h, v_limit, q_limit, active, bad)
             check = True
         if count and check:
             for b in range(B):
@@ -156,7 +161,7 @@ def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI, aba, rnea
     return row, int(active.sum())
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, no_cfunc_wrapper=True)
 def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law, SE, F):  # pragma: no cover - compiled
     """Control steps k0 .. k1 − 1 of a tile, whatever its controllers' law; returns (row, next step).
 
@@ -173,18 +178,20 @@ def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law, SE, F):  # pra
     faulty value; law: (stacked workspaces, layout) of
     :attr:`BatchController.law`; SE: the sensing arrays (sensor states X (B, rows, n),
     noise W (B, k1 − k0, 2, n), measured q and q̇, command, actuator torque (B, n),
-    their logs (B, K, n); placeholders without sensing); F: function values (the controllers' law,
-    :func:`~afcontrol.simulation.aba.aba_lanes`, :func:`~afcontrol.simulation.aba.rnea_lanes`) of
-    :meth:`Tile.functions`. Stops early when no member is active.
+    their logs (B, K, n); placeholders without sensing); F: function values of
+    :meth:`Tile.kernels`: (the controllers' law, :func:`~afcontrol.simulation.aba.aba_lanes`,
+    :func:`~afcontrol.simulation.aba.rnea_lanes`, :func:`_plant_step`, :class:`Kernels`). Stops early when no
+    member is active.
 
     One kernel for every registered law: the law comes in F, compiled on its
-    own, so this step is compiled and cached once. :func:`~afcontrol.controllers.laws.law_rows` and
-    :func:`_plant_step` are inlined into it (numba links each callee's code into
-    its caller and optimizes it again there, so a separate level costs a second
-    optimization of the whole step).
+    own, so this step is compiled and cached once. Every other callee comes in
+    F too (:func:`_plant_step` and the :class:`Kernels` it calls): numba links a
+    directly called function's code into its caller and optimizes and emits it
+    again there, at every level, so as function values each is compiled once
+    (the step's cold compile: 17.5 s of CPU inlined, 7.4 s so).
     """
     WS, layout = law
-    law_fn, aba, rnea = F
+    law_fn, aba, rnea, plant_step, K = F
     Q, V, DIAG, U = S[0], S[1], S[2], S[3]
     W, C = S[_W], S[_C]
     sensing = cfg[6] == 1.0
@@ -193,9 +200,9 @@ def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law, SE, F):  # pra
     for k in range(k0, k1):
         ref = REF[k - k0]
         if sensing:
-            se.measure_rows(k, k - k0, Q, V, WB, XB, QM, VM, S[_ACTIVE])
+            K.measure(k, k - k0, Q, V, WB, XB, QM, VM, S[_ACTIVE])
         law_rows(law_fn, QI, VI, ref, WS, layout, S[_ACTIVE], DIAG, U, W, C)
-        row, alive = _plant_step(k, k - k0, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI, aba, rnea)
+        row, alive = plant_step(k, k - k0, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI, aba, rnea, K)
         if alive == 0:
             return row, k + 1
     return row, k1
@@ -219,7 +226,7 @@ class Tile:
         self.L = (*(logs[k][sl] for k in ("q", "v", "a", "tau", "tau_d")), LDIAG[sl], logs["f"][sl])
         self.ST = (np.full((B, 4), RUNNING, dtype=np.int64), np.zeros(B))
         self.law = ctrl.law
-        self.F = self.functions(ctrl.function, Q[sl], self.tree.arrays)
+        self.F = None
         self.row, self.done = 0, False
         self.sensors = sensors
         if sensors is None:  # placeholders of the compiled step's types
@@ -231,6 +238,34 @@ class Tile:
             self.noises = noises[b0:b1]
             self.SE = (X[sl], np.zeros((B, BLOCK, 2, n)), *(np.zeros((B, n)) for _ in range(4)),
                        *(logs[k][sl] for k in ("q_measured", "v_measured", "tau_cmd")))
+
+    def kernels(self, table) -> tuple:
+        """F of :func:`advance` for this tile (``table``: a disturbance table of the run's shape)."""
+        if self.F is None:
+            self.F = self.functions(self.ctrl.function, self.S[0], self.tree.arrays)
+            law, aba, rnea = self.F
+            S, SE, L, P, active, bad = self.S, self.SE, self.L, self.P, self.S[_ACTIVE], self.S[18]
+            Q, V, TAU, TAUH = S[0], S[1], S[4], S[5]
+            PP, SM, didx = P
+            TD = table[0, 0][0]
+            XB, WB, QM, VM, TC, TA, LQM, LVM, LTC = SE
+            K = Kernels(
+                FunctionValue(bk.hold_torque, TAU, TAUH, active, bad),
+                FunctionValue(bk.plant_torque, TAU, TD, didx, V, PP, SM, TAU),
+                FunctionValue(bk.applied_torque, TAU, TD, didx, PP, TAU),
+                FunctionValue(bk.rk4_stage, Q, V, Q, V, 0.5, 0.5, Q, V, TAU, TD, didx, PP, SM, TAU),
+                FunctionValue(bk.rk4_update, Q, V, V, V, V, Q, Q, Q, Q, 0.5, 0.5, 0.5, active, bad),
+                FunctionValue(bk.euler_update_rows, Q, V, Q, 0.5, 0.5, 0.5, active, bad),
+                FunctionValue(bk.log_rows, 0, Q, V, Q, TAU, TD, didx, S[2], *L[:5], L[5]),
+                FunctionValue(se.measure_rows, 0, 0, Q, V, WB, XB, QM, VM, active),
+                FunctionValue(se.actuate_rows, TAUH, XB, 0, TC, TA, active),
+                FunctionValue(se.lag_rows, XB, 0, TA),
+                FunctionValue(se.log_sensing_rows, 0, QM, VM, TC, LQM, LVM, LTC))
+            T, N = self.tree.arrays, self.nominal.arrays
+            step = FunctionValue(_plant_step, 0, 0, 0, table, np.zeros(8), S, P, T, N, L, self.ST, SE, Q, V,
+                                 aba, rnea, K)
+            self.F = (law, aba, rnea, step, K)
+        return self.F
 
     @staticmethod
     def functions(law, Q, tree) -> tuple:
@@ -247,7 +282,7 @@ class Tile:
         for j, noise in enumerate(self.noises):  # each member's draws, in the single run's order
             noise.block(k1 - k0, WB[j])
         self.row, k_next = advance(k0, k1, self.row, REF, table, cfg, self.S, self.P, self.tree.arrays,
-                                   self.nominal.arrays, self.L, self.ST, self.law, self.SE, self.F)
+                                   self.nominal.arrays, self.L, self.ST, self.law, self.SE, self.kernels(table))
         self.done = k_next < k1 or not self.active.any()
 
 
