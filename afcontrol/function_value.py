@@ -39,22 +39,39 @@ class FunctionValue(WrapperAddressProtocol):
     Args:
         dispatcher: A numba ``njit`` function.
         *args: Arguments of the types the caller will pass (their values are not used).
+        restype: None: compile now (the signature is numba's). A numba type: the value is *declared* with
+            signature ``restype(*types of args)`` and compiled (or loaded from numba's cache) only when its
+            address is first needed, at the first call of a kernel that takes it; a caller can so be
+            compiled before its callee (:mod:`afcontrol.simulation.precompile` compiles the callees on another
+            core meanwhile).
 
     Raises:
-        TypeError: ``dispatcher`` is not a numba-compiled function.
+        TypeError: ``dispatcher`` is not a numba-compiled function, or a declared signature is not the one
+            numba compiles.
     """
 
-    def __init__(self, dispatcher, *args):
+    def __init__(self, dispatcher, *args, restype=None):
         if not isinstance(dispatcher, numba.core.dispatcher.Dispatcher):
             raise TypeError(f"a function value needs a numba-compiled function, got {type(dispatcher).__name__}")
-        argtypes = tuple(numba.typeof(a) for a in args)
-        dispatcher.compile(argtypes)
-        cres = dispatcher.overloads[argtypes]
         self.dispatcher = dispatcher
+        self._argtypes = tuple(numba.typeof(a) for a in args)
+        self._address = None
+        self._signature = None if restype is None else restype(*self._argtypes)
+        if restype is None:
+            self._compile()
+
+    def _compile(self) -> None:
+        self.dispatcher.compile(self._argtypes)
+        cres = self.dispatcher.overloads[self._argtypes]
+        if self._signature is not None and cres.signature != self._signature:
+            raise TypeError(f"{self.dispatcher.py_func.__qualname__} was declared {self._signature} "
+                            f"but compiles to {cres.signature}")
         self._signature = cres.signature
         self._address = cres.library.get_pointer_to_function(cres.fndesc.llvm_cfunc_wrapper_name)
 
     def __wrapper_address__(self) -> int:
+        if self._address is None:
+            self._compile()
         return self._address
 
     def signature(self):

@@ -52,6 +52,7 @@ from afcontrol.simulation import lane_kernels as bk
 from afcontrol.simulation import sensing as se
 from afcontrol.simulation.aba import TreeModel, aba_lanes, rnea_lanes
 from afcontrol.simulation.members import BatchController
+from afcontrol.simulation.precompile import leaves_alongside
 from afcontrol.simulation.simulator import POSITION_LIMIT, TABLE_STEPS, divergence_message, torque_message
 
 #: The step's kernels, passed to :func:`_plant_step` as function values (each compiled on its own, once).
@@ -208,6 +209,35 @@ def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law, SE, F):  # pra
     return row, k1
 
 
+def leaf_functions(tile, table) -> tuple:
+    """The leaves of a tile's step, declared (not compiled): ABA and RNEA in lanes, and the :class:`Kernels`.
+
+    ``tile``: a :class:`Tile` (its arrays give the types); ``table``: a disturbance table. The helper of
+    :mod:`~afcontrol.simulation.precompile` compiles the same declarations for a tile of its own.
+    """
+    S, P, L, SE = tile.S, tile.P, tile.L, tile.SE
+    Q, V, TAU, TAUH, active, bad = S[0], S[1], S[4], S[5], S[_ACTIVE], S[_ACTIVE + 1]
+    PP, SM, didx = P
+    TD = table[0, 0][0]
+    XB, WB, QM, VM, TC, TA, LQM, LVM, LTC = SE
+    none, count = numba.types.none, numba.types.int64
+    aba = FunctionValue(aba_lanes, Q, Q, Q, Q, *tile.tree.arrays, restype=none)
+    rnea = FunctionValue(rnea_lanes, Q, Q, Q, Q, *tile.tree.arrays, restype=none)
+    K = Kernels(
+        FunctionValue(bk.hold_torque, TAU, TAUH, active, bad, restype=count),
+        FunctionValue(bk.plant_torque, TAU, TD, didx, V, PP, SM, TAU, restype=none),
+        FunctionValue(bk.applied_torque, TAU, TD, didx, PP, TAU, restype=none),
+        FunctionValue(bk.rk4_stage, Q, V, Q, V, 0.5, 0.5, Q, V, TAU, TD, didx, PP, SM, TAU, restype=none),
+        FunctionValue(bk.rk4_update, Q, V, V, V, V, Q, Q, Q, Q, 0.5, 0.5, 0.5, active, bad, restype=count),
+        FunctionValue(bk.euler_update_rows, Q, V, Q, 0.5, 0.5, 0.5, active, bad, restype=count),
+        FunctionValue(bk.log_rows, 0, Q, V, Q, TAU, TD, didx, S[2], *L[:6], restype=none),
+        FunctionValue(se.measure_rows, 0, 0, Q, V, WB, XB, QM, VM, active, restype=none),
+        FunctionValue(se.actuate_rows, TAUH, XB, 0, TC, TA, active, restype=none),
+        FunctionValue(se.lag_rows, XB, 0, TA, restype=none),
+        FunctionValue(se.log_sensing_rows, 0, QM, VM, TC, LQM, LVM, LTC, restype=none))
+    return aba, rnea, K
+
+
 class Tile:
     """Members b0 .. b1 − 1 of a batch: their stacked workspaces, trees, state and logs (views)."""
 
@@ -240,40 +270,28 @@ class Tile:
                        *(logs[k][sl] for k in ("q_measured", "v_measured", "tau_cmd")))
 
     def kernels(self, table) -> tuple:
-        """F of :func:`advance` for this tile (``table``: a disturbance table of the run's shape)."""
+        """F of :func:`advance` for this tile (``table``: a disturbance table of the run's shape, for its type).
+
+        Compiles the law and :func:`_plant_step` (or loads them from numba's cache); the leaves (ABA, RNEA and
+        the :class:`Kernels`) are declared, compiled at the first call of :func:`advance` unless
+        :mod:`~afcontrol.simulation.precompile`'s helper process has cached them by then.
+        """
         if self.F is None:
-            self.F = self.functions(self.ctrl.function, self.S[0], self.tree.arrays)
-            law, aba, rnea = self.F
-            S, SE, L, P, active, bad = self.S, self.SE, self.L, self.P, self.S[_ACTIVE], self.S[18]
-            Q, V, TAU, TAUH = S[0], S[1], S[4], S[5]
-            PP, SM, didx = P
-            TD = table[0, 0][0]
-            XB, WB, QM, VM, TC, TA, LQM, LVM, LTC = SE
-            K = Kernels(
-                FunctionValue(bk.hold_torque, TAU, TAUH, active, bad),
-                FunctionValue(bk.plant_torque, TAU, TD, didx, V, PP, SM, TAU),
-                FunctionValue(bk.applied_torque, TAU, TD, didx, PP, TAU),
-                FunctionValue(bk.rk4_stage, Q, V, Q, V, 0.5, 0.5, Q, V, TAU, TD, didx, PP, SM, TAU),
-                FunctionValue(bk.rk4_update, Q, V, V, V, V, Q, Q, Q, Q, 0.5, 0.5, 0.5, active, bad),
-                FunctionValue(bk.euler_update_rows, Q, V, Q, 0.5, 0.5, 0.5, active, bad),
-                FunctionValue(bk.log_rows, 0, Q, V, Q, TAU, TD, didx, S[2], *L[:5], L[5]),
-                FunctionValue(se.measure_rows, 0, 0, Q, V, WB, XB, QM, VM, active),
-                FunctionValue(se.actuate_rows, TAUH, XB, 0, TC, TA, active),
-                FunctionValue(se.lag_rows, XB, 0, TA),
-                FunctionValue(se.log_sensing_rows, 0, QM, VM, TC, LQM, LVM, LTC))
-            T, N = self.tree.arrays, self.nominal.arrays
-            step = FunctionValue(_plant_step, 0, 0, 0, table, np.zeros(8), S, P, T, N, L, self.ST, SE, Q, V,
-                                 aba, rnea, K)
+            row = self.S[0][0]
+            law = FunctionValue(self.ctrl.function, row, row, row, row, row, row)
+            aba, rnea, K = leaf_functions(self, table)
+            Q, V = self.S[0], self.S[1]
+            step = FunctionValue(_plant_step, 0, 0, 0, table, np.zeros(8), self.S, self.P, self.tree.arrays,
+                                 self.nominal.arrays, self.L, self.ST, self.SE, Q, V, aba, rnea, K)
             self.F = (law, aba, rnea, step, K)
         return self.F
 
-    @staticmethod
-    def functions(law, Q, tree) -> tuple:
-        """F of :func:`advance`: the law (a numba function ``law(qc, qdc, v, vd, ad, ws)``), ABA and RNEA in lanes,
-        as function values for a tile's arrays (Q (B, n), ``tree``: :attr:`TreeModel.arrays`)."""
-        row = Q[0]
-        return (FunctionValue(law, row, row, row, row, row, row), FunctionValue(aba_lanes, Q, Q, Q, Q, *tree),
-                FunctionValue(rnea_lanes, Q, Q, Q, Q, *tree))
+    def prepare(self, REF, table, cfg) -> None:
+        """Compile :func:`advance` for this tile's types (or load it), before its leaves exist."""
+        F = self.kernels(table)
+        args = (0, 1, 0, REF, table, cfg, self.S, self.P, self.tree.arrays, self.nominal.arrays, self.L, self.ST,
+                self.law, self.SE, F)
+        advance.compile(tuple(numba.typeof(a) for a in args))
 
     def run(self, k0, k1, REF, table, cfg) -> None:
         if self.done:
@@ -308,6 +326,9 @@ def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LD
     lag = sensors is not None and bool((sensors[0][:, se.OMEGA, 0] != 0.0).any())
     cfg = np.array([n_sub, timing.log_every, 1.0 if integrator == "rk4" else 0.0, h, runaway_velocity, q_limit,
                     1.0 if sensors is not None else 0.0, 1.0 if lag else 0.0])
+    with leaves_alongside():  # from a cold cache: the leaves on a second core, the rest here
+        for t in tiles:
+            t.prepare(np.zeros((1, 3, n)), pb.disturbance_table(0.0, 1, n_sub, h), cfg)
     pool = ThreadPoolExecutor(threads) if threads > 1 and len(tiles) > 1 else None
     start = time.perf_counter()
     bar, k0 = None, 0

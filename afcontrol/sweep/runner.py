@@ -102,14 +102,15 @@ def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | N
 
     engine = None
     if pending:
+        warm = dict(payload(sweep, pending[0], plugins), batch=sweep.batch > 1)
         if scheduler:
             from afcontrol.sweep.engines import DaskEngine
 
-            engine = DaskEngine(scheduler, warm=payload(sweep, pending[0], plugins), plugins=plugins)
+            engine = DaskEngine(scheduler, warm=warm, plugins=plugins)
         else:
             from afcontrol.sweep.engines import LocalEngine
 
-            engine = LocalEngine(workers, warm=payload(sweep, pending[0], plugins))
+            engine = LocalEngine(workers, warm=warm)
     try:
         out.mkdir(parents=True, exist_ok=True)
         _write_plan(sweep, out / "plan.json")

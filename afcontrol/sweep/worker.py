@@ -175,7 +175,8 @@ def _aggregate(values, how: str):
 
 
 def warm_up(p: dict | None = None, ready=None, parent=None) -> None:
-    """Prepare a fresh worker: import the simulation stack and, given a payload, simulate two control steps of it.
+    """Prepare a fresh worker: import the simulation stack and, given a payload, simulate two control steps of it
+    (as a batch of two when the payload says ``"batch": true``: a batched sweep's route).
 
     numba loads its cached kernels at their first call; doing that here keeps
     it out of the first real run (and out of throughput figures). Errors are
@@ -196,7 +197,17 @@ def warm_up(p: dict | None = None, ready=None, parent=None) -> None:
             data = copy.deepcopy(p["scenario"])
             timing = data.setdefault("timing", {})
             timing["duration"] = 2 * (timing.get("dt_control") or timing.get("dt_sim", 0.001))
-            run_setup(build(scenario_from_dict(data, path=p["path"])), progress=False)
+            setups = [build(scenario_from_dict(data, path=p["path"])) for _ in range(2 if p.get("batch") else 1)]
+            if len(setups) == 2:  # a batched sweep: its members run on the batch's compiled step
+                from afcontrol.batch import run_setups_batched
+
+                try:
+                    run_setups_batched(setups, progress=False)
+                    setups = []
+                except Exception:  # not batchable: the members will run one by one
+                    setups = setups[:1]
+            for setup in setups:
+                run_setup(setup, progress=False)
         except Exception:  # the tasks will report it
             pass
     if ready is not None:
