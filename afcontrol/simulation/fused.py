@@ -59,6 +59,10 @@ from afcontrol.simulation.simulator import POSITION_LIMIT, TABLE_STEPS, divergen
 Kernels = namedtuple("Kernels", ["hold", "plant_torque", "applied_torque", "rk4_stage", "rk4_update", "euler_update",
                                  "log_rows", "measure", "actuate", "lag", "log_sensing"])
 
+#: The :class:`Kernels` a cold run compiles in its own process; the helper of
+#: :mod:`~afcontrol.simulation.precompile` compiles the other leaves meanwhile (so that the two take about as long).
+LOCAL_KERNELS = ("measure", "actuate")
+
 #: Most members per tile.
 TILE = 64
 
@@ -280,6 +284,8 @@ class Tile:
             row = self.S[0][0]
             law = FunctionValue(self.ctrl.function, row, row, row, row, row, row)
             aba, rnea, K = leaf_functions(self, table)
+            for name in LOCAL_KERNELS:  # compiled here (the helper compiles the other leaves meanwhile)
+                getattr(K, name).__wrapper_address__()
             Q, V = self.S[0], self.S[1]
             step = FunctionValue(_plant_step, 0, 0, 0, table, np.zeros(8), self.S, self.P, self.tree.arrays,
                                  self.nominal.arrays, self.L, self.ST, self.SE, Q, V, aba, rnea, K)

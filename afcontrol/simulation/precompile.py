@@ -15,7 +15,11 @@ loads the leaves from the cache.
 
 The helper only fills numba's cache (its output is discarded): if it fails,
 the step compiles what is missing itself, only slower. With a warm cache, or
-inside the helper itself, nothing is started.
+inside the helper itself, nothing is started. A helper compiles under an
+exclusive lock (:func:`lock_path`, one per numba cache folder and kernel
+stamp): a second helper started meanwhile (a sweep starts one before its
+workers do, and each worker its own) waits for the first and then finds the
+leaves cached, so they are compiled once.
 """
 
 from __future__ import annotations
@@ -29,40 +33,52 @@ from contextlib import contextmanager
 HELPER_ENV = "AFCONTROL_PRECOMPILE_HELPER"
 
 
-@contextmanager
-def leaves_alongside():
-    """While the body runs, a helper process compiles the step's leaves into numba's cache, if they are not
-    cached; on exit, wait for it (kill it on an error). Yields the helper's ``Popen``, or None."""
+def start_helper():
+    """Start the helper process if the leaves are not cached (and this is not a helper); returns its ``Popen``
+    or None."""
     from afcontrol.numba_cache import is_cached
     from afcontrol.simulation.aba import aba_lanes
 
     if os.environ.get(HELPER_ENV) or is_cached(aba_lanes):
-        yield None
-        return
+        return None
     try:
-        helper = subprocess.Popen([sys.executable, "-m", "afcontrol.simulation.precompile"],
-                                  stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                  close_fds=True, env=dict(os.environ, **{HELPER_ENV: "1"}))
+        return subprocess.Popen([sys.executable, "-m", "afcontrol.simulation.precompile"], stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, close_fds=True,
+                                env=dict(os.environ, **{HELPER_ENV: "1"}))
     except OSError:
-        yield None
+        return None
+
+
+def stop_helper(helper, kill: bool = False) -> None:
+    """Wait for a helper of :func:`start_helper` (None: nothing), or kill it first."""
+    if helper is None:
         return
+    if kill:
+        helper.kill()
+    helper.wait()
+
+
+@contextmanager
+def leaves_alongside():
+    """While the body runs, a helper process compiles the step's leaves into numba's cache, if they are not
+    cached; on exit, wait for it (kill it on an error). Yields the helper's ``Popen``, or None."""
+    helper = start_helper()
     done = False
     try:
         yield helper
         done = True
     finally:
-        if not done:
-            helper.kill()
-        helper.wait()
+        stop_helper(helper, kill=not done)
 
 
 def compile_leaves() -> list:
-    """Compile (or load) the leaves of a one-member tile of a one-joint arm; returns their function values."""
+    """Compile (or load) the leaves of a one-member tile of a one-joint arm, but the
+    :data:`~afcontrol.simulation.fused.LOCAL_KERNELS`; returns their function values."""
     import numpy as np
     import pinocchio as pin
 
     from afcontrol.simulation.aba import TreeModel
-    from afcontrol.simulation.fused import Tile, leaf_functions
+    from afcontrol.simulation.fused import LOCAL_KERNELS, Tile, leaf_functions
 
     model = pin.Model()
     joint = model.addJoint(0, pin.JointModelRY(), pin.SE3.Identity(), "joint1")
@@ -80,15 +96,37 @@ def compile_leaves() -> list:
                *(np.zeros((B, 1, n)) for _ in range(3)))
     tile.tree = tree
     aba, rnea, K = leaf_functions(tile, np.zeros((1, 1, 3, 1, n)))
-    out = [aba, rnea, *K]
+    out = [aba, rnea, *(f for name, f in zip(K._fields, K) if name not in LOCAL_KERNELS)]
     for f in out:
         f.__wrapper_address__()
     return out
 
 
+def lock_path():
+    """The lock file the helpers of this numba cache folder and these kernels compile under."""
+    import tempfile
+    from pathlib import Path
+
+    from numba.core import config
+
+    from afcontrol.numba_cache import kernel_stamp
+
+    folder = Path(config.CACHE_DIR) if config.CACHE_DIR else Path(tempfile.gettempdir())
+    return folder / f"afcontrol-leaves-{kernel_stamp()[:16]}.lock"
+
+
 def main() -> int:
-    """The helper process: compile the leaves (see the module)."""
-    compile_leaves()
+    """The helper process: compile the leaves (see the module), under :func:`lock_path`'s lock."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no lock (two helpers may then compile the same leaves)
+        compile_leaves()
+        return 0
+    path = lock_path()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes, or the process ends
+        compile_leaves()
     return 0
 
 

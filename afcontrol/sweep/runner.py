@@ -25,6 +25,7 @@ from afcontrol.errors import ConfigError, SimulationError
 from afcontrol.output import default_out, write_bytes_atomic
 from afcontrol.metrics import COMPLETED
 from afcontrol.sweep.table import ResultsTable, read_rows, row_cells, table_columns, write_parquet
+from afcontrol.simulation.precompile import start_helper, stop_helper
 from afcontrol.sweep.worker import payload, run_members
 
 
@@ -100,23 +101,30 @@ def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | N
     total = len(sweep.members)
     done_before = total - len(pending)
 
-    engine = None
+    engine = helper = None
     if pending:
         warm = dict(payload(sweep, pending[0], plugins), batch=sweep.batch > 1)
-        if scheduler:
-            from afcontrol.sweep.engines import DaskEngine
+        if sweep.batch > 1 and not scheduler:  # the local workers will compile the batch's step: its leaves now
+            helper = start_helper()
+        try:
+            if scheduler:
+                from afcontrol.sweep.engines import DaskEngine
 
-            engine = DaskEngine(scheduler, warm=warm, plugins=plugins)
-        else:
-            from afcontrol.sweep.engines import LocalEngine
+                engine = DaskEngine(scheduler, warm=warm, plugins=plugins)
+            else:
+                from afcontrol.sweep.engines import LocalEngine
 
-            engine = LocalEngine(workers, warm=warm)
+                engine = LocalEngine(workers, warm=warm)
+        except BaseException:
+            stop_helper(helper, kill=True)
+            raise
     try:
         out.mkdir(parents=True, exist_ok=True)
         _write_plan(sweep, out / "plan.json")
     except OSError as exc:
         if engine is not None:
             engine.close(cancel=True)
+        stop_helper(helper, kill=True)
         raise ConfigError(f"cannot write the sweep's output folder {str(out)!r}: {exc}") from None
     where = engine.description if engine else ""
     if pending:
@@ -159,6 +167,7 @@ def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | N
             if bar is not None:
                 bar.close()
             engine.close(cancel=not ok)
+            stop_helper(helper, kill=not ok)
     wall = time.perf_counter() - start
 
     plan_ids = {m.run_id for m in sweep.members}
