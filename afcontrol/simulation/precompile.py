@@ -42,7 +42,8 @@ def start_helper():
     if os.environ.get(HELPER_ENV) or is_cached(aba_lanes):
         return None
     try:
-        return subprocess.Popen([sys.executable, "-m", "afcontrol.simulation.precompile"], stdin=subprocess.DEVNULL,
+        # its stdin is a pipe this process holds open: the helper ends when it reads EOF (this process is gone)
+        return subprocess.Popen([sys.executable, "-m", "afcontrol.simulation.precompile"], stdin=subprocess.PIPE,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, close_fds=True,
                                 env=dict(os.environ, **{HELPER_ENV: "1"}))
     except OSError:
@@ -56,6 +57,7 @@ def stop_helper(helper, kill: bool = False) -> None:
     if kill:
         helper.kill()
     helper.wait()
+    helper.stdin.close()
 
 
 @contextmanager
@@ -115,8 +117,18 @@ def lock_path():
     return folder / f"afcontrol-leaves-{kernel_stamp()[:16]}.lock"
 
 
+def _exit_at_eof() -> None:
+    """End this process when its stdin reaches EOF: the process that started it (and holds the pipe) is gone."""
+    sys.stdin.buffer.read()
+    os._exit(0)
+
+
 def main() -> int:
-    """The helper process: compile the leaves (see the module), under :func:`lock_path`'s lock."""
+    """The helper process: compile the leaves (see the module), under :func:`lock_path`'s lock; ends early when
+    its parent does (EOF on stdin)."""
+    import threading
+
+    threading.Thread(target=_exit_at_eof, name="afcontrol-exit-with-parent", daemon=True).start()
     try:
         import fcntl
     except ImportError:  # not POSIX: no lock (two helpers may then compile the same leaves)
