@@ -142,3 +142,77 @@ def test_a_helper_that_cannot_start_costs_only_time(monkeypatch):
     with warmup.compiling_alongside(("paper_robust_20",)) as helper:
         ran.append(helper)
     assert ran == [None]
+
+
+def _fake_cases():
+    from afcontrol.reproduce import warmup
+
+    return {name: {} for name in ("paper_afc_20", *warmup.HELPER_RUNS, "paper_ct_20")}
+
+
+def test_run_split_with_a_helper_that_cannot_start_runs_every_case_here_in_order(monkeypatch):
+    import subprocess
+
+    from afcontrol.reproduce import warmup
+
+    def cannot(*args, **kwargs):
+        raise OSError("no such interpreter")
+
+    monkeypatch.setattr(subprocess, "Popen", cannot)
+    monkeypatch.setattr(warmup, "cold_cache", lambda: True)
+    monkeypatch.setattr(warmup, "compile_local", lambda: None)
+    cases, ran, told = _fake_cases(), [], []
+    out = warmup.run_split(cases, lambda name: ran.append(name) or name.upper(),
+                           lambda name, r: told.append((name, r)), meanwhile=lambda: ran.append("meanwhile"))
+    helper_runs = list(warmup.HELPER_RUNS)
+    assert ran == ["meanwhile", "paper_afc_20", "paper_ct_20", *helper_runs]  # the helper's cases last, here
+    assert list(out) == list(cases) and [n for n, _ in told] == list(cases)  # told in the cases' order
+    assert all(r == n.upper() for n, r in told)
+
+
+def test_run_split_runs_here_what_a_helper_left_undone(monkeypatch):
+    """A helper that says it compiled and then ends without saving a result: those cases run here."""
+    import subprocess
+    import sys
+
+    from afcontrol.reproduce import warmup
+
+    real = subprocess.Popen
+    monkeypatch.setattr(subprocess, "Popen",
+                        lambda args, **kw: real([sys.executable, "-c", f"print({warmup.COMPILED!r})"], **kw))
+    monkeypatch.setattr(warmup, "cold_cache", lambda: True)
+    monkeypatch.setattr(warmup, "compile_local", lambda: None)
+    ran = []
+    out = warmup.run_split(_fake_cases(), lambda name: ran.append(name) or name)
+    assert ran == ["paper_afc_20", "paper_ct_20", *warmup.HELPER_RUNS]
+    assert list(out.values()) == list(_fake_cases())
+
+
+def test_a_cold_paper_run_split_over_two_processes_gives_the_same_results_bit_for_bit(tmp_path):
+    """From an empty numba cache the helper process runs HELPER_RUNS and this one the rest; every array of every
+    case equals a run of it in one process, and the cases are told in their order."""
+    import os
+    import subprocess
+    import sys
+
+    from conftest import margin
+
+    code = ("import numpy as np\n"
+            "from afcontrol.reproduce import warmup\n"
+            "from afcontrol.reproduce.cases import case_scenario, paper_scenarios\n"
+            "from afcontrol.scenario import run_scenario\n"
+            "cases = paper_scenarios()\n"
+            "one = lambda name: run_scenario(case_scenario(cases[name]), progress=False)\n"
+            "told, here = [], []\n"
+            "split = warmup.run_split(cases, lambda n: here.append(n) or one(n), lambda name, r: told.append(name))\n"
+            "assert told == list(cases), told\n"
+            "assert sorted(here) == sorted(set(cases) - set(warmup.HELPER_RUNS)), here  # the helper ran the rest\n"
+            "keys = ('t', 'q', 'v', 'a', 'q_d', 'v_d', 'a_d', 'tau', 'tau_d', 'f')\n"
+            "same = [all(np.array_equal(getattr(split[n], k), getattr(one(n), k)) for k in keys) and\n"
+            "        all(np.array_equal(split[n].diagnostics[k], v) for k, v in one(n).diagnostics.items())\n"
+            "        for n in cases]\n"
+            "print(warmup.cold_cache(), same.count(True), len(same))")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=margin(600))
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout.split() == ["False", "8", "8"], out.stderr[-2000:]

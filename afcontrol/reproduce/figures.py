@@ -49,10 +49,11 @@ def plot_paper_figure(cases, path, title: str) -> Path:
             ax_q.set_xlabel("t (s)")
             ax_u.set_xlabel("t (s)")
     fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
-    # tight_layout leaves a placeholder layout engine, for which savefig draws the whole figure once more (without
-    # rendering) before drawing it: None drops it (with the default rcParams), the saved picture is the same
-    fig.set_layout_engine(None)
+    # fixed margins (inches, for these font sizes) instead of tight_layout, which measured every text of the figure
+    # by drawing it (0.3 s a figure, a third of its cost)
+    height = 2.6 * rows
+    fig.subplots_adjust(left=0.07, right=0.985, bottom=0.5 / height, top=1.0 - 0.55 / height, wspace=0.2,
+                        hspace=0.66 / (2.6 - 1.05 / rows))
     path = Path(path)
     fig.savefig(path, dpi=90)
     return path

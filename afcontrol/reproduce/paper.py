@@ -24,21 +24,34 @@ WINDOW = (5.0, 10.0)
 _scenario = case_scenario
 
 
+#: Modules the figures import (about 0.5 s): cold, imported while the helper process still compiles its kernels.
+LATER_MODULES = ("matplotlib.figure", "matplotlib.backends.backend_agg")
+
+
+def _import_later() -> None:
+    import importlib
+
+    for name in LATER_MODULES:
+        try:
+            importlib.import_module(name)
+        except ImportError:  # raised again where it is needed
+            pass
+
+
 def run_cases(echo=print) -> dict:
-    """Run every case; returns {name: Result}. From a cold numba cache, the kernels compile on two cores first
-    (:func:`afcontrol.reproduce.warmup.compile_kernels`)."""
-    from afcontrol.reproduce.warmup import compile_kernels
+    """Run every case; returns {name: Result}. From a cold numba cache, on two cores: the kernels compile in two
+    processes, and a helper process runs some of the cases (:func:`afcontrol.reproduce.warmup.run_split`); this
+    process imports :data:`LATER_MODULES` while it waits for the helper's kernels."""
+    from afcontrol.reproduce.warmup import run_split
     from afcontrol.scenario import run_scenario
 
     cases = paper_scenarios()
-    compile_kernels(cases)
-    results = {}
-    for name, data in cases.items():
-        results[name] = run_scenario(case_scenario(data), progress=False)
-        if echo:
-            r = results[name]
-            echo(f"  {name:22s} {'ok' if r.success else 'FAILED'}  {r.metadata['wall_time']:.2f} s")
-    return results
+
+    def tell(name, r):
+        echo(f"  {name:22s} {'ok' if r.success else 'FAILED'}  {r.metadata['wall_time']:.2f} s")
+
+    return run_split(cases, lambda name: run_scenario(case_scenario(cases[name]), progress=False),
+                     tell if echo else None, meanwhile=_import_later)
 
 
 def claims(results: dict) -> list[dict]:
