@@ -24,8 +24,8 @@ from __future__ import annotations
 import warnings
 
 import numba
+import numba.experimental.function_type  # registers numba.typeof of a WrapperAddressProtocol
 from numba.core.errors import NumbaExperimentalFeatureWarning
-import numba.experimental.function_type  # noqa: F401 - registers numba.typeof of a WrapperAddressProtocol
 from numba.core.types import WrapperAddressProtocol
 
 # numba warns at each compile of a kernel that takes a function value ("experimental" since numba 0.49; the

@@ -14,7 +14,7 @@ import pytest
 
 from conftest import TWO_LINK_URDF, margin
 from afcontrol.function_value import FunctionValue
-from afcontrol.simulation import fused, precompile
+from afcontrol.simulation import fused, leaves, precompile
 
 
 @numba.njit
@@ -71,7 +71,7 @@ def test_the_helper_compiles_the_leaves_a_real_batch_declares(two_link, monkeypa
     tile, table = _a_tile(two_link, monkeypatch)
     aba, rnea, K = fused.leaf_functions(tile, table)
     real = [aba, rnea, *(f for name, f in zip(K._fields, K) if name not in fused.LOCAL_KERNELS)]
-    helper = precompile.compile_leaves()
+    helper = leaves.compile_leaves()
     assert [str(f.signature()) for f in helper] == [str(f.signature()) for f in real]
     assert [f.dispatcher for f in helper] == [f.dispatcher for f in real]
     assert len(real) == 2 + len(fused.Kernels._fields) - len(fused.LOCAL_KERNELS) == 11
@@ -84,7 +84,7 @@ def test_a_second_helper_waits_for_the_lock_of_the_first(tmp_path):
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        helper = subprocess.Popen([sys.executable, "-m", "afcontrol.simulation.precompile"], stdin=subprocess.PIPE,
+        helper = subprocess.Popen([sys.executable, "-m", "afcontrol.simulation.leaves"], stdin=subprocess.PIPE,
                                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
         time.sleep(1.0)
         assert helper.poll() is None  # waiting for the lock (or still importing): not done
@@ -100,7 +100,7 @@ def test_a_helper_ends_with_the_process_that_started_it(tmp_path):
     path = precompile.lock_path()
     path.parent.mkdir(parents=True, exist_ok=True)
     parent = ("import subprocess, sys, os\n"
-              "h = subprocess.Popen([sys.executable, '-m', 'afcontrol.simulation.precompile'], stdin=subprocess.PIPE,\n"
+              "h = subprocess.Popen([sys.executable, '-m', 'afcontrol.simulation.leaves'], stdin=subprocess.PIPE,\n"
               "                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)\n"
               "print(h.pid, flush=True)\n"
               "os.kill(os.getpid(), 9)\n")

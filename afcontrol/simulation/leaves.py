@@ -1,0 +1,76 @@
+"""The helper process of :mod:`afcontrol.simulation.precompile`: compile the batch step's leaves into numba's cache.
+
+``python -m afcontrol.simulation.leaves`` compiles (or loads) the lanes ABA and
+RNEA and the :class:`~afcontrol.simulation.fused.Kernels` but the
+:data:`~afcontrol.simulation.fused.LOCAL_KERNELS`, for a one-member tile of a
+one-joint arm (the leaves' types do not depend on the robot, the batch size or
+the controller), under :func:`~afcontrol.simulation.precompile.lock_path`'s
+lock, and ends early when the process that started it does (EOF on stdin).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+
+def compile_leaves() -> list:
+    """Compile (or load) the leaves of a one-member tile of a one-joint arm, but the
+    :data:`~afcontrol.simulation.fused.LOCAL_KERNELS`; returns their function values."""
+    import numpy as np
+    import pinocchio as pin
+
+    from afcontrol.simulation.aba import TreeModel
+    from afcontrol.simulation.fused import LOCAL_KERNELS, Tile, leaf_functions
+
+    model = pin.Model()
+    joint = model.addJoint(0, pin.JointModelRY(), pin.SE3.Identity(), "joint1")
+    model.appendBodyToJoint(joint, pin.Inertia.FromSphere(1.0, 0.1), pin.SE3.Identity())
+    n, B = 1, 1
+    tree = TreeModel(model, [model])
+    tile = object.__new__(Tile)  # only its arrays: the types of every tile's
+    Q, V = np.zeros((B, n)), np.zeros((B, n))
+    scratch = tuple(np.zeros((B, n)) for _ in range(12))
+    tile.S = (Q, V, np.zeros((B, 1)), np.zeros((B, n)), np.zeros((B, n)), *scratch, np.ones(B, dtype=np.bool_),
+              np.zeros(B, dtype=np.int64), np.zeros((B, n)), np.zeros((B, n)), np.zeros((B, n)))
+    tile.P = (np.zeros((3, B, n)), np.zeros(B), np.zeros(B, dtype=np.int64))
+    tile.L = (*(np.zeros((B, 1, n)) for _ in range(5)), np.zeros((B, 1, 1)), np.zeros((B, 1, n)))
+    tile.SE = (np.zeros((B, 4, n)), np.zeros((B, 1, 2, n)), *(np.zeros((B, n)) for _ in range(4)),
+               *(np.zeros((B, 1, n)) for _ in range(3)))
+    tile.tree = tree
+    aba, rnea, K = leaf_functions(tile, np.zeros((1, 1, 3, 1, n)))
+    out = [aba, rnea, *(f for name, f in zip(K._fields, K) if name not in LOCAL_KERNELS)]
+    for f in out:
+        f.__wrapper_address__()
+    return out
+
+
+def _exit_at_eof() -> None:
+    """End this process when its stdin reaches EOF: the process that started it (and holds the pipe) is gone."""
+    sys.stdin.buffer.read()
+    os._exit(0)
+
+
+def main() -> int:
+    """The helper process: compile the leaves (see the module), under :func:`lock_path`'s lock; ends early when
+    its parent does (EOF on stdin)."""
+    import threading
+
+    threading.Thread(target=_exit_at_eof, name="afcontrol-exit-with-parent", daemon=True).start()
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no lock (two helpers may then compile the same leaves)
+        compile_leaves()
+        return 0
+    from afcontrol.simulation.precompile import lock_path
+
+    path = lock_path()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes, or the process ends
+        compile_leaves()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
