@@ -5,8 +5,9 @@ local worker, ``--duration`` simulated seconds each) in a fresh process with ``N
 an empty folder (cold), then again in another fresh process on the cache the first filled (warm).
 Prints each run's wall time and PASS/FAIL of the cold wall time against the target (20 s, issue 11).
 Then the same batch in one fresh process on another empty cache, its wall and CPU time (the process's
-own: the sweep's worker is a process of its own, whose CPU the parent cannot count) and numba's compile
-CPU time per dispatcher (inclusive: a callee compiled from inside its caller is counted in both).
+own, and its leaves' helper process's: the sweep's worker is a process of its own, whose CPU the parent
+cannot count) and numba's compile CPU time per dispatcher of the process (inclusive: a callee compiled from
+inside its caller is counted in both).
 
     python scripts/bench_cold_sweep.py [--members 64] [--duration 2] [--target 20]
 
@@ -74,11 +75,17 @@ def compile_times(members: int, duration: float) -> None:
 
     base = load_scenario(PAPER, overrides={"timing.duration": duration})
     setups = [build(base.with_overrides({"plant.error.p": float(p)})) for p in np.linspace(0.0, 0.5, members)]
+    import resource
+
     t0, c0 = time.perf_counter(), time.process_time()
+    k0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     run_setups_batched(setups, progress=False)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    print(f"the same batch in one process, cold: {wall:.1f} s wall, {cpu:.1f} s CPU; compile CPU time per "
-          f"dispatcher (inclusive, s):")
+    k1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    child = (k1.ru_utime + k1.ru_stime) - (k0.ru_utime + k0.ru_stime)
+    print(f"the same batch in one process, cold: {wall:.1f} s wall, {cpu:.1f} s CPU in the process and {child:.1f} s "
+          f"in its helper (the step's leaves, afcontrol/simulation/precompile.py); compile CPU time per dispatcher "
+          f"of the process (inclusive, s):")
     for name, t in sorted(totals.items(), key=lambda kv: -kv[1]):
         if t >= 0.05:
             print(f"  {t:7.2f}  {name}")

@@ -138,3 +138,16 @@ def test_a_batched_sweep_warms_its_workers_up_on_the_batch(monkeypatch):
     calls.clear()
     warm_up({"scenario": data, "path": None})
     assert calls == [("single", 1)]
+
+
+def test_a_batched_sweep_starts_the_helper_only_for_controllers_with_a_compiled_law():
+    from types import SimpleNamespace
+
+    from afcontrol.sweep.runner import _any_compiled_law
+
+    def members(*names):
+        return [SimpleNamespace(scenario={"controller": {"name": n}} if n else {}) for n in names]
+
+    assert _any_compiled_law(members("robust", "no_such_controller"))
+    assert _any_compiled_law(members(None))  # the default, adaptive_fuzzy
+    assert not _any_compiled_law(members("no_such_controller"))

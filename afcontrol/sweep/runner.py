@@ -61,6 +61,20 @@ class SweepReport:
         return self.sim_steps / self.wall if self.wall > 0 else float("nan")
 
 
+def _any_compiled_law(members) -> bool:
+    """Whether some member's controller has a compiled law (so that its batch runs on the compiled step)."""
+    from afcontrol.controllers.laws import law_code
+    from afcontrol.controllers.registry import controller_class
+
+    for name in {(m.scenario.get("controller") or {}).get("name", "adaptive_fuzzy") for m in members}:
+        try:
+            if law_code(controller_class(name)) >= 0:
+                return True
+        except Exception:  # noqa: BLE001 - an unknown controller: its members report it
+            continue
+    return False
+
+
 def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | None = None, resume: bool = False,
               progress: bool = True, echo=print, page: bool = False, plugins=()) -> SweepReport:
     """Run (or resume) a loaded :class:`~afcontrol.sweep.schema.Sweep`.
@@ -104,8 +118,8 @@ def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | N
     engine = helper = None
     if pending:
         warm = dict(payload(sweep, pending[0], plugins), batch=sweep.batch > 1)
-        if sweep.batch > 1 and not scheduler:  # the local workers will compile the batch's step: its leaves now
-            helper = start_helper()
+        if sweep.batch > 1 and not scheduler and _any_compiled_law(pending):  # the local workers will compile
+            helper = start_helper()                                               # the batch's step: its leaves now
         try:
             if scheduler:
                 from afcontrol.sweep.engines import DaskEngine
