@@ -59,7 +59,7 @@ from afcontrol.simulation.simulator import POSITION_LIMIT, TABLE_STEPS, divergen
 Kernels = namedtuple("Kernels", ["hold", "plant_torque", "applied_torque", "rk4_stage", "rk4_update", "euler_update",
                                  "log_rows", "measure", "actuate", "lag", "log_sensing"])
 
-#: The :class:`Kernels` a cold run compiles in its own process; the helper of
+#: The :class:`Kernels` a cold run compiles in its own process; the helper process of
 #: :mod:`~afcontrol.simulation.precompile` compiles the other leaves meanwhile (so that the two take about as long).
 LOCAL_KERNELS = ("measure", "actuate")
 
@@ -216,8 +216,9 @@ def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law, SE, F):  # pra
 def leaf_functions(tile, table) -> tuple:
     """The leaves of a tile's step, declared (not compiled): ABA and RNEA in lanes, and the :class:`Kernels`.
 
-    ``tile``: a :class:`Tile` (its arrays give the types); ``table``: a disturbance table. The helper of
-    :mod:`~afcontrol.simulation.precompile` compiles the same declarations for a tile of its own.
+    ``tile``: a :class:`Tile` (its arrays give the types); ``table``: a disturbance table. The helper process of
+    :mod:`~afcontrol.simulation.precompile` (:mod:`afcontrol.simulation.leaves`) compiles the same declarations
+    for a tile of its own.
     """
     S, P, L, SE = tile.S, tile.P, tile.L, tile.SE
     Q, V, TAU, TAUH, active, bad = S[0], S[1], S[4], S[5], S[_ACTIVE], S[_ACTIVE + 1]
