@@ -102,9 +102,6 @@ def simulate_batch(robot, plants, controllers, trajectory, timing: Timing, *, q0
         else [dict(m or {}) for m in metadata]
     if len(metas) != B:
         raise SimulationError(f"metadata must be one dict or {B} dicts, got {len(metas)}")
-    dtc = timing.dt_control
-    N = timing.control_steps
-    K = timing.logged_before(N)
     names = robot.joint_names
 
     qd_c, vd, ad = np.zeros(n), np.zeros(n), np.zeros(n)

@@ -15,7 +15,7 @@ from afcontrol.controllers.registry import names as controller_names
 from afcontrol.controllers.tuning import DESIGN_KEYS, Tuning
 from afcontrol.errors import AfcontrolError, ConfigError
 from afcontrol.fuzzy import GaussianSets
-from afcontrol.model import RobotModel, load_robot
+from afcontrol.model import RobotModel
 from afcontrol.plant import Plant
 from afcontrol.scenario.design import tuned_settings
 from afcontrol.scenario.parts import build_plant, build_trajectory, initial_state, load_robot_of

@@ -317,7 +317,7 @@ def _expand(base, o, seed, overrides, grid, draws, rnd, scenario_seed, window) -
                 raise ConfigError(f"{o}: member {index} ({_label(params)}): {exc}") from None
             name = sc.controller.name
             try:
-                cls = controller_class(name)
+                controller_class(name)  # an unknown controller is refused here, naming the member
                 sc = own_controller_params(sc, base.controller.name, ov)
             except ConfigError as exc:
                 raise ConfigError(f"{o}: member {index} ({_label(params)}): {exc}") from None
