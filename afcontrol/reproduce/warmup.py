@@ -1,8 +1,8 @@
 """Compile and run the paper's cases on two cores when numba's cache is cold.
 
 From an empty cache, compiling the kernels of ``afcontrol paper`` takes longer
-than running the cases. The adaptive fuzzy step is the largest of them
-(:data:`LOCAL_CASES`); the robust and computed-torque laws, the integrator and
+than running the cases. The adaptive fuzzy step is the largest of them;
+the robust and computed-torque laws, the integrator and
 the trajectory kernels together take about as long. So, cold,
 :func:`compiling_alongside` starts a helper process (``python -m
 afcontrol.reproduce.warmup CASE... [--run FOLDER CASE...]``) that runs each of
@@ -25,13 +25,10 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from contextlib import contextmanager
 from pathlib import Path
 
 #: Cases whose kernels the helper process compiles (their laws, the plant's integrator, the trajectory).
 HELPER_CASES = ("paper_robust_20", "paper_ct_20")
-#: Cases whose control law this process compiles meanwhile (the adaptive step: as long as the rest together).
-LOCAL_CASES = ("paper_afc_20",)
 #: Cases the helper then runs in full for :func:`run_split` (so that both processes finish about together).
 HELPER_RUNS = ("paper_robust_20", "paper_robust_50", "paper_robust_50_a200")
 #: Control periods each helper run takes (enough to call every kernel of the step once).
@@ -42,35 +39,20 @@ COMPILED = "compiled"
 HELPER_TIMEOUT = 900.0
 
 
-@contextmanager
 def compiling_alongside(cases=HELPER_CASES, run=(), folder=None):
     """While the body runs, a helper process runs each paper case of ``cases`` for :data:`HELPER_STEPS`
     control periods (compiling their kernels into numba's cache), prints :data:`COMPILED`, then runs each case
     of ``run`` in full and saves its result as ``folder/NAME.npz``; on exit, wait for it (kill it on an error,
     or after :data:`HELPER_TIMEOUT`). Yields the helper's ``Popen``, or None when it cannot be started (then the
-    body's caller compiles and runs it all)."""
+    body's caller compiles and runs it all). A context manager
+    (:func:`afcontrol.simulation.precompile.alongside`)."""
+    from afcontrol.simulation.precompile import alongside, start_process
+
     args = [sys.executable, "-m", "afcontrol.reproduce.warmup", *cases]
     if run:
         args += ["--run", str(folder), *run]
-    try:
-        helper = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                  stderr=subprocess.DEVNULL, close_fds=True, text=True)
-    except OSError:
-        yield None
-        return
-    done = False
-    try:
-        yield helper
-        done = True
-    finally:
-        if not done:
-            helper.kill()
-        try:
-            helper.wait(timeout=HELPER_TIMEOUT)
-        except subprocess.TimeoutExpired:
-            helper.kill()
-            helper.wait()
-        helper.stdout.close()
+    helper = start_process(args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, text=True)
+    return alongside(helper, timeout=HELPER_TIMEOUT)
 
 
 def wait_compiled(helper) -> bool:
@@ -84,8 +66,8 @@ def wait_compiled(helper) -> bool:
 
 
 def compile_local() -> None:
-    """Compile (or load) the law of :data:`LOCAL_CASES`: the adaptive step, for the argument types every run
-    passes it (six contiguous float64 vectors; :class:`~afcontrol.controllers.adaptive_fuzzy.AdaptiveFuzzy`)."""
+    """Compile (or load) the law this process compiles while the helper compiles the others: the adaptive step
+    (as long to compile as the rest together), for the argument types every run passes it (six contiguous float64 vectors; :class:`~afcontrol.controllers.adaptive_fuzzy.AdaptiveFuzzy`)."""
     from numba import types
 
     from afcontrol.controllers.adaptive_fuzzy import afc_step

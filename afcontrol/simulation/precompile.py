@@ -34,6 +34,43 @@ from contextlib import contextmanager
 HELPER_ENV = "AFCONTROL_PRECOMPILE_HELPER"
 
 
+def start_process(args, **popen):
+    """``subprocess.Popen(args, close_fds=True, stderr=DEVNULL, **popen)``, or None when it cannot be started."""
+    try:
+        return subprocess.Popen(args, close_fds=True, stderr=subprocess.DEVNULL, **popen)
+    except OSError:
+        return None
+
+
+def stop_process(process, kill: bool = False, timeout: float | None = None) -> None:
+    """Wait for a process of :func:`start_process` (None: nothing), or kill it first; kill it after ``timeout``
+    seconds of waiting; close its pipes."""
+    if process is None:
+        return
+    if kill:
+        process.kill()
+    try:
+        process.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+    for pipe in (process.stdin, process.stdout):
+        if pipe is not None:
+            pipe.close()
+
+
+@contextmanager
+def alongside(process, timeout: float | None = None):
+    """While the body runs, ``process`` (a ``Popen`` of :func:`start_process`, or None) runs too; on exit, wait
+    for it (kill it on an error, or after ``timeout`` s). Yields ``process``."""
+    done = False
+    try:
+        yield process
+        done = True
+    finally:
+        stop_process(process, kill=not done, timeout=timeout)
+
+
 def start_helper():
     """Start the helper process if the leaves are not cached (and this is not a helper); returns its ``Popen``
     or None."""
@@ -42,36 +79,16 @@ def start_helper():
 
     if os.environ.get(HELPER_ENV) or is_cached(aba_lanes):
         return None
-    try:
-        # its stdin is a pipe this process holds open: the helper ends when it reads EOF (this process is gone)
-        return subprocess.Popen([sys.executable, "-m", "afcontrol.simulation.leaves"], stdin=subprocess.PIPE,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, close_fds=True,
-                                env=dict(os.environ, **{HELPER_ENV: "1"}))
-    except OSError:
-        return None
+    # its stdin is a pipe this process holds open: the helper ends when it reads EOF (this process is gone)
+    return start_process([sys.executable, "-m", "afcontrol.simulation.leaves"], stdin=subprocess.PIPE,
+                         stdout=subprocess.DEVNULL, env=dict(os.environ, **{HELPER_ENV: "1"}))
 
 
-def stop_helper(helper, kill: bool = False) -> None:
-    """Wait for a helper of :func:`start_helper` (None: nothing), or kill it first."""
-    if helper is None:
-        return
-    if kill:
-        helper.kill()
-    helper.wait()
-    helper.stdin.close()
-
-
-@contextmanager
 def leaves_alongside():
     """While the body runs, a helper process compiles the step's leaves into numba's cache, if they are not
-    cached; on exit, wait for it (kill it on an error). Yields the helper's ``Popen``, or None."""
-    helper = start_helper()
-    done = False
-    try:
-        yield helper
-        done = True
-    finally:
-        stop_helper(helper, kill=not done)
+    cached; on exit, wait for it (kill it on an error). A context manager; yields the helper's ``Popen``, or
+    None."""
+    return alongside(start_helper())
 
 
 def lock_path():

@@ -25,7 +25,7 @@ from afcontrol.errors import ConfigError, SimulationError
 from afcontrol.output import default_out, write_bytes_atomic
 from afcontrol.metrics import COMPLETED
 from afcontrol.sweep.table import ResultsTable, read_rows, row_cells, table_columns, write_parquet
-from afcontrol.simulation.precompile import start_helper, stop_helper
+from afcontrol.simulation.precompile import start_helper, stop_process
 from afcontrol.sweep.worker import payload, run_members
 
 
@@ -65,8 +65,9 @@ def _any_compiled_law(members) -> bool:
     """Whether some member's controller has a compiled law (so that its batch runs on the compiled step)."""
     from afcontrol.controllers.laws import law_code
     from afcontrol.controllers.registry import controller_class
+    from afcontrol.scenario.schema import ControllerSection
 
-    for name in {(m.scenario.get("controller") or {}).get("name", "adaptive_fuzzy") for m in members}:
+    for name in {(m.scenario.get("controller") or {}).get("name", ControllerSection.name) for m in members}:
         try:
             if law_code(controller_class(name)) >= 0:
                 return True
@@ -130,7 +131,7 @@ def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | N
 
                 engine = LocalEngine(workers, warm=warm)
         except BaseException:
-            stop_helper(helper, kill=True)
+            stop_process(helper, kill=True)
             raise
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -138,7 +139,7 @@ def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | N
     except OSError as exc:
         if engine is not None:
             engine.close(cancel=True)
-        stop_helper(helper, kill=True)
+        stop_process(helper, kill=True)
         raise ConfigError(f"cannot write the sweep's output folder {str(out)!r}: {exc}") from None
     where = engine.description if engine else ""
     if pending:
@@ -181,7 +182,7 @@ def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | N
             if bar is not None:
                 bar.close()
             engine.close(cancel=not ok)
-            stop_helper(helper, kill=not ok)
+            stop_process(helper, kill=not ok)
     wall = time.perf_counter() - start
 
     plan_ids = {m.run_id for m in sweep.members}
