@@ -203,7 +203,7 @@ def test_a_payload_during_an_implicit_run_enters_the_damped_model(light):
     timing = Timing(0.3, 1e-3)
     friction = Friction.from_urdf(light)
     runs = [simulate(light, Plant(light, friction=friction, payloads=payloads), ComputedTorque(light, 1e-3), traj,
-                     timing, progress=False)
+                     timing, progress=False, step="python")  # a payload's run takes the Python loop: both do
             for payloads in ((), (Payload("l2", 0.01, offset=(0.05, 0.0, 0.0), t_on=0.15),))]
     assert all(r.metadata["timing"]["integrator"] == "implicit" and r.success for r in runs)
     before, after = runs[0].t < 0.15, runs[0].t > 0.16

@@ -4,8 +4,8 @@ The test walks the registry: every registered controller, every constructor
 parameter set to a value that is not its default (from :data:`NON_DEFAULT`,
 which must name every parameter: a new one fails here until it is given a
 value), batched (:func:`afcontrol.batch.simulate_batch`, the compiled step)
-against single runs (:func:`afcontrol.simulation.simulate`, the controller's
-``compute``) to 1e-9 on every logged array and diagnostic. A parameter the
+against single runs on the Python loop (:func:`afcontrol.simulation.simulate` with ``step="python"``, the
+controller's ``compute``) to 1e-9 on every logged array and diagnostic. A parameter the
 batch did not carry would make them differ.
 """
 
@@ -104,7 +104,7 @@ def test_batch_equals_single_runs_for_every_parameter(two_link, name, param):
     batched = simulate_batch(two_link, plants, controllers, traj, timing, q0s=q0s, progress=False)
     for b, (plant, rb) in enumerate(zip(plants, batched)):
         single = make_controller(name, two_link, DT, **kwargs)
-        rs = simulate(two_link, plant, single, traj, timing, q0=q0s[b], progress=False)
+        rs = simulate(two_link, plant, single, traj, timing, q0=q0s[b], progress=False, step="python")
         assert rb.success and rs.success
         assert rb.metadata["controller"] == rs.metadata["controller"]
         assert _max_diff(rb, rs) < 1e-9
@@ -125,7 +125,7 @@ def test_batch_equals_single_runs_for_the_coupled_layout(two_link):
     batched = simulate_batch(two_link, plants, controllers, traj, timing, q0s=q0s, progress=False)
     for b, (plant, rb) in enumerate(zip(plants, batched)):
         single = make_controller("adaptive_fuzzy", two_link, DT, **kwargs)
-        rs = simulate(two_link, plant, single, traj, timing, q0=q0s[b], progress=False)
+        rs = simulate(two_link, plant, single, traj, timing, q0=q0s[b], progress=False, step="python")
         assert rb.success and rs.success
         assert _max_diff(rb, rs) < 1e-9
         assert np.abs(controllers[b].diag - single.diag).max() < 1e-9

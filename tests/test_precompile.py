@@ -13,8 +13,12 @@ import numpy as np
 import pytest
 
 from conftest import TWO_LINK_URDF, margin
+from afcontrol.controllers import make_controller
 from afcontrol.function_value import FunctionValue
-from afcontrol.simulation import fused, leaves, precompile
+from afcontrol.plant import Plant
+from afcontrol.simulation import Timing, fused, leaves, precompile, simulate
+from afcontrol.simulation.aba_one import aba_one, rnea_one
+from afcontrol.trajectories import Sinusoid
 
 
 @numba.njit
@@ -75,6 +79,28 @@ def test_the_helper_compiles_the_leaves_a_real_batch_declares(two_link, monkeypa
     assert [str(f.signature()) for f in helper] == [str(f.signature()) for f in real]
     assert [f.dispatcher for f in helper] == [f.dispatcher for f in real]
     assert len(real) == 2 + len(fused.Kernels._fields) - len(fused.LOCAL_KERNELS) == 11
+
+
+def test_the_helper_compiles_the_leaves_a_single_run_declares(two_link, monkeypatch):
+    """``--one``: the one-member ABA and RNEA of a single run on the compiled step, and the same kernels."""
+    seen = []
+    prepare = fused.Tile.prepare
+
+    def spy(self, REF, table, cfg):
+        seen.append((self, table))
+        return prepare(self, REF, table, cfg)
+
+    monkeypatch.setattr(fused.Tile, "prepare", spy)
+    simulate(two_link, Plant(two_link), make_controller("robust", two_link, 1e-3),
+             Sinusoid(np.array([0.5, 0.3]), np.array([0.2, 0.3])), Timing(0.002, 1e-3), progress=False, step="compiled")
+    tile, table = seen[0]
+    assert tile.single
+    aba, rnea, K = fused.leaf_functions(tile, table)
+    real = [aba, rnea, *(f for name, f in zip(K._fields, K) if name not in fused.LOCAL_KERNELS)]
+    helper = leaves.compile_leaves(one=True)
+    assert [f.dispatcher for f in helper[:2]] == [aba_one, rnea_one]
+    assert [str(f.signature()) for f in helper] == [str(f.signature()) for f in real]
+    assert [f.dispatcher for f in helper] == [f.dispatcher for f in real]
 
 
 def test_a_second_helper_waits_for_the_lock_of_the_first(tmp_path):

@@ -109,7 +109,7 @@ def test_a_cold_cache_compiles_the_paper_on_two_cores(tmp_path):
     code = ("import numpy as np\n"
             "from numba.core import event\n"
             "from afcontrol.reproduce import warmup\n"
-            "from afcontrol.reproduce.cases import case_scenario as _scenario, paper_scenarios\n"
+            "from afcontrol.reproduce.cases import PAPER_STEP, case_scenario as _scenario, paper_scenarios\n"
             "from afcontrol.scenario import run_scenario\n"
             "cases = paper_scenarios()\n"
             "first = warmup.compile_kernels(paper_scenarios())\n"
@@ -120,7 +120,7 @@ def test_a_cold_cache_compiles_the_paper_on_two_cores(tmp_path):
             "event.register('numba:compile', L())\n"
             "for name, data in cases.items():\n"
             "    data['timing']['duration'] = 0.003\n"
-            "    assert run_scenario(_scenario(data), progress=False).success\n"
+            "    assert run_scenario(_scenario(data), progress=False, step=PAPER_STEP).success\n"
             "again = warmup.compile_kernels(paper_scenarios())\n"
             "print(first, again, sorted(set(seen)))")
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
@@ -199,10 +199,10 @@ def test_a_cold_paper_run_split_over_two_processes_gives_the_same_results_bit_fo
 
     code = ("import numpy as np\n"
             "from afcontrol.reproduce import warmup\n"
-            "from afcontrol.reproduce.cases import case_scenario, paper_scenarios\n"
+            "from afcontrol.reproduce.cases import PAPER_STEP, case_scenario, paper_scenarios\n"
             "from afcontrol.scenario import run_scenario\n"
             "cases = paper_scenarios()\n"
-            "one = lambda name: run_scenario(case_scenario(cases[name]), progress=False)\n"
+            "one = lambda name: run_scenario(case_scenario(cases[name]), progress=False, step=PAPER_STEP)\n"
             "told, here = [], []\n"
             "split = warmup.run_split(cases, lambda n: here.append(n) or one(n), lambda name, r: told.append(name))\n"
             "assert told == list(cases), told\n"

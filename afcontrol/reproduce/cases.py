@@ -24,6 +24,12 @@ def paper_scenario(name: str, controller: str, p: float, gain: float, descriptio
     }
 
 
+#: The step loop of ``afcontrol paper``'s runs (:func:`afcontrol.simulation.simulate`'s ``step``): the Python
+#: loop. Its eight cases take about 2 s on either loop, and from an empty numba cache the compiled loop would
+#: first compile about 25 s of CPU (its step, leaves and laws) against about 10 s for these: the command's cold
+#: start (≤ 10 s) is worth more than 1 s of its warm run. Every number is the Python loop's, bit for bit as before.
+PAPER_STEP = "python"
+
 #: name -> (controller, p, alpha = beta, figure panel, description)
 PAPER_CASES = {
     "paper_afc_20": ("adaptive_fuzzy", 0.2, 100.0, "Fig. 4(a,b)", "adaptive fuzzy, 20 % error, alpha = beta = 100"),

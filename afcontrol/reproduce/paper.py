@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from afcontrol.reproduce.cases import PAPER_CASES, case_scenario, paper_scenarios
+from afcontrol.reproduce.cases import PAPER_CASES, PAPER_STEP, case_scenario, paper_scenarios
 
 #: Tracking counts as "complete" (claim 1) when the RMS error over [5, 10] s is below this on every joint (rad).
 TRACKS_TOL = 1e-2
@@ -50,7 +50,7 @@ def run_cases(echo=print) -> dict:
     def tell(name, r):
         echo(f"  {name:22s} {'ok' if r.success else 'FAILED'}  {r.metadata['wall_time']:.2f} s")
 
-    return run_split(cases, lambda name: run_scenario(case_scenario(cases[name]), progress=False),
+    return run_split(cases, lambda name: run_scenario(case_scenario(cases[name]), progress=False, step=PAPER_STEP),
                      tell if echo else None, meanwhile=_import_later)
 
 

@@ -140,7 +140,7 @@ def run_split(cases: dict, run_one, echo=None, meanwhile=None) -> dict:
 
 def main(argv=None) -> int:
     """The helper process: ``CASE... [--run FOLDER CASE...]`` (see :func:`compiling_alongside`)."""
-    from afcontrol.reproduce.cases import case_scenario, paper_scenarios
+    from afcontrol.reproduce.cases import PAPER_STEP, case_scenario, paper_scenarios
     from afcontrol.scenario import run_scenario
 
     args = list(sys.argv[1:] if argv is None else argv)
@@ -152,11 +152,11 @@ def main(argv=None) -> int:
     for name in args:
         data = cases[name]
         data["timing"]["duration"] = HELPER_STEPS * data["timing"]["dt_control"]
-        run_scenario(case_scenario(data), progress=False)
+        run_scenario(case_scenario(data), progress=False, step=PAPER_STEP)
     print(COMPILED, flush=True)
     cases = paper_scenarios()
     for name in run:
-        run_scenario(case_scenario(cases[name]), progress=False).save(folder / f"{name}.npz")
+        run_scenario(case_scenario(cases[name]), progress=False, step=PAPER_STEP).save(folder / f"{name}.npz")
     return 0
 
 

@@ -253,18 +253,18 @@ def build(sc: Scenario, controller: str | None = None, params: dict | None = Non
     return Setup(sc, robot, plant, ctrl, trajectory, timing, q0, v0, tm.integrator, tuning, sensing)
 
 
-def run_setup(setup: Setup, *, progress="auto", callback=None, callback_every: int = 0) -> Result:
-    """Simulate a built setup."""
+def run_setup(setup: Setup, *, progress="auto", callback=None, callback_every: int = 0, step: str = "auto") -> Result:
+    """Simulate a built setup (``step``: the step loop, as :func:`~afcontrol.simulation.simulate`'s)."""
     sc = setup.scenario
     meta = {"scenario": {"name": sc.name, "path": sc.path, "description": sc.description, "data": sc.raw},
             "seed": sc.seed}
     return simulate(setup.robot, setup.plant, setup.controller, setup.trajectory, setup.timing, q0=setup.q0,
                     v0=setup.v0, integrator=setup.integrator, progress=progress, callback=callback,
-                    callback_every=callback_every, metadata=meta, sensing=setup.sensing)
+                    callback_every=callback_every, metadata=meta, sensing=setup.sensing, step=step)
 
 
 def run_scenario(scenario, *, controller: str | None = None, params: dict | None = None, overrides=None,
-                 progress="auto") -> Result:
+                 progress="auto", step: str = "auto") -> Result:
     """Load (if a path), build and run a scenario; returns the :class:`Result`.
 
     Args:
@@ -272,10 +272,11 @@ def run_scenario(scenario, *, controller: str | None = None, params: dict | None
         controller: Registry name replacing [controller].name.
         params: Replaces [controller].params.
         overrides: Dotted-key overrides, e.g. ``{"plant.error.p": 0.5}``.
+        step: The step loop, as :func:`~afcontrol.simulation.simulate`'s.
     """
     from afcontrol.scenario.schema import load_scenario
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     if overrides:
         sc = sc.with_overrides(overrides)
-    return run_setup(build(sc, controller, params), progress=progress)
+    return run_setup(build(sc, controller, params), progress=progress, step=step)

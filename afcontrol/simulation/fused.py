@@ -50,10 +50,11 @@ from afcontrol.controllers.laws import law_rows
 from afcontrol.function_value import FunctionValue
 from afcontrol.simulation import lane_kernels as bk
 from afcontrol.simulation import sensing as se
-from afcontrol.simulation.aba import TreeModel, aba_lanes, rnea_lanes
+from afcontrol.simulation.aba import TreeModel
+from afcontrol.simulation.aba_one import dynamics_functions
 from afcontrol.simulation.members import BatchController
 from afcontrol.simulation.precompile import leaves_alongside
-from afcontrol.simulation.simulator import POSITION_LIMIT, TABLE_STEPS, divergence_message, torque_message
+from afcontrol.simulation.stops import POSITION_LIMIT, TABLE_STEPS, divergence_message, torque_message
 
 #: The step's kernels, passed to :func:`_plant_step` as function values (each compiled on its own, once).
 Kernels = namedtuple("Kernels", ["hold", "plant_torque", "applied_torque", "rk4_stage", "rk4_update", "euler_update",
@@ -66,7 +67,7 @@ LOCAL_KERNELS = ("measure", "actuate")
 #: Most members per tile.
 TILE = 64
 
-#: Control steps per call of an advance kernel.
+#: Control steps per call of an advance kernel in a batch (a single run's: :data:`TABLE_STEPS`).
 BLOCK = 256
 
 #: Indices of the active-member mask and of the drive rows W, C in a tile's state tuple S (see :func:`advance`).
@@ -87,7 +88,7 @@ def _stop(b, row, k, code, joint, value, ST):  # pragma: no cover - compiled
     STV[b] = value
 
 
-@numba.njit(cache=True, nogil=True, no_cpython_wrapper=True)
+@numba.njit(cache=True, nogil=True, no_cpython_wrapper=True, _nrt=False)
 def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI, aba, rnea, K):  # pragma: no cover - compiled
     """Everything of control step k after the law: τ, the hold, the plant over n_sub steps, logs, checks.
 
@@ -96,7 +97,7 @@ def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI, aba, rnea
     Returns (row, active members). See :func:`advance` for the arguments.
     """
     n_sub, log_every, rk4 = int(cfg[0]), int(cfg[1]), cfg[2] == 1.0
-    sensing, lag = cfg[6] == 1.0, cfg[7] == 1.0
+    sensing, lag, log_f = cfg[6] == 1.0, cfg[7] == 1.0, cfg[8] == 1.0
     XB, _, _, _, TC, TA, LQM, LVM, LTC = SE
     h, v_limit, q_limit = cfg[3], cfg[4], cfg[5]
     hh = 0.5 * h
@@ -134,12 +135,12 @@ def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI, aba, rnea
             K.log_rows(row, Q, V, A1, TP, ts[0], didx, DIAG, LQ, LV, LA, LTAU, LTD, LDIAG)
             if sensing:
                 K.log_sensing(row, QI, VI, TC, LQM, LVM, LTC)
-            # f = q̈ − ABA0(q, q̇, sat(τ) + τ_d)   (eq. 6)
-            K.applied_torque(TP, ts[0], didx, PP, APP)
-            aba(Q, V, APP, FA, *N)
-            for b in range(B):
-                for i in range(n):
-                    LF[b, row, i] = A1[b, i] - FA[b, i]
+            if log_f:  # f = q̈ − ABA0(q, q̇, sat(τ) + τ_d)   (eq. 6)
+                K.applied_torque(TP, ts[0], didx, PP, APP)
+                aba(Q, V, APP, FA, *N)
+                for b in range(B):
+                    for i in range(n):
+                        LF[b, row, i] = A1[b, i] - FA[b, i]
             row += 1
         if rk4:
             if lag:  # the actuator's torque at t_k + (s + 1/2) h
@@ -166,14 +167,14 @@ def _plant_step(k, kk, row, table, cfg, S, P, T, N, L, ST, SE, QI, VI, aba, rnea
     return row, int(active.sum())
 
 
-@numba.njit(cache=True, nogil=True, no_cfunc_wrapper=True)
+@numba.njit(cache=True, nogil=True, no_cfunc_wrapper=True, _nrt=False)
 def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law, SE, F):  # pragma: no cover - compiled
     """Control steps k0 .. k1 − 1 of a tile, whatever its controllers' law; returns (row, next step).
 
     REF (k1 − k0, 3, n): q_d, q̇_d, q̈_d at each step; table: the disturbance
     table of :meth:`~afcontrol.batch.PlantBatch.disturbance_table`, row kk =
     k − k0; cfg: [n_sub, log_every, rk4 (1) or Euler (0: "euler", and "implicit" on trees of M + h B),
-    h, runaway velocity, q limit, sensing (1/0), actuator lag (1/0)];
+    h, runaway velocity, q limit, sensing (1/0), actuator lag (1/0), f logged here (1) or left to the caller (0)];
     S: the tile's state and scratch (Q, V, DIAG, U, τ, held τ, 4 accelerations,
     3 stage velocities, stage q, plant torque, applied torque, ABA0, active,
     bad, c ⊙ q̇, W, C); P: plant constants (PP, smoothing, disturbance index); T, N:
@@ -214,7 +215,8 @@ def advance(k0, k1, row, REF, table, cfg, S, P, T, N, L, ST, law, SE, F):  # pra
 
 
 def leaf_functions(tile, table) -> tuple:
-    """The leaves of a tile's step, declared (not compiled): ABA and RNEA in lanes, and the :class:`Kernels`.
+    """The leaves of a tile's step, declared (not compiled): ABA and RNEA (:func:`dynamics_functions`), and the
+    :class:`Kernels`.
 
     ``tile``: a :class:`Tile` (its arrays give the types); ``table``: a disturbance table. The helper process of
     :mod:`~afcontrol.simulation.precompile` (:mod:`afcontrol.simulation.leaves`) compiles the same declarations
@@ -226,8 +228,9 @@ def leaf_functions(tile, table) -> tuple:
     TD = table[0, 0][0]
     XB, WB, QM, VM, TC, TA, LQM, LVM, LTC = SE
     none, count = numba.types.none, numba.types.int64
-    aba = FunctionValue(aba_lanes, Q, Q, Q, Q, *tile.tree.arrays, restype=none)
-    rnea = FunctionValue(rnea_lanes, Q, Q, Q, Q, *tile.tree.arrays, restype=none)
+    aba_fn, rnea_fn = dynamics_functions(tile.single)
+    aba = FunctionValue(aba_fn, Q, Q, Q, Q, *tile.tree.arrays, restype=none)
+    rnea = FunctionValue(rnea_fn, Q, Q, Q, Q, *tile.tree.arrays, restype=none)
     K = Kernels(
         FunctionValue(bk.hold_torque, TAU, TAUH, active, bad, restype=count),
         FunctionValue(bk.plant_torque, TAU, TD, didx, V, PP, SM, TAU, restype=none),
@@ -243,11 +246,28 @@ def leaf_functions(tile, table) -> tuple:
     return aba, rnea, K
 
 
+#: (the law, one member or more, :func:`structure` of advance's arguments) -> (F, advance's compiled entry point).
+_PREPARED: dict = {}
+
+
+def structure(x):
+    """What numba's type of ``x`` depends on, read cheaply: an array's ndim, dtype, contiguity (its layout),
+    writeability and alignment; a tuple's elements; anything else its Python type."""
+    if isinstance(x, np.ndarray):
+        f = x.flags
+        return x.ndim, x.dtype.str, f.c_contiguous, f.f_contiguous, f.writeable, f.aligned
+    if isinstance(x, tuple):
+        return tuple(structure(e) for e in x)
+    return type(x)
+
+
 class Tile:
     """Members b0 .. b1 − 1 of a batch: their stacked workspaces, trees, state and logs (views)."""
 
-    def __init__(self, b0, b1, robot, controllers, pb, tree, nominal, Q, V, logs, LDIAG, sensors):
+    def __init__(self, b0, b1, robot, controllers, pb, tree, nominal, Q, V, logs, LDIAG, sensors, block=BLOCK,
+                 single=False):
         self.b0, self.b1 = b0, b1
+        self.single = single  # a single run's tile: the one-member ABA and RNEA (dynamics_functions)
         B, n = b1 - b0, robot.nv
         self.ctrl = ctrl = BatchController(controllers[b0:b1], robot)
         self.tree = tree.select(b0, b1)
@@ -262,6 +282,7 @@ class Tile:
         self.ST = (np.full((B, 4), RUNNING, dtype=np.int64), np.zeros(B))
         self.law = ctrl.law
         self.F = None
+        self._advance = advance  # then the compiled entry point of :meth:`prepare`
         self.row, self.done = 0, False
         self.sensors = sensors
         if sensors is None:  # placeholders of the compiled step's types
@@ -271,7 +292,7 @@ class Tile:
         else:
             X, noises = sensors
             self.noises = noises[b0:b1]
-            self.SE = (X[sl], np.zeros((B, BLOCK, 2, n)), *(np.zeros((B, n)) for _ in range(4)),
+            self.SE = (X[sl], np.zeros((B, block, 2, n)), *(np.zeros((B, n)) for _ in range(4)),
                        *(logs[k][sl] for k in ("q_measured", "v_measured", "tau_cmd")))
 
     def kernels(self, table) -> tuple:
@@ -294,11 +315,23 @@ class Tile:
         return self.F
 
     def prepare(self, REF, table, cfg) -> None:
-        """Compile :func:`advance` for this tile's types (or load it), before its leaves exist."""
-        F = self.kernels(table)
+        """Compile :func:`advance` for this tile's types (or load it), before its leaves exist; :meth:`run` then
+        calls that compiled version directly.
+
+        numba's dispatcher would type every argument again at each call (for the function values in F about
+        0.6 ms a call, 3 µs a control step of a single run; the entry point takes 0.09 ms). Typing the
+        arguments and making the function values takes about 20 ms, so what a tile of this law and these
+        argument structures (:func:`structure`) was given is kept in :data:`_PREPARED` for the next.
+        """
         args = (0, 1, 0, REF, table, cfg, self.S, self.P, self.tree.arrays, self.nominal.arrays, self.L, self.ST,
-                self.law, self.SE, F)
-        advance.compile(tuple(numba.typeof(a) for a in args))
+                self.law, self.SE)
+        key = (self.ctrl.function, self.single, structure(args))
+        if key not in _PREPARED:
+            F = self.kernels(table)
+            types = tuple(numba.typeof(a) for a in (*args, F))
+            advance.compile(types)
+            _PREPARED[key] = (F, advance.overloads[types].entry_point)
+        self.F, self._advance = _PREPARED[key]
 
     def run(self, k0, k1, REF, table, cfg) -> None:
         if self.done:
@@ -306,16 +339,19 @@ class Tile:
         WB = self.SE[1]
         for j, noise in enumerate(self.noises):  # each member's draws, in the single run's order
             noise.block(k1 - k0, WB[j])
-        self.row, k_next = advance(k0, k1, self.row, REF, table, cfg, self.S, self.P, self.tree.arrays,
-                                   self.nominal.arrays, self.L, self.ST, self.law, self.SE, self.kernels(table))
+        self.row, k_next = self._advance(k0, k1, self.row, REF, table, cfg, self.S, self.P, self.tree.arrays,
+                                         self.nominal.arrays, self.L, self.ST, self.law, self.SE, self.kernels(table))
         self.done = k_next < k1 or not self.active.any()
 
 
 def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LDIAG, t_log, LR, integrator,
-              runaway_velocity, threads, progress, q_limit, sensors=None):
+              runaway_velocity, threads, progress, q_limit, sensors=None, single=False):
     """Advance the whole batch on the lanes route; returns (tiles, rows logged, wall time).
 
     ``sensors``: None (ideal), or (X (B, rows, n) sensor states, B noise sources) of the members.
+    ``single``: a single run (one member): the one-member ABA and RNEA, one call of the step per disturbance
+    table, and f left zero in ``logs["f"]`` (computed after the run, as the Python loop does); a batch's numbers
+    never depend on its tiles, so a batch's tiles of one keep the lanes ABA.
 
     The controllers were checked over the whole batch (:func:`~afcontrol.simulation.members.check_controllers`).
 
@@ -328,12 +364,13 @@ def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LD
     nominal = TreeModel(robot.model, [robot.model] * size)
     # "implicit" is the Euler step on the plants' M + h B: their trees with the armature raised by h b
     tree = pb.tree.damped(h, pb.PP[1]) if integrator == "implicit" else pb.tree
-    tiles = [Tile(b0, min(b0 + size, B), robot, controllers, pb, tree, nominal, Q, V, logs, LDIAG, sensors)
-             for b0 in range(0, B, size)]
+    per_call = TABLE_STEPS if single else BLOCK  # one member: no other tile's data to keep in the caches
+    tiles = [Tile(b0, min(b0 + size, B), robot, controllers, pb, tree, nominal, Q, V, logs, LDIAG, sensors, per_call,
+                  single) for b0 in range(0, B, size)]
     lag = sensors is not None and bool((sensors[0][:, se.OMEGA, 0] != 0.0).any())
     cfg = np.array([n_sub, timing.log_every, 1.0 if integrator == "rk4" else 0.0, h, runaway_velocity, q_limit,
-                    1.0 if sensors is not None else 0.0, 1.0 if lag else 0.0])
-    with leaves_alongside():  # from a cold cache: the leaves on a second core, the rest here
+                    1.0 if sensors is not None else 0.0, 1.0 if lag else 0.0, 0.0 if single else 1.0])
+    with leaves_alongside(single):  # from a cold cache: the leaves on a second core, the rest here
         for t in tiles:
             t.prepare(np.zeros((1, 3, n)), pb.disturbance_table(0.0, 1, n_sub, h), cfg)
     pool = ThreadPoolExecutor(threads) if threads > 1 and len(tiles) > 1 else None
@@ -344,11 +381,8 @@ def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LD
         while k0 < N and not all(t.done for t in tiles):
             if k0 % TABLE_STEPS == 0:  # the single simulator's disturbance tables: the same stage times, bit for bit
                 table, c0 = pb.disturbance_table(k0 * dtc, min(TABLE_STEPS, N - k0), n_sub, h), k0
-            k1 = min(N, k0 + BLOCK, c0 + TABLE_STEPS)
-            REF = np.zeros((k1 - k0, 3, n))
-            for k in range(k0, k1):
-                ref = REF[k - k0]
-                trajectory.evaluate_into(k * dtc, ref[0], ref[1], ref[2])
+            k1 = min(N, k0 + per_call, c0 + TABLE_STEPS)
+            REF = np.stack(trajectory.sample(np.arange(k0, k1) * dtc), axis=1)  # (k1 − k0, 3, n): evaluate_into's
             logged = np.arange(k0, k1)
             logged = logged[logged % timing.log_every == 0]
             r0 = timing.logged_before(k0)
@@ -397,7 +431,7 @@ def prefaulted_zeros(shape) -> np.ndarray:
 
 
 def run_members(robot, plants, controllers, trajectory, timing, pb, Q, V, integrator, runaway_velocity, threads,
-                progress, sensings=None):
+                progress, sensings=None, single=False):
     """Run B members (checked, :func:`~afcontrol.simulation.members.check_controllers`) on the compiled step.
 
     Args:
@@ -408,6 +442,8 @@ def run_members(robot, plants, controllers, trajectory, timing, pb, Q, V, integr
         Q, V: Initial coordinates and velocities (B, n), advanced in place.
         integrator, runaway_velocity, threads, progress: As ``simulate_batch``.
         sensings: None, or B checked :class:`~afcontrol.simulation.sensing.Sensing` or None (ideal members).
+        single: A single run (B = 1, :func:`~afcontrol.simulation.simulate`'s compiled loop), see
+            :func:`run_lanes`.
 
     Returns:
         (t (K,), {q_d, v_d, a_d: (K, n)}, {q, v, a, tau, tau_d, f: (B, K, n)} (with sensing also q_measured,
@@ -438,7 +474,7 @@ def run_members(robot, plants, controllers, trajectory, timing, pb, Q, V, integr
     k_done = np.full(B, N)
     messages = ["completed"] * B
     tiles, row, wall = run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, LM, LDIAG, t_log, LR,
-                                 integrator, runaway_velocity, threads, progress, POSITION_LIMIT, sensors)
+                                 integrator, runaway_velocity, threads, progress, POSITION_LIMIT, sensors, single)
     for tile in tiles:
         tile.ctrl.write_back()
         STI, STV = tile.ST

@@ -44,14 +44,14 @@ def _plant_torque_row(b, TAU, TD, didx, V, PP, SMOOTH, out):  # pragma: no cover
     total_torque_into(TAU[b], TD[didx[b]], V[b], PP[0, b], PP[1, b], PP[2, b], SMOOTH[b], out)
 
 
-@numba.njit(cache=True, no_cpython_wrapper=True)
+@numba.njit(cache=True, no_cpython_wrapper=True, _nrt=False)
 def plant_torque(TAU, TD, didx, V, PP, SMOOTH, OUT):  # pragma: no cover - compiled
     """OUT[b] = sat(τ) + τ_d − b q̇ − c s(q̇): the plant's total torque (``Plant.acceleration_into``)."""
     for b in range(TAU.shape[0]):
         _plant_torque_row(b, TAU, TD, didx, V, PP, SMOOTH, OUT[b])
 
 
-@numba.njit(cache=True, no_cpython_wrapper=True)
+@numba.njit(cache=True, no_cpython_wrapper=True, _nrt=False)
 def hold_torque(TAU, TAUH, active, bad):  # pragma: no cover - compiled
     """TAUH = TAU (the zero-order hold); bad[b] = first non-finite joint of an active member, else -1.
 
@@ -70,7 +70,7 @@ def hold_torque(TAU, TAUH, active, bad):  # pragma: no cover - compiled
     return count
 
 
-@numba.njit(cache=True, no_cpython_wrapper=True)
+@numba.njit(cache=True, no_cpython_wrapper=True, _nrt=False)
 def rk4_stage(Q, V, A, W, cv, cq, QS, VS, TAU, TD, didx, PP, SMOOTH, TT):  # pragma: no cover - compiled
     """Next RK4 stage: VS = V + cv·A, QS = Q + cq·W (vector-space joints), and the plant torque TT at (QS, VS)."""
     for b in range(Q.shape[0]):
@@ -79,7 +79,7 @@ def rk4_stage(Q, V, A, W, cv, cq, QS, VS, TAU, TD, didx, PP, SMOOTH, TT):  # pra
         _plant_torque_row(b, TAU, TD, didx, VS, PP, SMOOTH, TT[b])
 
 
-@numba.njit(cache=True, no_cpython_wrapper=True)
+@numba.njit(cache=True, no_cpython_wrapper=True, _nrt=False)
 def rk4_update(Q, V, V2, V3, V4, A1, A2, A3, A4, h, v_limit, q_limit, active, bad):  # pragma: no cover - compiled
     """The RK4 update of every member (``rk4_combine``), then ``state_bad`` of the active ones into bad.
 
@@ -94,7 +94,7 @@ def rk4_update(Q, V, V2, V3, V4, A1, A2, A3, A4, h, v_limit, q_limit, active, ba
     return count
 
 
-@numba.njit(cache=True, no_cpython_wrapper=True)
+@numba.njit(cache=True, no_cpython_wrapper=True, _nrt=False)
 def euler_update_rows(Q, V, A, h, v_limit, q_limit, active, bad):  # pragma: no cover - compiled
     """Semi-implicit Euler on every member (``euler_update``), then ``state_bad`` as :func:`rk4_update`."""
     count = 0
@@ -106,7 +106,7 @@ def euler_update_rows(Q, V, A, h, v_limit, q_limit, active, bad):  # pragma: no 
     return count
 
 
-@numba.njit(cache=True, no_cpython_wrapper=True)
+@numba.njit(cache=True, no_cpython_wrapper=True, _nrt=False)
 def log_rows(row, Q, V, A, TAU, TD, didx, DIAG, LQ, LV, LA, LTAU, LTD, LDIAG):  # pragma: no cover
     """Log row ``row`` of every member: q, q̇, q̈, τ, τ_d and the diagnostics (logs are (B, K, ...))."""
     n = Q.shape[1]
@@ -122,7 +122,7 @@ def log_rows(row, Q, V, A, TAU, TD, didx, DIAG, LQ, LV, LA, LTAU, LTD, LDIAG):  
             LDIAG[b, row, k] = DIAG[b, k]
 
 
-@numba.njit(cache=True, no_cpython_wrapper=True)
+@numba.njit(cache=True, no_cpython_wrapper=True, _nrt=False)
 def applied_torque(TAU, TD, didx, PP, OUT):  # pragma: no cover - compiled
     """OUT[b] = sat(τ_b) + τ_d,b: the torque that enters f of eq. (6) (no friction), as ``np.clip`` + τ_d."""
     for b in range(TAU.shape[0]):

@@ -1,8 +1,9 @@
 """The helper process of :mod:`afcontrol.simulation.precompile`: compile the batch step's leaves into numba's cache.
 
-``python -m afcontrol.simulation.leaves`` compiles (or loads) the lanes ABA and
-RNEA and the :class:`~afcontrol.simulation.fused.Kernels` but the
-:data:`~afcontrol.simulation.fused.LOCAL_KERNELS`, for a one-member tile of a
+``python -m afcontrol.simulation.leaves [--one]`` compiles (or loads) the lanes ABA and
+RNEA (with ``--one``: the one-member ABA and RNEA of a single run, :mod:`~afcontrol.simulation.aba_one`)
+and the :class:`~afcontrol.simulation.fused.Kernels` but the
+:data:`~afcontrol.simulation.fused.LOCAL_KERNELS`, for a tile of a
 one-joint arm (the leaves' types do not depend on the robot, the batch size or
 the controller), under :func:`~afcontrol.simulation.precompile.lock_path`'s
 lock, and ends early when the process that started it does (EOF on stdin).
@@ -14,9 +15,9 @@ import os
 import sys
 
 
-def compile_leaves() -> list:
-    """Compile (or load) the leaves of a one-member tile of a one-joint arm, but the
-    :data:`~afcontrol.simulation.fused.LOCAL_KERNELS`; returns their function values."""
+def compile_leaves(one: bool = False) -> list:
+    """Compile (or load) the leaves of a one-member tile of a one-joint arm (a single run's if ``one``, else a
+    batch's), but the :data:`~afcontrol.simulation.fused.LOCAL_KERNELS`; returns their function values."""
     import numpy as np
     import pinocchio as pin
 
@@ -29,6 +30,7 @@ def compile_leaves() -> list:
     n, B = 1, 1
     tree = TreeModel(model, [model])
     tile = object.__new__(Tile)  # only its arrays: the types of every tile's
+    tile.single = one
     Q, V = np.zeros((B, n)), np.zeros((B, n))
     scratch = tuple(np.zeros((B, n)) for _ in range(12))
     tile.S = (Q, V, np.zeros((B, 1)), np.zeros((B, n)), np.zeros((B, n)), *scratch, np.ones(B, dtype=np.bool_),
@@ -60,7 +62,7 @@ def main() -> int:
     try:
         import fcntl
     except ImportError:  # not POSIX: no lock (two helpers may then compile the same leaves)
-        compile_leaves()
+        compile_leaves("--one" in sys.argv[1:])
         return 0
     from afcontrol.simulation.precompile import lock_path
 
@@ -68,7 +70,7 @@ def main() -> int:
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes, or the process ends
-        compile_leaves()
+        compile_leaves("--one" in sys.argv[1:])
     return 0
 
 

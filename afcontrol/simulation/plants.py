@@ -24,7 +24,7 @@ import numpy as np
 
 from afcontrol.errors import SimulationError
 from afcontrol.simulation.aba import TreeModel
-from afcontrol.simulation.simulator import disturbance_table as plant_disturbance_table
+from afcontrol.simulation.stops import disturbance_table as plant_disturbance_table
 
 DYNAMICS = ("auto", "lanes")
 

@@ -71,24 +71,26 @@ def alongside(process, timeout: float | None = None):
         stop_process(process, kill=not done, timeout=timeout)
 
 
-def start_helper():
-    """Start the helper process if the leaves are not cached (and this is not a helper); returns its ``Popen``
-    or None."""
+def start_helper(single: bool = False):
+    """Start the helper process if the leaves of a batch's step (``single``: of a single run's,
+    :func:`~afcontrol.simulation.aba_one.dynamics_functions`) are not cached, and this is not a helper; returns
+    its ``Popen`` or None."""
     from afcontrol.numba_cache import is_cached
-    from afcontrol.simulation.aba import aba_lanes
+    from afcontrol.simulation.aba_one import dynamics_functions
 
-    if os.environ.get(HELPER_ENV) or is_cached(aba_lanes):
+    if os.environ.get(HELPER_ENV) or is_cached(dynamics_functions(single)[0]):
         return None
     # its stdin is a pipe this process holds open: the helper ends when it reads EOF (this process is gone)
-    return start_process([sys.executable, "-m", "afcontrol.simulation.leaves"], stdin=subprocess.PIPE,
-                         stdout=subprocess.DEVNULL, env=dict(os.environ, **{HELPER_ENV: "1"}))
+    args = [sys.executable, "-m", "afcontrol.simulation.leaves"] + (["--one"] if single else [])
+    return start_process(args, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                         env=dict(os.environ, **{HELPER_ENV: "1"}))
 
 
-def leaves_alongside():
-    """While the body runs, a helper process compiles the step's leaves into numba's cache, if they are not
-    cached; on exit, wait for it (kill it on an error). A context manager; yields the helper's ``Popen``, or
-    None."""
-    return alongside(start_helper())
+def leaves_alongside(single: bool = False):
+    """While the body runs, a helper process compiles the step's leaves (a single run's if ``single``) into
+    numba's cache, if they are not cached; on exit, wait for it (kill it on an error). A context manager; yields the
+    helper's ``Popen``, or None."""
+    return alongside(start_helper(single))
 
 
 def lock_path():
@@ -101,4 +103,4 @@ def lock_path():
     from afcontrol.numba_cache import kernel_stamp
 
     folder = Path(config.CACHE_DIR) if config.CACHE_DIR else Path(tempfile.gettempdir())
-    return folder / f"afcontrol-leaves-{kernel_stamp()[:16]}.lock"
+    return folder / f"afcontrol-leaves-{kernel_stamp()[:16]}.lock"  # one lock for both kinds of leaves

@@ -296,7 +296,7 @@ def actuate_into(tau, X, n_sub, tc, ta):  # pragma: no cover - compiled
 # ------------------------------------------------------------------------------------ the batch's members
 
 
-@numba.njit(cache=True, nogil=True, no_cpython_wrapper=True)
+@numba.njit(cache=True, nogil=True, no_cpython_wrapper=True, _nrt=False)
 def measure_rows(k, kk, Q, V, W, X, QM, VM, active):  # pragma: no cover - compiled
     """:func:`measure_into` for every active member b (W (B, steps, 2, n), X (B, rows, n))."""
     for b in range(Q.shape[0]):
@@ -304,7 +304,7 @@ def measure_rows(k, kk, Q, V, W, X, QM, VM, active):  # pragma: no cover - compi
             measure_into(k, kk, Q[b], V[b], W[b], X[b], QM[b], VM[b])
 
 
-@numba.njit(cache=True, nogil=True, no_cpython_wrapper=True)
+@numba.njit(cache=True, nogil=True, no_cpython_wrapper=True, _nrt=False)
 def actuate_rows(TAU, X, n_sub, TC, TA, active):  # pragma: no cover - compiled
     """:func:`actuate_into` for every active member (their torques were checked finite)."""
     for b in range(TAU.shape[0]):
@@ -312,14 +312,14 @@ def actuate_rows(TAU, X, n_sub, TC, TA, active):  # pragma: no cover - compiled
             actuate_into(TAU[b], X[b], n_sub, TC[b], TA[b])
 
 
-@numba.njit(cache=True, nogil=True, no_cpython_wrapper=True)
+@numba.njit(cache=True, nogil=True, no_cpython_wrapper=True, _nrt=False)
 def lag_rows(X, half_steps, TA):  # pragma: no cover - compiled
     """:func:`lag_into` for every member."""
     for b in range(TA.shape[0]):
         lag_into(X[b], half_steps, TA[b])
 
 
-@numba.njit(cache=True, nogil=True, no_cpython_wrapper=True)
+@numba.njit(cache=True, nogil=True, no_cpython_wrapper=True, _nrt=False)
 def log_sensing_rows(row, QM, VM, TC, LQM, LVM, LTC):  # pragma: no cover - compiled
     """Log row ``row`` of every member's reading, velocity estimate and command (logs (B, K, n))."""
     for b in range(QM.shape[0]):

@@ -28,19 +28,21 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from afcontrol.controllers.laws import law_code
 from afcontrol.errors import SimulationError
 from afcontrol.model.mimic import forward_dynamics, has_mimic, mimic_aba
 from afcontrol.simulation import kernels as sk
 from afcontrol.simulation import sensing as se
 from afcontrol.simulation.damping import (INTEGRATORS, check_integrator, damped_model, resolve_integrator,
                                           stiff_joints_note, stiffness, time_constants, with_cause)
+from afcontrol.simulation.fused import run_members
 from afcontrol.simulation.kernels import begin_period, euler_stage, log_step, rk4_stage, state_bad
+from afcontrol.simulation.plants import PlantBatch
 from afcontrol.simulation.result import JOINT_FIELDS, LOG_BUDGET, Result, _bytes  # peak memory: about 2 × LOG_BUDGET
+from afcontrol.simulation.stops import (POSITION_LIMIT, TABLE_STEPS, disturbance_table, divergence_message,
+                                        torque_message)
 
-#: Control steps per disturbance table (the disturbance is sampled at every stage time of this many periods at once).
-TABLE_STEPS = 2048
-#: A configuration entry beyond ±POSITION_LIMIT counts as diverged ("not finite").
-POSITION_LIMIT = 1e6
+
 #: Integration steps one run may take (about a day at 1e5 steps/s); a longer run is refused.
 MAX_STEPS = 10**10
 
@@ -133,15 +135,19 @@ class Timing:
 
 def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v0=None, integrator: str = "auto",
              runaway_velocity: float = 1e4, progress="auto", callback=None, callback_every: int = 0,
-             metadata: dict | None = None, log_budget: int = LOG_BUDGET, sensing=None) -> Result:
+             metadata: dict | None = None, log_budget: int = LOG_BUDGET, sensing=None, step: str = "auto") -> Result:
     """Run one tracking simulation.
 
-    Three stages: :func:`_prepare` (checks, initial state), the step loop
-    :func:`_python_loop` (Pinocchio's ABA, the controller's ``compute``: any
-    controller, registered or written in Python) and :func:`_finish` (the Result).
-    (The batch's compiled step, :mod:`afcontrol.simulation.fused`, runs the same
-    laws; for one member it is slower than this loop, whose Pinocchio calls are
-    faster than the lanes ABA at a batch of one.)
+    Three stages: :func:`_prepare` (checks, initial state), a step loop and
+    :func:`_finish` (the Result). Two step loops: :func:`_compiled_loop`, the
+    batch's compiled step (:mod:`afcontrol.simulation.fused`) for a batch of
+    one, with the one-member ABA and RNEA of :mod:`afcontrol.simulation.aba_one`
+    (the whole run in numba: a registered controller's law, the plant, the
+    integrator, the logs), and :func:`_python_loop` (Pinocchio's ABA, the
+    controller's ``compute``: any controller, registered or written in Python,
+    and every robot and plant). ``step="auto"`` takes the compiled loop
+    whenever :func:`compiled_refusal` finds nothing it cannot run; the two agree
+    to rounding (``tests/test_single_compiled.py``: 1e-9 with every controller and option).
 
     Args:
         robot: Nominal :class:`~afcontrol.model.RobotModel` (for the reference
@@ -165,6 +171,9 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
         sensing: Optional :class:`~afcontrol.simulation.sensing.Sensing`: the controller sees the
             measured state and the plant gets the actuator's torque. None, or every option at its
             default: the ideal run (exact state, exact torque).
+        step: The step loop (:data:`STEPS`): "auto" (default: "compiled" unless
+            :func:`compiled_refusal` names a reason, then "python"), "compiled" (refused with that
+            reason) or "python". The result's ``metadata["step"]`` says which ran.
 
     Returns:
         A :class:`Result`; ``success`` is False if the run diverged.
@@ -172,9 +181,60 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
     Raises:
         SimulationError: Inconsistent inputs, or a log beyond ``log_budget``.
     """
+    if step not in STEPS:
+        raise SimulationError(f"step must be one of {', '.join(map(repr, STEPS))}, got {step!r}")
     run = _prepare(robot, plant, controller, trajectory, timing, q0, v0, integrator, runaway_velocity, log_budget,
                    sensing)
-    return _finish(run, _python_loop(run, progress, callback, callback_every), metadata)
+    plants, refusal = _compiled_plan(run.robot, run.plant, run.controller, callback) if step != "python" \
+        else (None, "asked")
+    if step == "compiled" and refusal:
+        raise SimulationError(f"step='compiled' cannot run this simulation: {refusal}; use step='auto' or 'python'")
+    if refusal is None:
+        return _finish(run, _compiled_loop(run, plants, progress), metadata, "compiled")
+    return _finish(run, _python_loop(run, progress, callback, callback_every), metadata, "python")
+
+
+#: The step loops of :func:`simulate` (its ``step`` argument).
+STEPS = ("auto", "compiled", "python")
+
+
+def compiled_refusal(robot, plant, controller, callback=None) -> str | None:
+    """Why a run cannot take the compiled step loop (:func:`_compiled_loop`), or None if it can.
+
+    It can when the controller's class has a compiled law (:data:`afcontrol.controllers.laws.LAWS`) and does not
+    override the ``compute`` of the class that declares it, the controller is built on ``robot``'s model, the
+    robot's joints are revolute or prismatic (no mimic joints), the plant has no payload events, its armature is
+    the model's and it differs from the model in its inertias only (the step's trees,
+    :class:`~afcontrol.simulation.aba.TreeModel`), and no ``callback`` is asked for (a live viewer's: the
+    Python loop calls it).
+    """
+    return _compiled_plan(robot, plant, controller, callback)[1]
+
+
+def _compiled_plan(robot, plant, controller, callback):
+    """(the plant as a :class:`~afcontrol.simulation.plants.PlantBatch` of one, None), or (None, why not)."""
+    if callback is not None:
+        return None, "a callback (a live viewer) is called from the Python loop"
+    kind = type(controller)
+    if law_code(controller) < 0:
+        return None, f"{kind.__name__} has no compiled law"
+    owner = next(c for c in kind.__mro__ if "law" in c.__dict__)
+    if kind.compute is not owner.compute:
+        return None, f"{kind.__name__} overrides {owner.__name__}.compute"
+    if controller.n != robot.nv or not (controller.robot.model == robot.model):
+        return None, f"the controller is not built on the robot's model ({robot.name})"
+    if not robot.is_vector_space:
+        return None, f"{robot.name} has joints that are not revolute or prismatic (nq = {robot.nq}, nv = {robot.nv})"
+    if has_mimic(robot.model) or has_mimic(plant.model):
+        return None, f"{robot.name} has mimic joints"
+    if plant.payloads:
+        return None, f"the plant has payload events ({len(plant.payloads)})"
+    if not np.array_equal(plant.model.armature, robot.model.armature):
+        return None, "the plant's armature is not the model's"
+    try:  # the joint types, and a plant that differs in more than its inertias
+        return PlantBatch(robot, [plant]), None
+    except SimulationError as e:
+        return None, str(e)
 
 
 @dataclass
@@ -422,7 +482,32 @@ def _python_loop(run: _Run, progress, callback, callback_every) -> _Loop:
     return _Loop(fields, diag, success, message, k_done, events, wall)
 
 
-def _finish(run: _Run, out: _Loop, metadata) -> Result:
+def _compiled_loop(run: _Run, plants, progress) -> _Loop:
+    """The step loop in numba: the batch's compiled step (:func:`~afcontrol.simulation.fused.run_members`) for a
+    batch of one (its leaves the one-member ABA and RNEA); a run :func:`compiled_refusal` accepts, ``plants``
+    its :class:`~afcontrol.simulation.plants.PlantBatch`."""
+    robot, plant, timing, n = run.robot, run.plant, run.timing, run.robot.nv
+    Q, V = run.q.reshape(1, n).copy(), run.v.reshape(1, n).copy()
+    t, LR, LM, LDIAG, rows, k_done, messages, wall = run_members(
+        robot, [plant], [run.controller], run.trajectory, timing, plants, Q, V, run.integrator,
+        run.runaway_velocity, 1, progress, None if run.sensing is None else [run.sensing], single=True)
+    r = int(rows[0])
+    fields = {k: LR[k][:r] for k in ("q_d", "v_d", "a_d")}
+    fields.update({k: LM[k][0, :r] for k in ("q", "v", "a", "tau", "tau_d")}, t=t[:r])
+    start = time.perf_counter()  # f after the run, as the Python loop's (its time counted in the wall time)
+    fields["f"] = lumped_uncertainty(fields["q"], fields["v"], fields["a"], fields["tau"], fields["tau_d"], plant,
+                                     robot.model)
+    wall += time.perf_counter() - start
+    if run.sensing is not None:  # the log's τ is the actuator's; the command is the controller's
+        fields.update(tau_applied=fields["tau"], tau=LM["tau_cmd"][0, :r], q_measured=LM["q_measured"][0, :r],
+                      v_measured=LM["v_measured"][0, :r])
+    message = messages[0]
+    if message.startswith("simulation diverged"):
+        message = with_cause(message, run.note)
+    return _Loop(fields, LDIAG[0, :r], message == "completed", message, int(k_done[0]), [], wall)
+
+
+def _finish(run: _Run, out: _Loop, metadata, step: str) -> Result:
     """The frozen Result of a loop's logs: fields, diagnostics by name, metadata."""
     robot, plant, controller, timing = run.robot, run.plant, run.controller, run.timing
     dtc, wall, row = timing.dt_control, out.wall, out.fields["t"].shape[0]
@@ -439,6 +524,7 @@ def _finish(run: _Run, out: _Loop, metadata) -> Result:
         "real_time_factor": (out.k_done * dtc) / wall if wall > 0 else float("inf"),
         "versions": software_versions(),
         "diag_layout": {key: [off, list(shape)] for key, (off, shape) in controller.diag_layout.items()},
+        "step": step,
     }
     if run.sensing is not None:
         meta["sensing"] = run.sensing.to_dict()
@@ -466,21 +552,26 @@ def _joint_of_q(model, iq: int) -> int:
 
 
 def _lumped_uncertainty(LOG, qcfg, plant, nominal, n) -> None:
-    """Fill the f columns: f = q̈ − M0⁻¹(sat(τ) + τ_d − h0) = q̈ − ABA0(q, q̇, sat(τ) + τ_d) (eq. 6).
-
-    One batched ABA on the nominal model over all logged rows (Pinocchio's
-    ``abaInParallel``, column-major arrays).
-    """
-    K = LOG.shape[0]
-    if K == 0:
-        return
+    """Fill the f columns of the Python loop's LOG (:func:`lumped_uncertainty` of its columns)."""
     q = LOG[:, 0:n] if qcfg is None else qcfg
-    v = LOG[:, n:2 * n]
-    tau = LOG[:, 6 * n:7 * n]
+    LOG[:, 8 * n:9 * n] = lumped_uncertainty(q, LOG[:, n:2 * n], LOG[:, 2 * n:3 * n], LOG[:, 6 * n:7 * n],
+                                             LOG[:, 7 * n:8 * n], plant, nominal)
+
+
+def lumped_uncertainty(q, v, a, tau, tau_d, plant, nominal) -> np.ndarray:
+    """f = q̈ − M0⁻¹(sat(τ) + τ_d − h0) = q̈ − ABA0(q, q̇, sat(τ) + τ_d) at K logged rows (eq. 6), (K, n).
+
+    q (K, nq) configurations, v, a (K, n) the plant's velocity and acceleration, tau (K, n) the torque the
+    plant got (before its limit), tau_d (K, n) the disturbance. One batched ABA on the nominal model over
+    all rows (Pinocchio's ``abaInParallel``, column-major arrays).
+    """
+    K = a.shape[0]
+    if K == 0:
+        return np.zeros_like(a)
     if plant.has_torque_limit:
         lim = np.where(plant.torque_limit > 0, plant.torque_limit, np.inf)
         tau = np.clip(tau, -lim, lim)
-    total = tau + LOG[:, 7 * n:8 * n]
+    total = tau + tau_d
     acc = np.zeros((nominal.nv, K), order="F")
     if has_mimic(nominal):  # Pinocchio's ABA refuses mimic joints: CRBA + RNEA row by row
         data = nominal.createData()
@@ -489,30 +580,7 @@ def _lumped_uncertainty(LOG, qcfg, plant, nominal, n) -> None:
     else:
         pool = pin.ModelPool(nominal, 2)
         pin.abaInParallel(2, pool, np.asfortranarray(q.T), np.asfortranarray(v.T), np.asfortranarray(total.T), acc)
-    LOG[:, 8 * n:9 * n] = LOG[:, 2 * n:3 * n] - acc.T
-
-
-def torque_message(t: float, joint: str) -> str:
-    """Why a run stopped at t (s): the controller's torque on ``joint`` is not finite."""
-    return f"controller returned a non-finite torque at t = {t:.4f} s on joint {joint!r}"
-
-
-def divergence_message(t: float, joint: str, velocity: float | None = None, runaway_velocity: float = 0.0) -> str:
-    """Why a run stopped at t (s): ``joint``'s velocity (rad/s, beyond ``runaway_velocity`` or not finite) or,
-    with ``velocity=None``, its position is not finite."""
-    if velocity is None:
-        return f"simulation diverged at t = {t:.4f} s: joint {joint!r} position is not finite"
-    what = "is not finite" if not np.isfinite(velocity) else f"reached {velocity:.3g} rad/s"
-    return (f"simulation diverged at t = {t:.4f} s: joint {joint!r} velocity {what} "
-            f"(runaway limit {runaway_velocity:g} rad/s)")
-
-
-def disturbance_table(plant, t0, steps, n_sub, h):
-    """τ_d at every stage time of the next ``steps`` control periods: (steps, n_sub, 3, n)."""
-    base = t0 + h * np.arange(steps * n_sub)
-    times = np.stack([base, base + 0.5 * h, base + h], axis=1).ravel()
-    vals = plant.disturbance.sample(times)
-    return np.ascontiguousarray(vals.reshape(steps, n_sub, 3, plant.nv))
+    return a - acc.T
 
 
 def software_versions() -> dict:

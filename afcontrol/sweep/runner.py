@@ -119,8 +119,8 @@ def run_sweep(sweep, out=None, *, workers: int | None = None, scheduler: str | N
     engine = helper = None
     if pending:
         warm = dict(payload(sweep, pending[0], plugins), batch=sweep.batch > 1)
-        if sweep.batch > 1 and not scheduler and _any_compiled_law(pending):  # the local workers will compile
-            helper = start_helper()                                               # the batch's step: its leaves now
+        if not scheduler and _any_compiled_law(pending):  # the local workers will compile the compiled step
+            helper = start_helper(single=sweep.batch == 1)  # (a batch's, or single runs'): its leaves now
         try:
             if scheduler:
                 from afcontrol.sweep.engines import DaskEngine

@@ -1,0 +1,57 @@
+"""The one-member ABA and RNEA of a single run on the compiled step (afcontrol.simulation.aba_one) against Pinocchio."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from afcontrol.plant import RandomError
+from afcontrol.simulation.aba import TreeModel, aba_lanes, rnea_lanes
+from afcontrol.simulation.aba_one import aba_one, dynamics_functions, rnea_one
+from test_batch import TREE_URDF
+
+
+def _models(two_link, panda):
+    tree = pin.buildModelFromXML(TREE_URDF)  # a branched tree: RZ, PrismaticUnaligned, RevoluteUnaligned, PX
+    assert list(tree.parents) == [0, 0, 1, 1, 3]
+    return [two_link.model, panda.model, tree]
+
+
+def test_one_member_aba_equals_pinocchio(two_link, panda):
+    """q̈ = ABA(q, q̇, τ) against pin.aba, with perturbed inertias and an armature, at random states."""
+    rng = np.random.default_rng(11)
+    for model in _models(two_link, panda):
+        n = model.nv
+        for k in range(5):
+            plant = RandomError(0.3, 0.02, 0.3).apply(model, np.random.default_rng(k))
+            plant.armature = rng.uniform(0.0, 0.2, n)
+            tree = TreeModel(plant, [plant])
+            Q, V, T = rng.uniform(-2, 2, (1, n)), rng.uniform(-3, 3, (1, n)), rng.uniform(-20, 20, (1, n))
+            A = np.full((1, n), np.nan)
+            aba_one(Q, V, T, A, *tree.arrays)
+            ref = pin.aba(plant, plant.createData(), Q[0], V[0], T[0])
+            assert np.abs(A[0] - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max())
+
+
+def test_one_member_rnea_equals_pinocchio(two_link, panda):
+    """τ = RNEA(q, q̇, q̈) = M q̈ + h against pin.rnea (armature included), and RNEA(ABA(τ)) = τ."""
+    rng = np.random.default_rng(12)
+    for model in _models(two_link, panda):
+        n = model.nv
+        plant = RandomError(0.3, 0.02, 0.3).apply(model, np.random.default_rng(4))
+        plant.armature = rng.uniform(0.0, 0.2, n)
+        tree = TreeModel(plant, [plant])
+        Q, V, D = rng.uniform(-2, 2, (1, n)), rng.uniform(-3, 3, (1, n)), rng.uniform(-9, 9, (1, n))
+        T = np.full((1, n), np.nan)
+        rnea_one(Q, V, D, T, *tree.arrays)
+        data = plant.createData()
+        ref = pin.rnea(plant, data, Q[0], V[0], D[0])  # Pinocchio adds the armature term
+        assert np.abs(T[0] - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max())
+        back = np.zeros((1, n))
+        aba_one(Q, V, T, back, *tree.arrays)
+        assert np.abs(back - D).max() <= 1e-9 * max(1.0, np.abs(D).max())
+
+
+def test_the_step_takes_one_member_leaves_for_a_single_run_and_lanes_for_a_batch():
+    assert dynamics_functions(True) == (aba_one, rnea_one)
+    assert dynamics_functions(False) == (aba_lanes, rnea_lanes)
