@@ -2,11 +2,12 @@
 
 In one run on this machine:
   * real-time factor (simulated s / wall s) of the 2-link paper run and the 7-joint panda run
-    (scripts/scenarios/panda.toml) under computed torque and under the adaptive controller (RK4, 1 kHz);
+    (scripts/scenarios/panda.toml) under computed torque and under the adaptive controller (RK4, 1 kHz), on
+    the compiled loop (the default) and on the Python loop (``step="python"``);
   * wall time of `afcontrol paper` (a fresh process, figures included), without and with "beyond the paper";
   * the same panda computed-torque task (10 s at 1 kHz, semi-implicit Euler, 20 % error) run by
     afcontrol's simulator (with its logging, f and plant model) and by a plain Python loop over
-    Pinocchio calls; ratio = simulator / loop (target <= 1.0).
+    Pinocchio calls; ratio = simulator / loop (target <= 1.0), for the default and for the Python loop.
 
     python scripts/bench_simulation.py [--skip-paper]
 """
@@ -33,12 +34,14 @@ from afcontrol.trajectories import Sinusoid
 REPO = Path(__file__).resolve().parents[1]
 
 
-def rtf(scenario: Path, controller: str) -> float:
-    setup = build(load_scenario(scenario), controller=controller)
-    run_setup(setup, progress=False)  # warm-up (numba caches, first-call costs)
-    setup = build(load_scenario(scenario), controller=controller)
-    res = run_setup(setup, progress=False)
-    return res.metadata["real_time_factor"]
+def rtf(scenario: Path, controller: str, step: str = "auto", repeat: int = 3) -> float:
+    """The best real-time factor of ``repeat`` runs (after a warm-up run) on the ``step`` loop."""
+    run_setup(build(load_scenario(scenario), controller=controller), progress=False, step=step)  # warm-up
+    best = 0.0
+    for _ in range(repeat):
+        res = run_setup(build(load_scenario(scenario), controller=controller), progress=False, step=step)
+        best = max(best, res.metadata["real_time_factor"])
+    return best
 
 
 def plain_loop(robot, plant_model, traj, T: float, dt: float, alpha: float, beta: float) -> float:
@@ -63,7 +66,7 @@ def plain_loop(robot, plant_model, traj, T: float, dt: float, alpha: float, beta
     return time.perf_counter() - t0
 
 
-def loop_vs_simulator(repeats: int = 3) -> tuple[float, float]:
+def loop_vs_simulator(step: str = "auto", repeats: int = 3) -> tuple[float, float]:
     robot = afcontrol.load_robot("panda")
     n = robot.nv
     traj = Sinusoid(np.full(n, 0.2), np.full(n, 0.25), np.linspace(0, 1, n), robot.coordinates(robot.q_ref))
@@ -74,7 +77,8 @@ def loop_vs_simulator(repeats: int = 3) -> tuple[float, float]:
     for _ in range(repeats):
         ctrl = make_controller("computed_torque", robot, dt, alpha=100.0, beta=100.0)
         t0 = time.perf_counter()
-        simulate(robot, plant, ctrl, traj, Timing(T, dt), q0=q0.qd, v0=q0.vd, integrator="euler", progress=False)
+        simulate(robot, plant, ctrl, traj, Timing(T, dt), q0=q0.qd, v0=q0.vd, integrator="euler", progress=False,
+                 step=step)
         best_sim = min(best_sim, time.perf_counter() - t0)
         best_loop = min(best_loop, plain_loop(robot, plant.model, traj, T, dt, 100.0, 100.0))
     return best_sim, best_loop
@@ -95,13 +99,17 @@ def main(argv=None) -> None:
     ap.add_argument("--skip-paper", action="store_true")
     args = ap.parse_args(argv)
     scen = REPO / "scripts" / "scenarios"
-    print("real-time factor (simulated / wall), RK4 at 1 kHz, 10 s:")
+    print("real-time factor (simulated / wall, best of 3), RK4 at 1 kHz, 10 s: compiled loop (the default), "
+          "Python loop (step='python'), ratio")
     for name, path in (("2-link paper (20 %)", scen / "paper_afc_20.toml"), ("panda (7 joints)", scen / "panda.toml")):
         for c in ("computed_torque", "adaptive_fuzzy"):
-            print(f"  {name:22s} {c:16s} {rtf(path, c):8.1f}x")
-    sim, loop = loop_vs_simulator()
-    print(f"panda computed torque, 10 s at 1 kHz, semi-implicit Euler: simulator {sim:.3f} s, "
-          f"plain loop {loop:.3f} s, ratio {sim / loop:.2f} (target <= 1.0)")
+            fast, slow = rtf(path, c, "compiled"), rtf(path, c, "python")
+            print(f"  {name:22s} {c:16s} {fast:8.1f}x {slow:8.1f}x  {fast / slow:5.2f}")
+    for step in ("auto", "python"):
+        sim, loop = loop_vs_simulator(step)
+        print(f"panda computed torque, 10 s at 1 kHz, semi-implicit Euler: simulator ({step}) {sim:.3f} s, "
+              f"plain loop {loop:.3f} s, ratio {sim / loop:.3f} (target <= 1.0; issue 11: <= 0.375, half of "
+              f"the 0.75 it was)")
     if not args.skip_paper:
         print(f"afcontrol paper (no beyond): {paper_wall(False):.1f} s wall (target < 10 s)")
         print(f"afcontrol paper (with beyond the paper): {paper_wall(True):.1f} s wall")

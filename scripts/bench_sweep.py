@@ -5,8 +5,8 @@
     on 2 local worker processes; target ratio >= 1.8;
   * batched simulation of 256 rollouts of the 2-link paper case (adaptive
     fuzzy, p = 0.2, paper disturbance, RK4 at 1 kHz, random initial states,
-    2 s) against running them one at a time in this process, per rollout;
-    target >= 5x. Also with a different p per rollout, and the paper's robust
+    2 s) against running them one at a time in this process, per rollout, on
+    each single-run loop; target >= 5x against the Python loop. Also with a different p per rollout, and the paper's robust
     and computed-torque cases; with the largest difference between the two.
 
     python scripts/bench_sweep.py [--members 24] [--duration 40] [--rollouts 256] [--single 32] [--threads 1 2]
@@ -14,8 +14,9 @@
 Timings exclude worker start-up and model building (both done before the clock starts); every
 figure is the best of --repeat runs (the machine may be shared: other processes take cores).
 "threads" is the batch's thread count: on the default "lanes" route, the threads that advance the
-tiles of members (afcontrol.simulation.fused); the one-at-a-time runs use one core (their Python loop
-holds the GIL; only their lumped uncertainty f is computed after the run on 2 threads).
+tiles of members (afcontrol.simulation.fused); the one-at-a-time runs use one core (only their lumped
+uncertainty f is computed after the run on 2 threads), each timed on both single-run loops: the Python
+loop (``step="python"``, the loop the >= 5x target was set against) and the compiled one (the default).
 """
 
 from __future__ import annotations
@@ -75,14 +76,17 @@ def batched_vs_single(scenario: str, rollouts: int, single: int, duration: float
     setups = [build(sc) for sc in scenarios]
     t_batch, batched = best_of(lambda: run_setups_batched(setups, threads=threads, progress=False), repeat)
     idx = np.linspace(0, rollouts - 1, single).round().astype(int)
-    singles = [build(scenarios[i]) for i in idx]
-    t_single, results = best_of(lambda: [run_setup(s, progress=False) for s in singles], repeat)
-    t_single /= single
-    worst = 0.0
-    for i, r in zip(idx, results):
-        b = batched[i]
-        for name in ("q", "v", "a", "tau", "f"):
-            worst = max(worst, float(np.abs(getattr(b, name) - getattr(r, name)).max()))
+    t_single, worst = {}, 0.0
+    for step in ("python", "compiled"):  # the single runs on each loop (compiled: the default now)
+        singles = [build(scenarios[i]) for i in idx]
+        run_setup(singles[0], progress=False, step=step)
+        singles = [build(scenarios[i]) for i in idx]
+        t, results = best_of(lambda: [run_setup(s, progress=False, step=step) for s in singles], repeat)
+        t_single[step] = t / single
+        for i, r in zip(idx, results):
+            b = batched[i]
+            for name in ("q", "v", "a", "tau", "f"):
+                worst = max(worst, float(np.abs(getattr(b, name) - getattr(r, name)).max()))
     return t_batch, t_single, worst, batched[0].metadata["batch"]["dynamics"]
 
 
@@ -115,9 +119,11 @@ def main(argv=None) -> int:
             print(f"batched: {args.rollouts} rollouts of the 2-link paper case ({what}, {args.batch_duration:g} s, "
                   f"ABA route {route!r}, {threads} thread{'s' if threads > 1 else ''}): {tb:.3f} s, "
                   f"{per * 1e3:.2f} ms per rollout ({per / steps * 1e6:.2f} us per rollout-step)")
-            print(f"  one at a time: {ts * 1e3:.2f} ms per rollout ({ts / steps * 1e6:.2f} us per step, mean of "
-                  f"{args.single}); batched is {ts / per:.1f}x faster per rollout (target >= 5); "
-                  f"max |batched - single| = {worst:.2e}")
+            for step, t in ts.items():
+                target = " (target >= 5, set against this loop)" if step == "python" else ""
+                print(f"  one at a time on the {step} loop: {t * 1e3:.2f} ms per rollout ({t / steps * 1e6:.2f} us "
+                      f"per step, mean of {args.single}); batched is {t / per:.1f}x faster per rollout{target}")
+            print(f"  max |batched - single| = {worst:.2e}")
     return 0
 
 

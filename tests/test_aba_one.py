@@ -55,3 +55,25 @@ def test_one_member_rnea_equals_pinocchio(two_link, panda):
 def test_the_step_takes_one_member_leaves_for_a_single_run_and_lanes_for_a_batch():
     assert dynamics_functions(True) == (aba_one, rnea_one)
     assert dynamics_functions(False) == (aba_lanes, rnea_lanes)
+
+
+def test_the_compiled_step_and_its_leaves_count_no_references():
+    """The step, the plant step and every leaf are compiled without numba's reference counting (``_nrt=False``:
+    about 1.5 µs a control step of a single run went to it); numba then refuses any allocation in them."""
+    import numba
+    import pytest
+
+    from afcontrol.simulation import fused, lane_kernels, sensing
+
+    leaves = [fused.advance, fused._plant_step, aba_one, rnea_one, lane_kernels.hold_torque, lane_kernels.plant_torque,
+              lane_kernels.applied_torque, lane_kernels.rk4_stage, lane_kernels.rk4_update,
+              lane_kernels.euler_update_rows, lane_kernels.log_rows, sensing.measure_rows, sensing.actuate_rows,
+              sensing.lag_rows, sensing.log_sensing_rows]
+    assert [f.targetoptions.get("_nrt") for f in leaves] == [False] * len(leaves)
+
+    @numba.njit(_nrt=False)
+    def allocates(n):
+        return np.zeros(n).sum()
+
+    with pytest.raises(numba.core.errors.TypingError):
+        allocates(3)

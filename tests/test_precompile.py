@@ -47,13 +47,11 @@ def test_a_declared_function_value_compiles_at_its_first_use_and_checks_its_sign
         wrong.__wrapper_address__()
 
 
-def _a_tile(two_link, monkeypatch):
-    """The first tile of a real two-member batch, and a disturbance table of its run."""
+def _a_tile(two_link, monkeypatch, single=False):
+    """The first tile of a real two-member batch (``single``: of a single run on the compiled step), and a
+    disturbance table of its run."""
     from afcontrol.batch import simulate_batch
-    from afcontrol.controllers import make_controller
-    from afcontrol.plant import Plant, ScaleError
-    from afcontrol.simulation import Timing
-    from afcontrol.trajectories import Sinusoid
+    from afcontrol.plant import ScaleError
 
     seen = []
     prepare = fused.Tile.prepare
@@ -66,7 +64,10 @@ def _a_tile(two_link, monkeypatch):
     traj = Sinusoid(np.array([0.5, 0.3]), np.array([0.2, 0.3]))
     plants = [Plant(two_link, error=ScaleError(p)) for p in (0.0, 0.2)]
     ctrls = [make_controller("robust", two_link, 1e-3) for _ in plants]
-    simulate_batch(two_link, plants, ctrls, traj, Timing(0.002, 1e-3), progress=False)
+    if single:
+        simulate(two_link, plants[0], ctrls[0], traj, Timing(0.002, 1e-3), progress=False, step="compiled")
+    else:
+        simulate_batch(two_link, plants, ctrls, traj, Timing(0.002, 1e-3), progress=False)
     return seen[0]
 
 
@@ -83,18 +84,8 @@ def test_the_helper_compiles_the_leaves_a_real_batch_declares(two_link, monkeypa
 
 def test_the_helper_compiles_the_leaves_a_single_run_declares(two_link, monkeypatch):
     """``--one``: the one-member ABA and RNEA of a single run on the compiled step, and the same kernels."""
-    seen = []
-    prepare = fused.Tile.prepare
-
-    def spy(self, REF, table, cfg):
-        seen.append((self, table))
-        return prepare(self, REF, table, cfg)
-
-    monkeypatch.setattr(fused.Tile, "prepare", spy)
-    simulate(two_link, Plant(two_link), make_controller("robust", two_link, 1e-3),
-             Sinusoid(np.array([0.5, 0.3]), np.array([0.2, 0.3])), Timing(0.002, 1e-3), progress=False, step="compiled")
-    tile, table = seen[0]
-    assert tile.single
+    tile, table = _a_tile(two_link, monkeypatch, single=True)
+    assert tile.single and tile.b1 - tile.b0 == 1
     aba, rnea, K = fused.leaf_functions(tile, table)
     real = [aba, rnea, *(f for name, f in zip(K._fields, K) if name not in fused.LOCAL_KERNELS)]
     helper = leaves.compile_leaves(one=True)

@@ -37,6 +37,7 @@ import numba
 import numpy as np
 
 from afcontrol.controllers.kernels import COMMON, _DIAG, _DRIVE
+from afcontrol.model.spatial import axis_rotation
 from afcontrol.controllers.workspace import f1, f2, f3, header, i1, slot_numbers
 from afcontrol.errors import GainError
 
@@ -184,16 +185,12 @@ def regressor_into(qc, v, ref, parent, kind, axis, idx, Rp, pp, gravity, R, p, k
         q = qc[k]
         Ri, pi = R[i], p[i]
         if kind[i] == 0:  # R = Rp (cos I + sin [a]x + (1 − cos) a aᵀ),  p = pp
-            cq, sq = math.cos(q), math.sin(q)
-            t = 1.0 - cq
-            J00, J01, J02 = cq + t * ax0 * ax0, t * ax0 * ax1 - sq * ax2, t * ax0 * ax2 + sq * ax1
-            J10, J11, J12 = t * ax0 * ax1 + sq * ax2, cq + t * ax1 * ax1, t * ax1 * ax2 - sq * ax0
-            J20, J21, J22 = t * ax0 * ax2 - sq * ax1, t * ax1 * ax2 + sq * ax0, cq + t * ax2 * ax2
+            rot = axis_rotation(ax0, ax1, ax2, q)
             for r in range(3):
                 a0, a1, a2 = Rp[i, r, 0], Rp[i, r, 1], Rp[i, r, 2]
-                Ri[r, 0] = a0 * J00 + a1 * J10 + a2 * J20
-                Ri[r, 1] = a0 * J01 + a1 * J11 + a2 * J21
-                Ri[r, 2] = a0 * J02 + a1 * J12 + a2 * J22
+                Ri[r, 0] = a0 * rot[0] + a1 * rot[3] + a2 * rot[6]
+                Ri[r, 1] = a0 * rot[1] + a1 * rot[4] + a2 * rot[7]
+                Ri[r, 2] = a0 * rot[2] + a1 * rot[5] + a2 * rot[8]
                 pi[r] = pp[i, r]
         else:  # R = Rp,  p = pp + Rp a q
             for r in range(3):

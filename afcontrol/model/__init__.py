@@ -1,4 +1,6 @@
-"""Robot models: load any URDF, lock joints, nominal dynamics M0, h0 (CRBA / RNEA)."""
+"""Robot models: load any URDF, lock joints, nominal dynamics M0, h0 (CRBA / RNEA); spatial algebra for kernels."""
+
+import afcontrol.numba_cache  # noqa: F401 - before any kernel: their cache stamps cover every kernel file
 
 from afcontrol.model.loading import URDF_SUFFIXES, build_robot, is_robot_path, load_robot
 from afcontrol.model.robot import JointInfo, RobotModel

@@ -179,13 +179,14 @@ def _steady_tv(result) -> np.ndarray:
 
 def _simulate(setup, snapshot_at: float | None):
     from afcontrol.controllers.tuning import ThetaSnapshot
+    from afcontrol.reproduce.cases import PAPER_STEP
     from afcontrol.scenario.build import run_setup
 
     snap = None
     if snapshot_at is not None and hasattr(setup.controller, "theta1"):
         snap = ThetaSnapshot(setup.controller, snapshot_at)
-        return run_setup(setup, progress=False, callback=snap, callback_every=1), snap
-    return run_setup(setup, progress=False), snap
+        return run_setup(setup, progress=False, callback=snap, callback_every=1, step=PAPER_STEP), snap
+    return run_setup(setup, progress=False, step=PAPER_STEP), snap
 
 
 def _lst(a) -> list:

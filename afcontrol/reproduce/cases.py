@@ -24,10 +24,12 @@ def paper_scenario(name: str, controller: str, p: float, gain: float, descriptio
     }
 
 
-#: The step loop of ``afcontrol paper``'s runs (:func:`afcontrol.simulation.simulate`'s ``step``): the Python
-#: loop. Its eight cases take about 2 s on either loop, and from an empty numba cache the compiled loop would
-#: first compile about 25 s of CPU (its step, leaves and laws) against about 10 s for these: the command's cold
-#: start (≤ 10 s) is worth more than 1 s of its warm run. Every number is the Python loop's, bit for bit as before.
+#: The step loop of ``afcontrol paper``'s runs, "beyond the paper" included (:func:`afcontrol.simulation.simulate`'s
+#: ``step``): the Python loop. Its eight cases take about 2 s on either loop, and from an empty numba cache the
+#: compiled loop would first compile about 25 s of CPU (its step, leaves and laws) against about 10 s for these:
+#: the command's cold start (≤ 10 s) is worth more than 1 s of its warm run. Every number is the Python loop's,
+#: bit for bit as before (the loops agree to 1e-9, but the "with sensors" rows quantize the readings, and a
+#: reading at a quantization step's edge turns a rounding difference into a different run).
 PAPER_STEP = "python"
 
 #: name -> (controller, p, alpha = beta, figure panel, description)

@@ -45,6 +45,7 @@ import numpy as np
 
 from afcontrol.errors import SimulationError
 from afcontrol.model.mimic import refuse_mimic
+from afcontrol.model.spatial import axis_rotation
 
 #: Pinocchio joint types this module evaluates: name -> (kind, fixed axis or None for "Unaligned").
 JOINTS = {"JointModelRX": (0, (1.0, 0.0, 0.0)), "JointModelRY": (0, (0.0, 1.0, 0.0)),
@@ -289,16 +290,12 @@ def _velocity_pass(Q, V, parent, kind, axis, idx, Rp, pp, Y0, R, p, v, c, pa, m6
             q = Q[b, k]
             if kind[i] == 0:
                 # R = Rp (cos I + sin [a]x + (1 − cos) a aᵀ),  p = pp
-                cq, sq = np.cos(q), np.sin(q)
-                t = 1.0 - cq
-                J00, J01, J02 = cq + t * ax0 * ax0, t * ax0 * ax1 - sq * ax2, t * ax0 * ax2 + sq * ax1
-                J10, J11, J12 = t * ax0 * ax1 + sq * ax2, cq + t * ax1 * ax1, t * ax1 * ax2 - sq * ax0
-                J20, J21, J22 = t * ax0 * ax2 - sq * ax1, t * ax1 * ax2 + sq * ax0, cq + t * ax2 * ax2
+                J = axis_rotation(ax0, ax1, ax2, q)
                 for r in range(3):
                     a0, a1, a2 = Rp[i, r, 0], Rp[i, r, 1], Rp[i, r, 2]
-                    Ri[r, 0, b] = a0 * J00 + a1 * J10 + a2 * J20
-                    Ri[r, 1, b] = a0 * J01 + a1 * J11 + a2 * J21
-                    Ri[r, 2, b] = a0 * J02 + a1 * J12 + a2 * J22
+                    Ri[r, 0, b] = a0 * J[0] + a1 * J[3] + a2 * J[6]
+                    Ri[r, 1, b] = a0 * J[1] + a1 * J[4] + a2 * J[7]
+                    Ri[r, 2, b] = a0 * J[2] + a1 * J[5] + a2 * J[8]
                     pi[r, b] = pp[i, r]
             else:
                 # R = Rp,  p = pp + Rp a q

@@ -26,49 +26,11 @@ The results agree with ``pin.aba`` / ``pin.rnea`` to rounding
 from __future__ import annotations
 
 import numba
-import numpy as np
 
+from afcontrol.model.spatial import axis_rotation, force_in_parent, inertia_in_parent, mm, motion_in_child
 from afcontrol.simulation.aba import aba_lanes, rnea_lanes
 
-_FLAGS = dict(cache=True, nogil=True, no_cpython_wrapper=True, no_cfunc_wrapper=True, _nrt=False)
-
-
-@numba.njit(**_FLAGS)
-def _mm(a, b):  # pragma: no cover - compiled
-    """a b (3x3)."""
-    return (a[0] * b[0] + a[1] * b[3] + a[2] * b[6], a[0] * b[1] + a[1] * b[4] + a[2] * b[7],
-            a[0] * b[2] + a[1] * b[5] + a[2] * b[8],
-            a[3] * b[0] + a[4] * b[3] + a[5] * b[6], a[3] * b[1] + a[4] * b[4] + a[5] * b[7],
-            a[3] * b[2] + a[4] * b[5] + a[5] * b[8],
-            a[6] * b[0] + a[7] * b[3] + a[8] * b[6], a[6] * b[1] + a[7] * b[4] + a[8] * b[7],
-            a[6] * b[2] + a[7] * b[5] + a[8] * b[8])
-
-
-@numba.njit(**_FLAGS)
-def _mmt(a, b):  # pragma: no cover - compiled
-    """a bᵀ (3x3)."""
-    return (a[0] * b[0] + a[1] * b[1] + a[2] * b[2], a[0] * b[3] + a[1] * b[4] + a[2] * b[5],
-            a[0] * b[6] + a[1] * b[7] + a[2] * b[8],
-            a[3] * b[0] + a[4] * b[1] + a[5] * b[2], a[3] * b[3] + a[4] * b[4] + a[5] * b[5],
-            a[3] * b[6] + a[4] * b[7] + a[5] * b[8],
-            a[6] * b[0] + a[7] * b[1] + a[8] * b[2], a[6] * b[3] + a[7] * b[4] + a[8] * b[5],
-            a[6] * b[6] + a[7] * b[7] + a[8] * b[8])
-
-
-@numba.njit(**_FLAGS)
-def _times_hat(a, p0, p1, p2):  # pragma: no cover - compiled
-    """a p̂, p̂ = [[0, −p2, p1], [p2, 0, −p0], [−p1, p0, 0]]."""
-    return (a[1] * p2 - a[2] * p1, a[2] * p0 - a[0] * p2, a[0] * p1 - a[1] * p0,
-            a[4] * p2 - a[5] * p1, a[5] * p0 - a[3] * p2, a[3] * p1 - a[4] * p0,
-            a[7] * p2 - a[8] * p1, a[8] * p0 - a[6] * p2, a[6] * p1 - a[7] * p0)
-
-
-@numba.njit(**_FLAGS)
-def _hat_times(p0, p1, p2, a):  # pragma: no cover - compiled
-    """p̂ a."""
-    return (p1 * a[6] - p2 * a[3], p1 * a[7] - p2 * a[4], p1 * a[8] - p2 * a[5],
-            p2 * a[0] - p0 * a[6], p2 * a[1] - p0 * a[7], p2 * a[2] - p0 * a[8],
-            p0 * a[3] - p1 * a[0], p0 * a[4] - p1 * a[1], p0 * a[5] - p1 * a[2])
+_FLAGS = {"cache": True, "nogil": True, "no_cpython_wrapper": True, "no_cfunc_wrapper": True, "_nrt": False}
 
 
 @numba.njit(**_FLAGS)
@@ -77,60 +39,6 @@ def _block(X, i, r0, s0):  # pragma: no cover - compiled
     return (X[i, r0, s0, 0], X[i, r0, s0 + 1, 0], X[i, r0, s0 + 2, 0],
             X[i, r0 + 1, s0, 0], X[i, r0 + 1, s0 + 1, 0], X[i, r0 + 1, s0 + 2, 0],
             X[i, r0 + 2, s0, 0], X[i, r0 + 2, s0 + 1, 0], X[i, r0 + 2, s0 + 2, 0])
-
-
-@numba.njit(**_FLAGS)
-def _axis_rotation(a0, a1, a2, q):  # pragma: no cover - compiled
-    """cos q I + sin q [a]x + (1 − cos q) a aᵀ: the rotation by q about the unit axis a."""
-    cq, sq = np.cos(q), np.sin(q)
-    t = 1.0 - cq
-    return (cq + t * a0 * a0, t * a0 * a1 - sq * a2, t * a0 * a2 + sq * a1,
-            t * a0 * a1 + sq * a2, cq + t * a1 * a1, t * a1 * a2 - sq * a0,
-            t * a0 * a2 - sq * a1, t * a1 * a2 + sq * a0, cq + t * a2 * a2)
-
-
-@numba.njit(**_FLAGS)
-def _motion_in_child(R, p0, p1, p2, m):  # pragma: no cover - compiled
-    """ⁱXₚ m: the motion m = (v, ω) of the parent's frame in the joint's, (R, p) = liMi: (Rᵀ (v − p × ω), Rᵀ ω)."""
-    x0 = m[0] - (p1 * m[5] - p2 * m[4])
-    x1 = m[1] - (p2 * m[3] - p0 * m[5])
-    x2 = m[2] - (p0 * m[4] - p1 * m[3])
-    return (R[0] * x0 + R[3] * x1 + R[6] * x2, R[1] * x0 + R[4] * x1 + R[7] * x2,
-            R[2] * x0 + R[5] * x1 + R[8] * x2,
-            R[0] * m[3] + R[3] * m[4] + R[6] * m[5], R[1] * m[3] + R[4] * m[4] + R[7] * m[5],
-            R[2] * m[3] + R[5] * m[4] + R[8] * m[5])
-
-
-@numba.njit(**_FLAGS)
-def _force_in_parent(R, p0, p1, p2, f):  # pragma: no cover - compiled
-    """ⁱXₚᵀ f: the force f = (f, n) of the joint's frame in the parent's: (R f, R n + p × R f)."""
-    g0 = R[0] * f[0] + R[1] * f[1] + R[2] * f[2]
-    g1 = R[3] * f[0] + R[4] * f[1] + R[5] * f[2]
-    g2 = R[6] * f[0] + R[7] * f[1] + R[8] * f[2]
-    return (g0, g1, g2,
-            R[0] * f[3] + R[1] * f[4] + R[2] * f[5] + p1 * g2 - p2 * g1,
-            R[3] * f[3] + R[4] * f[4] + R[5] * f[5] + p2 * g0 - p0 * g2,
-            R[6] * f[3] + R[7] * f[4] + R[8] * f[5] + p0 * g1 - p1 * g0)
-
-
-@numba.njit(**_FLAGS)
-def _inertia_in_parent(R, p0, p1, p2, P, Q, W):  # pragma: no cover - compiled
-    """Xᵀ [[P, Q], [Qᵀ, W]] X for X = ⁱXₚ = [[Rᵀ, −Rᵀ p̂], [0, Rᵀ]], as its blocks (upper left, upper right,
-    lower right); with P' = R P Rᵀ, Q' = R Q Rᵀ, W' = R W Rᵀ (the block formula of ``aba._transform_inertia``):
-    [[P', Q' − P' p̂], [(Q' − P' p̂)ᵀ, W' + p̂ Q' − Q'ᵀ p̂ − p̂ P' p̂]]."""
-    Pr = _mmt(_mm(R, P), R)
-    Qr = _mmt(_mm(R, Q), R)
-    Wr = _mmt(_mm(R, W), R)
-    Pp = _times_hat(Pr, p0, p1, p2)
-    pQ = _hat_times(p0, p1, p2, Qr)
-    Qtp = _times_hat((Qr[0], Qr[3], Qr[6], Qr[1], Qr[4], Qr[7], Qr[2], Qr[5], Qr[8]), p0, p1, p2)
-    pPp = _hat_times(p0, p1, p2, Pp)
-    upper = (Qr[0] - Pp[0], Qr[1] - Pp[1], Qr[2] - Pp[2], Qr[3] - Pp[3], Qr[4] - Pp[4], Qr[5] - Pp[5],
-             Qr[6] - Pp[6], Qr[7] - Pp[7], Qr[8] - Pp[8])
-    lower = (Wr[0] + pQ[0] - Qtp[0] - pPp[0], Wr[1] + pQ[1] - Qtp[1] - pPp[1], Wr[2] + pQ[2] - Qtp[2] - pPp[2],
-             Wr[3] + pQ[3] - Qtp[3] - pPp[3], Wr[4] + pQ[4] - Qtp[4] - pPp[4], Wr[5] + pQ[5] - Qtp[5] - pPp[5],
-             Wr[6] + pQ[6] - Qtp[6] - pPp[6], Wr[7] + pQ[7] - Qtp[7] - pPp[7], Wr[8] + pQ[8] - Qtp[8] - pPp[8])
-    return Pr, upper, lower
 
 
 @numba.njit(inline="always", **_FLAGS)
@@ -144,7 +52,7 @@ def _velocities(Q, V, parent, kind, axis, idx, Rp, pp, Y0, R, p, v, c, pa):  # p
                Rp[i, 2, 0], Rp[i, 2, 1], Rp[i, 2, 2])
         p0, p1, p2 = pp[i, 0], pp[i, 1], pp[i, 2]
         if kind[i] == 0:  # R = Rp rot(a, q),  p = pp
-            Ri = _mm(Rpi, _axis_rotation(a0, a1, a2, Q[0, k]))
+            Ri = mm(Rpi, axis_rotation(a0, a1, a2, Q[0, k]))
         else:  # R = Rp,  p = pp + Rp a q
             Ri = Rpi
             q = Q[0, k]
@@ -156,7 +64,7 @@ def _velocities(Q, V, parent, kind, axis, idx, Rp, pp, Y0, R, p, v, c, pa):  # p
         p[i, 0, 0], p[i, 1, 0], p[i, 2, 0] = p0, p1, p2
         par = parent[i]
         if par > 0:
-            w = _motion_in_child(Ri, p0, p1, p2, (v[par, 0, 0], v[par, 1, 0], v[par, 2, 0], v[par, 3, 0],
+            w = motion_in_child(Ri, p0, p1, p2, (v[par, 0, 0], v[par, 1, 0], v[par, 2, 0], v[par, 3, 0],
                                                   v[par, 4, 0], v[par, 5, 0]))
         else:
             w = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -195,7 +103,7 @@ def _parent_acceleration(Ri, p0, p1, p2, a, gravity0, gravity1, gravity2, base):
     ``base``."""
     if base:
         a = (-gravity0, -gravity1, -gravity2, 0.0, 0.0, 0.0)
-    return _motion_in_child(Ri, p0, p1, p2, a)
+    return motion_in_child(Ri, p0, p1, p2, a)
 
 
 @numba.njit(cache=True, nogil=True, _nrt=False)
@@ -231,11 +139,11 @@ def aba_one(Q, V, TAU, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, gravi
             pa[i, r, 0] = acc_r + U[i, r, 0] * (ui * di)
         Ri = _block(R, i, 0, 0)
         p0, p1, p2 = p[i, 0, 0], p[i, 1, 0], p[i, 2, 0]
-        g = _force_in_parent(Ri, p0, p1, p2, (pa[i, 0, 0], pa[i, 1, 0], pa[i, 2, 0], pa[i, 3, 0], pa[i, 4, 0],
+        g = force_in_parent(Ri, p0, p1, p2, (pa[i, 0, 0], pa[i, 1, 0], pa[i, 2, 0], pa[i, 3, 0], pa[i, 4, 0],
                                                pa[i, 5, 0]))
         for r in range(6):
             pa[par, r, 0] += g[r]
-        P, UR, LR = _inertia_in_parent(Ri, p0, p1, p2, _block(Y, i, 0, 0), _block(Y, i, 0, 3), _block(Y, i, 3, 3))
+        P, UR, LR = inertia_in_parent(Ri, p0, p1, p2, _block(Y, i, 0, 0), _block(Y, i, 0, 3), _block(Y, i, 3, 3))
         for e in range(9):
             a, b = e // 3, e % 3
             Y[par, a, b, 0] += P[e]
@@ -294,7 +202,7 @@ def rnea_one(Q, V, QDD, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, grav
         par = parent[i]
         if par > 0:
             Ri = _block(R, i, 0, 0)
-            g = _force_in_parent(Ri, p[i, 0, 0], p[i, 1, 0], p[i, 2, 0],
+            g = force_in_parent(Ri, p[i, 0, 0], p[i, 1, 0], p[i, 2, 0],
                                  (pa[i, 0, 0], pa[i, 1, 0], pa[i, 2, 0], pa[i, 3, 0], pa[i, 4, 0], pa[i, 5, 0]))
             for r in range(6):
                 pa[par, r, 0] += g[r]

@@ -29,6 +29,16 @@ stopped member is skipped by the law and keeps its last τ, so its final
 controller state is the single run's; its plant state goes on being
 integrated (unused: its results end at its stop).
 
+A single run of a registered controller (:func:`afcontrol.simulation.simulate`'s compiled loop) is a batch
+of one on this same step (``single``): its leaves are the one-member ABA and RNEA of
+:mod:`~afcontrol.simulation.aba_one` (the lanes ones cost 12 µs a call for one Panda, these 1.8 µs), it
+advances a whole disturbance table (:data:`~afcontrol.simulation.stops.TABLE_STEPS` control steps) per call,
+and its f is computed after the run, as the Python loop's is. The compiled entry point of :func:`advance` is
+called directly (:meth:`Tile.prepare`), and the step, the plant step and every leaf are compiled without
+numba's reference counting (``_nrt=False``: they allocate nothing, and the counts of the hundred arrays they
+pass on cost about 1.5 µs a control step); so the Panda's computed-torque run takes about 6.5 µs a control
+step, against 12.5 µs on the Python loop and 18 µs for a plain loop of Pinocchio calls.
+
 With a measurement model (:mod:`afcontrol.simulation.sensing`, any member's
 options not at their defaults) the law and the RNEA of eq. (4) run on each
 member's measured state, and the plant gets the actuator's torque (the same
