@@ -5,7 +5,8 @@
 Each repeat runs the command twice in a fresh process: *cold* with NUMBA_CACHE_DIR set to a new empty folder
 (every kernel compiled), then *warm* with the same folder (every kernel loaded). Printed per run: wall seconds and
 CPU seconds of the process and its children (the compile helper included); then the medians, PASS/FAIL of the
-cold median against 10 s, and the load average per core at the start and the end (the machine is shared: a busy
+cold median against 10 s; then one cold and one warm `afcontrol run` of the 2-link adaptive scenario (a single
+run on the compiled loop); and the load average per core at the start and the end (the machine is shared: a busy
 machine makes the wall times longer, the CPU times much less so).
 """
 
@@ -19,15 +20,21 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 TARGET = 10.0
 
 
-def paper_once(cache: str, out: str) -> tuple[float, float]:
-    """(wall s, CPU s of the command and its children) of one `afcontrol paper --no-beyond` with this cache."""
+#: The single run also timed cold and warm: a scenario run on the compiled loop (the default since issue 11).
+RUN = ["run", str(Path(__file__).resolve().parent / "scenarios" / "paper_afc_20.toml"), "--no-plots", "--no-report"]
+
+
+def paper_once(cache: str, out: str, command=("paper", "--no-beyond")) -> tuple[float, float]:
+    """(wall s, CPU s of the command and its children) of one `afcontrol paper --no-beyond` (or ``command``)
+    with this cache."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "afcontrol.cli.main", "paper", "--no-beyond", "--out", out],
+    subprocess.run([sys.executable, "-m", "afcontrol.cli.main", *command, "--out", out],
                    env={**os.environ, "NUMBA_CACHE_DIR": cache}, check=True, stdout=subprocess.DEVNULL)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -53,6 +60,13 @@ def main() -> int:
         verdict = (" PASS" if wall <= TARGET else " FAIL") + f" (target <= {TARGET:g} s)" if kind == "cold" else ""
         print(f"afcontrol paper --no-beyond, {kind} numba cache: {wall:.2f} s wall (median of {len(rs)}), "
               f"{cpu:.2f} s CPU{verdict}")
+    with tempfile.TemporaryDirectory(prefix="afcontrol-coldstart-") as tmp:
+        cache = os.path.join(tmp, "cache")
+        os.mkdir(cache)
+        for kind in ("cold", "warm"):
+            wall, cpu = paper_once(cache, os.path.join(tmp, f"run_{kind}"), RUN)
+            print(f"afcontrol run scripts/scenarios/paper_afc_20.toml --no-plots --no-report (10 s, compiled loop), "
+                  f"{kind} numba cache: {wall:.2f} s wall, {cpu:.2f} s CPU (one run)")
     print(f"load average per core: {load0:.2f} at the start, {os.getloadavg()[0] / os.cpu_count():.2f} at the end")
     return 0
 

@@ -77,3 +77,18 @@ def test_the_compiled_step_and_its_leaves_count_no_references():
 
     with pytest.raises(numba.core.errors.TypingError):
         allocates(3)
+
+
+def test_aba_at_rows_is_the_one_member_aba_at_every_row_on_any_threads(panda):
+    """f's ABA after a compiled run: K states at once, split over threads, each row as ``pin.aba``."""
+    from afcontrol.simulation.aba_one import aba_at_rows
+
+    model, rng = panda.model, np.random.default_rng(13)
+    tree = TreeModel(model, [model])
+    for K, threads in ((7, 2), (7, 1), (1, 2), (0, 2), (5, 3)):
+        Q, V, T = rng.uniform(-2, 2, (K, 7)), rng.uniform(-3, 3, (K, 7)), rng.uniform(-20, 20, (K, 7))
+        out = aba_at_rows(tree, Q, V, T, threads=threads)
+        assert out.shape == (K, 7)
+        for k in range(K):
+            ref = pin.aba(model, model.createData(), Q[k], V[k], T[k])
+            assert np.abs(out[k] - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max())

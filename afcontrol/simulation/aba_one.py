@@ -26,6 +26,7 @@ The results agree with ``pin.aba`` / ``pin.rnea`` to rounding
 from __future__ import annotations
 
 import numba
+import numpy as np
 
 from afcontrol.model.spatial import axis_rotation, force_in_parent, inertia_in_parent, mm, motion_in_child
 from afcontrol.simulation.aba import aba_lanes, rnea_lanes
@@ -206,6 +207,38 @@ def rnea_one(Q, V, QDD, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, grav
                                  (pa[i, 0, 0], pa[i, 1, 0], pa[i, 2, 0], pa[i, 3, 0], pa[i, 4, 0], pa[i, 5, 0]))
             for r in range(6):
                 pa[par, r, 0] += g[r]
+
+
+@numba.njit(cache=True, nogil=True, _nrt=False)
+def aba_rows(Q, V, TAU, OUT, parent, kind, axis, idx, Rp, pp, Y0, armature, gravity, leaf,
+             R, p, v, c, Y, pa, U, dinv, u, acc, m6, f6, S33):  # pragma: no cover - compiled
+    """OUT[k] = ABA(Q[k], V[k], TAU[k]) for every row k of (K, n) arrays: one member's tree at K states."""
+    for k in range(Q.shape[0]):
+        aba_one(Q[k:k + 1], V[k:k + 1], TAU[k:k + 1], OUT[k:k + 1], parent, kind, axis, idx, Rp, pp, Y0, armature,
+                gravity, leaf, R, p, v, c, Y, pa, U, dinv, u, acc, m6, f6, S33)
+
+
+def aba_at_rows(tree, Q, V, TAU, threads: int = 2):
+    """ABA of the one-member :class:`~afcontrol.simulation.aba.TreeModel` ``tree`` at the K rows of Q, V, TAU
+    (K, n), split over ``threads`` threads (the kernel releases the GIL); returns q̈ (K, n), rad/s²."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    Q, V, TAU = (np.ascontiguousarray(x, dtype=float) for x in (Q, V, TAU))
+    out = np.zeros_like(Q)
+    K = Q.shape[0]
+    parts = [(k0, min(K, k0 + -(-K // threads))) for k0 in range(0, K, max(1, -(-K // threads)))]
+    trees = [tree] + [tree.select(0, 1) for _ in parts[1:]]  # each thread its own scratch
+
+    def run(job):
+        (k0, k1), t = job
+        aba_rows(Q[k0:k1], V[k0:k1], TAU[k0:k1], out[k0:k1], *t.arrays)
+
+    if len(parts) > 1:
+        with ThreadPoolExecutor(len(parts)) as pool:
+            list(pool.map(run, zip(parts, trees)))
+    elif parts:
+        run((parts[0], trees[0]))
+    return out
 
 
 def dynamics_functions(single: bool) -> tuple:

@@ -33,6 +33,8 @@ from afcontrol.errors import SimulationError
 from afcontrol.model.mimic import forward_dynamics, has_mimic, mimic_aba
 from afcontrol.simulation import kernels as sk
 from afcontrol.simulation import sensing as se
+from afcontrol.simulation.aba import TreeModel
+from afcontrol.simulation.aba_one import aba_at_rows
 from afcontrol.simulation.damping import (INTEGRATORS, check_integrator, damped_model, resolve_integrator,
                                           stiff_joints_note, stiffness, time_constants, with_cause)
 from afcontrol.simulation.fused import run_members
@@ -496,7 +498,7 @@ def _compiled_loop(run: _Run, plants, progress) -> _Loop:
     fields.update({k: LM[k][0, :r] for k in ("q", "v", "a", "tau", "tau_d")}, t=t[:r])
     start = time.perf_counter()  # f after the run, as the Python loop's (its time counted in the wall time)
     fields["f"] = lumped_uncertainty(fields["q"], fields["v"], fields["a"], fields["tau"], fields["tau_d"], plant,
-                                     robot.model)
+                                     robot.model, TreeModel(robot.model, [robot.model]))
     wall += time.perf_counter() - start
     if run.sensing is not None:  # the log's τ is the actuator's; the command is the controller's
         fields.update(tau_applied=fields["tau"], tau=LM["tau_cmd"][0, :r], q_measured=LM["q_measured"][0, :r],
@@ -558,12 +560,14 @@ def _lumped_uncertainty(LOG, qcfg, plant, nominal, n) -> None:
                                              LOG[:, 7 * n:8 * n], plant, nominal)
 
 
-def lumped_uncertainty(q, v, a, tau, tau_d, plant, nominal) -> np.ndarray:
+def lumped_uncertainty(q, v, a, tau, tau_d, plant, nominal, tree=None) -> np.ndarray:
     """f = q̈ − M0⁻¹(sat(τ) + τ_d − h0) = q̈ − ABA0(q, q̇, sat(τ) + τ_d) at K logged rows (eq. 6), (K, n).
 
     q (K, nq) configurations, v, a (K, n) the plant's velocity and acceleration, tau (K, n) the torque the
     plant got (before its limit), tau_d (K, n) the disturbance. One batched ABA on the nominal model over
-    all rows (Pinocchio's ``abaInParallel``, column-major arrays).
+    all rows, on two threads: Pinocchio's ``abaInParallel`` (column-major arrays), or with ``tree`` (the nominal
+    model's one-member :class:`~afcontrol.simulation.aba.TreeModel`: the compiled loop's) the one-member ABA of
+    :func:`~afcontrol.simulation.aba_one.aba_at_rows` (1.8 µs a row for the Panda against 2.4 µs).
     """
     K = a.shape[0]
     if K == 0:
@@ -572,6 +576,8 @@ def lumped_uncertainty(q, v, a, tau, tau_d, plant, nominal) -> np.ndarray:
         lim = np.where(plant.torque_limit > 0, plant.torque_limit, np.inf)
         tau = np.clip(tau, -lim, lim)
     total = tau + tau_d
+    if tree is not None:
+        return a - aba_at_rows(tree, q, v, total)
     acc = np.zeros((nominal.nv, K), order="F")
     if has_mimic(nominal):  # Pinocchio's ABA refuses mimic joints: CRBA + RNEA row by row
         data = nominal.createData()
