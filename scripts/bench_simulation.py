@@ -34,14 +34,19 @@ from afcontrol.trajectories import Sinusoid
 REPO = Path(__file__).resolve().parents[1]
 
 
-def rtf(scenario: Path, controller: str, step: str = "auto", repeat: int = 3) -> float:
-    """The best real-time factor of ``repeat`` runs (after a warm-up run) on the ``step`` loop."""
-    run_setup(build(load_scenario(scenario), controller=controller), progress=False, step=step)  # warm-up
-    best = 0.0
-    for _ in range(repeat):
-        res = run_setup(build(load_scenario(scenario), controller=controller), progress=False, step=step)
-        best = max(best, res.metadata["real_time_factor"])
-    return best
+def rtf_pairs(scenario: Path, controller: str, pairs: int = 7) -> tuple[float, float, float]:
+    """Real-time factors of ``pairs`` runs on each loop, alternating compiled and Python (after a warm-up run of
+    each): (median compiled, median Python, median of the pairs' ratios). Pairing keeps the ratio meaningful when
+    the machine's speed drifts."""
+    setup = lambda: build(load_scenario(scenario), controller=controller)  # noqa: E731
+    for step in ("compiled", "python"):
+        run_setup(setup(), progress=False, step=step)  # warm-up
+    fast, slow = [], []
+    for _ in range(pairs):
+        for step, out in (("compiled", fast), ("python", slow)):
+            out.append(run_setup(setup(), progress=False, step=step).metadata["real_time_factor"])
+    ratios = [f / s for f, s in zip(fast, slow)]
+    return float(np.median(fast)), float(np.median(slow)), float(np.median(ratios))
 
 
 def plain_loop(robot, plant_model, traj, T: float, dt: float, alpha: float, beta: float) -> float:
@@ -66,22 +71,24 @@ def plain_loop(robot, plant_model, traj, T: float, dt: float, alpha: float, beta
     return time.perf_counter() - t0
 
 
-def loop_vs_simulator(step: str = "auto", repeats: int = 3) -> tuple[float, float]:
+def loop_vs_simulator(step: str = "auto", repeats: int = 7) -> tuple[float, float, float]:
+    """(median simulator s, median plain-loop s, median of the pairs' ratios) over ``repeats`` alternating pairs."""
     robot = afcontrol.load_robot("panda")
     n = robot.nv
     traj = Sinusoid(np.full(n, 0.2), np.full(n, 0.25), np.linspace(0, 1, n), robot.coordinates(robot.q_ref))
     T, dt = 10.0, 1e-3
     plant = Plant(robot, error=ScaleError(0.2))
     q0 = traj.evaluate(0.0)
-    best_sim, best_loop = np.inf, np.inf
+    sims, loops = [], []
     for _ in range(repeats):
         ctrl = make_controller("computed_torque", robot, dt, alpha=100.0, beta=100.0)
         t0 = time.perf_counter()
         simulate(robot, plant, ctrl, traj, Timing(T, dt), q0=q0.qd, v0=q0.vd, integrator="euler", progress=False,
                  step=step)
-        best_sim = min(best_sim, time.perf_counter() - t0)
-        best_loop = min(best_loop, plain_loop(robot, plant.model, traj, T, dt, 100.0, 100.0))
-    return best_sim, best_loop
+        sims.append(time.perf_counter() - t0)
+        loops.append(plain_loop(robot, plant.model, traj, T, dt, 100.0, 100.0))
+    ratios = [a / b for a, b in zip(sims, loops)]
+    return float(np.median(sims)), float(np.median(loops)), float(np.median(ratios))
 
 
 def paper_wall(beyond: bool) -> float:
@@ -99,17 +106,17 @@ def main(argv=None) -> None:
     ap.add_argument("--skip-paper", action="store_true")
     args = ap.parse_args(argv)
     scen = REPO / "scripts" / "scenarios"
-    print("real-time factor (simulated / wall, best of 3), RK4 at 1 kHz, 10 s: compiled loop (the default), "
-          "Python loop (step='python'), ratio")
+    print("real-time factor (simulated / wall, medians of 7 alternating pairs), RK4 at 1 kHz, 10 s: compiled loop "
+          "(the default), Python loop (step='python'), median of the pairs' ratios")
     for name, path in (("2-link paper (20 %)", scen / "paper_afc_20.toml"), ("panda (7 joints)", scen / "panda.toml")):
         for c in ("computed_torque", "adaptive_fuzzy"):
-            fast, slow = rtf(path, c, "compiled"), rtf(path, c, "python")
-            print(f"  {name:22s} {c:16s} {fast:8.1f}x {slow:8.1f}x  {fast / slow:5.2f}")
+            fast, slow, ratio = rtf_pairs(path, c)
+            print(f"  {name:22s} {c:16s} {fast:8.1f}x {slow:8.1f}x  {ratio:5.2f}")
     for step in ("auto", "python"):
-        sim, loop = loop_vs_simulator(step)
-        print(f"panda computed torque, 10 s at 1 kHz, semi-implicit Euler: simulator ({step}) {sim:.3f} s, "
-              f"plain loop {loop:.3f} s, ratio {sim / loop:.3f} (target <= 1.0; issue 11: <= 0.375, half of "
-              f"the 0.75 it was)")
+        sim, loop, ratio = loop_vs_simulator(step)
+        print(f"panda computed torque, 10 s at 1 kHz, semi-implicit Euler (medians of 7 alternating pairs): "
+              f"simulator ({step}) {sim:.3f} s, plain loop {loop:.3f} s, ratio {ratio:.3f} (target <= 1.0; "
+              f"issue 11: <= 0.375, half of the 0.75 it was)")
     if not args.skip_paper:
         print(f"afcontrol paper (no beyond): {paper_wall(False):.1f} s wall (target < 10 s)")
         print(f"afcontrol paper (with beyond the paper): {paper_wall(True):.1f} s wall")
