@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from afcontrol.batch import run_batch
 from afcontrol.errors import SimulationError

@@ -13,7 +13,7 @@ import afcontrol
 from afcontrol.controllers import ComputedTorque, make_controller
 from afcontrol.errors import SimulationError
 from afcontrol.plant import Friction, PaperDisturbance, Payload, Plant, ScaleError
-from afcontrol.scenario import build, load_scenario, run_setup
+from afcontrol.scenario import build, run_setup
 from afcontrol.simulation import JOINT_FIELDS, Timing, simulate
 from afcontrol.simulation.simulator import compiled_refusal
 from afcontrol.trajectories import PaperTrajectory, Sinusoid
@@ -137,3 +137,28 @@ def test_the_step_argument_is_checked(two_link):
     with raises_exactly(SimulationError, "step='compiled' cannot run this simulation: PythonLaw has no compiled "
                                          "law; use step='auto' or 'python'"):
         simulate(two_link, plant, PythonLaw(two_link, DT), traj, timing, step="compiled")
+
+
+def test_the_prepared_entry_point_refuses_blocks_of_another_type(two_link, monkeypatch):
+    """The step's compiled entry point is called without numba's argument checks: a tile refuses a reference
+    or disturbance block whose numba type is not the one it was prepared for (a wrong layout would otherwise be
+    read as this one), and a single run's f log is a one-row placeholder (f is computed after the run)."""
+    from afcontrol.simulation import fused
+
+    tiles = []
+    prepare = fused.Tile.prepare
+
+    def spy(self, REF, table, cfg):
+        tiles.append((self, REF, table, cfg))
+        return prepare(self, REF, table, cfg)
+
+    monkeypatch.setattr(fused.Tile, "prepare", spy)
+    r = simulate(two_link, Plant(two_link), ComputedTorque(two_link, DT), PaperTrajectory(), Timing(0.003, DT),
+                 progress=False, step="compiled")
+    tile, REF, table, cfg = tiles[0]
+    assert tile.L[-1].shape == (1, 1, 2) and r.f.shape == (3, 2) and np.isfinite(r.f).all()
+    tile.done = False  # (each call below is refused before the step runs: a valid one would log past the end)
+    strided = np.zeros((1, 3, 4))[:, :, ::2]  # (1, 3, 2), not contiguous
+    for ref, tab in ((strided, table), (REF.astype(np.float32), table), (REF, table[..., None])):
+        with pytest.raises(TypeError, match="^the compiled step was prepared for "):
+            tile.run(0, 1, ref, tab, cfg)

@@ -7,7 +7,6 @@ from importlib.metadata import version
 
 import numba
 import numpy as np
-import pytest
 from packaging.requirements import Requirement
 
 from afcontrol.controllers import AdaptiveFuzzyController

@@ -174,7 +174,6 @@ def regressor_into(qc, v, ref, parent, kind, axis, idx, Rp, pp, gravity, R, p, k
     ref (6, n) as :func:`~afcontrol.controllers.slotine_li.reference_into` writes it (rows 4, 5: q̇ ± q̇_r).
     """
     J = parent.shape[0]
-    n = qc.shape[0]
     Y[:, :] = 0.0
     g0[:] = 0.0
     for r in range(6):

@@ -23,7 +23,7 @@ from afcontrol.model.mimic import forward_dynamics, mass_matrix
 from afcontrol.model.structure import joint_mismatch
 from afcontrol.plant.disturbance import Disturbance, Zero
 from afcontrol.plant.friction import Friction
-from afcontrol.plant.parameters import Payload, check_physical
+from afcontrol.plant.parameters import check_physical
 
 
 @numba.njit(cache=True, inline="always")

@@ -226,7 +226,8 @@ def aba_at_rows(tree, Q, V, TAU, threads: int = 2):
     Q, V, TAU = (np.ascontiguousarray(x, dtype=float) for x in (Q, V, TAU))
     out = np.zeros_like(Q)
     K = Q.shape[0]
-    parts = [(k0, min(K, k0 + -(-K // threads))) for k0 in range(0, K, max(1, -(-K // threads)))]
+    size = max(1, -(-K // threads))
+    parts = [(k0, min(K, k0 + size)) for k0 in range(0, K, size)]
     trees = [tree] + [tree.select(0, 1) for _ in parts[1:]]  # each thread its own scratch
 
     def run(job):

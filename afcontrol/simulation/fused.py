@@ -319,7 +319,7 @@ class Tile:
             for name in LOCAL_KERNELS:  # compiled here (the helper compiles the other leaves meanwhile)
                 getattr(K, name).__wrapper_address__()
             Q, V = self.S[0], self.S[1]
-            step = FunctionValue(_plant_step, 0, 0, 0, table, np.zeros(8), self.S, self.P, self.tree.arrays,
+            step = FunctionValue(_plant_step, 0, 0, 0, table, np.zeros(9), self.S, self.P, self.tree.arrays,
                                  self.nominal.arrays, self.L, self.ST, self.SE, Q, V, aba, rnea, K)
             self.F = (law, aba, rnea, step, K)
         return self.F
@@ -342,10 +342,15 @@ class Tile:
             advance.compile(types)
             _PREPARED[key] = (F, advance.overloads[types].entry_point)
         self.F, self._advance = _PREPARED[key]
+        # the entry point does not check its arguments (a wrong layout would be read as this one): run() does
+        self._block_types = numba.typeof(REF), numba.typeof(table)
 
     def run(self, k0, k1, REF, table, cfg) -> None:
         if self.done:
             return
+        if (numba.typeof(REF), numba.typeof(table)) != self._block_types:
+            raise TypeError(f"the compiled step was prepared for {self._block_types}, given "
+                            f"{(numba.typeof(REF), numba.typeof(table))}")
         WB = self.SE[1]
         for j, noise in enumerate(self.noises):  # each member's draws, in the single run's order
             noise.block(k1 - k0, WB[j])
@@ -360,7 +365,7 @@ def run_lanes(robot, plants, controllers, trajectory, timing, pb, Q, V, logs, LD
 
     ``sensors``: None (ideal), or (X (B, rows, n) sensor states, B noise sources) of the members.
     ``single``: a single run (one member): the one-member ABA and RNEA, one call of the step per disturbance
-    table, and f left zero in ``logs["f"]`` (computed after the run, as the Python loop does); a batch's numbers
+    table, and f not logged (``logs["f"]`` a one-row placeholder; computed after the run, as the Python loop does); a batch's numbers
     never depend on its tiles, so a batch's tiles of one keep the lanes ABA.
 
     The controllers were checked over the whole batch (:func:`~afcontrol.simulation.members.check_controllers`).
@@ -456,7 +461,8 @@ def run_members(robot, plants, controllers, trajectory, timing, pb, Q, V, integr
             :func:`run_lanes`.
 
     Returns:
-        (t (K,), {q_d, v_d, a_d: (K, n)}, {q, v, a, tau, tau_d, f: (B, K, n)} (with sensing also q_measured,
+        (t (K,), {q_d, v_d, a_d: (K, n)}, {q, v, a, tau, tau_d, f: (B, K, n)} (f (B, 1, n), unused, for a single
+        run; with sensing also q_measured,
         v_measured and tau_cmd; tau is then the actuator's torque), diagnostics (B, K, D),
         rows logged per member (B,), control steps done (B,), B messages, wall time (s)).
     """
@@ -478,7 +484,8 @@ def run_members(robot, plants, controllers, trajectory, timing, pb, Q, V, integr
                                                   for b, s in enumerate(members)])),
                    [s.noise() for s in members])
     keys = ("q", "v", "a", "tau", "tau_d", "f") + (("q_measured", "v_measured", "tau_cmd") if sensors else ())
-    LM = {k: prefaulted_zeros((B, K, n)) for k in keys}
+    # a single run's f is computed after the run (run_lanes): its log is a one-row placeholder of the step's type
+    LM = {k: prefaulted_zeros((B, 1 if single and k == "f" else K, n)) for k in keys}
     LDIAG = prefaulted_zeros((B, K, D))
     rows = np.full(B, -1)
     k_done = np.full(B, N)

@@ -35,8 +35,8 @@ from afcontrol.simulation import kernels as sk
 from afcontrol.simulation import sensing as se
 from afcontrol.simulation.aba import TreeModel
 from afcontrol.simulation.aba_one import aba_at_rows
-from afcontrol.simulation.damping import (INTEGRATORS, check_integrator, damped_model, resolve_integrator,
-                                          stiff_joints_note, stiffness, time_constants, with_cause)
+from afcontrol.simulation.damping import (check_integrator, damped_model, resolve_integrator, stiff_joints_note,
+                                          stiffness, time_constants, with_cause)
 from afcontrol.simulation.fused import run_members
 from afcontrol.simulation.kernels import begin_period, euler_stage, log_step, rk4_stage, state_bad
 from afcontrol.simulation.plants import PlantBatch
@@ -149,7 +149,10 @@ def simulate(robot, plant, controller, trajectory, timing: Timing, *, q0=None, v
     controller's ``compute``: any controller, registered or written in Python,
     and every robot and plant). ``step="auto"`` takes the compiled loop
     whenever :func:`compiled_refusal` finds nothing it cannot run; the two agree
-    to rounding (``tests/test_single_compiled.py``: 1e-9 with every controller and option).
+    to rounding (``tests/test_single_compiled.py``: 1e-9 with every controller and option). Rounding is all
+    they differ by, but a quantized measurement (``sensing``'s encoders) can turn a rounding difference at a
+    quantization step's edge into a different reading and so a slightly different run: with sensing, pass
+    ``step`` explicitly where runs must match bit for bit (``metadata["step"]`` records the loop that ran).
 
     Args:
         robot: Nominal :class:`~afcontrol.model.RobotModel` (for the reference
