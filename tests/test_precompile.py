@@ -94,6 +94,25 @@ def test_the_helper_compiles_the_leaves_a_single_run_declares(two_link, monkeypa
     assert [f.dispatcher for f in helper] == [f.dispatcher for f in real]
 
 
+def test_no_helper_is_started_once_this_process_has_the_leaves(two_link, monkeypatch):
+    """After a run on the compiled step this process holds its leaves: the next run starts no helper, even
+    where numba's cache cannot give them (a folder it cannot write), and a batch's leaves are another matter."""
+    import afcontrol.numba_cache as numba_cache
+
+    started = []
+    monkeypatch.setattr(numba_cache, "is_cached", lambda f: False)
+    monkeypatch.setattr(precompile, "start_process", lambda *a, **k: started.append(a[0]) or None)
+    simulate(two_link, Plant(two_link), make_controller("robust", two_link, 1e-3), Sinusoid(np.array([0.5, 0.3]),
+             np.array([0.2, 0.3])), Timing(0.002, 1e-3), progress=False, step="compiled")
+    assert aba_one.overloads
+    assert precompile.start_helper(single=True) is None and started == []
+    from afcontrol.simulation.aba import aba_lanes
+
+    if not aba_lanes.overloads:  # no batch ran in this process yet: its helper would start
+        precompile.start_helper(single=False)
+        assert started and started[0][-1] == "afcontrol.simulation.leaves"
+
+
 def test_a_second_helper_waits_for_the_lock_of_the_first(tmp_path):
     """While another helper holds the lock, a helper does not compile; it finishes once the lock is free."""
     env = dict(os.environ)

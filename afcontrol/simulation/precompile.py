@@ -73,12 +73,13 @@ def alongside(process, timeout: float | None = None):
 
 def start_helper(single: bool = False):
     """Start the helper process if the leaves of a batch's step (``single``: of a single run's,
-    :func:`~afcontrol.simulation.aba_one.dynamics_functions`) are not cached, and this is not a helper; returns
-    its ``Popen`` or None."""
+    :func:`~afcontrol.simulation.aba_one.dynamics_functions`) are neither in this process (an earlier run's) nor
+    cached, and this is not a helper; returns its ``Popen`` or None."""
     from afcontrol.numba_cache import is_cached
     from afcontrol.simulation.aba_one import dynamics_functions
 
-    if os.environ.get(HELPER_ENV) or is_cached(dynamics_functions(single)[0]):
+    aba = dynamics_functions(single)[0]  # compiled or loaded together with the other leaves
+    if os.environ.get(HELPER_ENV) or aba.overloads or is_cached(aba):
         return None
     # its stdin is a pipe this process holds open: the helper ends when it reads EOF (this process is gone)
     args = [sys.executable, "-m", "afcontrol.simulation.leaves"] + (["--one"] if single else [])
