@@ -105,6 +105,9 @@ def test_no_helper_is_started_once_this_process_has_the_leaves(two_link, monkeyp
     simulate(two_link, Plant(two_link), make_controller("robust", two_link, 1e-3), Sinusoid(np.array([0.5, 0.3]),
              np.array([0.2, 0.3])), Timing(0.002, 1e-3), progress=False, step="compiled")
     assert aba_one.overloads
+    first = list(started)  # the run started one unless an earlier test's run had loaded the leaves
+    assert first in ([], [[sys.executable, "-m", "afcontrol.simulation.leaves", "--one"]])
+    started.clear()
     assert precompile.start_helper(single=True) is None and started == []
     from afcontrol.simulation.aba import aba_lanes
 
