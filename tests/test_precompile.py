@@ -127,11 +127,14 @@ def test_a_second_helper_waits_for_the_lock_of_the_first(tmp_path):
                                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
         time.sleep(1.0)
         assert helper.poll() is None  # waiting for the lock (or still importing): not done
-    try:
-        _, err = helper.communicate(timeout=margin(300))
+    try:  # its stdin stays open (its parent is alive): it ends because it is done, and cleanly (exit code 0)
+        helper.wait(timeout=margin(300))
+        err = helper.stderr.read()
     finally:
         helper.kill()
+        helper.stdin.close()
     assert helper.returncode == 0, err.decode()
+    assert err == b""
 
 
 def test_a_helper_ends_with_the_process_that_started_it(tmp_path):

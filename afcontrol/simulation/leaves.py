@@ -53,6 +53,14 @@ def _exit_at_eof() -> None:
     os._exit(0)
 
 
+def _done() -> None:
+    """End this process now, with exit code 0. A normal interpreter shutdown would abort (SIGABRT, Python's fatal
+    error "_enter_buffered_busy") while the thread of :func:`_exit_at_eof` is blocked reading stdin, which it is
+    whenever the parent outlives the compile; numba's cache files are written and closed by then."""
+    sys.stdout.flush()
+    os._exit(0)
+
+
 def main() -> int:
     """The helper process: compile the leaves (see the module), under :func:`lock_path`'s lock; ends early when
     its parent does (EOF on stdin)."""
@@ -63,7 +71,7 @@ def main() -> int:
         import fcntl
     except ImportError:  # not POSIX: no lock (two helpers may then compile the same leaves)
         compile_leaves("--one" in sys.argv[1:])
-        return 0
+        _done()
     from afcontrol.simulation.precompile import lock_path
 
     path = lock_path()
@@ -71,7 +79,7 @@ def main() -> int:
     with open(path, "a") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes, or the process ends
         compile_leaves("--one" in sys.argv[1:])
-    return 0
+    _done()
 
 
 if __name__ == "__main__":
