@@ -17,7 +17,7 @@ from afcontrol.controllers import make_controller
 from afcontrol.function_value import FunctionValue
 from afcontrol.plant import Plant
 from afcontrol.simulation import Timing, fused, leaves, precompile, simulate
-from afcontrol.simulation.aba_one import aba_one, rnea_one
+from afcontrol.simulation.aba_one import aba_one, aba_rows, rnea_one
 from afcontrol.trajectories import Sinusoid
 
 
@@ -87,11 +87,13 @@ def test_the_helper_compiles_the_leaves_a_single_run_declares(two_link, monkeypa
     tile, table = _a_tile(two_link, monkeypatch, single=True)
     assert tile.single and tile.b1 - tile.b0 == 1
     aba, rnea, K = fused.leaf_functions(tile, table)
-    real = [aba, rnea, *(f for name, f in zip(K._fields, K) if name not in fused.LOCAL_KERNELS)]
+    real = [aba, rnea, *(f for name, f in zip(K._fields, K) if name not in fused.local_kernels(True))]
+    assert len(real) == 2 + len(fused.Kernels._fields) == 13  # a single run's helper compiles every leaf
     helper = leaves.compile_leaves(one=True)
     assert [f.dispatcher for f in helper[:2]] == [aba_one, rnea_one]
     assert [str(f.signature()) for f in helper] == [str(f.signature()) for f in real]
     assert [f.dispatcher for f in helper] == [f.dispatcher for f in real]
+    assert len(aba_rows.signatures) == 1  # f after the run: the helper compiled the run's own signature
 
 
 def test_no_helper_is_started_once_this_process_has_the_leaves(two_link, monkeypatch):

@@ -70,9 +70,16 @@ from afcontrol.simulation.stops import POSITION_LIMIT, TABLE_STEPS, divergence_m
 Kernels = namedtuple("Kernels", ["hold", "plant_torque", "applied_torque", "rk4_stage", "rk4_update", "euler_update",
                                  "log_rows", "measure", "actuate", "lag", "log_sensing"])
 
-#: The :class:`Kernels` a cold run compiles in its own process; the helper process of
+#: The :class:`Kernels` a cold batch compiles in its own process; the helper process of
 #: :mod:`~afcontrol.simulation.precompile` compiles the other leaves meanwhile (so that the two take about as long).
 LOCAL_KERNELS = ("measure", "actuate")
+
+
+def local_kernels(single: bool) -> tuple:
+    """:data:`LOCAL_KERNELS` for a batch; none for a single run, whose helper compiles the cheaper one-member ABA
+    and RNEA and so also these (and the ABA at rows of f after the run, :func:`~afcontrol.simulation.leaves.compile_leaves`)
+    while the run compiles its law, step and plant step."""
+    return () if single else LOCAL_KERNELS
 
 #: Most members per tile.
 TILE = 64
@@ -316,7 +323,7 @@ class Tile:
             row = self.S[0][0]
             law = FunctionValue(self.ctrl.function, row, row, row, row, row, row)
             aba, rnea, K = leaf_functions(self, table)
-            for name in LOCAL_KERNELS:  # compiled here (the helper compiles the other leaves meanwhile)
+            for name in local_kernels(self.single):  # compiled here (the helper compiles the other leaves meanwhile)
                 getattr(K, name).__wrapper_address__()
             Q, V = self.S[0], self.S[1]
             step = FunctionValue(_plant_step, 0, 0, 0, table, np.zeros(9), self.S, self.P, self.tree.arrays,

@@ -3,7 +3,8 @@
 ``python -m afcontrol.simulation.leaves [--one]`` compiles (or loads) the lanes ABA and
 RNEA (with ``--one``: the one-member ABA and RNEA of a single run, :mod:`~afcontrol.simulation.aba_one`)
 and the :class:`~afcontrol.simulation.fused.Kernels` but the
-:data:`~afcontrol.simulation.fused.LOCAL_KERNELS`, for a tile of a
+:func:`~afcontrol.simulation.fused.local_kernels` (with ``--one`` also the ABA at rows that computes f after a single
+run), for a tile of a
 one-joint arm (the leaves' types do not depend on the robot, the batch size or
 the controller), under :func:`~afcontrol.simulation.precompile.lock_path`'s
 lock, and ends early when the process that started it does (EOF on stdin).
@@ -17,12 +18,13 @@ import sys
 
 def compile_leaves(one: bool = False) -> list:
     """Compile (or load) the leaves of a one-member tile of a one-joint arm (a single run's if ``one``, else a
-    batch's), but the :data:`~afcontrol.simulation.fused.LOCAL_KERNELS`; returns their function values."""
+    batch's), but the :func:`~afcontrol.simulation.fused.local_kernels`; with ``one`` also
+    :func:`~afcontrol.simulation.aba_one.aba_rows` (f after a single run). Returns the leaves' function values."""
     import numpy as np
     import pinocchio as pin
 
     from afcontrol.simulation.aba import TreeModel
-    from afcontrol.simulation.fused import LOCAL_KERNELS, Tile, leaf_functions
+    from afcontrol.simulation.fused import Tile, leaf_functions, local_kernels
 
     model = pin.Model()
     joint = model.addJoint(0, pin.JointModelRY(), pin.SE3.Identity(), "joint1")
@@ -41,9 +43,13 @@ def compile_leaves(one: bool = False) -> list:
                *(np.zeros((B, 1, n)) for _ in range(3)))
     tile.tree = tree
     aba, rnea, K = leaf_functions(tile, np.zeros((1, 1, 3, 1, n)))
-    out = [aba, rnea, *(f for name, f in zip(K._fields, K) if name not in LOCAL_KERNELS)]
+    out = [aba, rnea, *(f for name, f in zip(K._fields, K) if name not in local_kernels(one))]
     for f in out:
         f.__wrapper_address__()
+    if one:  # f after the run (simulator.lumped_uncertainty) on the nominal model's one-member tree
+        from afcontrol.simulation.aba_one import aba_rows
+
+        aba_rows(Q, V, Q.copy(), np.zeros((B, n)), *tree.arrays)
     return out
 
 
