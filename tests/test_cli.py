@@ -493,3 +493,37 @@ def test_run_and_compare_show_the_startup_peaks_and_overshoots(tmp_path, capsys)
     assert ("| run | joint | peak abs τ, start-up (N·m) | peak abs τ, window (N·m) | start-up / window peak τ "
             "| start-up overshoots | status |") in table
     assert table.count("| computed_torque, start-up | joint") == 2
+
+
+def test_step_picks_the_loop_and_is_checked_before_anything_is_written(tmp_path, capsys):
+    """--step of run and compare: the loop that ran is in the result; a loop the run cannot take, or a name that
+    is not a loop, is one line with exit code 2 and nothing written."""
+    from afcontrol.cli.main import STEPS
+    from afcontrol.simulation.simulator import STEPS as SIMULATE_STEPS
+
+    assert STEPS == SIMULATE_STEPS
+    sc = str(scenario_file(tmp_path, duration=0.05))
+    for step, ran in (("python", "python"), ("compiled", "compiled"), ("auto", "compiled")):
+        out = tmp_path / step
+        assert main(["run", sc, "--out", str(out), "--no-plots", "--no-report", "--step", step]) == 0
+        assert Result.load(out / "result.npz").metadata["step"] == ran
+    out = tmp_path / "cmp"
+    assert main(["compare", sc, "--controllers", "computed_torque", "robust", "--out", str(out), "--no-plots",
+                 "--no-report", "--step", "python"]) == 0
+    assert [Result.load(out / f"{c}.npz").metadata["step"] for c in ("computed_torque", "robust")] == ["python"] * 2
+    capsys.readouterr()
+    plugin = REPO / "examples" / "pid_gravity.py"
+    argv = ["run", sc, "--plugin", str(plugin), "--controller", "pid_gravity", "--out", str(tmp_path / "no"),
+            "--step", "compiled"]
+    assert main(argv) == 2
+    assert capsys.readouterr().err == ("afcontrol: error: --step compiled cannot run this scenario: PIDGravity has no "
+                                       "compiled law; use --step auto or python\n")
+    assert not (tmp_path / "no").exists()
+    assert main(["run", sc, "--view", "--out", str(tmp_path / "no"), "--step", "compiled"]) == 2  # no server started
+    assert capsys.readouterr() == ("", "afcontrol: error: --step compiled cannot run this scenario: a callback (a "
+                                       "live viewer) is called from the Python loop; use --step auto or python\n")
+    assert not (tmp_path / "no").exists()
+    with pytest.raises(SystemExit) as exc:
+        main(["run", sc, "--step", "numba"])
+    assert exc.value.code == 2
+    assert "argument --step: invalid choice: 'numba' (choose from 'auto', 'compiled', 'python')" in capsys.readouterr().err

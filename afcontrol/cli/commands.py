@@ -141,6 +141,7 @@ def cmd_run(args) -> int:
     html = check_file_target(args.html, "--html") if args.html else None
     if args.export_plant:
         check_file_target(args.export_plant, "--export-plant")
+    _check_step(args, setup, viewing=args.view)
     callback, every, server, viewer = None, 0, None, None
     if args.view:
         from afcontrol.viz import LiveViewer, LoopbackServer
@@ -155,7 +156,7 @@ def cmd_run(args) -> int:
         print(f"running {sc.name}: {setup.robot.name} ({setup.robot.nv} joints), {setup.controller!r}")
         if setup.tuning is not None:  # the settings the controller was made from, as they run
             print(setup.tuning.explain())
-        result = run_setup(setup, callback=callback, callback_every=every)
+        result = run_setup(setup, callback=callback, callback_every=every, step=args.step)
         with OutputDir(out_dir) as out:
             md = write_run(result, out, plots=not args.no_plots and sc.outputs.plots, csv=args.csv or sc.outputs.csv,
                            window=sc.outputs.window, startup=sc.outputs.startup_window)
@@ -220,6 +221,17 @@ def _wait_for_ctrl_c(server) -> None:
         print("stopping the Meshcat server")
 
 
+def _check_step(args, setup, viewing: bool = False) -> None:
+    """``--step compiled``: refuse now, before any output or viewer, a run the compiled loop cannot take."""
+    if args.step != "compiled":
+        return
+    from afcontrol.simulation.simulator import compiled_refusal
+
+    why = compiled_refusal(setup.robot, setup.plant, setup.controller, callback=True if viewing else None)
+    if why is not None:
+        raise ConfigError(f"--step compiled cannot run this scenario: {why}; use --step auto or python")
+
+
 def cmd_compare(args) -> int:
     from afcontrol.controllers import controller_class
     from afcontrol.metrics import STARTUP_FIELDS, compute_metrics, failure_line, metrics_table
@@ -236,10 +248,12 @@ def cmd_compare(args) -> int:
     check_window(sc.outputs.window, sc.timing.duration, sc.origin)
     check_startup(sc.outputs.startup_window, sc.timing.duration, sc.origin)
     setups = {name: build(sc, controller=name) for name in args.controllers}
+    for setup in setups.values():
+        _check_step(args, setup)
     results, metrics = {}, {}
     for name, setup in setups.items():
         print(f"running {sc.name} with {name} ...")
-        results[name] = run_setup(setup)
+        results[name] = run_setup(setup, step=args.step)
         res = results[name]
         if res.t.size:
             metrics[name] = compute_metrics(res, window=sc.outputs.window, startup=sc.outputs.startup_window)

@@ -11,6 +11,10 @@ import sys
 
 from afcontrol.errors import AfcontrolError
 
+#: ``--step`` of run and compare: :data:`afcontrol.simulation.simulator.STEPS` (not imported here: the parser stays
+#: light; a test checks that the two are the same).
+STEPS = ("auto", "compiled", "python")
+
 
 def _parser() -> argparse.ArgumentParser:
     from afcontrol import __version__
@@ -50,6 +54,8 @@ def _parser() -> argparse.ArgumentParser:
         sp.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
         robot_flags(sp)
         sp.add_argument("--no-report", action="store_true", help="skip report.html (the run in one browser page)")
+        sp.add_argument("--step", choices=STEPS, default="auto",
+                        help="the step loop: auto (default: the compiled one wherever it can run), compiled, python")
 
     s = sub.add_parser("run", help="run a scenario: result, metrics and plots")
     run_like(s)
