@@ -511,14 +511,7 @@ def test_step_picks_the_loop_and_is_checked_before_anything_is_written(tmp_path,
     assert main(["compare", sc, "--controllers", "computed_torque", "robust", "--out", str(out), "--no-plots",
                  "--no-report", "--step", "python"]) == 0
     assert [Result.load(out / f"{c}.npz").metadata["step"] for c in ("computed_torque", "robust")] == ["python"] * 2
-    capsys.readouterr()
-    plugin = REPO / "examples" / "pid_gravity.py"
-    argv = ["run", sc, "--plugin", str(plugin), "--controller", "pid_gravity", "--out", str(tmp_path / "no"),
-            "--step", "compiled"]
-    assert main(argv) == 2
-    assert capsys.readouterr().err == ("afcontrol: error: --step compiled cannot run this scenario: PIDGravity has no "
-                                       "compiled law; use --step auto or python\n")
-    assert not (tmp_path / "no").exists()
+    capsys.readouterr()  # a plugin's controller with --step compiled: tests/test_plugins.py
     assert main(["run", sc, "--view", "--out", str(tmp_path / "no"), "--step", "compiled"]) == 2  # no server started
     assert capsys.readouterr() == ("", "afcontrol: error: --step compiled cannot run this scenario: a callback (a "
                                        "live viewer) is called from the Python loop; use --step auto or python\n")

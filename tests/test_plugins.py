@@ -323,3 +323,14 @@ def test_cli_sweep_loads_the_plugin_in_its_workers(tmp_path, capsys):
     assert main(["sweep", str(path), "--plugin", str(EXAMPLE), "--workers", "1", "--out", str(out)]) == 0
     (row,) = read_rows(out / "results.csv")
     assert row["controller"] == "pid_gravity" and row["status"] == "completed"
+
+
+def test_step_compiled_refuses_a_plugin_controller_before_anything_is_written(tmp_path, capsys):
+    """``--step compiled`` with a controller written in Python (no compiled law): one line, exit 2, no output."""
+    out = tmp_path / "no"
+    argv = ["run", str(PAPER_20), "--plugin", str(EXAMPLE), "--controller", "pid_gravity", "--out", str(out),
+            "--step", "compiled"]
+    assert main(argv) == 2
+    assert capsys.readouterr().err == ("afcontrol: error: --step compiled cannot run this scenario: PIDGravity has no "
+                                       "compiled law; use --step auto or python\n")
+    assert not out.exists()
