@@ -519,4 +519,5 @@ def test_step_picks_the_loop_and_is_checked_before_anything_is_written(tmp_path,
     with pytest.raises(SystemExit) as exc:
         main(["run", sc, "--step", "numba"])
     assert exc.value.code == 2
-    assert "argument --step: invalid choice: 'numba' (choose from 'auto', 'compiled', 'python')" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "argument --step: invalid choice: 'numba' (choose from 'auto', 'compiled', 'python')" in err
